@@ -1,0 +1,897 @@
+//! The checked model: names resolved to indices, expressions typed, constants folded.
+//!
+//! Input: produced by `check.rs` from an AST without errors. Output: consumed by the mode
+//! graph, the size estimate, lowering and `hybridc emit model` ([`print_model`]).
+//! Invariants: every [`TExpr`] is well typed (its `ty` is what it evaluates to; int operands
+//! of real operations are wrapped in [`TExprKind::ToReal`]); no constant or `let` name remains;
+//! every index (state, control, mode, action) is in range; integer ranges are non-empty and
+//! real intervals have `lo < hi`; condition terms (`blocked`, `steps`, ...) appear only in
+//! behavior conditions.
+
+use crate::ast::{BinOp, UnOp, format_real};
+use crate::span::Span;
+use std::fmt::Write;
+
+/// The value types of the language.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Type {
+    /// 64-bit signed integer.
+    Int,
+    /// 64-bit float.
+    Real,
+    /// Boolean.
+    Bool,
+}
+
+impl Type {
+    /// The type's name as written in the language.
+    pub fn name(self) -> &'static str {
+        match self {
+            Type::Int => "int",
+            Type::Real => "real",
+            Type::Bool => "bool",
+        }
+    }
+}
+
+/// The built-in functions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Func {
+    /// `abs(x)`
+    Abs,
+    /// `min(a, b)`
+    Min,
+    /// `max(a, b)`
+    Max,
+    /// `sqrt(x)`
+    Sqrt,
+    /// `exp(x)`
+    Exp,
+    /// `ln(x)`
+    Ln,
+    /// `sin(x)`
+    Sin,
+    /// `cos(x)`
+    Cos,
+    /// `tan(x)`
+    Tan,
+    /// `atan2(y, x)`
+    Atan2,
+    /// `tanh(x)`
+    Tanh,
+    /// `floor(x)`: int
+    Floor,
+    /// `ceil(x)`: int
+    Ceil,
+    /// `round(x)`: int, halves away from zero
+    Round,
+    /// `clamp(x, lo, hi)`
+    Clamp,
+    /// `sign(x)`: -1, 0 or 1 of x's type
+    Sign,
+}
+
+impl Func {
+    /// Every function with its name and argument count.
+    pub const ALL: [(Func, &'static str, usize); 16] = [
+        (Func::Abs, "abs", 1),
+        (Func::Min, "min", 2),
+        (Func::Max, "max", 2),
+        (Func::Sqrt, "sqrt", 1),
+        (Func::Exp, "exp", 1),
+        (Func::Ln, "ln", 1),
+        (Func::Sin, "sin", 1),
+        (Func::Cos, "cos", 1),
+        (Func::Tan, "tan", 1),
+        (Func::Atan2, "atan2", 2),
+        (Func::Tanh, "tanh", 1),
+        (Func::Floor, "floor", 1),
+        (Func::Ceil, "ceil", 1),
+        (Func::Round, "round", 1),
+        (Func::Clamp, "clamp", 3),
+        (Func::Sign, "sign", 1),
+    ];
+
+    /// The function's name.
+    pub fn name(self) -> &'static str {
+        Func::ALL
+            .iter()
+            .find(|(f, _, _)| *f == self)
+            .map_or("?", |(_, n, _)| n)
+    }
+}
+
+/// A typed expression.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TExpr {
+    /// What it computes.
+    pub kind: TExprKind,
+    /// Its type.
+    pub ty: Type,
+    /// The source text it came from (for a `let`, the use site).
+    pub span: Span,
+}
+
+/// Typed expression nodes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TExprKind {
+    /// Integer constant.
+    Int(i64),
+    /// Real constant.
+    Real(f64),
+    /// Boolean constant.
+    Bool(bool),
+    /// The value of state variable `i`.
+    State(usize),
+    /// The value of control `i`.
+    Control(usize),
+    /// An int converted to real.
+    ToReal(Box<TExpr>),
+    /// Unary operation (`-` keeps the operand's type, `!` is bool).
+    Unary(UnOp, Box<TExpr>),
+    /// Binary operation; arithmetic operands have the result's type, comparison operands
+    /// have one common numeric type.
+    Binary(BinOp, Box<TExpr>, Box<TExpr>),
+    /// `if c then a else b` (a and b of the result's type).
+    If(Box<TExpr>, Box<TExpr>, Box<TExpr>),
+    /// Built-in function call.
+    Call(Func, Vec<TExpr>),
+    /// `blocked`: the last step was blocked.
+    Blocked,
+    /// `jumped`: the last step made a jump.
+    Jumped,
+    /// `steps`: steps taken by the behavior so far (int).
+    Steps,
+    /// `time`: time elapsed in the behavior so far (real).
+    Time,
+    /// `in MODE`.
+    InMode(usize),
+}
+
+impl TExpr {
+    /// The constant value, if this is a literal.
+    pub fn constant(&self) -> Option<Value> {
+        match self.kind {
+            TExprKind::Int(v) => Some(Value::Int(v)),
+            TExprKind::Real(v) => Some(Value::Real(v)),
+            TExprKind::Bool(v) => Some(Value::Bool(v)),
+            _ => None,
+        }
+    }
+
+    /// Visits this expression and all sub-expressions, parents first.
+    pub fn visit(&self, f: &mut impl FnMut(&TExpr)) {
+        f(self);
+        match &self.kind {
+            TExprKind::ToReal(a) | TExprKind::Unary(_, a) => a.visit(f),
+            TExprKind::Binary(_, a, b) => {
+                a.visit(f);
+                b.visit(f);
+            }
+            TExprKind::If(c, a, b) => {
+                c.visit(f);
+                a.visit(f);
+                b.visit(f);
+            }
+            TExprKind::Call(_, args) => args.iter().for_each(|a| a.visit(f)),
+            _ => {}
+        }
+    }
+
+    /// True when the expression reads any control.
+    pub fn uses_control(&self) -> bool {
+        let mut found = false;
+        self.visit(&mut |e| found |= matches!(e.kind, TExprKind::Control(_)));
+        found
+    }
+}
+
+/// A constant value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Value {
+    /// An int.
+    Int(i64),
+    /// A real.
+    Real(f64),
+    /// A bool.
+    Bool(bool),
+}
+
+impl Value {
+    /// As a real (ints converted; bools are 0 or 1).
+    pub fn as_f64(self) -> f64 {
+        match self {
+            Value::Int(v) => v as f64,
+            Value::Real(v) => v,
+            Value::Bool(b) => f64::from(u8::from(b)),
+        }
+    }
+
+    /// The value's type.
+    pub fn ty(self) -> Type {
+        match self {
+            Value::Int(_) => Type::Int,
+            Value::Real(_) => Type::Real,
+            Value::Bool(_) => Type::Bool,
+        }
+    }
+
+    /// Prints the value as the language would write it.
+    pub fn show(self) -> String {
+        match self {
+            Value::Int(v) => v.to_string(),
+            Value::Real(v) => format_real(v),
+            Value::Bool(v) => v.to_string(),
+        }
+    }
+}
+
+/// A state variable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateVar {
+    /// Its name.
+    pub name: String,
+    /// Its domain.
+    pub domain: Domain,
+    /// Where it is declared.
+    pub span: Span,
+}
+
+/// A state variable's domain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Domain {
+    /// `real in [lo, hi]` with `points` grid points (from `solve { grid ... }`).
+    Real {
+        /// Low end.
+        lo: f64,
+        /// High end.
+        hi: f64,
+        /// Grid points, endpoints included.
+        points: u64,
+    },
+    /// `int in lo..hi` (inclusive).
+    Int {
+        /// Low end.
+        lo: i64,
+        /// High end.
+        hi: i64,
+    },
+}
+
+impl Domain {
+    /// The number of values on this axis (grid points or integers), as u128 so that any
+    /// integer range fits without overflow.
+    pub fn count(&self) -> u128 {
+        match *self {
+            Domain::Real { points, .. } => u128::from(points),
+            Domain::Int { lo, hi } => (i128::from(hi) - i128::from(lo) + 1) as u128,
+        }
+    }
+}
+
+/// A control input.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Control {
+    /// Its name.
+    pub name: String,
+    /// Its values.
+    pub domain: ControlDomain,
+    /// Where it is declared.
+    pub span: Span,
+}
+
+/// A control's values.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ControlDomain {
+    /// `real in [lo, hi]` in `levels` uniform levels.
+    Real {
+        /// Low end.
+        lo: f64,
+        /// High end.
+        hi: f64,
+        /// Levels, endpoints included.
+        levels: u64,
+    },
+    /// A finite set of values.
+    Set(Vec<f64>),
+}
+
+impl ControlDomain {
+    /// The control's values in order.
+    pub fn values(&self) -> Vec<f64> {
+        match self {
+            ControlDomain::Real { lo, hi, levels } => {
+                let n = (*levels).max(2);
+                (0..n)
+                    .map(|i| lo + (hi - lo) * (i as f64) / ((n - 1) as f64))
+                    .collect()
+            }
+            ControlDomain::Set(v) => v.clone(),
+        }
+    }
+}
+
+/// Minimize cost or maximize reward.
+pub use crate::ast::Sense;
+
+/// How future values are discounted.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Discount {
+    /// No discount.
+    None,
+    /// Per step factor in (0, 1].
+    Factor(f64),
+    /// Continuous rate lambda >= 0: factor exp(-lambda * dt) per flow step.
+    Rate(f64),
+}
+
+/// A target set with its terminal term.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Target {
+    /// Where the run ends.
+    pub guard: TExpr,
+    /// The terminal value (0 when not written).
+    pub terminal: Option<TExpr>,
+    /// The declaration.
+    pub span: Span,
+}
+
+/// A start declaration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Start {
+    /// The mode, for `start in MODE`.
+    pub mode: Option<usize>,
+    /// Where the start states are.
+    pub guard: TExpr,
+    /// The declaration.
+    pub span: Span,
+}
+
+/// One branch of an action or reset.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Branch {
+    /// Probability (real; 1 for a single deterministic branch).
+    pub probability: TExpr,
+    /// `(state variable, new value)` in the order written; all read the old state.
+    pub updates: Vec<(usize, Update)>,
+    /// The branch's text.
+    pub span: Span,
+}
+
+/// A variable's new value.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Update {
+    /// `x := EXPR`.
+    Expr(TExpr),
+    /// `x := any in [A, B]` (switches only).
+    Any(TExpr, TExpr),
+    /// `x := one of {...}` (switches only).
+    OneOf(Vec<TExpr>),
+}
+
+/// A discrete action.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Action {
+    /// Its name.
+    pub name: String,
+    /// When it is allowed (always when `None`).
+    pub guard: Option<TExpr>,
+    /// Its branches; probabilities sum to 1.
+    pub branches: Vec<Branch>,
+    /// The action's own cost (the mode's running cost is added).
+    pub cost: Option<TExpr>,
+    /// The declaration.
+    pub span: Span,
+}
+
+/// An autonomous jump or controlled switch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Jump {
+    /// Its name (given, or `to_MODE`).
+    pub name: String,
+    /// Where it holds (everywhere when `None`, switches only).
+    pub guard: Option<TExpr>,
+    /// Destination mode.
+    pub target: usize,
+    /// Resets (one branch).
+    pub resets: Vec<(usize, Update)>,
+    /// Its cost.
+    pub cost: Option<TExpr>,
+    /// The declaration.
+    pub span: Span,
+}
+
+/// A mode of the automaton.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mode {
+    /// Its name (`main` for the implicit mode).
+    pub name: String,
+    /// Its domain within the state ranges.
+    pub invariant: Option<TExpr>,
+    /// `(real state variable, derivative)`; variables not listed have derivative 0.
+    pub flow: Vec<(usize, TExpr)>,
+    /// Running cost: a rate under a flow, per step for actions.
+    pub running: Option<TExpr>,
+    /// Discrete actions.
+    pub actions: Vec<Action>,
+    /// Autonomous jumps.
+    pub jumps: Vec<Jump>,
+    /// Controlled switches.
+    pub switches: Vec<Jump>,
+    /// The declaration (or the file start for `main`).
+    pub span: Span,
+}
+
+/// A behavior.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Behavior {
+    /// Its name.
+    pub name: String,
+    /// Initiation set.
+    pub guard: Option<TExpr>,
+    /// What it does.
+    pub body: BehaviorBody,
+    /// The declaration.
+    pub span: Span,
+}
+
+/// A behavior's body.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BehaviorBody {
+    /// Repeat the action of this name (looked up in the current mode) until the condition.
+    Repeat {
+        /// The action's name.
+        action: String,
+        /// Termination condition (may use condition terms).
+        until: TExpr,
+    },
+    /// Hold a control at a feedback law until the condition.
+    Hold {
+        /// The control index.
+        control: usize,
+        /// The law (real).
+        law: TExpr,
+        /// The mode it runs in.
+        mode: Option<usize>,
+        /// Termination condition.
+        until: TExpr,
+    },
+}
+
+/// Integrators for one flow step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scheme {
+    /// Forward Euler.
+    Euler,
+    /// Heun's second-order method.
+    Rk2,
+    /// Classical fourth-order Runge-Kutta.
+    Rk4,
+}
+
+/// Solver methods.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Value iteration.
+    ValueIteration,
+    /// Policy iteration.
+    PolicyIteration,
+    /// Linear programming.
+    LinearProgram,
+    /// Interval iteration (certified bounds).
+    IntervalIteration,
+    /// Fast marching / label setting.
+    FastMarching,
+}
+
+impl Method {
+    /// The method's name as written.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::ValueIteration => "value_iteration",
+            Method::PolicyIteration => "policy_iteration",
+            Method::LinearProgram => "linear_program",
+            Method::IntervalIteration => "interval_iteration",
+            Method::FastMarching => "fast_marching",
+        }
+    }
+}
+
+/// What the planner may choose from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Use {
+    /// Primitive actions, flows, jumps and switches.
+    Actions,
+    /// Behaviors only.
+    Behaviors,
+    /// Both.
+    All,
+}
+
+impl Use {
+    /// The word as written.
+    pub fn name(self) -> &'static str {
+        match self {
+            Use::Actions => "actions",
+            Use::Behaviors => "behaviors",
+            Use::All => "all",
+        }
+    }
+}
+
+/// Learning algorithms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Algorithm {
+    /// TD(0) evaluation of a policy.
+    Td0,
+    /// Q-learning.
+    QLearning,
+    /// SARSA.
+    Sarsa,
+    /// SMDP Q-learning over behaviors.
+    SmdpQ,
+    /// Intra-option Q-learning.
+    IntraOption,
+}
+
+impl Algorithm {
+    /// The word as written.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Td0 => "td0",
+            Algorithm::QLearning => "q_learning",
+            Algorithm::Sarsa => "sarsa",
+            Algorithm::SmdpQ => "smdp_q",
+            Algorithm::IntraOption => "intra_option",
+        }
+    }
+}
+
+/// `solve { ... }` with defaults filled in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolveSettings {
+    /// Time step for flows (`None`: chosen by the compiler).
+    pub dt: Option<f64>,
+    /// Flow integrator.
+    pub scheme: Scheme,
+    /// Solver method.
+    pub method: Method,
+    /// Convergence tolerance (largest relative change in one sweep).
+    pub tolerance: f64,
+    /// Sweep limit.
+    pub max_iterations: u64,
+    /// What the planner may use.
+    pub use_: Use,
+    /// Step limit of one behavior.
+    pub max_steps: u64,
+}
+
+/// `learn { ... }` with defaults filled in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnSettings {
+    /// Algorithm.
+    pub algorithm: Algorithm,
+    /// Episodes.
+    pub episodes: u64,
+    /// Learning rate.
+    pub alpha: f64,
+    /// Exploration rate.
+    pub epsilon: f64,
+    /// Random seed.
+    pub seed: u64,
+    /// Step limit of one episode.
+    pub max_steps: u64,
+}
+
+/// The checked model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    /// `system NAME`.
+    pub name: String,
+    /// Minimize or maximize.
+    pub sense: Sense,
+    /// Constants with their folded values, in declaration order.
+    pub consts: Vec<(String, Value)>,
+    /// State variables in declaration order.
+    pub states: Vec<StateVar>,
+    /// Controls in declaration order.
+    pub controls: Vec<Control>,
+    /// Discounting.
+    pub discount: Discount,
+    /// Target sets.
+    pub targets: Vec<Target>,
+    /// Start declarations (none: every state starts).
+    pub starts: Vec<Start>,
+    /// Forbidden states.
+    pub forbids: Vec<TExpr>,
+    /// Modes (at least one).
+    pub modes: Vec<Mode>,
+    /// Behaviors.
+    pub behaviors: Vec<Behavior>,
+    /// Solve settings.
+    pub solve: SolveSettings,
+    /// Learn settings.
+    pub learn: LearnSettings,
+}
+
+impl Model {
+    /// Index of the mode with this name.
+    pub fn mode_index(&self, name: &str) -> Option<usize> {
+        self.modes.iter().position(|m| m.name == name)
+    }
+
+    /// True when some mode has a flow (the model has continuous dynamics).
+    pub fn has_flows(&self) -> bool {
+        self.modes.iter().any(|m| !m.flow.is_empty())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Printing (`hybridc emit model`).
+
+/// Prints a typed expression with names, conversions shown as `real(..)`.
+pub fn print_texpr(model: &Model, e: &TExpr) -> String {
+    let mut out = String::new();
+    write_texpr(&mut out, model, e);
+    out
+}
+
+fn write_texpr(out: &mut String, m: &Model, e: &TExpr) {
+    match &e.kind {
+        TExprKind::Int(v) => {
+            let _ = write!(out, "{v}");
+        }
+        TExprKind::Real(v) => out.push_str(&format_real(*v)),
+        TExprKind::Bool(v) => {
+            let _ = write!(out, "{v}");
+        }
+        TExprKind::State(i) => out.push_str(&m.states[*i].name),
+        TExprKind::Control(i) => out.push_str(&m.controls[*i].name),
+        TExprKind::ToReal(a) => {
+            out.push_str("real(");
+            write_texpr(out, m, a);
+            out.push(')');
+        }
+        TExprKind::Unary(op, a) => {
+            out.push_str(if *op == UnOp::Neg { "(-" } else { "(!" });
+            write_texpr(out, m, a);
+            out.push(')');
+        }
+        TExprKind::Binary(op, a, b) => {
+            out.push('(');
+            write_texpr(out, m, a);
+            let _ = write!(out, " {} ", op.symbol());
+            write_texpr(out, m, b);
+            out.push(')');
+        }
+        TExprKind::If(c, a, b) => {
+            out.push_str("(if ");
+            write_texpr(out, m, c);
+            out.push_str(" then ");
+            write_texpr(out, m, a);
+            out.push_str(" else ");
+            write_texpr(out, m, b);
+            out.push(')');
+        }
+        TExprKind::Call(f, args) => {
+            out.push_str(f.name());
+            out.push('(');
+            for (i, a) in args.iter().enumerate() {
+                if i > 0 {
+                    out.push_str(", ");
+                }
+                write_texpr(out, m, a);
+            }
+            out.push(')');
+        }
+        TExprKind::Blocked => out.push_str("blocked"),
+        TExprKind::Jumped => out.push_str("jumped"),
+        TExprKind::Steps => out.push_str("steps"),
+        TExprKind::Time => out.push_str("time"),
+        TExprKind::InMode(i) => {
+            let _ = write!(out, "(in {})", m.modes[*i].name);
+        }
+    }
+}
+
+fn typed(m: &Model, e: &TExpr) -> String {
+    format!("{} : {}", print_texpr(m, e), e.ty.name())
+}
+
+fn print_update(m: &Model, var: usize, u: &Update) -> String {
+    let v = match u {
+        Update::Expr(e) => print_texpr(m, e),
+        Update::Any(a, b) => format!("any in [{}, {}]", print_texpr(m, a), print_texpr(m, b)),
+        Update::OneOf(vs) => {
+            let vs: Vec<String> = vs.iter().map(|e| print_texpr(m, e)).collect();
+            format!("one of {{{}}}", vs.join(", "))
+        }
+    };
+    format!("{} := {v}", m.states[var].name)
+}
+
+/// Prints the checked model: every declaration resolved, typed and folded.
+pub fn print_model(m: &Model) -> String {
+    let mut o = String::new();
+    let word = match m.sense {
+        Sense::Minimize => "cost",
+        Sense::Maximize => "reward",
+    };
+    let _ = writeln!(o, "system {}", m.name);
+    let sense = match m.sense {
+        Sense::Minimize => "minimize cost",
+        Sense::Maximize => "maximize reward",
+    };
+    let _ = writeln!(o, "objective {sense}");
+    match m.discount {
+        Discount::None => o.push_str("discount none\n"),
+        Discount::Factor(f) => {
+            let _ = writeln!(o, "discount {}", format_real(f));
+        }
+        Discount::Rate(r) => {
+            let _ = writeln!(o, "discount rate {}", format_real(r));
+        }
+    }
+    for (n, v) in &m.consts {
+        let _ = writeln!(o, "const {n} = {} : {}", v.show(), v.ty().name());
+    }
+    for (i, s) in m.states.iter().enumerate() {
+        match s.domain {
+            Domain::Real { lo, hi, points } => {
+                let _ = writeln!(
+                    o,
+                    "state #{i} {}: real in [{}, {}] grid {points}",
+                    s.name,
+                    format_real(lo),
+                    format_real(hi)
+                );
+            }
+            Domain::Int { lo, hi } => {
+                let _ = writeln!(o, "state #{i} {}: int in {lo}..{hi}", s.name);
+            }
+        }
+    }
+    for (i, c) in m.controls.iter().enumerate() {
+        match &c.domain {
+            ControlDomain::Real { lo, hi, levels } => {
+                let _ = writeln!(
+                    o,
+                    "control #{i} {}: real in [{}, {}] levels {levels}",
+                    c.name,
+                    format_real(*lo),
+                    format_real(*hi)
+                );
+            }
+            ControlDomain::Set(vs) => {
+                let vs: Vec<String> = vs.iter().map(|v| format_real(*v)).collect();
+                let _ = writeln!(o, "control #{i} {} in {{{}}}", c.name, vs.join(", "));
+            }
+        }
+    }
+    for t in &m.targets {
+        let term = t
+            .terminal
+            .as_ref()
+            .map(|e| format!(" terminal {}", typed(m, e)))
+            .unwrap_or_default();
+        let _ = writeln!(o, "target {}{term}", print_texpr(m, &t.guard));
+    }
+    for s in &m.starts {
+        let mode = s
+            .mode
+            .map(|i| format!(" in {}", m.modes[i].name))
+            .unwrap_or_default();
+        let _ = writeln!(o, "start{mode} where {}", print_texpr(m, &s.guard));
+    }
+    for f in &m.forbids {
+        let _ = writeln!(o, "forbid {}", print_texpr(m, f));
+    }
+    for (mi, mode) in m.modes.iter().enumerate() {
+        let _ = writeln!(o, "mode #{mi} {}", mode.name);
+        if let Some(inv) = &mode.invariant {
+            let _ = writeln!(o, "  invariant {}", print_texpr(m, inv));
+        }
+        for (v, e) in &mode.flow {
+            let _ = writeln!(o, "  flow {}' = {}", m.states[*v].name, typed(m, e));
+        }
+        if let Some(r) = &mode.running {
+            let _ = writeln!(o, "  running {word} {}", typed(m, r));
+        }
+        for (ai, a) in mode.actions.iter().enumerate() {
+            let g = a
+                .guard
+                .as_ref()
+                .map(|g| format!(" when {}", print_texpr(m, g)))
+                .unwrap_or_default();
+            let c = a
+                .cost
+                .as_ref()
+                .map(|c| format!(" {word} {}", typed(m, c)))
+                .unwrap_or_default();
+            let _ = writeln!(o, "  action #{ai} {}{g}{c}", a.name);
+            for b in &a.branches {
+                let ups: Vec<String> = b.updates.iter().map(|(v, u)| print_update(m, *v, u)).collect();
+                let _ = writeln!(o, "    | {}: {}", print_texpr(m, &b.probability), ups.join("; "));
+            }
+        }
+        for (kind, list) in [("jump", &mode.jumps), ("switch", &mode.switches)] {
+            for j in list {
+                let g = j
+                    .guard
+                    .as_ref()
+                    .map(|g| format!(" when {}", print_texpr(m, g)))
+                    .unwrap_or_default();
+                let c = j
+                    .cost
+                    .as_ref()
+                    .map(|c| format!(" {word} {}", typed(m, c)))
+                    .unwrap_or_default();
+                let ups: Vec<String> = j.resets.iter().map(|(v, u)| print_update(m, *v, u)).collect();
+                let r = if ups.is_empty() {
+                    String::new()
+                } else {
+                    format!(" {{ {} }}", ups.join("; "))
+                };
+                let _ = writeln!(
+                    o,
+                    "  {kind} {}{g} -> {}{r}{c}",
+                    j.name, m.modes[j.target].name
+                );
+            }
+        }
+    }
+    for b in &m.behaviors {
+        let g = b
+            .guard
+            .as_ref()
+            .map(|g| format!(" when {}", print_texpr(m, g)))
+            .unwrap_or_default();
+        let body = match &b.body {
+            BehaviorBody::Repeat { action, until } => {
+                format!("repeat {action} until {}", print_texpr(m, until))
+            }
+            BehaviorBody::Hold {
+                control,
+                law,
+                mode,
+                until,
+            } => format!(
+                "hold {} = {}{} until {}",
+                m.controls[*control].name,
+                typed(m, law),
+                mode.map(|i| format!(" in {}", m.modes[i].name))
+                    .unwrap_or_default(),
+                print_texpr(m, until)
+            ),
+        };
+        let _ = writeln!(o, "behavior {}{g} = {body}", b.name);
+    }
+    let s = &m.solve;
+    let dt = s.dt.map(format_real).unwrap_or_else(|| "auto".to_string());
+    let scheme = match s.scheme {
+        Scheme::Euler => "euler",
+        Scheme::Rk2 => "rk2",
+        Scheme::Rk4 => "rk4",
+    };
+    let _ = writeln!(
+        o,
+        "solve method {} tolerance {:e} max_iterations {} use {} dt {dt} scheme {scheme} max_steps {}",
+        s.method.name(),
+        s.tolerance,
+        s.max_iterations,
+        s.use_.name(),
+        s.max_steps
+    );
+    let l = &m.learn;
+    let _ = writeln!(
+        o,
+        "learn algorithm {} episodes {} alpha {} epsilon {} seed {} max_steps {}",
+        l.algorithm.name(),
+        l.episodes,
+        format_real(l.alpha),
+        format_real(l.epsilon),
+        l.seed,
+        l.max_steps
+    );
+    o
+}

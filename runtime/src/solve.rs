@@ -1,0 +1,376 @@
+//! Solver options, results, errors and the [`solve`] entry point.
+//!
+//! Input: a [`Model`] and [`SolveOptions`]. Output: a [`Solution`] or a [`SolveError`].
+//!
+//! # Semantics
+//!
+//! The value of a non-target state is the optimal expected sum of (discounted) step costs
+//! until a target is reached, plus the (discounted) terminal value of that target; the best is
+//! the minimum under [`Objective::Minimize`] and the maximum under [`Objective::Maximize`].
+//! A step with discount `b < 1` is treated as leaving the system with probability `1 - b`, so
+//! a state has a finite value only if some policy reaches a target or leaves with probability
+//! 1 ("feasible"); other states get [`Objective::infeasible`] and [`NO_CHOICE`].
+//!
+//! # Methods
+//!
+//! - [`Method::ValueIteration`]: sweeps of [`Model::update_block`], Gauss-Seidel (default) or
+//!   Jacobi, see [`Sweep`]. Starts from 0 at non-targets and the terminal value at targets.
+//!   When some step is undiscounted, a qualitative pre-pass first computes the feasible states
+//!   (the "Prob1E" fixpoint over the successor graph); infeasible states start at and are held
+//!   at the infeasible value, and do not count in the residual. When every step is discounted
+//!   the pre-pass is skipped (values of dead ends become infinite through the sweeps).
+//! - [`Method::PolicyIteration`]: a few value-iteration sweeps give a first greedy policy,
+//!   whose improper states (those that never reach a target) take the "attractor" choice of the
+//!   pre-pass; then the policy is evaluated (a dense LU solve of `(I - bP) v = g` when at most
+//!   [`SolveOptions::exact_threshold`] states are unknown, else Gauss-Seidel to
+//!   `tolerance / 10`) and improved greedily until it is stable. An improvement that keeps the
+//!   old choice unless another is better by more than `1e-12` relative (by `tolerance` when the
+//!   evaluation is iterative) makes it terminate.
+//! - [`Method::IntervalIteration`]: a lower bound `L` and an upper bound `U` that are proven
+//!   sub- and super-solutions (`T L >= L`, `T U <= U`) are swept until the largest relative gap
+//!   `(U - L) / max(|U|, 1)` is at most the tolerance; the value is `(L + U) / 2`. See the
+//!   `interval` module docs for how the bounds are built.
+//!
+//! # Sweeps and determinism
+//!
+//! States are cut into fixed blocks of [`SolveOptions::block_size`] states. A sweep copies the
+//! values into a snapshot, then updates all blocks in parallel on a local rayon pool of
+//! [`SolveOptions::threads`] threads; a block reads other blocks from the snapshot and (under
+//! Gauss-Seidel) its own states from the values it is updating. Sweep `k` (from 0) runs through
+//! each block forward when `k` is even and backward when it is odd (symmetric Gauss-Seidel).
+//! Since nothing depends on which thread runs a block, results are bit-identical for every
+//! thread count.
+//!
+//! # Convergence and divergence
+//!
+//! The residual of a sweep is the largest relative change `|new - old| / max(|new|, 1)` over
+//! the feasible states. Iteration stops when it is at most [`SolveOptions::tolerance`] after at
+//! least one sweep; reaching [`SolveOptions::max_iterations`] first gives
+//! [`SolveError::NotConverged`], which carries the last iterate. A finite value beyond
+//! [`VALUE_LIMIT`] in magnitude, or an infinite value of the wrong sign (`-inf` when
+//! minimizing), is [`SolveError::Diverged`]. When some step is undiscounted, value iteration
+//! also checks its final greedy policy: a state that never reaches a target under it and
+//! whose value still moved in the improving direction in the last sweep reveals a loop whose
+//! repetition improves the value without bound, which is also [`SolveError::Diverged`]. (A loop
+//! of cost exactly 0 is not detected: value iteration then returns the least fixed point.)
+
+use std::fmt;
+use std::sync::Arc;
+
+use crate::model::{Model, ModelError, Objective};
+
+/// Largest magnitude a finite value may reach before the solve is declared divergent.
+pub const VALUE_LIMIT: f64 = 1e15;
+
+/// The solution method.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Method {
+    /// Value iteration with [`SolveOptions::sweep`] sweeps.
+    #[default]
+    ValueIteration,
+    /// Policy iteration with exact (dense) or iterative evaluation.
+    PolicyIteration,
+    /// Interval iteration: certified lower and upper bounds.
+    IntervalIteration,
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Method::ValueIteration => "value iteration",
+            Method::PolicyIteration => "policy iteration",
+            Method::IntervalIteration => "interval iteration",
+        })
+    }
+}
+
+/// How a value-iteration sweep reads the states of its own block.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Sweep {
+    /// In place: a state of the block sees the already updated states of its block.
+    #[default]
+    GaussSeidel,
+    /// Every state reads the values of the previous sweep.
+    Jacobi,
+}
+
+/// What the solver is doing when it reports [`Progress`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Value-iteration sweeps.
+    ValueIteration,
+    /// Value-iteration sweeps that produce the first policy of policy or interval iteration.
+    WarmStart,
+    /// Gauss-Seidel sweeps that evaluate a fixed policy.
+    PolicyEvaluation,
+    /// One policy-improvement step of policy iteration (`iteration` counts them).
+    PolicyImprovement,
+    /// Interval-iteration sweeps (`residual` is the relative gap between the bounds).
+    IntervalIteration,
+}
+
+/// One progress report: sent after every sweep or improvement step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// What is being iterated.
+    pub phase: Phase,
+    /// Sweeps (or improvement steps) done in this phase, from 1.
+    pub iteration: u64,
+    /// The residual (or gap) after this iteration.
+    pub residual: f64,
+    /// The tolerance the residual is compared with.
+    pub tolerance: f64,
+}
+
+/// A progress callback; it is called on the thread that called [`solve`].
+pub type ProgressCallback = Arc<dyn Fn(&Progress) + Send + Sync>;
+
+/// Options of [`solve`]; [`SolveOptions::default`] gives sensible values.
+#[derive(Clone)]
+pub struct SolveOptions {
+    /// The solution method (default value iteration).
+    pub method: Method,
+    /// Gauss-Seidel (default) or Jacobi sweeps.
+    pub sweep: Sweep,
+    /// Stop when the residual (or interval gap) is at most this (default `1e-9`; must be > 0).
+    pub tolerance: f64,
+    /// Most sweeps (value and interval iteration) or improvement steps (policy iteration;
+    /// each iterative evaluation gets as many sweeps) before giving up (default 100000).
+    pub max_iterations: u64,
+    /// Worker threads; 0 means all cores (default 0). Results do not depend on it.
+    pub threads: usize,
+    /// States per block (default 4096; must be > 0). Results depend on it, not on threads.
+    pub block_size: usize,
+    /// Policy iteration evaluates exactly with a dense LU solve when at most this many states
+    /// are unknown (default 2000), else iteratively.
+    pub exact_threshold: usize,
+    /// Called after each sweep or improvement step.
+    pub progress: Option<ProgressCallback>,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            method: Method::ValueIteration,
+            sweep: Sweep::GaussSeidel,
+            tolerance: 1e-9,
+            max_iterations: 100_000,
+            threads: 0,
+            block_size: 4096,
+            exact_threshold: 2000,
+            progress: None,
+        }
+    }
+}
+
+impl fmt::Debug for SolveOptions {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SolveOptions")
+            .field("method", &self.method)
+            .field("sweep", &self.sweep)
+            .field("tolerance", &self.tolerance)
+            .field("max_iterations", &self.max_iterations)
+            .field("threads", &self.threads)
+            .field("block_size", &self.block_size)
+            .field("exact_threshold", &self.exact_threshold)
+            .field("progress", &self.progress.as_ref().map(|_| "callback"))
+            .finish()
+    }
+}
+
+/// The result of a solve.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Solution {
+    /// The method that produced it.
+    pub method: Method,
+    /// Value of every state (`(lower + upper) / 2` for interval iteration).
+    pub values: Vec<f64>,
+    /// Best choice of every state; [`crate::NO_CHOICE`] at targets and infeasible states.
+    pub policy: Vec<u32>,
+    /// Certified lower bounds (interval iteration only).
+    pub lower: Option<Vec<f64>>,
+    /// Certified upper bounds (interval iteration only).
+    pub upper: Option<Vec<f64>>,
+    /// Sweeps (value and interval iteration) or improvement steps (policy iteration).
+    pub iterations: u64,
+    /// Every sweep run, warm-start and evaluation sweeps included.
+    pub sweeps: u64,
+    /// The final residual: the last sweep's relative change (value iteration), the relative
+    /// Bellman residual of the final values (policy iteration), or the relative gap between
+    /// the bounds (interval iteration).
+    pub residual: f64,
+    /// Whether the residual reached the tolerance (always true in an `Ok` result).
+    pub converged: bool,
+    /// Number of states whose value is infeasible because of the qualitative pre-pass.
+    pub infeasible_states: usize,
+}
+
+/// Why a solve failed. `Display` gives a complete user-level message.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SolveError {
+    /// The model's code failed at run time.
+    Model(ModelError),
+    /// The model breaks the [`Model`] contract (probabilities, discounts, costs, indices).
+    InvalidModel {
+        /// The state where it was found.
+        state: usize,
+        /// The choice, if the problem belongs to one.
+        choice: Option<u32>,
+        /// The complete message.
+        message: String,
+    },
+    /// An option is out of range.
+    InvalidOptions(String),
+    /// No step is discounted and there is no target: every value would diverge.
+    NoDiscountNoTarget,
+    /// Values grow without bound, or a policy never reaches a target.
+    Diverged {
+        /// A state where it shows.
+        state: usize,
+        /// The complete message.
+        message: String,
+    },
+    /// The model computed NaN for a state.
+    NotANumber {
+        /// The state whose value is NaN.
+        state: usize,
+        /// The complete message.
+        message: String,
+    },
+    /// The iteration limit was reached before the tolerance.
+    NotConverged {
+        /// Sweeps or improvement steps done.
+        iterations: u64,
+        /// The residual (or gap) reached.
+        residual: f64,
+        /// The tolerance asked for.
+        tolerance: f64,
+        /// The last iterate (with `converged == false`).
+        partial: Box<Solution>,
+    },
+    /// The method cannot handle this model soundly.
+    Unsupported(String),
+    /// The thread pool could not be built.
+    ThreadPool(String),
+}
+
+impl fmt::Display for SolveError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SolveError::Model(e) => write!(f, "{e}"),
+            SolveError::InvalidModel { message, .. } => write!(f, "invalid model: {message}"),
+            SolveError::InvalidOptions(m) => write!(f, "invalid solver options: {m}"),
+            SolveError::NoDiscountNoTarget => f.write_str(
+                "the model has neither discount nor target: values diverge \
+                 (add a target region or a discount below 1)",
+            ),
+            SolveError::Diverged { message, .. } => write!(f, "the solution diverges: {message}"),
+            SolveError::NotANumber { message, .. } => write!(f, "{message}"),
+            SolveError::NotConverged {
+                iterations,
+                residual,
+                tolerance,
+                partial,
+            } => write!(
+                f,
+                "{} did not converge: residual {residual:.3e} after {iterations} iterations \
+                 is above the tolerance {tolerance:.3e} (raise the iteration limit or the tolerance)",
+                partial.method
+            ),
+            SolveError::Unsupported(m) => write!(f, "{m}"),
+            SolveError::ThreadPool(m) => write!(f, "cannot start the solver threads: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for SolveError {}
+
+impl From<ModelError> for SolveError {
+    fn from(e: ModelError) -> Self {
+        SolveError::Model(e)
+    }
+}
+
+/// Everything a method needs: the model, the options and the thread pool it runs in.
+pub(crate) struct Ctx<'a> {
+    pub model: &'a dyn Model,
+    pub opts: &'a SolveOptions,
+    pub n: usize,
+    pub k: usize,
+    pub objective: Objective,
+    pub block_size: usize,
+}
+
+impl Ctx<'_> {
+    /// Number of blocks.
+    pub fn blocks(&self) -> usize {
+        self.n.div_ceil(self.block_size)
+    }
+
+    /// Sends one progress report.
+    pub fn report(&self, phase: Phase, iteration: u64, residual: f64) {
+        if let Some(cb) = &self.opts.progress {
+            cb(&Progress {
+                phase,
+                iteration,
+                residual,
+                tolerance: self.opts.tolerance,
+            });
+        }
+    }
+
+    /// A state's display name.
+    pub fn state(&self, s: usize) -> String {
+        self.model.state_name(s)
+    }
+
+    /// A choice's display name.
+    pub fn choice(&self, c: u32) -> String {
+        self.model.choice_name(c)
+    }
+}
+
+/// Solves `model` with `options`.
+///
+/// # Errors
+///
+/// See [`SolveError`]: invalid options or model, model run-time errors, divergence, NaN,
+/// non-convergence, and models a method cannot handle soundly.
+pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, SolveError> {
+    if !(options.tolerance > 0.0 && options.tolerance.is_finite()) {
+        return Err(SolveError::InvalidOptions(format!(
+            "the tolerance must be a positive number, not {}",
+            options.tolerance
+        )));
+    }
+    if options.block_size == 0 {
+        return Err(SolveError::InvalidOptions(
+            "the block size must be at least 1".into(),
+        ));
+    }
+    let n = model.num_states();
+    let k = model.num_choices();
+    if n >= u32::MAX as usize || k >= u32::MAX as usize {
+        return Err(SolveError::Unsupported(format!(
+            "the model has {n} states and {k} choices; at most {} of each are supported",
+            u32::MAX - 1
+        )));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads)
+        .build()
+        .map_err(|e| SolveError::ThreadPool(e.to_string()))?;
+    let ctx = Ctx {
+        model,
+        opts: options,
+        n,
+        k,
+        objective: model.objective(),
+        block_size: options.block_size,
+    };
+    pool.install(|| match options.method {
+        Method::ValueIteration => crate::vi::run(&ctx),
+        Method::PolicyIteration => crate::pi::run(&ctx),
+        Method::IntervalIteration => crate::interval::run(&ctx),
+    })
+}

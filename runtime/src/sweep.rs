@@ -1,0 +1,157 @@
+//! One parallel, deterministic sweep of [`crate::Model::update_block`] over fixed blocks.
+//!
+//! Input: the current values and policy, a snapshot buffer, the sweep kind. Output: the values
+//! and policy after one sweep and its residual, or the first error in state order.
+//!
+//! Invariants: blocks are `block_size` states wide whatever the thread count; a block reads
+//! other blocks only from the snapshot `read`, taken before any block is updated, so the
+//! result does not depend on scheduling. After `update_block` returns, each block is checked
+//! (NaN, divergence), infeasible states are reset to the infeasible value with
+//! [`NO_CHOICE`], and an optional clamp keeps bounds monotone.
+
+use rayon::prelude::*;
+
+use crate::model::{NO_CHOICE, Objective};
+use crate::relative_change;
+use crate::solve::{Ctx, SolveError, VALUE_LIMIT};
+
+/// Keeps a bound monotone across a sweep (interval iteration), against rounding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Clamp {
+    /// No clamp (value iteration).
+    None,
+    /// A lower bound: never decreases.
+    NoDecrease,
+    /// An upper bound: never increases.
+    NoIncrease,
+}
+
+/// Sweeps a model's values, holding the infeasible states fixed.
+pub(crate) struct Sweeper<'a> {
+    ctx: &'a Ctx<'a>,
+    feasible: Option<&'a [bool]>,
+    block_has_infeasible: Vec<bool>,
+    infeasible_value: f64,
+}
+
+/// The error for a value that diverged (too large, or infinite of the wrong sign).
+pub(crate) fn diverged(ctx: &Ctx<'_>, s: usize, v: f64, sweeps: u64) -> SolveError {
+    let reward = match ctx.objective {
+        Objective::Minimize => "a loop with negative cost",
+        Objective::Maximize => "a loop with positive reward",
+    };
+    SolveError::Diverged {
+        state: s,
+        message: format!(
+            "the value at {} reached {v:e} after {sweeps} sweeps, beyond the limit {VALUE_LIMIT:e}: \
+             {reward} can be repeated forever, or the model has no discount",
+            ctx.state(s)
+        ),
+    }
+}
+
+/// The error for a NaN value.
+pub(crate) fn not_a_number(ctx: &Ctx<'_>, s: usize, sweeps: u64) -> SolveError {
+    SolveError::NotANumber {
+        state: s,
+        message: format!(
+            "the model computed NaN (not a number) as the value of {} in sweep {sweeps}; \
+             look for 0/0, inf - inf or 0 * inf in its costs, probabilities or dynamics there",
+            ctx.state(s)
+        ),
+    }
+}
+
+/// Checks one new value: NaN, wrong-sign infinity and [`VALUE_LIMIT`].
+pub(crate) fn check_value(
+    ctx: &Ctx<'_>,
+    s: usize,
+    v: f64,
+    sweeps: u64,
+) -> Result<(), SolveError> {
+    if v.is_nan() {
+        return Err(not_a_number(ctx, s, sweeps));
+    }
+    let bad_infinity = v.is_infinite() && v != ctx.objective.infeasible();
+    if bad_infinity || (v.is_finite() && v.abs() > VALUE_LIMIT) {
+        return Err(diverged(ctx, s, v, sweeps));
+    }
+    Ok(())
+}
+
+impl<'a> Sweeper<'a> {
+    /// A sweeper; `feasible` (when given) marks the states that are not held infeasible.
+    pub fn new(ctx: &'a Ctx<'a>, feasible: Option<&'a [bool]>) -> Self {
+        let block_has_infeasible = match feasible {
+            Some(f) => f
+                .chunks(ctx.block_size)
+                .map(|c| c.iter().any(|&ok| !ok))
+                .collect(),
+            None => vec![false; ctx.blocks()],
+        };
+        Sweeper {
+            ctx,
+            feasible,
+            block_has_infeasible,
+            infeasible_value: ctx.objective.infeasible(),
+        }
+    }
+
+    /// One sweep; `sweeps` (from 1) numbers it in messages. Returns the residual over the
+    /// feasible states.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sweep(
+        &self,
+        values: &mut [f64],
+        policy: &mut [u32],
+        read: &mut [f64],
+        in_place: bool,
+        forward: bool,
+        clamp: Clamp,
+        sweeps: u64,
+    ) -> Result<f64, SolveError> {
+        let ctx = self.ctx;
+        let bs = ctx.block_size;
+        read.par_chunks_mut(bs)
+            .zip(values.par_chunks(bs))
+            .for_each(|(r, v)| r.copy_from_slice(v));
+        let read: &[f64] = read;
+        let results: Vec<Result<f64, SolveError>> = values
+            .par_chunks_mut(bs)
+            .zip(policy.par_chunks_mut(bs))
+            .enumerate()
+            .map(|(b, (vals, pol))| {
+                let first = b * bs;
+                let r = ctx
+                    .model
+                    .update_block(first, read, vals, pol, in_place, forward)?;
+                let recompute = r.is_nan() || self.block_has_infeasible[b] || clamp != Clamp::None;
+                let mut residual = if recompute { 0.0 } else { r };
+                for (i, (v, p)) in vals.iter_mut().zip(pol.iter_mut()).enumerate() {
+                    let s = first + i;
+                    if self.feasible.is_some_and(|f| !f[s]) {
+                        *v = self.infeasible_value;
+                        *p = NO_CHOICE;
+                        continue;
+                    }
+                    let old = read[s];
+                    check_value(ctx, s, *v, sweeps)?;
+                    match clamp {
+                        Clamp::None => {}
+                        Clamp::NoDecrease => *v = v.max(old),
+                        Clamp::NoIncrease => *v = v.min(old),
+                    }
+                    if recompute {
+                        residual = residual.max(relative_change(*v, old));
+                    }
+                }
+                Ok(residual)
+            })
+            .collect();
+        let mut residual = 0.0f64;
+        for r in results {
+            residual = residual.max(r?);
+        }
+        Ok(residual)
+    }
+}

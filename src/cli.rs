@@ -1,0 +1,157 @@
+//! Subcommands of `hybridc`.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use hybridc_compiler::{self as compiler, check::Override, diagnostic::has_errors, render};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+#[derive(Parser)]
+#[command(name = "hybridc", version, about = "Compiler and solver for optimal control of hybrid systems")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Clone)]
+struct ModelArgs {
+    /// The .hyb model.
+    file: PathBuf,
+    /// Override a constant: `--set N=30` (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    set: Vec<String>,
+    /// Memory budget for the discretized model, in MiB.
+    #[arg(long, default_value_t = 8192, value_name = "MIB")]
+    memory_limit: u64,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a model: print its diagnostics (exit 0 when clean or warnings only, 1 on errors).
+    Check {
+        #[command(flatten)]
+        model: ModelArgs,
+    },
+    /// Print one stage's output as stable text.
+    Emit {
+        /// The stage.
+        stage: Stage,
+        #[command(flatten)]
+        model: ModelArgs,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Stage {
+    /// The syntax tree.
+    Ast,
+    /// The checked model.
+    Model,
+    /// The mode graph as DOT.
+    Graph,
+}
+
+/// Runs the command line; returns the exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match cli.command {
+        Command::Check { model } => check(&model),
+        Command::Emit { stage, model } => emit(stage, &model),
+    }
+}
+
+/// A loaded source file.
+pub struct Loaded {
+    /// The path as given.
+    pub name: String,
+    /// The text (lossy when the file is not UTF-8, only for rendering).
+    #[allow(dead_code)]
+    pub text: String,
+}
+
+fn overrides(args: &ModelArgs) -> Result<Vec<Override>, String> {
+    args.set
+        .iter()
+        .map(|s| match s.split_once('=') {
+            Some((n, v)) if !n.trim().is_empty() => Ok(Override { name: n.trim().to_string(), value: v.to_string() }),
+            _ => Err(format!("--set expects NAME=VALUE, got `{s}`")),
+        })
+        .collect()
+}
+
+/// Reads the file and runs the front end, printing diagnostics to stderr. Returns the exit
+/// code on failure.
+fn front(args: &ModelArgs) -> Result<(Loaded, compiler::Front), i32> {
+    let sets = overrides(args).map_err(|e| {
+        eprintln!("error: {e}");
+        2
+    })?;
+    let bytes = match std::fs::read(&args.file) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("error: cannot read {}: {e}", args.file.display());
+            return Err(2);
+        }
+    };
+    let name = display_name(&args.file);
+    let color = std::io::stderr().is_terminal();
+    let text = match compiler::decode(&bytes) {
+        Ok(t) => t.to_string(),
+        Err(d) => {
+            let lossy = String::from_utf8_lossy(&bytes).into_owned();
+            eprint!("{}", render::render(&[d], &name, &lossy, color));
+            return Err(1);
+        }
+    };
+    let budget = u128::from(args.memory_limit) << 20;
+    let front = compiler::front_end(&text, &sets, budget);
+    if !front.diagnostics.is_empty() {
+        eprint!("{}", render::render(&front.diagnostics, &name, &text, color));
+    }
+    if has_errors(&front.diagnostics) {
+        return Err(1);
+    }
+    Ok((Loaded { name, text }, front))
+}
+
+fn display_name(p: &Path) -> String {
+    p.display().to_string()
+}
+
+fn check(args: &ModelArgs) -> i32 {
+    match front(args) {
+        Ok((loaded, f)) => {
+            let warnings = f.diagnostics.len();
+            if warnings == 0 {
+                println!("{}: ok", loaded.name);
+            } else {
+                println!("{}: ok, {warnings} warning{}", loaded.name, if warnings == 1 { "" } else { "s" });
+            }
+            0
+        }
+        Err(code) => code,
+    }
+}
+
+fn emit(stage: Stage, args: &ModelArgs) -> i32 {
+    let (_, f) = match front(args) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let (Some(ast), Some(model)) = (&f.ast, &f.model) else {
+        return 1;
+    };
+    let text = match stage {
+        Stage::Ast => compiler::ast::print_file(ast),
+        Stage::Model => compiler::model::print_model(model),
+        Stage::Graph => compiler::graph::ModeGraph::new(model).to_dot(model),
+    };
+    print!("{text}");
+    0
+}
