@@ -13,9 +13,9 @@ struct Cli {
 }
 
 #[derive(clap::Args, Clone)]
-struct ModelArgs {
+pub struct ModelArgs {
     /// The .hyb model.
-    file: PathBuf,
+    pub file: PathBuf,
     /// Override a constant: `--set N=30` (repeatable).
     #[arg(long = "set", value_name = "NAME=VALUE")]
     set: Vec<String>,
@@ -30,6 +30,13 @@ enum Command {
     Check {
         #[command(flatten)]
         model: ModelArgs,
+    },
+    /// Compile and solve a model; print a summary.
+    Run {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        solve: crate::run::SolveArgs,
     },
     /// Print one stage's output as stable text.
     Emit {
@@ -48,6 +55,10 @@ enum Stage {
     Model,
     /// The mode graph as DOT.
     Graph,
+    /// The kernel IR.
+    Kernel,
+    /// The CLIF of the compiled kernels (checked by cranelift's verifier).
+    Clif,
 }
 
 /// Runs the command line; returns the exit code.
@@ -63,6 +74,7 @@ pub fn main() -> i32 {
     match cli.command {
         Command::Check { model } => check(&model),
         Command::Emit { stage, model } => emit(stage, &model),
+        Command::Run { model, solve } => crate::run::run(&model, &solve),
     }
 }
 
@@ -71,7 +83,6 @@ pub struct Loaded {
     /// The path as given.
     pub name: String,
     /// The text (lossy when the file is not UTF-8, only for rendering).
-    #[allow(dead_code)]
     pub text: String,
 }
 
@@ -87,7 +98,7 @@ fn overrides(args: &ModelArgs) -> Result<Vec<Override>, String> {
 
 /// Reads the file and runs the front end, printing diagnostics to stderr. Returns the exit
 /// code on failure.
-fn front(args: &ModelArgs) -> Result<(Loaded, compiler::Front), i32> {
+pub fn front(args: &ModelArgs) -> Result<(Loaded, compiler::Front), i32> {
     let sets = overrides(args).map_err(|e| {
         eprintln!("error: {e}");
         2
@@ -151,6 +162,23 @@ fn emit(stage: Stage, args: &ModelArgs) -> i32 {
         Stage::Ast => compiler::ast::print_file(ast),
         Stage::Model => compiler::model::print_model(model),
         Stage::Graph => compiler::graph::ModeGraph::new(model).to_dot(model),
+        Stage::Kernel | Stage::Clif => {
+            let ir = match crate::run::lower(model, model.solve.use_, &f, args) {
+                Ok(ir) => ir,
+                Err(code) => return code,
+            };
+            if matches!(stage, Stage::Kernel) {
+                compiler::lower::print_kernel(&ir)
+            } else {
+                match compiler::jit::CompiledKernel::compile(ir) {
+                    Ok(k) => k.clif().to_string(),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return 1;
+                    }
+                }
+            }
+        }
     };
     print!("{text}");
     0

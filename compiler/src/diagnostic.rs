@@ -158,6 +158,8 @@ pub mod codes {
     pub const BAD_RESET: &str = "H0037";
     /// A `--set` override that names no constant or does not parse.
     pub const BAD_OVERRIDE: &str = "H0038";
+    /// A construct this version cannot solve yet (said plainly, never approximated).
+    pub const UNSUPPORTED: &str = "H0039";
     /// A mode that no start state can reach.
     pub const UNREACHABLE_MODE: &str = "W0001";
     /// A model with neither discount nor target: values may diverge.

@@ -60,3 +60,7 @@ pub fn decode(bytes: &[u8]) -> Result<&str, Diagnostic> {
         .with_help("a .hyb file is UTF-8 text")
     })
 }
+pub mod interp;
+#[allow(unsafe_code)]
+pub mod jit;
+pub mod lower;

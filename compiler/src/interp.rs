@@ -1,0 +1,279 @@
+//! The reference interpreter of the kernel IR: the oracle the JIT is tested against, and the
+//! explainer of run-time failures.
+//!
+//! Input: a [`KernelIr`]. Output: an implementation of the runtime's [`Model`] trait that
+//! evaluates the IR's expressions directly, and [`Interpreter::explain`], which finds the
+//! expression that produced a NaN or a bad probability at a state.
+//! Invariants: the semantics are those of `eval.rs` under `Arith::Wrapping`, exactly what the
+//! compiled kernels do; the choice order, tie-breaking (lowest index) and relative change are
+//! those documented on the runtime's `Model::update_block`.
+
+use crate::eval::{self, Arith};
+use crate::lower::KernelIr;
+use crate::model::{TExpr, TExprKind, Value, print_texpr};
+use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step};
+
+/// Evaluates the kernel IR directly.
+pub struct Interpreter {
+    ir: KernelIr,
+}
+
+/// Evaluates an expression with the given state variable values.
+pub fn eval_expr(e: &TExpr, vars: &[i64]) -> Result<Value, String> {
+    Ok(match &e.kind {
+        TExprKind::Int(v) => Value::Int(*v),
+        TExprKind::Real(v) => Value::Real(*v),
+        TExprKind::Bool(v) => Value::Bool(*v),
+        TExprKind::State(i) => Value::Int(vars[*i]),
+        TExprKind::ToReal(a) => Value::Real(eval_expr(a, vars)?.as_f64()),
+        TExprKind::Unary(op, a) => eval::unary(*op, eval_expr(a, vars)?, Arith::Wrapping).map_err(|e| e.0)?,
+        TExprKind::Binary(op, a, b) => {
+            let x = eval_expr(a, vars)?;
+            let y = eval_expr(b, vars)?;
+            eval::binary(*op, x, y, Arith::Wrapping).map_err(|e| e.0)?
+        }
+        TExprKind::If(c, a, b) => match eval_expr(c, vars)? {
+            Value::Bool(true) => eval_expr(a, vars)?,
+            _ => eval_expr(b, vars)?,
+        },
+        TExprKind::Call(f, args) => {
+            let vals = args.iter().map(|a| eval_expr(a, vars)).collect::<Result<Vec<_>, _>>()?;
+            eval::call(*f, &vals, Arith::Wrapping).map_err(|e| e.0)?
+        }
+        _ => return Err("a behavior condition term outside a behavior".into()),
+    })
+}
+
+fn truth(e: &TExpr, vars: &[i64]) -> Result<bool, String> {
+    Ok(matches!(eval_expr(e, vars)?, Value::Bool(true)))
+}
+
+fn number(e: &TExpr, vars: &[i64]) -> Result<f64, String> {
+    Ok(eval_expr(e, vars)?.as_f64())
+}
+
+fn int(e: &TExpr, vars: &[i64]) -> Result<i64, String> {
+    match eval_expr(e, vars)? {
+        Value::Int(v) => Ok(v),
+        v => Ok(v.as_f64() as i64),
+    }
+}
+
+/// One evaluated choice: cost, discount and (successor, probability) pairs.
+type Evaluated = (f64, f64, Vec<(usize, f64)>);
+
+impl Interpreter {
+    /// Wraps the IR.
+    pub fn new(ir: KernelIr) -> Interpreter {
+        Interpreter { ir }
+    }
+
+    /// The IR interpreted.
+    pub fn ir(&self) -> &KernelIr {
+        &self.ir
+    }
+
+    fn err(&self, state: usize, choice: Option<u32>, message: String) -> ModelError {
+        ModelError { state, choice, message }
+    }
+
+    fn exists(&self, mode: usize, vars: &[i64]) -> Result<bool, String> {
+        truth(&self.ir.modes[mode].exists, vars)
+    }
+
+    /// Whether the state exists (not forbidden, inside its mode's invariant).
+    pub fn state_exists(&self, state: usize) -> Result<bool, ModelError> {
+        let (mode, vars) = self.ir.layout.decode(state as u64);
+        self.exists(mode, &vars).map_err(|m| self.err(state, None, m))
+    }
+
+    /// Evaluates choice `c` at `state` (which must exist and not be a target); `None` when
+    /// the choice is not allowed there.
+    fn evaluate(&self, state: usize, c: usize) -> Result<Option<Evaluated>, ModelError> {
+        let ir = &self.ir;
+        let (mode, vars) = ir.layout.decode(state as u64);
+        let choice = &ir.choices[c];
+        if choice.mode != mode {
+            return Ok(None);
+        }
+        let fail = |m: String| self.err(state, Some(c as u32), m);
+        if !truth(&choice.guard, &vars).map_err(fail)? {
+            return Ok(None);
+        }
+        let cost = number(&choice.cost, &vars).map_err(fail)?;
+        let mut succ = Vec::with_capacity(choice.branches.len());
+        let mut total = 0.0;
+        for b in &choice.branches {
+            let p = number(&b.probability, &vars).map_err(fail)?;
+            let new: Vec<i64> = b.updates.iter().map(|u| int(u, &vars)).collect::<Result<_, _>>().map_err(fail)?;
+            let target = match ir.layout.encode(b.to_mode, &new) {
+                Some(t) if self.exists(b.to_mode, &new).map_err(fail)? => t as usize,
+                _ => state,
+            };
+            total += p;
+            succ.push((target, p));
+        }
+        if choice.dynamic_probabilities && (!(total - 1.0).abs().le(&1e-9) || succ.iter().any(|(_, p)| *p < 0.0)) {
+            return Err(self.explain(state, Some(c as u32)));
+        }
+        if !cost.is_finite() || succ.iter().any(|(_, p)| !p.is_finite()) {
+            return Err(self.explain(state, Some(c as u32)));
+        }
+        Ok(Some((cost, choice.discount, succ)))
+    }
+
+    fn terminal_value(&self, state: usize) -> Result<Option<f64>, ModelError> {
+        let (mode, vars) = self.ir.layout.decode(state as u64);
+        let m = &self.ir.modes[mode];
+        let fail = |msg: String| self.err(state, None, msg);
+        if !self.exists(mode, &vars).map_err(fail)? || !truth(&m.target, &vars).map_err(fail)? {
+            return Ok(None);
+        }
+        let v = number(&m.terminal, &vars).map_err(fail)?;
+        if !v.is_finite() {
+            return Err(self.explain(state, None));
+        }
+        Ok(Some(v))
+    }
+
+    /// Explains a failure at a state: names the first expression whose value is not a finite
+    /// number, or the probabilities that do not sum to 1.
+    pub fn explain(&self, state: usize, choice: Option<u32>) -> ModelError {
+        let ir = &self.ir;
+        let (mode, vars) = ir.layout.decode(state as u64);
+        let at = ir.layout.state_name(state as u64);
+        let m = &ir.model;
+        let bad = |e: &TExpr| -> Option<String> {
+            let mut found = None;
+            e.visit(&mut |x| {
+                if found.is_none()
+                    && let Ok(Value::Real(v)) = eval_expr(x, &vars)
+                    && !v.is_finite()
+                {
+                    found = Some(print_texpr(m, x));
+                }
+            });
+            found
+        };
+        let mode_ir = &ir.modes[mode];
+        if let Some(e) = bad(&mode_ir.terminal) {
+            return self.err(state, choice, format!("the terminal value `{e}` is not a finite number at {at}"));
+        }
+        if let Some(c) = choice {
+            let ch = &ir.choices[c as usize];
+            if let Some(e) = bad(&ch.cost) {
+                return self.err(state, choice, format!("the cost of `{}`, `{e}`, is not a finite number at {at}", ch.name));
+            }
+            let mut total = 0.0;
+            for b in &ch.branches {
+                if let Some(e) = bad(&b.probability) {
+                    return self.err(state, choice, format!("the probability `{e}` of `{}` is not a finite number at {at}", ch.name));
+                }
+                let p = number(&b.probability, &vars).unwrap_or(f64::NAN);
+                if p < 0.0 {
+                    return self.err(state, choice, format!("the probability `{}` of `{}` is {p} at {at}", print_texpr(m, &b.probability), ch.name));
+                }
+                total += p;
+            }
+            if (total - 1.0).abs() > 1e-9 {
+                return self.err(state, choice, format!("the probabilities of `{}` sum to {total}, not 1, at {at}", ch.name));
+            }
+        }
+        self.err(state, choice, format!("a value is not a finite number at {at}"))
+    }
+}
+
+impl Model for Interpreter {
+    fn num_states(&self) -> usize {
+        self.ir.layout.num_states as usize
+    }
+
+    fn num_choices(&self) -> usize {
+        self.ir.choices.len()
+    }
+
+    fn objective(&self) -> Objective {
+        match self.ir.sense {
+            crate::ast::Sense::Minimize => Objective::Minimize,
+            crate::ast::Sense::Maximize => Objective::Maximize,
+        }
+    }
+
+    fn terminal(&self, state: usize) -> Option<f64> {
+        self.terminal_value(state).ok().flatten()
+    }
+
+    fn successors(&self, state: usize, choice: u32, out: &mut Vec<(usize, f64)>) -> Result<Option<Step>, ModelError> {
+        out.clear();
+        if !self.state_exists(state)? || self.terminal_value(state)?.is_some() {
+            return Ok(None);
+        }
+        match self.evaluate(state, choice as usize)? {
+            None => Ok(None),
+            Some((cost, discount, succ)) => {
+                out.extend(succ);
+                Ok(Some(Step { cost, discount }))
+            }
+        }
+    }
+
+    fn update_block(&self, first: usize, read: &[f64], values: &mut [f64], policy: &mut [u32], in_place: bool, forward: bool) -> Result<f64, ModelError> {
+        let objective = self.objective();
+        let n = values.len();
+        let mut max_change: f64 = 0.0;
+        for k in 0..n {
+            let k = if forward { k } else { n - 1 - k };
+            let s = first + k;
+            let (new, choice) = if !self.state_exists(s)? {
+                (objective.infeasible(), NO_CHOICE)
+            } else if let Some(t) = self.terminal_value(s)? {
+                (t, NO_CHOICE)
+            } else {
+                let (mode, _) = self.ir.layout.decode(s as u64);
+                let mut best = objective.infeasible();
+                let mut arg = NO_CHOICE;
+                for c in self.ir.modes[mode].choices.clone() {
+                    let Some((cost, beta, succ)) = self.evaluate(s, c)? else { continue };
+                    let mut acc = 0.0;
+                    for (t, p) in succ {
+                        let v = if in_place && t >= first && t < first + n { values[t - first] } else { read[t] };
+                        acc += p * v;
+                    }
+                    let q = cost + beta * acc;
+                    if q.is_nan() {
+                        return Err(self.err(s, Some(c as u32), format!("the value of `{}` is not a number at {}", self.ir.choices[c].name, self.state_name(s))));
+                    }
+                    if arg == NO_CHOICE || objective.better(q, best) {
+                        best = q;
+                        arg = c as u32;
+                    }
+                }
+                (best, arg)
+            };
+            let old = values[k];
+            let change = relative_change(new, old);
+            max_change = max_change.max(change);
+            values[k] = new;
+            policy[k] = choice;
+        }
+        Ok(max_change)
+    }
+
+    fn choice_name(&self, choice: u32) -> String {
+        self.ir.choices.get(choice as usize).map_or_else(|| format!("choice {choice}"), |c| c.name.clone())
+    }
+
+    fn state_name(&self, state: usize) -> String {
+        self.ir.layout.state_name(state as u64)
+    }
+}
+
+/// `|new - old| / max(|new|, 1)`, 0 when they are equal (equal infinities included).
+pub fn relative_change(new: f64, old: f64) -> f64 {
+    if new == old {
+        0.0
+    } else {
+        let d = (new - old).abs() / new.abs().max(1.0);
+        if d.is_nan() { f64::INFINITY } else { d }
+    }
+}

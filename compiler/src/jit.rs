@@ -1,0 +1,809 @@
+//! Code generation with cranelift: the kernel IR compiled to native Bellman-update and
+//! successor-enumeration functions, behind a safe wrapper that implements the runtime's
+//! [`Model`] trait.
+//!
+//! Input: a [`KernelIr`]. Output: a [`CompiledKernel`] owning the JIT module (its code is freed
+//! when the kernel drops) and the CLIF text of both functions (`hybridc emit clif`).
+//! Invariants: this is the only module with `unsafe` code; every compiled function has one
+//! uniform `extern "C"` signature of pointers and lengths, and the safe wrappers check every
+//! length before the call; the generated code follows the same semantics as `interp.rs` (the
+//! oracle): same choice order, lowest-index tie-breaking, blocked moves staying put,
+//! zero-probability branches skipped, and on a non-finite cost, probability, terminal value or
+//! Q-value it stops and reports the state, which the interpreter then explains.
+
+use crate::ast::{BinOp, Sense, UnOp};
+use crate::interp::Interpreter;
+use crate::lower::KernelIr;
+use crate::model::{Func, TExpr, TExprKind, Type};
+use cranelift_codegen::Context;
+use cranelift_codegen::ir::condcodes::{FloatCC, IntCC};
+use cranelift_codegen::ir::{AbiParam, Block, FuncRef, InstBuilder, MemFlagsData, Signature, Value, types};
+use cranelift_codegen::settings::{self, Configurable};
+use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
+use cranelift_jit::{JITBuilder, JITModule};
+use cranelift_module::{FuncId, Linkage, Module};
+use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step};
+use std::collections::HashMap;
+
+/// `bellman(read, values, policy, first, len, flags, err) -> max relative change` where
+/// `flags` bit 0 = in place (Gauss-Seidel), bit 1 = forward; on failure it writes the state and
+/// choice to `err[0..2]` and returns NaN.
+type BellmanFn = unsafe extern "C" fn(*const f64, *mut f64, *mut u32, u64, u64, u64, *mut u64) -> f64;
+/// `successors(state, choice, out_idx, out_prob, out_step) -> count` (-1: not allowed, -2:
+/// failure); `out_step` receives cost and discount; the output arrays hold `max_branches`.
+type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64) -> i64;
+
+/// Why compilation failed (a cranelift error: a bug, reported rather than hidden).
+#[derive(Debug)]
+pub struct CodegenError(pub String);
+
+impl std::fmt::Display for CodegenError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "code generation failed: {}", self.0)
+    }
+}
+
+extern "C" fn hyb_sin(x: f64) -> f64 {
+    x.sin()
+}
+extern "C" fn hyb_cos(x: f64) -> f64 {
+    x.cos()
+}
+extern "C" fn hyb_tan(x: f64) -> f64 {
+    x.tan()
+}
+extern "C" fn hyb_exp(x: f64) -> f64 {
+    x.exp()
+}
+extern "C" fn hyb_ln(x: f64) -> f64 {
+    x.ln()
+}
+extern "C" fn hyb_tanh(x: f64) -> f64 {
+    x.tanh()
+}
+extern "C" fn hyb_round(x: f64) -> f64 {
+    crate::eval::round_half_away(x)
+}
+extern "C" fn hyb_pow(x: f64, y: f64) -> f64 {
+    x.powf(y)
+}
+extern "C" fn hyb_atan2(y: f64, x: f64) -> f64 {
+    y.atan2(x)
+}
+extern "C" fn hyb_fmin(x: f64, y: f64) -> f64 {
+    x.min(y)
+}
+extern "C" fn hyb_fmax(x: f64, y: f64) -> f64 {
+    x.max(y)
+}
+
+const UNARY_LIBCALLS: [(&str, extern "C" fn(f64) -> f64); 7] = [
+    ("hyb_sin", hyb_sin),
+    ("hyb_cos", hyb_cos),
+    ("hyb_tan", hyb_tan),
+    ("hyb_exp", hyb_exp),
+    ("hyb_ln", hyb_ln),
+    ("hyb_tanh", hyb_tanh),
+    ("hyb_round", hyb_round),
+];
+const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] =
+    [("hyb_pow", hyb_pow), ("hyb_atan2", hyb_atan2), ("hyb_fmin", hyb_fmin), ("hyb_fmax", hyb_fmax)];
+
+/// The compiled kernels of one model.
+pub struct CompiledKernel {
+    module: std::sync::Mutex<Option<JITModule>>,
+    bellman: BellmanFn,
+    successors: SuccessorsFn,
+    max_branches: usize,
+    interp: Interpreter,
+    clif: String,
+}
+
+impl Drop for CompiledKernel {
+    fn drop(&mut self) {
+        let module = match self.module.get_mut() {
+            Ok(m) => m.take(),
+            Err(poisoned) => poisoned.into_inner().take(),
+        };
+        if let Some(module) = module {
+            // SAFETY: the function pointers into this module's code live in `self` only and
+            // are never used after this point; no other copy of them escapes `CompiledKernel`.
+            #[allow(unsafe_code)]
+            unsafe {
+                module.free_memory();
+            }
+        }
+    }
+}
+
+fn sig(module: &JITModule, params: &[types::Type], ret: &[types::Type]) -> Signature {
+    let mut s = module.make_signature();
+    s.params.extend(params.iter().map(|t| AbiParam::new(*t)));
+    s.returns.extend(ret.iter().map(|t| AbiParam::new(*t)));
+    s
+}
+
+impl CompiledKernel {
+    /// Compiles the IR.
+    pub fn compile(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
+        let e = |x: &dyn std::fmt::Display| CodegenError(x.to_string());
+        let mut flags = settings::builder();
+        flags.set("opt_level", "speed").map_err(|x| e(&x))?;
+        flags.set("use_colocated_libcalls", "false").map_err(|x| e(&x))?;
+        flags.set("is_pic", "false").map_err(|x| e(&x))?;
+        let isa = cranelift_native::builder()
+            .map_err(|x| e(&x))?
+            .finish(settings::Flags::new(flags))
+            .map_err(|x| e(&x))?;
+        let mut jb = JITBuilder::with_isa(isa, cranelift_module::default_libcall_names());
+        for (name, f) in UNARY_LIBCALLS {
+            jb.symbol(name, f as *const u8);
+        }
+        for (name, f) in BINARY_LIBCALLS {
+            jb.symbol(name, f as *const u8);
+        }
+        let mut module = JITModule::new(jb);
+        let mut libcalls = HashMap::new();
+        for (name, _) in UNARY_LIBCALLS {
+            let s = sig(&module, &[types::F64], &[types::F64]);
+            libcalls.insert(name, module.declare_function(name, Linkage::Import, &s).map_err(|x| e(&x))?);
+        }
+        for (name, _) in BINARY_LIBCALLS {
+            let s = sig(&module, &[types::F64, types::F64], &[types::F64]);
+            libcalls.insert(name, module.declare_function(name, Linkage::Import, &s).map_err(|x| e(&x))?);
+        }
+        let max_branches = ir.choices.iter().map(|c| c.branches.len()).max().unwrap_or(0).max(1);
+        let frontend = module.isa().frontend_config();
+        let mut fctx = FunctionBuilderContext::new();
+        let mut ctx = module.make_context();
+        let mut clif = String::new();
+
+        let p = types::I64;
+        ctx.func.signature = sig(&module, &[p, p, p, p, p, p, p], &[types::F64]);
+        let bellman_id = module.declare_function("bellman", Linkage::Local, &ctx.func.signature).map_err(|x| e(&x))?;
+        {
+            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
+            g.bellman();
+            g.b.finalize(frontend);
+        }
+        define(&mut module, &mut ctx, bellman_id, &mut clif)?;
+
+        ctx.func.signature = sig(&module, &[p, p, p, p, p], &[types::I64]);
+        let succ_id = module.declare_function("successors", Linkage::Local, &ctx.func.signature).map_err(|x| e(&x))?;
+        {
+            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
+            g.successors();
+            g.b.finalize(frontend);
+        }
+        define(&mut module, &mut ctx, succ_id, &mut clif)?;
+
+        module.finalize_definitions().map_err(|x| e(&x))?;
+        let bellman_ptr = module.get_finalized_function(bellman_id);
+        let succ_ptr = module.get_finalized_function(succ_id);
+        // SAFETY: both pointers are functions just compiled by cranelift with exactly the
+        // signatures of `BellmanFn` and `SuccessorsFn` (seven / five i64-sized arguments in the
+        // platform's C calling convention), and the module owning them lives in `self` until
+        // drop.
+        #[allow(unsafe_code)]
+        let (bellman, successors) = unsafe {
+            (
+                std::mem::transmute::<*const u8, BellmanFn>(bellman_ptr),
+                std::mem::transmute::<*const u8, SuccessorsFn>(succ_ptr),
+            )
+        };
+        Ok(CompiledKernel { module: std::sync::Mutex::new(Some(module)), bellman, successors, max_branches, interp: Interpreter::new(ir), clif })
+    }
+
+    /// The CLIF text of both functions, after cranelift's verifier accepted them.
+    pub fn clif(&self) -> &str {
+        &self.clif
+    }
+
+    /// The interpreter of the same IR (names, explanations).
+    pub fn interpreter(&self) -> &Interpreter {
+        &self.interp
+    }
+}
+
+fn define(module: &mut JITModule, ctx: &mut Context, id: FuncId, clif: &mut String) -> Result<(), CodegenError> {
+    if let Err(errors) = cranelift_codegen::verify_function(&ctx.func, module.isa().flags()) {
+        module.clear_context(ctx);
+        return Err(CodegenError(format!("the verifier rejected the generated code: {errors}")));
+    }
+    clif.push_str(&ctx.func.display().to_string());
+    clif.push('\n');
+    let r = module.define_function(id, ctx).map_err(|x| CodegenError(format!("{x:?}")));
+    module.clear_context(ctx);
+    r
+}
+
+struct Gen<'a> {
+    b: FunctionBuilder<'a>,
+    ir: &'a KernelIr,
+    calls: HashMap<&'static str, FuncRef>,
+}
+
+impl<'a> Gen<'a> {
+    fn new(
+        module: &mut JITModule,
+        ctx: &'a mut Context,
+        fctx: &'a mut FunctionBuilderContext,
+        libcalls: &HashMap<&'static str, FuncId>,
+        ir: &'a KernelIr,
+    ) -> Gen<'a> {
+        let b = FunctionBuilder::new(&mut ctx.func, fctx);
+        let mut calls = HashMap::new();
+        for (name, id) in libcalls {
+            calls.insert(*name, module.declare_func_in_func(*id, b.func));
+        }
+        Gen { b, ir, calls }
+    }
+
+    fn fconst(&mut self, v: f64) -> Value {
+        self.b.ins().f64const(v)
+    }
+
+    fn iconst(&mut self, v: i64) -> Value {
+        self.b.ins().iconst(types::I64, v)
+    }
+
+    fn call1(&mut self, name: &'static str, x: Value) -> Value {
+        let f = self.calls[name];
+        let c = self.b.ins().call(f, &[x]);
+        self.b.inst_results(c)[0]
+    }
+
+    fn call2(&mut self, name: &'static str, x: Value, y: Value) -> Value {
+        let f = self.calls[name];
+        let c = self.b.ins().call(f, &[x, y]);
+        self.b.inst_results(c)[0]
+    }
+
+    /// Compiles an expression over the variable values `vars` (i64 each). Bools are i8 0/1.
+    fn expr(&mut self, e: &TExpr, vars: &[Value]) -> Value {
+        match &e.kind {
+            TExprKind::Int(v) => self.iconst(*v),
+            TExprKind::Real(v) => self.fconst(*v),
+            TExprKind::Bool(v) => self.b.ins().iconst(types::I8, i64::from(*v)),
+            TExprKind::State(i) => vars[*i],
+            TExprKind::ToReal(a) => {
+                let x = self.expr(a, vars);
+                self.b.ins().fcvt_from_sint(types::F64, x)
+            }
+            TExprKind::Unary(UnOp::Neg, a) => {
+                let x = self.expr(a, vars);
+                if a.ty == Type::Int { self.b.ins().ineg(x) } else { self.b.ins().fneg(x) }
+            }
+            TExprKind::Unary(UnOp::Not, a) => {
+                let x = self.expr(a, vars);
+                self.b.ins().bxor_imm_u(x, 1)
+            }
+            TExprKind::Binary(op, a, c) => {
+                let x = self.expr(a, vars);
+                let y = self.expr(c, vars);
+                self.binary(*op, a.ty, x, y)
+            }
+            TExprKind::If(c, a, d) => {
+                let cond = self.expr(c, vars);
+                let x = self.expr(a, vars);
+                let y = self.expr(d, vars);
+                self.b.ins().select(cond, x, y)
+            }
+            TExprKind::Call(f, args) => {
+                let vals: Vec<Value> = args.iter().map(|a| self.expr(a, vars)).collect();
+                let int = args.first().is_some_and(|a| a.ty == Type::Int);
+                self.func(*f, int, &vals)
+            }
+            // Behavior condition terms never reach a Bellman kernel (the lowering refuses
+            // behaviors); a constant keeps the code well formed.
+            TExprKind::Control(_) => self.fconst(0.0),
+            TExprKind::Blocked | TExprKind::Jumped | TExprKind::InMode(_) => self.b.ins().iconst(types::I8, 0),
+            TExprKind::Steps => self.iconst(0),
+            TExprKind::Time => self.fconst(0.0),
+        }
+    }
+
+    fn binary(&mut self, op: BinOp, ty: Type, x: Value, y: Value) -> Value {
+        let ins = self.b.ins();
+        match (op, ty) {
+            (BinOp::Or, _) => ins.bor(x, y),
+            (BinOp::And, _) => ins.band(x, y),
+            (BinOp::Eq | BinOp::Ne | BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge, Type::Real) => {
+                let cc = match op {
+                    BinOp::Eq => FloatCC::Equal,
+                    BinOp::Ne => FloatCC::NotEqual,
+                    BinOp::Lt => FloatCC::LessThan,
+                    BinOp::Le => FloatCC::LessThanOrEqual,
+                    BinOp::Gt => FloatCC::GreaterThan,
+                    _ => FloatCC::GreaterThanOrEqual,
+                };
+                ins.fcmp(cc, x, y)
+            }
+            (BinOp::Eq | BinOp::Ne | BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge, _) => {
+                let cc = match op {
+                    BinOp::Eq => IntCC::Equal,
+                    BinOp::Ne => IntCC::NotEqual,
+                    BinOp::Lt => IntCC::SignedLessThan,
+                    BinOp::Le => IntCC::SignedLessThanOrEqual,
+                    BinOp::Gt => IntCC::SignedGreaterThan,
+                    _ => IntCC::SignedGreaterThanOrEqual,
+                };
+                ins.icmp(cc, x, y)
+            }
+            (BinOp::Add, Type::Int) => ins.iadd(x, y),
+            (BinOp::Sub, Type::Int) => ins.isub(x, y),
+            (BinOp::Mul, Type::Int) => ins.imul(x, y),
+            (BinOp::Add, _) => ins.fadd(x, y),
+            (BinOp::Sub, _) => ins.fsub(x, y),
+            (BinOp::Mul, _) => ins.fmul(x, y),
+            (BinOp::Div, _) => ins.fdiv(x, y),
+            (BinOp::Pow, _) => self.call2("hyb_pow", x, y),
+        }
+    }
+
+    fn func(&mut self, f: Func, int: bool, a: &[Value]) -> Value {
+        match (f, int) {
+            (Func::Abs, true) => self.b.ins().iabs(a[0]),
+            (Func::Abs, false) => self.b.ins().fabs(a[0]),
+            (Func::Min, true) => self.b.ins().smin(a[0], a[1]),
+            (Func::Max, true) => self.b.ins().smax(a[0], a[1]),
+            (Func::Min, false) => self.call2("hyb_fmin", a[0], a[1]),
+            (Func::Max, false) => self.call2("hyb_fmax", a[0], a[1]),
+            (Func::Clamp, true) => {
+                let lo = self.b.ins().smax(a[0], a[1]);
+                self.b.ins().smin(lo, a[2])
+            }
+            (Func::Clamp, false) => {
+                let lo = self.call2("hyb_fmax", a[0], a[1]);
+                self.call2("hyb_fmin", lo, a[2])
+            }
+            (Func::Sign, true) => {
+                let zero = self.iconst(0);
+                let one = self.iconst(1);
+                let minus = self.iconst(-1);
+                let pos = self.b.ins().icmp(IntCC::SignedGreaterThan, a[0], zero);
+                let neg = self.b.ins().icmp(IntCC::SignedLessThan, a[0], zero);
+                let r = self.b.ins().select(neg, minus, zero);
+                self.b.ins().select(pos, one, r)
+            }
+            (Func::Sign, false) => {
+                let zero = self.fconst(0.0);
+                let one = self.fconst(1.0);
+                let minus = self.fconst(-1.0);
+                let pos = self.b.ins().fcmp(FloatCC::GreaterThan, a[0], zero);
+                let neg = self.b.ins().fcmp(FloatCC::LessThan, a[0], zero);
+                let r = self.b.ins().select(neg, minus, zero);
+                self.b.ins().select(pos, one, r)
+            }
+            (Func::Floor | Func::Ceil | Func::Round, true) => a[0],
+            (Func::Floor, false) => {
+                let r = self.b.ins().floor(a[0]);
+                self.b.ins().fcvt_to_sint_sat(types::I64, r)
+            }
+            (Func::Ceil, false) => {
+                let r = self.b.ins().ceil(a[0]);
+                self.b.ins().fcvt_to_sint_sat(types::I64, r)
+            }
+            (Func::Round, false) => {
+                let r = self.call1("hyb_round", a[0]);
+                self.b.ins().fcvt_to_sint_sat(types::I64, r)
+            }
+            (Func::Sqrt, _) => self.b.ins().sqrt(a[0]),
+            (Func::Exp, _) => self.call1("hyb_exp", a[0]),
+            (Func::Ln, _) => self.call1("hyb_ln", a[0]),
+            (Func::Sin, _) => self.call1("hyb_sin", a[0]),
+            (Func::Cos, _) => self.call1("hyb_cos", a[0]),
+            (Func::Tan, _) => self.call1("hyb_tan", a[0]),
+            (Func::Tanh, _) => self.call1("hyb_tanh", a[0]),
+            (Func::Atan2, _) => self.call2("hyb_atan2", a[0], a[1]),
+        }
+    }
+
+    /// i8 1 when `x` is a finite real.
+    fn finite(&mut self, x: Value) -> Value {
+        let ax = self.b.ins().fabs(x);
+        let inf = self.fconst(f64::INFINITY);
+        self.b.ins().fcmp(FloatCC::LessThan, ax, inf)
+    }
+
+    /// Decodes a state index into (mode, variable values).
+    fn decode(&mut self, s: Value) -> (Value, Vec<Value>) {
+        let l = &self.ir.layout;
+        let per_mode = self.iconst(l.per_mode as i64);
+        let mode = self.b.ins().udiv(s, per_mode);
+        let r = self.b.ins().urem(s, per_mode);
+        let axes = l.axes.clone();
+        let mut vars = Vec::new();
+        for a in &axes {
+            let q = if a.stride == 1 { r } else { self.b.ins().udiv_imm_u(r, a.stride as i64) };
+            let v = if a.stride == l.per_mode / a.count.max(1) && a.stride * a.count == l.per_mode {
+                q
+            } else {
+                self.b.ins().urem_imm_u(q, a.count as i64)
+            };
+            vars.push(self.b.ins().iadd_imm_s(v, a.lo));
+        }
+        (mode, vars)
+    }
+
+    /// The successor index of a branch: its target when in range and existing, else `s`.
+    fn successor(&mut self, s: Value, to_mode: usize, new: &[Value]) -> Value {
+        let l = self.ir.layout.clone();
+        let mut inb = self.b.ins().iconst(types::I8, 1);
+        let mut idx = self.iconst((to_mode as u64 * l.per_mode) as i64);
+        for (a, v) in l.axes.iter().zip(new) {
+            let off = self.b.ins().iadd_imm_s(*v, -a.lo);
+            let ok = self.b.ins().icmp_imm_s(IntCC::UnsignedLessThan, off, a.count as i64);
+            inb = self.b.ins().band(inb, ok);
+            let scaled = self.b.ins().imul_imm_s(off, a.stride as i64);
+            idx = self.b.ins().iadd(idx, scaled);
+        }
+        let exists = self.ir.modes[to_mode].exists.clone();
+        let ex = self.expr(&exists, new);
+        let ok = self.b.ins().band(inb, ex);
+        self.b.ins().select(ok, idx, s)
+    }
+
+    fn bellman(&mut self) {
+        let ir = self.ir;
+        let entry = self.b.create_block();
+        self.b.append_block_params_for_function_params(entry);
+        self.b.switch_to_block(entry);
+        let params = self.b.block_params(entry).to_vec();
+        let (read, values, policy, first, len, flags, err) =
+            (params[0], params[1], params[2], params[3], params[4], params[5], params[6]);
+        let mem = MemFlagsData::trusted();
+        let in_place = self.b.ins().band_imm_u(flags, 1);
+        let forward = self.b.ins().band_imm_u(flags, 2);
+        let k_var = self.b.declare_var(types::I64);
+        let maxc_var = self.b.declare_var(types::F64);
+        let new_var = self.b.declare_var(types::F64);
+        let arg_var = self.b.declare_var(types::I32);
+        let zero = self.iconst(0);
+        self.b.def_var(k_var, zero);
+        let fz = self.fconst(0.0);
+        self.b.def_var(maxc_var, fz);
+
+        let head = self.b.create_block();
+        let body = self.b.create_block();
+        let store = self.b.create_block();
+        let exit = self.b.create_block();
+        let fail = self.b.create_block();
+        self.b.append_block_param(fail, types::I64);
+        self.b.append_block_param(fail, types::I64);
+        self.b.ins().jump(head, &[]);
+
+        self.b.switch_to_block(head);
+        let k = self.b.use_var(k_var);
+        let done = self.b.ins().icmp(IntCC::UnsignedGreaterThanOrEqual, k, len);
+        self.b.ins().brif(done, exit, &[], body, &[]);
+
+        self.b.switch_to_block(body);
+        let last = self.b.ins().iadd_imm_s(len, -1);
+        let back = self.b.ins().isub(last, k);
+        let idx = self.b.ins().select(forward, k, back);
+        let s = self.b.ins().iadd(first, idx);
+        let (mode, vars) = self.decode(s);
+        let infeasible = self.fconst(match ir.sense {
+            Sense::Minimize => f64::INFINITY,
+            Sense::Maximize => f64::NEG_INFINITY,
+        });
+        let no_choice = self.b.ins().iconst(types::I32, i64::from(NO_CHOICE as i32));
+        self.b.def_var(new_var, infeasible);
+        self.b.def_var(arg_var, no_choice);
+
+        // Dispatch on the mode.
+        let mode_blocks: Vec<Block> = ir.modes.iter().map(|_| self.b.create_block()).collect();
+        for (mi, mb) in mode_blocks.iter().enumerate() {
+            let next = self.b.create_block();
+            let is = self.b.ins().icmp_imm_s(IntCC::Equal, mode, mi as i64);
+            self.b.ins().brif(is, *mb, &[], next, &[]);
+            self.b.switch_to_block(next);
+        }
+        self.b.ins().jump(store, &[]);
+
+        let values_addr = |g: &mut Gen, succ: Value| -> Value {
+            // Read a successor inside this block from `values` when in place, else from `read`.
+            let local = g.b.ins().isub(succ, first);
+            let inside = g.b.ins().icmp(IntCC::UnsignedLessThan, local, len);
+            let ip = in_place_bool(g, in_place);
+            let use_local = g.b.ins().band(inside, ip);
+            let la = g.b.ins().imul_imm_s(local, 8);
+            let la = g.b.ins().iadd(values, la);
+            let ra = g.b.ins().imul_imm_s(succ, 8);
+            let ra = g.b.ins().iadd(read, ra);
+            g.b.ins().select(use_local, la, ra)
+        };
+        fn in_place_bool(g: &mut Gen, in_place: Value) -> Value {
+            g.b.ins().icmp_imm_s(IntCC::NotEqual, in_place, 0)
+        }
+
+        for (mi, mb) in mode_blocks.iter().enumerate() {
+            let m = &ir.modes[mi];
+            self.b.switch_to_block(*mb);
+            let ex = self.expr(&m.exists, &vars);
+            let check_target = self.b.create_block();
+            self.b.ins().brif(ex, check_target, &[], store, &[]);
+            self.b.switch_to_block(check_target);
+            let t = self.expr(&m.target, &vars);
+            let term = self.b.create_block();
+            let choices = self.b.create_block();
+            self.b.ins().brif(t, term, &[], choices, &[]);
+
+            self.b.switch_to_block(term);
+            let tv = self.expr(&m.terminal, &vars);
+            let fin = self.finite(tv);
+            let ok = self.b.create_block();
+            let nc = self.iconst(i64::from(NO_CHOICE));
+            self.b.ins().brif(fin, ok, &[], fail, &[s.into(), nc.into()]);
+            self.b.switch_to_block(ok);
+            self.b.def_var(new_var, tv);
+            self.b.ins().jump(store, &[]);
+
+            self.b.switch_to_block(choices);
+            for ci in m.choices.clone() {
+                let c = &ir.choices[ci];
+                let g = self.expr(&c.guard, &vars);
+                let cbody = self.b.create_block();
+                let cnext = self.b.create_block();
+                self.b.ins().brif(g, cbody, &[], cnext, &[]);
+                self.b.switch_to_block(cbody);
+                let ci_val = self.iconst(ci as i64);
+                let cost = self.expr(&c.cost, &vars);
+                let mut all_finite = self.finite(cost);
+                let mut acc = self.fconst(0.0);
+                let mut psum = self.fconst(0.0);
+                let mut nonneg = self.b.ins().iconst(types::I8, 1);
+                for br in &c.branches {
+                    let p = self.expr(&br.probability, &vars);
+                    let pf = self.finite(p);
+                    all_finite = self.b.ins().band(all_finite, pf);
+                    let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, &vars)).collect();
+                    let succ = self.successor(s, br.to_mode, &new);
+                    let addr = values_addr(self, succ);
+                    let v = self.b.ins().load(types::F64, mem, addr, 0);
+                    let pv = self.b.ins().fmul(p, v);
+                    let zero = self.fconst(0.0);
+                    let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
+                    let contrib = self.b.ins().select(pz, zero, pv);
+                    acc = self.b.ins().fadd(acc, contrib);
+                    if c.dynamic_probabilities {
+                        psum = self.b.ins().fadd(psum, p);
+                        let ge = self.b.ins().fcmp(FloatCC::GreaterThanOrEqual, p, zero);
+                        nonneg = self.b.ins().band(nonneg, ge);
+                    }
+                }
+                if c.dynamic_probabilities {
+                    let one = self.fconst(1.0);
+                    let d = self.b.ins().fsub(psum, one);
+                    let d = self.b.ins().fabs(d);
+                    let tol = self.fconst(1e-9);
+                    let close = self.b.ins().fcmp(FloatCC::LessThanOrEqual, d, tol);
+                    all_finite = self.b.ins().band(all_finite, close);
+                    all_finite = self.b.ins().band(all_finite, nonneg);
+                }
+                let beta = self.fconst(c.discount);
+                let bacc = self.b.ins().fmul(beta, acc);
+                let q = self.b.ins().fadd(cost, bacc);
+                let is_nan = self.b.ins().fcmp(FloatCC::Unordered, q, q);
+                let okv = self.b.ins().bxor_imm_u(all_finite, 1);
+                let bad = self.b.ins().bor(is_nan, okv);
+                let good = self.b.create_block();
+                self.b.ins().brif(bad, fail, &[s.into(), ci_val.into()], good, &[]);
+                self.b.switch_to_block(good);
+                let best = self.b.use_var(new_var);
+                let arg = self.b.use_var(arg_var);
+                let cc = match ir.sense {
+                    Sense::Minimize => FloatCC::LessThan,
+                    Sense::Maximize => FloatCC::GreaterThan,
+                };
+                let better = self.b.ins().fcmp(cc, q, best);
+                let none = self.b.ins().icmp_imm_s(IntCC::Equal, arg, i64::from(NO_CHOICE as i32));
+                let take = self.b.ins().bor(better, none);
+                let nb = self.b.ins().select(take, q, best);
+                let ci32 = self.b.ins().iconst(types::I32, ci as i64);
+                let na = self.b.ins().select(take, ci32, arg);
+                self.b.def_var(new_var, nb);
+                self.b.def_var(arg_var, na);
+                self.b.ins().jump(cnext, &[]);
+                self.b.switch_to_block(cnext);
+            }
+            self.b.ins().jump(store, &[]);
+        }
+
+        // Store the new value and choice, and track the largest relative change.
+        self.b.switch_to_block(store);
+        let new = self.b.use_var(new_var);
+        let arg = self.b.use_var(arg_var);
+        let off = self.b.ins().imul_imm_s(idx, 8);
+        let vaddr = self.b.ins().iadd(values, off);
+        let old = self.b.ins().load(types::F64, mem, vaddr, 0);
+        self.b.ins().store(mem, new, vaddr, 0);
+        let poff = self.b.ins().imul_imm_s(idx, 4);
+        let paddr = self.b.ins().iadd(policy, poff);
+        self.b.ins().store(mem, arg, paddr, 0);
+        let diff = self.b.ins().fsub(new, old);
+        let diff = self.b.ins().fabs(diff);
+        let an = self.b.ins().fabs(new);
+        let one = self.fconst(1.0);
+        let denom = self.call2("hyb_fmax", an, one);
+        let rel = self.b.ins().fdiv(diff, denom);
+        let inf = self.fconst(f64::INFINITY);
+        let rel_nan = self.b.ins().fcmp(FloatCC::Unordered, rel, rel);
+        let rel = self.b.ins().select(rel_nan, inf, rel);
+        let same = self.b.ins().fcmp(FloatCC::Equal, new, old);
+        let zero = self.fconst(0.0);
+        let change = self.b.ins().select(same, zero, rel);
+        let maxc = self.b.use_var(maxc_var);
+        let bigger = self.b.ins().fcmp(FloatCC::GreaterThan, change, maxc);
+        let m2 = self.b.ins().select(bigger, change, maxc);
+        self.b.def_var(maxc_var, m2);
+        let k1 = self.b.ins().iadd_imm_s(k, 1);
+        self.b.def_var(k_var, k1);
+        self.b.ins().jump(head, &[]);
+
+        self.b.switch_to_block(exit);
+        let m = self.b.use_var(maxc_var);
+        self.b.ins().return_(&[m]);
+
+        self.b.switch_to_block(fail);
+        let fp = self.b.block_params(fail).to_vec();
+        self.b.ins().store(mem, fp[0], err, 0);
+        self.b.ins().store(mem, fp[1], err, 8);
+        let nan = self.fconst(f64::NAN);
+        self.b.ins().return_(&[nan]);
+
+        self.b.seal_all_blocks();
+    }
+
+    fn successors(&mut self) {
+        let ir = self.ir;
+        let entry = self.b.create_block();
+        self.b.append_block_params_for_function_params(entry);
+        self.b.switch_to_block(entry);
+        let params = self.b.block_params(entry).to_vec();
+        let (s, choice, out_idx, out_p, out_step) = (params[0], params[1], params[2], params[3], params[4]);
+        let mem = MemFlagsData::trusted();
+        let not_allowed = self.b.create_block();
+        let failed = self.b.create_block();
+        let (mode, vars) = self.decode(s);
+        for (mi, m) in ir.modes.iter().enumerate() {
+            let here = self.b.create_block();
+            let next = self.b.create_block();
+            let is = self.b.ins().icmp_imm_s(IntCC::Equal, mode, mi as i64);
+            self.b.ins().brif(is, here, &[], next, &[]);
+            self.b.switch_to_block(here);
+            let ex = self.expr(&m.exists, &vars);
+            let t = self.expr(&m.target, &vars);
+            let nt = self.b.ins().bxor_imm_u(t, 1);
+            let live = self.b.ins().band(ex, nt);
+            let pick = self.b.create_block();
+            self.b.ins().brif(live, pick, &[], not_allowed, &[]);
+            self.b.switch_to_block(pick);
+            for ci in m.choices.clone() {
+                let c = &ir.choices[ci];
+                let this = self.b.create_block();
+                let other = self.b.create_block();
+                let is_c = self.b.ins().icmp_imm_s(IntCC::Equal, choice, ci as i64);
+                self.b.ins().brif(is_c, this, &[], other, &[]);
+                self.b.switch_to_block(this);
+                let g = self.expr(&c.guard, &vars);
+                let allowed = self.b.create_block();
+                self.b.ins().brif(g, allowed, &[], not_allowed, &[]);
+                self.b.switch_to_block(allowed);
+                let cost = self.expr(&c.cost, &vars);
+                let mut ok = self.finite(cost);
+                for (bi, br) in c.branches.iter().enumerate() {
+                    let p = self.expr(&br.probability, &vars);
+                    let pf = self.finite(p);
+                    ok = self.b.ins().band(ok, pf);
+                    let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, &vars)).collect();
+                    let succ = self.successor(s, br.to_mode, &new);
+                    self.b.ins().store(mem, succ, out_idx, (bi * 8) as i32);
+                    self.b.ins().store(mem, p, out_p, (bi * 8) as i32);
+                }
+                self.b.ins().store(mem, cost, out_step, 0);
+                let beta = self.fconst(c.discount);
+                self.b.ins().store(mem, beta, out_step, 8);
+                let done = self.b.create_block();
+                self.b.ins().brif(ok, done, &[], failed, &[]);
+                self.b.switch_to_block(done);
+                let n = self.iconst(c.branches.len() as i64);
+                self.b.ins().return_(&[n]);
+                self.b.switch_to_block(other);
+            }
+            self.b.ins().jump(not_allowed, &[]);
+            self.b.switch_to_block(next);
+        }
+        self.b.ins().jump(not_allowed, &[]);
+        self.b.switch_to_block(not_allowed);
+        let m1 = self.iconst(-1);
+        self.b.ins().return_(&[m1]);
+        self.b.switch_to_block(failed);
+        let m2 = self.iconst(-2);
+        self.b.ins().return_(&[m2]);
+        self.b.seal_all_blocks();
+    }
+}
+
+impl Model for CompiledKernel {
+    fn num_states(&self) -> usize {
+        self.interp.num_states()
+    }
+
+    fn num_choices(&self) -> usize {
+        self.interp.num_choices()
+    }
+
+    fn objective(&self) -> Objective {
+        self.interp.objective()
+    }
+
+    fn terminal(&self, state: usize) -> Option<f64> {
+        self.interp.terminal(state)
+    }
+
+    fn successors(&self, state: usize, choice: u32, out: &mut Vec<(usize, f64)>) -> Result<Option<Step>, ModelError> {
+        out.clear();
+        if state >= self.num_states() || choice as usize >= self.num_choices() {
+            return Ok(None);
+        }
+        let mut idx_stack = [0u64; 16];
+        let mut prob_stack = [0f64; 16];
+        let mut idx_heap = Vec::new();
+        let mut prob_heap = Vec::new();
+        let (idx, prob): (&mut [u64], &mut [f64]) = if self.max_branches <= 16 {
+            (&mut idx_stack, &mut prob_stack)
+        } else {
+            idx_heap.resize(self.max_branches, 0);
+            prob_heap.resize(self.max_branches, 0.0);
+            (&mut idx_heap, &mut prob_heap)
+        };
+        let mut step = [0f64; 2];
+        // SAFETY: `state` and `choice` are in range (checked above); `idx` and `prob` hold at
+        // least `max_branches` elements, the most branches any choice has, which is all the code
+        // writes; `step` holds the two values written.
+        #[allow(unsafe_code)]
+        let n = unsafe { (self.successors)(state as u64, u64::from(choice), idx.as_mut_ptr(), prob.as_mut_ptr(), step.as_mut_ptr()) };
+        match n {
+            -1 => Ok(None),
+            n if n < 0 => Err(self.interp.explain(state, Some(choice))),
+            n => {
+                out.extend(idx[..n as usize].iter().zip(&prob[..n as usize]).map(|(i, p)| (*i as usize, *p)));
+                Ok(Some(Step { cost: step[0], discount: step[1] }))
+            }
+        }
+    }
+
+    fn update_block(&self, first: usize, read: &[f64], values: &mut [f64], policy: &mut [u32], in_place: bool, forward: bool) -> Result<f64, ModelError> {
+        let n = self.num_states();
+        assert!(read.len() == n, "read must hold every state's value");
+        assert!(values.len() == policy.len() && first + values.len() <= n, "block out of range");
+        if values.is_empty() {
+            return Ok(0.0);
+        }
+        let mut err = [0u64; 2];
+        let flags = u64::from(in_place) | (u64::from(forward) << 1);
+        // SAFETY: `read` holds every state (checked above), so every successor index the code
+        // computes (always < num_states by the layout's encoding) is in bounds; `values` and
+        // `policy` hold exactly `len` elements for the states `first..first+len`, which is all
+        // the code reads and writes there; `err` holds the two words written on failure.
+        #[allow(unsafe_code)]
+        let change = unsafe {
+            (self.bellman)(read.as_ptr(), values.as_mut_ptr(), policy.as_mut_ptr(), first as u64, values.len() as u64, flags, err.as_mut_ptr())
+        };
+        if change.is_nan() {
+            let choice = (err[1] != u64::from(NO_CHOICE)).then_some(err[1] as u32);
+            return Err(self.interp.explain(err[0] as usize, choice));
+        }
+        Ok(change)
+    }
+
+    fn choice_name(&self, choice: u32) -> String {
+        self.interp.choice_name(choice)
+    }
+
+    fn state_name(&self, state: usize) -> String {
+        self.interp.state_name(state)
+    }
+}

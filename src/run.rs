@@ -1,0 +1,304 @@
+//! `hybridc run`: lower, compile, solve, report.
+
+use crate::cli::{Loaded, ModelArgs, front};
+use clap::ValueEnum;
+use hybridc_compiler::diagnostic::{Diagnostic, codes};
+use hybridc_compiler::interp::eval_expr;
+use hybridc_compiler::jit::CompiledKernel;
+use hybridc_compiler::lower::{self, KernelIr};
+use hybridc_compiler::model::{Method as ModelMethod, Model as Checked, Use, Value};
+use hybridc_compiler::{Front, render};
+use hybridc_runtime::{self as runtime, Model, NO_CHOICE, Progress, Solution, SolveOptions};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Solver options of `hybridc run` (each overrides the model's `solve` block).
+#[derive(clap::Args, Clone)]
+pub struct SolveArgs {
+    /// Solver method.
+    #[arg(long, value_enum)]
+    method: Option<MethodArg>,
+    /// Value-iteration sweep: gauss_seidel (default) or jacobi.
+    #[arg(long, value_enum, default_value = "gauss-seidel")]
+    sweep: SweepArg,
+    /// Stop when the largest relative change of a sweep is at most this.
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Most sweeps (or policy improvements).
+    #[arg(long)]
+    max_iterations: Option<u64>,
+    /// Worker threads (0: all cores). Results are identical for any count.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// What the planner may choose from.
+    #[arg(long = "use", value_enum)]
+    use_: Option<UseArg>,
+    /// Write values.csv and summary.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Evaluate with the reference interpreter instead of the compiled kernel (slow; for
+    /// explaining and cross-checking).
+    #[arg(long)]
+    interpret: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    ValueIteration,
+    PolicyIteration,
+    LinearProgram,
+    IntervalIteration,
+    FastMarching,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SweepArg {
+    GaussSeidel,
+    Jacobi,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum UseArg {
+    Actions,
+    Behaviors,
+    All,
+}
+
+/// Lowers the model, printing a diagnostic when this version cannot.
+pub fn lower(model: &Checked, use_: Use, f: &Front, args: &ModelArgs) -> Result<KernelIr, i32> {
+    let _ = f;
+    lower::lower(model, use_).map_err(|e| {
+        let name = args.file.display().to_string();
+        let text = std::fs::read_to_string(&args.file).unwrap_or_default();
+        let d = Diagnostic::error(codes::UNSUPPORTED, e.message, e.span).with_label("not supported yet");
+        eprint!("{}", render::render(&[d], &name, &text, std::io::stderr().is_terminal()));
+        1
+    })
+}
+
+struct Timings {
+    front: f64,
+    compile: f64,
+    solve: f64,
+}
+
+/// Runs `hybridc run`; returns the exit code.
+pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
+    let t0 = Instant::now();
+    let (loaded, f) = match front(args) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let Some(model) = f.model.clone() else { return 1 };
+    let front_s = t0.elapsed().as_secs_f64();
+    let use_ = match opts.use_ {
+        Some(UseArg::Actions) => Use::Actions,
+        Some(UseArg::Behaviors) => Use::Behaviors,
+        Some(UseArg::All) => Use::All,
+        None => model.solve.use_,
+    };
+    let method = match opts.method {
+        Some(MethodArg::ValueIteration) => ModelMethod::ValueIteration,
+        Some(MethodArg::PolicyIteration) => ModelMethod::PolicyIteration,
+        Some(MethodArg::LinearProgram) => ModelMethod::LinearProgram,
+        Some(MethodArg::IntervalIteration) => ModelMethod::IntervalIteration,
+        Some(MethodArg::FastMarching) => ModelMethod::FastMarching,
+        None => model.solve.method,
+    };
+    let rt_method = match method {
+        ModelMethod::ValueIteration => runtime::Method::ValueIteration,
+        ModelMethod::PolicyIteration => runtime::Method::PolicyIteration,
+        ModelMethod::IntervalIteration => runtime::Method::IntervalIteration,
+        other => {
+            eprintln!("error: the method `{}` is not implemented yet; use value_iteration, policy_iteration or interval_iteration", other.name());
+            return 2;
+        }
+    };
+    let tolerance = opts.tolerance.unwrap_or(model.solve.tolerance);
+    if !(tolerance > 0.0 && tolerance < 1.0) {
+        eprintln!("error: --tolerance must be in (0, 1), got {tolerance}");
+        return 2;
+    }
+    let t1 = Instant::now();
+    let ir = match lower(&model, use_, &f, args) {
+        Ok(ir) => ir,
+        Err(code) => return code,
+    };
+    let kernel: Box<dyn Model> = if opts.interpret {
+        Box::new(hybridc_compiler::interp::Interpreter::new(ir.clone()))
+    } else {
+        match CompiledKernel::compile(ir.clone()) {
+            Ok(k) => Box::new(k),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return 1;
+            }
+        }
+    };
+    let compile_s = t1.elapsed().as_secs_f64();
+
+    let bar = progress_bar();
+    let mut options = SolveOptions {
+        method: rt_method,
+        sweep: match opts.sweep {
+            SweepArg::GaussSeidel => runtime::Sweep::GaussSeidel,
+            SweepArg::Jacobi => runtime::Sweep::Jacobi,
+        },
+        tolerance,
+        max_iterations: opts.max_iterations.unwrap_or(model.solve.max_iterations),
+        threads: opts.threads,
+        ..SolveOptions::default()
+    };
+    if let Some(bar) = &bar {
+        let bar = bar.clone();
+        options.progress = Some(Arc::new(move |p: &Progress| {
+            bar.set_message(format!("{:?} iteration {} residual {:.3e}", p.phase, p.iteration, p.residual));
+            bar.tick();
+        }));
+    }
+    let t2 = Instant::now();
+    let result = runtime::solve(kernel.as_ref(), &options);
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let solve_s = t2.elapsed().as_secs_f64();
+    let solution = match result {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 1;
+        }
+    };
+    let timings = Timings { front: front_s, compile: compile_s, solve: solve_s };
+    report(&loaded, &model, &ir, kernel.as_ref(), &solution, &timings, opts)
+}
+
+fn progress_bar() -> Option<indicatif::ProgressBar> {
+    if !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new_spinner();
+    // Shown only when the solve lasts long enough to be worth a bar.
+    bar.enable_steady_tick(std::time::Duration::from_millis(1000));
+    Some(bar)
+}
+
+/// The states where a start declaration holds (all existing states when there is none).
+fn start_states(model: &Checked, ir: &KernelIr, kernel: &dyn Model, solution: &Solution) -> Vec<usize> {
+    let interp_exists = hybridc_compiler::interp::Interpreter::new(ir.clone());
+    let n = kernel.num_states();
+    let mut out = Vec::new();
+    for s in 0..n {
+        if !interp_exists.state_exists(s).unwrap_or(false) {
+            continue;
+        }
+        let (mode, vars) = ir.layout.decode(s as u64);
+        let holds = model.starts.is_empty()
+            || model.starts.iter().any(|st| {
+                st.mode.is_none_or(|m| m == mode) && matches!(eval_expr(&st.guard, &vars), Ok(Value::Bool(true)))
+            });
+        if holds {
+            out.push(s);
+        }
+    }
+    let _ = solution;
+    out
+}
+
+fn fmt_value(v: f64) -> String {
+    if v == f64::INFINITY {
+        "inf".into()
+    } else if v == f64::NEG_INFINITY {
+        "-inf".into()
+    } else {
+        format!("{v}")
+    }
+}
+
+fn report(loaded: &Loaded, model: &Checked, ir: &KernelIr, kernel: &dyn Model, sol: &Solution, t: &Timings, opts: &SolveArgs) -> i32 {
+    let exists = hybridc_compiler::interp::Interpreter::new(ir.clone());
+    let n = kernel.num_states();
+    let existing: Vec<usize> = (0..n).filter(|s| exists.state_exists(*s).unwrap_or(false)).collect();
+    let mut buf = Vec::new();
+    let mut choices = 0usize;
+    for s in &existing {
+        for c in 0..kernel.num_choices() as u32 {
+            if let Ok(Some(_)) = kernel.successors(*s, c, &mut buf) {
+                choices += 1;
+            }
+        }
+    }
+    let starts = start_states(model, ir, kernel, sol);
+    let start_mean = if starts.is_empty() { f64::NAN } else { starts.iter().map(|s| sol.values[*s]).sum::<f64>() / starts.len() as f64 };
+    let method = sol.method.to_string();
+    let mut out = String::new();
+    use std::fmt::Write as _;
+    let _ = writeln!(out, "model      {} ({})", model.name, loaded.name);
+    let _ = writeln!(out, "states     {} ({} modes; {} in the index space)", existing.len(), ir.layout.modes.len(), n);
+    let _ = writeln!(out, "choices    {choices} (allowed state-choice pairs)");
+    let _ = writeln!(out, "method     {method}{}", if opts.interpret { " (interpreted)" } else { " (compiled kernel)" });
+    let _ = writeln!(out, "iterations {} ({} sweeps)", sol.iterations, sol.sweeps);
+    let _ = writeln!(out, "residual   {:.3e}", sol.residual);
+    let _ = writeln!(out, "seconds    front end {:.3}, compile {:.3}, solve {:.3}", t.front, t.compile, t.solve);
+    let _ = writeln!(out, "start      {} state{}, expected value {}", starts.len(), if starts.len() == 1 { "" } else { "s" }, fmt_value(start_mean));
+    for s in starts.iter().take(10) {
+        let _ = writeln!(out, "  {} = {}", kernel.state_name(*s), fmt_value(sol.values[*s]));
+    }
+    print!("{out}");
+    if let Some(dir) = &opts.out {
+        if let Err(e) = write_outputs(dir, model, ir, kernel, sol, &existing, &starts, choices, t) {
+            eprintln!("error: cannot write {}: {e}", dir.display());
+            return 2;
+        }
+    }
+    0
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(dir: &PathBuf, model: &Checked, ir: &KernelIr, kernel: &dyn Model, sol: &Solution, existing: &[usize], starts: &[usize], choices: usize, t: &Timings) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let file = std::fs::File::create(dir.join("values.csv"))?;
+    let mut w = std::io::BufWriter::new(file);
+    let names: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
+    let bounds = sol.lower.is_some() && sol.upper.is_some();
+    write!(w, "mode,{},value,action", names.join(","))?;
+    if bounds {
+        write!(w, ",lower,upper")?;
+    }
+    writeln!(w)?;
+    for &s in existing {
+        let (mode, vars) = ir.layout.decode(s as u64);
+        let vars: Vec<String> = vars.iter().map(i64::to_string).collect();
+        let action = if sol.policy[s] == NO_CHOICE { String::new() } else { kernel.choice_name(sol.policy[s]) };
+        write!(w, "{},{},{},{}", ir.layout.modes[mode], vars.join(","), fmt_value(sol.values[s]), action)?;
+        if let (Some(lo), Some(hi)) = (&sol.lower, &sol.upper) {
+            write!(w, ",{},{}", fmt_value(lo[s]), fmt_value(hi[s]))?;
+        }
+        writeln!(w)?;
+    }
+    w.flush()?;
+    let start_values: Vec<serde_json::Value> = starts
+        .iter()
+        .map(|s| serde_json::json!({ "state": kernel.state_name(*s), "value": json_number(sol.values[*s]) }))
+        .collect();
+    let summary = serde_json::json!({
+        "model": model.name,
+        "states": existing.len(),
+        "choices": choices,
+        "method": sol.method.to_string(),
+        "iterations": sol.iterations,
+        "sweeps": sol.sweeps,
+        "residual": sol.residual,
+        "converged": sol.converged,
+        "seconds": { "front_end": t.front, "compile": t.compile, "solve": t.solve },
+        "start": start_values,
+    });
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
+    Ok(())
+}
+
+fn json_number(v: f64) -> serde_json::Value {
+    if v.is_finite() { serde_json::json!(v) } else { serde_json::json!(fmt_value(v)) }
+}
