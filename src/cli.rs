@@ -6,7 +6,11 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
-#[command(name = "hybridc", version, about = "Compiler and solver for optimal control of hybrid systems")]
+#[command(
+    name = "hybridc",
+    version,
+    about = "Compiler and solver for optimal control of hybrid systems"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -38,6 +42,16 @@ enum Command {
         #[command(flatten)]
         solve: crate::run::SolveArgs,
     },
+    /// Export the discretized model (PRISM language) for a model checker.
+    Export {
+        /// The format (`prism`).
+        format: ExportFormat,
+        #[command(flatten)]
+        model: ModelArgs,
+        /// Output file; the properties go beside it with the extension `.props`.
+        #[arg(short = 'o', long = "output")]
+        output: Option<PathBuf>,
+    },
     /// Print one stage's output as stable text.
     Emit {
         /// The stage.
@@ -45,6 +59,12 @@ enum Command {
         #[command(flatten)]
         model: ModelArgs,
     },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ExportFormat {
+    /// The PRISM language (Storm, PRISM).
+    Prism,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -75,6 +95,11 @@ pub fn main() -> i32 {
         Command::Check { model } => check(&model),
         Command::Emit { stage, model } => emit(stage, &model),
         Command::Run { model, solve } => crate::run::run(&model, &solve),
+        Command::Export {
+            format: ExportFormat::Prism,
+            model,
+            output,
+        } => export_prism(&model, output),
     }
 }
 
@@ -90,7 +115,10 @@ fn overrides(args: &ModelArgs) -> Result<Vec<Override>, String> {
     args.set
         .iter()
         .map(|s| match s.split_once('=') {
-            Some((n, v)) if !n.trim().is_empty() => Ok(Override { name: n.trim().to_string(), value: v.to_string() }),
+            Some((n, v)) if !n.trim().is_empty() => Ok(Override {
+                name: n.trim().to_string(),
+                value: v.to_string(),
+            }),
             _ => Err(format!("--set expects NAME=VALUE, got `{s}`")),
         })
         .collect()
@@ -123,7 +151,10 @@ pub fn front(args: &ModelArgs) -> Result<(Loaded, compiler::Front), i32> {
     let budget = u128::from(args.memory_limit) << 20;
     let front = compiler::front_end(&text, &sets, budget);
     if !front.diagnostics.is_empty() {
-        eprint!("{}", render::render(&front.diagnostics, &name, &text, color));
+        eprint!(
+            "{}",
+            render::render(&front.diagnostics, &name, &text, color)
+        );
     }
     if has_errors(&front.diagnostics) {
         return Err(1);
@@ -142,7 +173,11 @@ fn check(args: &ModelArgs) -> i32 {
             if warnings == 0 {
                 println!("{}: ok", loaded.name);
             } else {
-                println!("{}: ok, {warnings} warning{}", loaded.name, if warnings == 1 { "" } else { "s" });
+                println!(
+                    "{}: ok, {warnings} warning{}",
+                    loaded.name,
+                    if warnings == 1 { "" } else { "s" }
+                );
             }
             0
         }
@@ -151,7 +186,7 @@ fn check(args: &ModelArgs) -> i32 {
 }
 
 fn emit(stage: Stage, args: &ModelArgs) -> i32 {
-    let (_, f) = match front(args) {
+    let (loaded, f) = match front(args) {
         Ok(x) => x,
         Err(code) => return code,
     };
@@ -163,7 +198,7 @@ fn emit(stage: Stage, args: &ModelArgs) -> i32 {
         Stage::Model => compiler::model::print_model(model),
         Stage::Graph => compiler::graph::ModeGraph::new(model).to_dot(model),
         Stage::Kernel | Stage::Clif => {
-            let ir = match crate::run::lower(model, model.solve.use_, &f, args) {
+            let ir = match crate::run::lower(model, model.solve.use_, &loaded) {
                 Ok(ir) => ir,
                 Err(code) => return code,
             };
@@ -182,4 +217,50 @@ fn emit(stage: Stage, args: &ModelArgs) -> i32 {
     };
     print!("{text}");
     0
+}
+
+fn export_prism(args: &ModelArgs, output: Option<PathBuf>) -> i32 {
+    let (loaded, f) = match front(args) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let Some(model) = &f.model else { return 1 };
+    let use_ = if model.behaviors.is_empty() {
+        model.solve.use_
+    } else {
+        compiler::model::Use::Actions
+    };
+    let ir = match crate::run::lower(model, use_, &loaded) {
+        Ok(ir) => ir,
+        Err(code) => return code,
+    };
+    let export = match compiler::prism::export(&ir) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("error: cannot export {} to PRISM: {e}", loaded.name);
+            return 1;
+        }
+    };
+    match output {
+        None => {
+            print!("{}", export.model);
+            print!("// properties\n// {}", export.properties);
+            0
+        }
+        Some(path) => {
+            let props = path.with_extension("props");
+            let written = std::fs::write(&path, &export.model)
+                .and_then(|()| std::fs::write(&props, &export.properties));
+            match written {
+                Ok(()) => {
+                    println!("wrote {} and {}", path.display(), props.display());
+                    0
+                }
+                Err(e) => {
+                    eprintln!("error: cannot write {}: {e}", path.display());
+                    2
+                }
+            }
+        }
+    }
 }

@@ -7,7 +7,7 @@ use hybridc_compiler::interp::eval_expr;
 use hybridc_compiler::jit::CompiledKernel;
 use hybridc_compiler::lower::{self, KernelIr};
 use hybridc_compiler::model::{Method as ModelMethod, Model as Checked, Use, Value};
-use hybridc_compiler::{Front, render};
+use hybridc_compiler::render;
 use hybridc_runtime::{self as runtime, Model, NO_CHOICE, Progress, Solution, SolveOptions};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -67,13 +67,19 @@ enum UseArg {
 }
 
 /// Lowers the model, printing a diagnostic when this version cannot.
-pub fn lower(model: &Checked, use_: Use, f: &Front, args: &ModelArgs) -> Result<KernelIr, i32> {
-    let _ = f;
+pub fn lower(model: &Checked, use_: Use, loaded: &Loaded) -> Result<KernelIr, i32> {
     lower::lower(model, use_).map_err(|e| {
-        let name = args.file.display().to_string();
-        let text = std::fs::read_to_string(&args.file).unwrap_or_default();
-        let d = Diagnostic::error(codes::UNSUPPORTED, e.message, e.span).with_label("not supported yet");
-        eprint!("{}", render::render(&[d], &name, &text, std::io::stderr().is_terminal()));
+        let d = Diagnostic::error(codes::UNSUPPORTED, e.message, e.span)
+            .with_label("not supported yet");
+        eprint!(
+            "{}",
+            render::render(
+                &[d],
+                &loaded.name,
+                &loaded.text,
+                std::io::stderr().is_terminal()
+            )
+        );
         1
     })
 }
@@ -91,7 +97,9 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         Ok(x) => x,
         Err(code) => return code,
     };
-    let Some(model) = f.model.clone() else { return 1 };
+    let Some(model) = f.model.clone() else {
+        return 1;
+    };
     let front_s = t0.elapsed().as_secs_f64();
     let use_ = match opts.use_ {
         Some(UseArg::Actions) => Use::Actions,
@@ -112,17 +120,20 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         ModelMethod::PolicyIteration => runtime::Method::PolicyIteration,
         ModelMethod::IntervalIteration => runtime::Method::IntervalIteration,
         other => {
-            eprintln!("error: the method `{}` is not implemented yet; use value_iteration, policy_iteration or interval_iteration", other.name());
+            eprintln!(
+                "error: the method `{}` is not implemented yet; use value_iteration, policy_iteration or interval_iteration",
+                other.name()
+            );
             return 2;
         }
     };
     let tolerance = opts.tolerance.unwrap_or(model.solve.tolerance);
-    if !(tolerance > 0.0 && tolerance < 1.0) {
-        eprintln!("error: --tolerance must be in (0, 1), got {tolerance}");
+    if !(tolerance > 0.0 && tolerance <= 1.0) {
+        eprintln!("error: --tolerance must be in (0, 1], got {tolerance}");
         return 2;
     }
     let t1 = Instant::now();
-    let ir = match lower(&model, use_, &f, args) {
+    let ir = match lower(&model, use_, &loaded) {
         Ok(ir) => ir,
         Err(code) => return code,
     };
@@ -154,7 +165,10 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
     if let Some(bar) = &bar {
         let bar = bar.clone();
         options.progress = Some(Arc::new(move |p: &Progress| {
-            bar.set_message(format!("{:?} iteration {} residual {:.3e}", p.phase, p.iteration, p.residual));
+            bar.set_message(format!(
+                "{:?} iteration {} residual {:.3e}",
+                p.phase, p.iteration, p.residual
+            ));
             bar.tick();
         }));
     }
@@ -171,8 +185,20 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
             return 1;
         }
     };
-    let timings = Timings { front: front_s, compile: compile_s, solve: solve_s };
-    report(&loaded, &model, &ir, kernel.as_ref(), &solution, &timings, opts)
+    let timings = Timings {
+        front: front_s,
+        compile: compile_s,
+        solve: solve_s,
+    };
+    report(
+        &loaded,
+        &model,
+        &ir,
+        kernel.as_ref(),
+        &solution,
+        &timings,
+        opts,
+    )
 }
 
 fn progress_bar() -> Option<indicatif::ProgressBar> {
@@ -186,7 +212,12 @@ fn progress_bar() -> Option<indicatif::ProgressBar> {
 }
 
 /// The states where a start declaration holds (all existing states when there is none).
-fn start_states(model: &Checked, ir: &KernelIr, kernel: &dyn Model, solution: &Solution) -> Vec<usize> {
+fn start_states(
+    model: &Checked,
+    ir: &KernelIr,
+    kernel: &dyn Model,
+    solution: &Solution,
+) -> Vec<usize> {
     let interp_exists = hybridc_compiler::interp::Interpreter::new(ir.clone());
     let n = kernel.num_states();
     let mut out = Vec::new();
@@ -197,7 +228,8 @@ fn start_states(model: &Checked, ir: &KernelIr, kernel: &dyn Model, solution: &S
         let (mode, vars) = ir.layout.decode(s as u64);
         let holds = model.starts.is_empty()
             || model.starts.iter().any(|st| {
-                st.mode.is_none_or(|m| m == mode) && matches!(eval_expr(&st.guard, &vars), Ok(Value::Bool(true)))
+                st.mode.is_none_or(|m| m == mode)
+                    && matches!(eval_expr(&st.guard, &vars), Ok(Value::Bool(true)))
             });
         if holds {
             out.push(s);
@@ -217,10 +249,20 @@ fn fmt_value(v: f64) -> String {
     }
 }
 
-fn report(loaded: &Loaded, model: &Checked, ir: &KernelIr, kernel: &dyn Model, sol: &Solution, t: &Timings, opts: &SolveArgs) -> i32 {
+fn report(
+    loaded: &Loaded,
+    model: &Checked,
+    ir: &KernelIr,
+    kernel: &dyn Model,
+    sol: &Solution,
+    t: &Timings,
+    opts: &SolveArgs,
+) -> i32 {
     let exists = hybridc_compiler::interp::Interpreter::new(ir.clone());
     let n = kernel.num_states();
-    let existing: Vec<usize> = (0..n).filter(|s| exists.state_exists(*s).unwrap_or(false)).collect();
+    let existing: Vec<usize> = (0..n)
+        .filter(|s| exists.state_exists(*s).unwrap_or(false))
+        .collect();
     let mut buf = Vec::new();
     let mut choices = 0usize;
     for s in &existing {
@@ -231,33 +273,76 @@ fn report(loaded: &Loaded, model: &Checked, ir: &KernelIr, kernel: &dyn Model, s
         }
     }
     let starts = start_states(model, ir, kernel, sol);
-    let start_mean = if starts.is_empty() { f64::NAN } else { starts.iter().map(|s| sol.values[*s]).sum::<f64>() / starts.len() as f64 };
+    let start_mean = if starts.is_empty() {
+        f64::NAN
+    } else {
+        starts.iter().map(|s| sol.values[*s]).sum::<f64>() / starts.len() as f64
+    };
     let method = sol.method.to_string();
     let mut out = String::new();
     use std::fmt::Write as _;
     let _ = writeln!(out, "model      {} ({})", model.name, loaded.name);
-    let _ = writeln!(out, "states     {} ({} modes; {} in the index space)", existing.len(), ir.layout.modes.len(), n);
+    let _ = writeln!(
+        out,
+        "states     {} ({} modes; {} in the index space)",
+        existing.len(),
+        ir.layout.modes.len(),
+        n
+    );
     let _ = writeln!(out, "choices    {choices} (allowed state-choice pairs)");
-    let _ = writeln!(out, "method     {method}{}", if opts.interpret { " (interpreted)" } else { " (compiled kernel)" });
+    let _ = writeln!(
+        out,
+        "method     {method}{}",
+        if opts.interpret {
+            " (interpreted)"
+        } else {
+            " (compiled kernel)"
+        }
+    );
     let _ = writeln!(out, "iterations {} ({} sweeps)", sol.iterations, sol.sweeps);
     let _ = writeln!(out, "residual   {:.3e}", sol.residual);
-    let _ = writeln!(out, "seconds    front end {:.3}, compile {:.3}, solve {:.3}", t.front, t.compile, t.solve);
-    let _ = writeln!(out, "start      {} state{}, expected value {}", starts.len(), if starts.len() == 1 { "" } else { "s" }, fmt_value(start_mean));
+    let _ = writeln!(
+        out,
+        "seconds    front end {:.3}, compile {:.3}, solve {:.3}",
+        t.front, t.compile, t.solve
+    );
+    let _ = writeln!(
+        out,
+        "start      {} state{}, expected value {}",
+        starts.len(),
+        if starts.len() == 1 { "" } else { "s" },
+        fmt_value(start_mean)
+    );
     for s in starts.iter().take(10) {
-        let _ = writeln!(out, "  {} = {}", kernel.state_name(*s), fmt_value(sol.values[*s]));
+        let _ = writeln!(
+            out,
+            "  {} = {}",
+            kernel.state_name(*s),
+            fmt_value(sol.values[*s])
+        );
     }
     print!("{out}");
-    if let Some(dir) = &opts.out {
-        if let Err(e) = write_outputs(dir, model, ir, kernel, sol, &existing, &starts, choices, t) {
-            eprintln!("error: cannot write {}: {e}", dir.display());
-            return 2;
-        }
+    if let Some(dir) = &opts.out
+        && let Err(e) = write_outputs(dir, model, ir, kernel, sol, &existing, &starts, choices, t)
+    {
+        eprintln!("error: cannot write {}: {e}", dir.display());
+        return 2;
     }
     0
 }
 
 #[allow(clippy::too_many_arguments)]
-fn write_outputs(dir: &PathBuf, model: &Checked, ir: &KernelIr, kernel: &dyn Model, sol: &Solution, existing: &[usize], starts: &[usize], choices: usize, t: &Timings) -> std::io::Result<()> {
+fn write_outputs(
+    dir: &PathBuf,
+    model: &Checked,
+    ir: &KernelIr,
+    kernel: &dyn Model,
+    sol: &Solution,
+    existing: &[usize],
+    starts: &[usize],
+    choices: usize,
+    t: &Timings,
+) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     let file = std::fs::File::create(dir.join("values.csv"))?;
     let mut w = std::io::BufWriter::new(file);
@@ -271,8 +356,19 @@ fn write_outputs(dir: &PathBuf, model: &Checked, ir: &KernelIr, kernel: &dyn Mod
     for &s in existing {
         let (mode, vars) = ir.layout.decode(s as u64);
         let vars: Vec<String> = vars.iter().map(i64::to_string).collect();
-        let action = if sol.policy[s] == NO_CHOICE { String::new() } else { kernel.choice_name(sol.policy[s]) };
-        write!(w, "{},{},{},{}", ir.layout.modes[mode], vars.join(","), fmt_value(sol.values[s]), action)?;
+        let action = if sol.policy[s] == NO_CHOICE {
+            String::new()
+        } else {
+            kernel.choice_name(sol.policy[s])
+        };
+        write!(
+            w,
+            "{},{},{},{}",
+            ir.layout.modes[mode],
+            vars.join(","),
+            fmt_value(sol.values[s]),
+            action
+        )?;
         if let (Some(lo), Some(hi)) = (&sol.lower, &sol.upper) {
             write!(w, ",{},{}", fmt_value(lo[s]), fmt_value(hi[s]))?;
         }
@@ -295,10 +391,17 @@ fn write_outputs(dir: &PathBuf, model: &Checked, ir: &KernelIr, kernel: &dyn Mod
         "seconds": { "front_end": t.front, "compile": t.compile, "solve": t.solve },
         "start": start_values,
     });
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )?;
     Ok(())
 }
 
 fn json_number(v: f64) -> serde_json::Value {
-    if v.is_finite() { serde_json::json!(v) } else { serde_json::json!(fmt_value(v)) }
+    if v.is_finite() {
+        serde_json::json!(v)
+    } else {
+        serde_json::json!(fmt_value(v))
+    }
 }

@@ -458,7 +458,12 @@ pub fn format_real(v: f64) -> String {
 /// Prints the whole tree: one declaration per line with its span, nested items indented.
 pub fn print_file(file: &File) -> String {
     let mut out = String::new();
-    let _ = writeln!(out, "system {} @{}", file.system.name, span(file.system.span));
+    let _ = writeln!(
+        out,
+        "system {} @{}",
+        file.system.name,
+        span(file.system.span)
+    );
     for item in &file.items {
         write_item(&mut out, item);
     }
@@ -614,7 +619,9 @@ fn write_branches(out: &mut String, branches: &[Branch], indent: &str) {
             .map(|u| {
                 let v = match &u.value {
                     UpdateValue::Expr(e) => print_expr(e),
-                    UpdateValue::Any(a, c) => format!("any in [{}, {}]", print_expr(a), print_expr(c)),
+                    UpdateValue::Any(a, c) => {
+                        format!("any in [{}, {}]", print_expr(a), print_expr(c))
+                    }
                     UpdateValue::OneOf(vs) => {
                         let vs: Vec<String> = vs.iter().map(print_expr).collect();
                         format!("one of {{{}}}", vs.join(", "))
@@ -640,7 +647,12 @@ fn write_mode_item(out: &mut String, item: &ModeItem, indent: &str) {
             }
         }
         ModeItemKind::Running(t) => {
-            let _ = writeln!(out, "{indent}{} {} @{at}", t.word.as_str(), print_expr(&t.value));
+            let _ = writeln!(
+                out,
+                "{indent}{} {} @{at}",
+                t.word.as_str(),
+                print_expr(&t.value)
+            );
         }
         ModeItemKind::Action(a) => {
             let g = a
@@ -648,7 +660,12 @@ fn write_mode_item(out: &mut String, item: &ModeItem, indent: &str) {
                 .as_ref()
                 .map(|g| format!(" when {}", print_expr(g)))
                 .unwrap_or_default();
-            let _ = writeln!(out, "{indent}action {}{g}{} @{at}", a.name.name, term(&a.term));
+            let _ = writeln!(
+                out,
+                "{indent}action {}{g}{} @{at}",
+                a.name.name,
+                term(&a.term)
+            );
             write_branches(out, &a.branches, indent);
         }
         ModeItemKind::Jump(j) | ModeItemKind::Switch(j) => {

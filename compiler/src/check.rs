@@ -39,6 +39,8 @@ pub fn check(file: &ast::File, overrides: &[Override]) -> (Option<Model>, Vec<Di
 
 #[derive(Clone, Debug)]
 enum Name {
+    /// A declaration with an error: uses of it report nothing more.
+    Poisoned,
     Const(Value),
     Let(Option<TExpr>),
     State(usize),
@@ -170,7 +172,9 @@ impl<'o> Checker<'o> {
                 )
                 .with_label("declared again here")
                 .with_secondary(first, "first declared here")
-                .with_help("constants, lets, state variables and controls share one namespace; rename one"),
+                .with_help(
+                    "constants, lets, state variables and controls share one namespace; rename one",
+                ),
             );
             return;
         }
@@ -217,17 +221,28 @@ impl<'o> Checker<'o> {
                 let b = self.expr(b, scope);
                 let (c, a, b) = (c?, a?, b?);
                 if c.ty != Type::Bool {
-                    return self.mismatch(c.span, "a bool condition", &c, "compare it, e.g. `x > 0`");
+                    return self.mismatch(
+                        c.span,
+                        "a bool condition",
+                        &c,
+                        "compare it, e.g. `x > 0`",
+                    );
                 }
                 let (a, b, ty) = match (a.ty, b.ty) {
                     (x, y) if x == y => (a, b, x),
-                    (Type::Int, Type::Real) | (Type::Real, Type::Int) => (to_real(a), to_real(b), Type::Real),
+                    (Type::Int, Type::Real) | (Type::Real, Type::Int) => {
+                        (to_real(a), to_real(b), Type::Real)
+                    }
                     _ => {
                         let (at, bt) = (a.ty, b.ty);
                         self.err(
                             Diagnostic::error(
                                 codes::TYPE_MISMATCH,
-                                format!("the branches of `if` have different types: {} and {}", at.name(), bt.name()),
+                                format!(
+                                    "the branches of `if` have different types: {} and {}",
+                                    at.name(),
+                                    bt.name()
+                                ),
                                 span,
                             )
                             .with_secondary(a.span, format!("this is {}", at.name()))
@@ -246,7 +261,11 @@ impl<'o> Checker<'o> {
                 }
             }
             ExprKind::Call(f, args) => self.call(f, args, span, scope)?,
-            ExprKind::Blocked | ExprKind::Jumped | ExprKind::Steps | ExprKind::Time | ExprKind::InMode(_) => {
+            ExprKind::Blocked
+            | ExprKind::Jumped
+            | ExprKind::Steps
+            | ExprKind::Time
+            | ExprKind::InMode(_) => {
                 if !scope.condition {
                     let word = match &e.kind {
                         ExprKind::Blocked => "blocked",
@@ -258,7 +277,9 @@ impl<'o> Checker<'o> {
                     self.err(
                         Diagnostic::error(
                             codes::CONDITION_ONLY,
-                            format!("`{word}` is only meaningful in a behavior's `until` condition"),
+                            format!(
+                                "`{word}` is only meaningful in a behavior's `until` condition"
+                            ),
                             span,
                         )
                         .with_label(format!("not allowed in {}", scope.what)),
@@ -266,13 +287,33 @@ impl<'o> Checker<'o> {
                     return None;
                 }
                 match &e.kind {
-                    ExprKind::Blocked => TExpr { kind: TExprKind::Blocked, ty: Type::Bool, span },
-                    ExprKind::Jumped => TExpr { kind: TExprKind::Jumped, ty: Type::Bool, span },
-                    ExprKind::Steps => TExpr { kind: TExprKind::Steps, ty: Type::Int, span },
-                    ExprKind::Time => TExpr { kind: TExprKind::Time, ty: Type::Real, span },
+                    ExprKind::Blocked => TExpr {
+                        kind: TExprKind::Blocked,
+                        ty: Type::Bool,
+                        span,
+                    },
+                    ExprKind::Jumped => TExpr {
+                        kind: TExprKind::Jumped,
+                        ty: Type::Bool,
+                        span,
+                    },
+                    ExprKind::Steps => TExpr {
+                        kind: TExprKind::Steps,
+                        ty: Type::Int,
+                        span,
+                    },
+                    ExprKind::Time => TExpr {
+                        kind: TExprKind::Time,
+                        ty: Type::Real,
+                        span,
+                    },
                     ExprKind::InMode(m) => {
                         let i = self.mode_ref(m)?;
-                        TExpr { kind: TExprKind::InMode(i), ty: Type::Bool, span }
+                        TExpr {
+                            kind: TExprKind::InMode(i),
+                            ty: Type::Bool,
+                            span,
+                        }
                     }
                     _ => return None,
                 }
@@ -302,12 +343,15 @@ impl<'o> Checker<'o> {
             if let Some(s) = suggestion {
                 d = d.with_help(format!("did you mean `{s}`?"));
             } else {
-                d = d.with_help("declare it with `const`, `let`, `state` or `control` before its use");
+                d = d.with_help(
+                    "declare it with `const`, `let`, `state` or `control` before its use",
+                );
             }
             self.err(d);
             return None;
         };
         match name {
+            Name::Poisoned => None,
             Name::Const(v) => Some(lit(v, span)),
             Name::Let(None) => None,
             Name::Let(Some(e)) => {
@@ -315,7 +359,10 @@ impl<'o> Checker<'o> {
                     self.err(
                         Diagnostic::error(
                             codes::NOT_CONSTANT,
-                            format!("`{n}` depends on the state, but {} is needed here", scope.what),
+                            format!(
+                                "`{n}` depends on the state, but {} is needed here",
+                                scope.what
+                            ),
                             span,
                         )
                         .with_help("use a `const` here"),
@@ -326,7 +373,10 @@ impl<'o> Checker<'o> {
                     self.err(
                         Diagnostic::error(
                             codes::TYPE_MISMATCH,
-                            format!("`{n}` uses a control, which is not available in {}", scope.what),
+                            format!(
+                                "`{n}` uses a control, which is not available in {}",
+                                scope.what
+                            ),
                             span,
                         )
                         .with_help("controls may appear in flows and running costs only"),
@@ -351,7 +401,11 @@ impl<'o> Checker<'o> {
                     return None;
                 }
                 let ty = self.state_types.get(i).copied().unwrap_or(Type::Real);
-                Some(TExpr { kind: TExprKind::State(i), ty, span })
+                Some(TExpr {
+                    kind: TExprKind::State(i),
+                    ty,
+                    span,
+                })
             }
             Name::Control(i) => {
                 if !scope.control {
@@ -366,9 +420,21 @@ impl<'o> Checker<'o> {
                     );
                     return None;
                 }
-                Some(TExpr { kind: TExprKind::Control(i), ty: Type::Real, span })
+                Some(TExpr {
+                    kind: TExprKind::Control(i),
+                    ty: Type::Real,
+                    span,
+                })
             }
         }
+    }
+}
+
+fn with_article(t: Type) -> &'static str {
+    match t {
+        Type::Int => "an int",
+        Type::Real => "a real",
+        Type::Bool => "a bool",
     }
 }
 
@@ -382,8 +448,13 @@ fn is_constant_free(e: &TExpr) -> bool {
     e.visit(&mut |x| {
         if matches!(
             x.kind,
-            TExprKind::State(_) | TExprKind::Control(_) | TExprKind::Blocked | TExprKind::Jumped
-                | TExprKind::Steps | TExprKind::Time | TExprKind::InMode(_)
+            TExprKind::State(_)
+                | TExprKind::Control(_)
+                | TExprKind::Blocked
+                | TExprKind::Jumped
+                | TExprKind::Steps
+                | TExprKind::Time
+                | TExprKind::InMode(_)
         ) {
             free = false;
         }
@@ -399,7 +470,12 @@ impl Checker<'_> {
                 for x in [&a, &b] {
                     if x.ty != Type::Bool {
                         let sym = op.symbol();
-                        return self.mismatch(x.span, &format!("a bool operand of `{sym}`"), x, "compare it, e.g. `x > 0`");
+                        return self.mismatch(
+                            x.span,
+                            &format!("a bool operand of `{sym}`"),
+                            x,
+                            "compare it, e.g. `x > 0`",
+                        );
                     }
                 }
                 (a, b, Type::Bool)
@@ -412,7 +488,12 @@ impl Checker<'_> {
                     (Type::Bool, _) | (_, Type::Bool) => {
                         let x = if a.ty == Type::Bool { a } else { b };
                         let sym = op.symbol();
-                        return self.mismatch(x.span, &format!("a number operand of `{sym}`"), &x, "bools can only be compared with `==` and `!=` to bools");
+                        return self.mismatch(
+                            x.span,
+                            &format!("a number operand of `{sym}`"),
+                            &x,
+                            "bools can only be compared with `==` and `!=` to bools",
+                        );
                     }
                     _ => (to_real(a), to_real(b), Type::Bool),
                 }
@@ -421,7 +502,12 @@ impl Checker<'_> {
                 for x in [&a, &b] {
                     if x.ty == Type::Bool {
                         let sym = op.symbol();
-                        return self.mismatch(x.span, &format!("a number operand of `{sym}`"), x, "write `if c then 1 else 0` to turn a bool into a number");
+                        return self.mismatch(
+                            x.span,
+                            &format!("a number operand of `{sym}`"),
+                            x,
+                            "write `if c then 1 else 0` to turn a bool into a number",
+                        );
                     }
                 }
                 if matches!(op, Div | Pow) || a.ty == Type::Real || b.ty == Type::Real {
@@ -439,10 +525,15 @@ impl Checker<'_> {
     }
 
     fn call(&mut self, f: &Ident, args: &[ast::Expr], span: Span, scope: Scope) -> Option<TExpr> {
-        let Some((func, _, arity)) = Func::ALL.iter().find(|(_, n, _)| *n == f.name).copied() else {
+        let Some((func, _, arity)) = Func::ALL.iter().find(|(_, n, _)| *n == f.name).copied()
+        else {
             let names = Func::ALL.iter().map(|(_, n, _)| *n);
-            let mut d = Diagnostic::error(codes::BAD_CALL, format!("unknown function `{}`", f.name), f.span)
-                .with_label("not a built-in function");
+            let mut d = Diagnostic::error(
+                codes::BAD_CALL,
+                format!("unknown function `{}`", f.name),
+                f.span,
+            )
+            .with_label("not a built-in function");
             d = match closest(&f.name, names) {
                 Some(s) => d.with_help(format!("did you mean `{s}`?")),
                 None => d.with_note("the functions are abs min max sqrt exp ln sin cos tan atan2 tanh floor ceil round clamp sign"),
@@ -454,7 +545,13 @@ impl Checker<'_> {
             self.err(
                 Diagnostic::error(
                     codes::BAD_CALL,
-                    format!("`{}` takes {arity} argument{}, but {} {} given", f.name, if arity == 1 { "" } else { "s" }, args.len(), if args.len() == 1 { "was" } else { "were" }),
+                    format!(
+                        "`{}` takes {arity} argument{}, but {} {} given",
+                        f.name,
+                        if arity == 1 { "" } else { "s" },
+                        args.len(),
+                        if args.len() == 1 { "was" } else { "were" }
+                    ),
                     span,
                 )
                 .with_label("wrong number of arguments"),
@@ -465,10 +562,18 @@ impl Checker<'_> {
         let mut args: Vec<TExpr> = checked.into_iter().collect::<Option<_>>()?;
         for a in &args {
             if a.ty == Type::Bool {
-                return self.mismatch(a.span, &format!("a number argument of `{}`", f.name), a, "functions take numbers");
+                return self.mismatch(
+                    a.span,
+                    &format!("a number argument of `{}`", f.name),
+                    a,
+                    "functions take numbers",
+                );
             }
         }
-        let polymorphic = matches!(func, Func::Abs | Func::Min | Func::Max | Func::Clamp | Func::Sign);
+        let polymorphic = matches!(
+            func,
+            Func::Abs | Func::Min | Func::Max | Func::Clamp | Func::Sign
+        );
         let all_int = args.iter().all(|a| a.ty == Type::Int);
         let ty = match func {
             Func::Floor | Func::Ceil | Func::Round => Type::Int,
@@ -479,7 +584,11 @@ impl Checker<'_> {
         if !(all_int && (polymorphic || rounding)) {
             args = args.into_iter().map(to_real).collect();
         }
-        self.fold(TExpr { kind: TExprKind::Call(func, args), ty, span })
+        self.fold(TExpr {
+            kind: TExprKind::Call(func, args),
+            ty,
+            span,
+        })
     }
 
     /// Folds a node whose operands are all constants.
@@ -507,8 +616,12 @@ impl Checker<'_> {
             Ok(v) => Some(lit(v, span)),
             Err(eval::EvalError(msg)) => {
                 self.err(
-                    Diagnostic::error(codes::CONST_EVAL, format!("cannot evaluate this constant: {msg}"), span)
-                        .with_label(msg),
+                    Diagnostic::error(
+                        codes::CONST_EVAL,
+                        format!("cannot evaluate this constant: {msg}"),
+                        span,
+                    )
+                    .with_label(msg),
                 );
                 None
             }
@@ -521,8 +634,12 @@ impl Checker<'_> {
             Some(v) => Some(v),
             None => {
                 self.err(
-                    Diagnostic::error(codes::NOT_CONSTANT, "expected a constant expression", e.span)
-                        .with_help("only constants and numbers may appear here"),
+                    Diagnostic::error(
+                        codes::NOT_CONSTANT,
+                        "expected a constant expression",
+                        e.span,
+                    )
+                    .with_help("only constants and numbers may appear here"),
                 );
                 None
             }
@@ -532,7 +649,11 @@ impl Checker<'_> {
     fn const_real(&mut self, e: &ast::Expr) -> Option<f64> {
         match self.constant(e)? {
             Value::Bool(_) => {
-                self.err(Diagnostic::error(codes::TYPE_MISMATCH, "expected a number, found bool", e.span));
+                self.err(Diagnostic::error(
+                    codes::TYPE_MISMATCH,
+                    "expected a number, found bool",
+                    e.span,
+                ));
                 None
             }
             v => Some(v.as_f64()),
@@ -544,8 +665,12 @@ impl Checker<'_> {
             Value::Int(v) => Some(v),
             v => {
                 self.err(
-                    Diagnostic::error(codes::TYPE_MISMATCH, format!("{what} must be an int, found {}", v.ty().name()), e.span)
-                        .with_help("write a whole number, or use `floor`/`round`"),
+                    Diagnostic::error(
+                        codes::TYPE_MISMATCH,
+                        format!("{what} must be an int, found {}", v.ty().name()),
+                        e.span,
+                    )
+                    .with_help("write a whole number, or use `floor`/`round`"),
                 );
                 None
             }
@@ -588,7 +713,10 @@ impl Checker<'_> {
                 span,
             )
             .with_label(format!("write `{}` here", expected.as_str()))
-            .with_help(format!("the objective is `{objective}`, so every term says `{}`", expected.as_str()));
+            .with_help(format!(
+                "the objective is `{objective}`, so every term says `{}`",
+                expected.as_str()
+            ));
             if let Some(s) = self.sense_span {
                 d = d.with_secondary(s, "the objective is declared here");
             } else {
@@ -602,9 +730,14 @@ impl Checker<'_> {
         if let Some(i) = self.mode_names.iter().position(|(n, _)| *n == m.name) {
             return Some(i);
         }
-        let s = closest(&m.name, self.mode_names.iter().map(|(n, _)| n.as_str())).map(str::to_string);
-        let mut d = Diagnostic::error(codes::UNKNOWN_MODE, format!("unknown mode `{}`", m.name), m.span)
-            .with_label("no mode has this name");
+        let s =
+            closest(&m.name, self.mode_names.iter().map(|(n, _)| n.as_str())).map(str::to_string);
+        let mut d = Diagnostic::error(
+            codes::UNKNOWN_MODE,
+            format!("unknown mode `{}`", m.name),
+            m.span,
+        )
+        .with_label("no mode has this name");
         if let Some(s) = s {
             d = d.with_help(format!("did you mean `{s}`?"));
         } else {
@@ -620,8 +753,12 @@ impl Checker<'_> {
             Some((Name::State(i), _)) => Some(*i),
             Some(_) => {
                 self.err(
-                    Diagnostic::error(codes::BAD_UPDATE, format!("`{}` is not a state variable, so {what}", id.name), id.span)
-                        .with_label("not a state variable"),
+                    Diagnostic::error(
+                        codes::BAD_UPDATE,
+                        format!("`{}` is not a state variable, so {what}", id.name),
+                        id.span,
+                    )
+                    .with_label("not a state variable"),
                 );
                 None
             }
@@ -648,11 +785,21 @@ impl Checker<'_> {
         // Objective first: the cost/reward word rule applies to every term.
         let mut objective_seen: Option<Span> = None;
         for item in &file.items {
-            if let ItemKind::Objective { sense, sense_span, word, word_span } = &item.kind {
+            if let ItemKind::Objective {
+                sense,
+                sense_span,
+                word,
+                word_span,
+            } = &item.kind
+            {
                 if let Some(first) = objective_seen {
                     self.err(
-                        Diagnostic::error(codes::DUPLICATE_DECL, "the objective is declared twice", item.span)
-                            .with_secondary(first, "first declared here"),
+                        Diagnostic::error(
+                            codes::DUPLICATE_DECL,
+                            "the objective is declared twice",
+                            item.span,
+                        )
+                        .with_secondary(first, "first declared here"),
                     );
                     continue;
                 }
@@ -683,9 +830,15 @@ impl Checker<'_> {
         if !explicit_modes.is_empty() {
             for mi in &top_items {
                 self.err(
-                    Diagnostic::error(codes::MISPLACED, "this declaration belongs inside a `mode` block", mi.span)
-                        .with_label("written at top level")
-                        .with_help("a model with `mode` blocks has no implicit mode; move it into one of them"),
+                    Diagnostic::error(
+                        codes::MISPLACED,
+                        "this declaration belongs inside a `mode` block",
+                        mi.span,
+                    )
+                    .with_label("written at top level")
+                    .with_help(
+                        "a model with `mode` blocks has no implicit mode; move it into one of them",
+                    ),
                 );
             }
         }
@@ -696,28 +849,35 @@ impl Checker<'_> {
             if let Some((_, first)) = self.mode_names.iter().find(|(m, _)| *m == n.name) {
                 let first = *first;
                 self.err(
-                    Diagnostic::error(codes::DUPLICATE_NAME, format!("mode `{}` is declared twice", n.name), n.span)
-                        .with_secondary(first, "first declared here"),
+                    Diagnostic::error(
+                        codes::DUPLICATE_NAME,
+                        format!("mode `{}` is declared twice", n.name),
+                        n.span,
+                    )
+                    .with_secondary(first, "first declared here"),
                 );
             }
             self.mode_names.push((n.name.clone(), n.span));
         }
 
-        let settings = self.settings(file);
-
         // Constants, lets, states and controls, in declaration order.
         let mut consts = Vec::new();
         let mut states = Vec::new();
         let mut controls = Vec::new();
+        // Constants first (each may use the ones before it), so that every later declaration
+        // and setting may use any constant.
+        for item in &file.items {
+            if let ItemKind::Const(n, e) = &item.kind {
+                let v = self.const_value(n, e);
+                if let Some(v) = v {
+                    consts.push((n.name.clone(), v));
+                }
+                self.declare(n, v.map_or(Name::Poisoned, Name::Const));
+            }
+        }
+        let settings = self.settings(file);
         for item in &file.items {
             match &item.kind {
-                ItemKind::Const(n, e) => {
-                    let v = self.const_value(n, e);
-                    if let Some(v) = v {
-                        consts.push((n.name.clone(), v));
-                    }
-                    self.declare(n, Name::Const(v.unwrap_or(Value::Int(0))));
-                }
                 ItemKind::Let(n, e) => {
                     let t = self.expr(e, DYNAMIC);
                     self.declare(n, Name::Let(t));
@@ -730,9 +890,13 @@ impl Checker<'_> {
                             match (lo_v, hi_v) {
                                 (Some(l), Some(h)) if l > h => {
                                     self.err(
-                                        Diagnostic::error(codes::EMPTY_RANGE, format!("the range {l}..{h} of `{}` is empty", n.name), lo.span.to(hi.span))
-                                            .with_label("low end above high end")
-                                            .with_help("ranges are inclusive and written low..high"),
+                                        Diagnostic::error(
+                                            codes::EMPTY_RANGE,
+                                            format!("the range {l}..{h} of `{}` is empty", n.name),
+                                            lo.span.to(hi.span),
+                                        )
+                                        .with_label("low end above high end")
+                                        .with_help("ranges are inclusive and written low..high"),
                                     );
                                     None
                                 }
@@ -743,7 +907,8 @@ impl Checker<'_> {
                         ast::StateDomain::Real(lo, hi) => {
                             let idx = states.len();
                             let points = settings.grid.get(&idx).copied().unwrap_or(DEFAULT_GRID);
-                            self.interval(n, lo, hi).map(|(lo, hi)| Domain::Real { lo, hi, points })
+                            self.interval(n, lo, hi)
+                                .map(|(lo, hi)| Domain::Real { lo, hi, points })
                         }
                     };
                     let ty = match d {
@@ -755,7 +920,14 @@ impl Checker<'_> {
                         let i = states.len();
                         states.push(StateVar {
                             name: n.name.clone(),
-                            domain: domain.unwrap_or(Domain::Int { lo: 0, hi: 0 }),
+                            domain: domain.unwrap_or(match ty {
+                                Type::Int => Domain::Int { lo: 0, hi: 0 },
+                                _ => Domain::Real {
+                                    lo: 0.0,
+                                    hi: 1.0,
+                                    points: 2,
+                                },
+                            }),
                             span: n.span,
                         });
                         self.declare(n, Name::State(i));
@@ -767,11 +939,14 @@ impl Checker<'_> {
                     let idx = controls.len();
                     let domain = match d {
                         ast::ControlDomain::Real(lo, hi) => {
-                            let levels = settings.levels.get(&idx).copied().unwrap_or(DEFAULT_LEVELS);
-                            self.interval(n, lo, hi).map(|(lo, hi)| ControlDomain::Real { lo, hi, levels })
+                            let levels =
+                                settings.levels.get(&idx).copied().unwrap_or(DEFAULT_LEVELS);
+                            self.interval(n, lo, hi)
+                                .map(|(lo, hi)| ControlDomain::Real { lo, hi, levels })
                         }
                         ast::ControlDomain::Set(vs) => {
-                            let vals: Vec<Option<f64>> = vs.iter().map(|v| self.const_real(v)).collect();
+                            let vals: Vec<Option<f64>> =
+                                vs.iter().map(|v| self.const_real(v)).collect();
                             let vals: Option<Vec<f64>> = vals.into_iter().collect();
                             vals.map(ControlDomain::Set)
                         }
@@ -795,7 +970,10 @@ impl Checker<'_> {
                 let known: Vec<&str> = consts.iter().map(|(n, _)| n.as_str()).collect();
                 let mut d = Diagnostic::error(
                     codes::BAD_OVERRIDE,
-                    format!("`--set {}={}` names no constant of this model", o.name, o.value),
+                    format!(
+                        "`--set {}={}` names no constant of this model",
+                        o.name, o.value
+                    ),
                     file.system.span,
                 )
                 .with_label("in this model");
@@ -820,8 +998,12 @@ impl Checker<'_> {
                 ItemKind::Discount(e) | ItemKind::DiscountRate(e) => {
                     if let Some(first) = discount_seen {
                         self.err(
-                            Diagnostic::error(codes::DUPLICATE_DECL, "the discount is declared twice", item.span)
-                                .with_secondary(first, "first declared here"),
+                            Diagnostic::error(
+                                codes::DUPLICATE_DECL,
+                                "the discount is declared twice",
+                                item.span,
+                            )
+                            .with_secondary(first, "first declared here"),
                         );
                         continue;
                     }
@@ -830,17 +1012,31 @@ impl Checker<'_> {
                     if let Some(v) = self.const_real(e) {
                         if rate && v < 0.0 {
                             self.err(
-                                Diagnostic::error(codes::DISCOUNT_RANGE, format!("the discount rate {v} is negative"), e.span)
-                                    .with_help("a rate lambda >= 0 discounts by exp(-lambda * t)"),
+                                Diagnostic::error(
+                                    codes::DISCOUNT_RANGE,
+                                    format!("the discount rate {v} is negative"),
+                                    e.span,
+                                )
+                                .with_help("a rate lambda >= 0 discounts by exp(-lambda * t)"),
                             );
-                        } else if !rate && !(v > 0.0 && v <= 1.0) {
+                        } else if !(rate || v > 0.0 && v <= 1.0) {
                             self.err(
-                                Diagnostic::error(codes::DISCOUNT_RANGE, format!("the discount factor {v} is outside (0, 1]"), e.span)
-                                    .with_label("must be above 0 and at most 1")
-                                    .with_help("for a continuous-time rate write `discount rate LAMBDA`"),
+                                Diagnostic::error(
+                                    codes::DISCOUNT_RANGE,
+                                    format!("the discount factor {v} is outside (0, 1]"),
+                                    e.span,
+                                )
+                                .with_label("must be above 0 and at most 1")
+                                .with_help(
+                                    "for a continuous-time rate write `discount rate LAMBDA`",
+                                ),
                             );
                         } else {
-                            discount = if rate { Discount::Rate(v) } else { Discount::Factor(v) };
+                            discount = if rate {
+                                Discount::Rate(v)
+                            } else {
+                                Discount::Factor(v)
+                            };
                         }
                     }
                 }
@@ -848,12 +1044,20 @@ impl Checker<'_> {
                     let guard = self.typed(g, GUARD, Type::Bool, "a target condition");
                     let terminal = t.as_ref().map(|t| self.term(t, GUARD));
                     if let (Some(guard), Some(terminal)) = (guard, lift(terminal)) {
-                        targets.push(Target { guard, terminal, span: item.span });
+                        targets.push(Target {
+                            guard,
+                            terminal,
+                            span: item.span,
+                        });
                     }
                 }
                 ItemKind::Start(g) => {
                     if let Some(guard) = self.typed(g, GUARD, Type::Bool, "a start condition") {
-                        starts.push(Start { mode: None, guard, span: item.span });
+                        starts.push(Start {
+                            mode: None,
+                            guard,
+                            span: item.span,
+                        });
                     }
                 }
                 ItemKind::StartIn(m, g) => {
@@ -863,7 +1067,11 @@ impl Checker<'_> {
                         None => Some(lit(Value::Bool(true), m.span)),
                     };
                     if let (Some(mode), Some(guard)) = (mode, guard) {
-                        starts.push(Start { mode: Some(mode), guard, span: item.span });
+                        starts.push(Start {
+                            mode: Some(mode),
+                            guard,
+                            span: item.span,
+                        });
                     }
                 }
                 ItemKind::Forbid(g) => {
@@ -893,8 +1101,12 @@ impl Checker<'_> {
                 if let Some((_, first)) = behavior_names.iter().find(|(n, _)| *n == b.name.name) {
                     let first = *first;
                     self.err(
-                        Diagnostic::error(codes::DUPLICATE_NAME, format!("behavior `{}` is declared twice", b.name.name), b.name.span)
-                            .with_secondary(first, "first declared here"),
+                        Diagnostic::error(
+                            codes::DUPLICATE_NAME,
+                            format!("behavior `{}` is declared twice", b.name.name),
+                            b.name.span,
+                        )
+                        .with_secondary(first, "first declared here"),
                     );
                     continue;
                 }
@@ -907,9 +1119,15 @@ impl Checker<'_> {
 
         if discount == Discount::None && targets.is_empty() && discount_seen.is_none() {
             self.err(
-                Diagnostic::warning(codes::MAY_DIVERGE, "this model has neither a discount nor a target: its values may diverge", file.system.span)
-                    .with_label("in this system")
-                    .with_help("add `discount 0.95` (or `discount rate LAMBDA` for flows) or a `target`"),
+                Diagnostic::warning(
+                    codes::MAY_DIVERGE,
+                    "this model has neither a discount nor a target: its values may diverge",
+                    file.system.span,
+                )
+                .with_label("in this system")
+                .with_help(
+                    "add `discount 0.95` (or `discount rate LAMBDA` for flows) or a `target`",
+                ),
             );
         }
 
@@ -941,7 +1159,10 @@ impl Checker<'_> {
             self.used_overrides[i] = true;
             let text = self.overrides[i].value.trim().to_string();
             let parsed = if text.contains(['.', 'e', 'E']) || text.contains("inf") {
-                text.parse::<f64>().ok().filter(|v| v.is_finite()).map(Value::Real)
+                text.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .map(Value::Real)
             } else if text == "true" || text == "false" {
                 Some(Value::Bool(text == "true"))
             } else {
@@ -950,11 +1171,19 @@ impl Checker<'_> {
             // The declared expression is still checked, so its errors are not hidden.
             let declared = self.constant(e);
             return match (parsed, declared) {
-                (Some(v), Some(d)) if v.ty() != d.ty() && !(v.ty() == Type::Int && d.ty() == Type::Real) => {
+                (Some(v), Some(d))
+                    if v.ty() != d.ty() && !(v.ty() == Type::Int && d.ty() == Type::Real) =>
+                {
                     self.err(
                         Diagnostic::error(
                             codes::BAD_OVERRIDE,
-                            format!("`--set {}={text}` gives a {}, but `{}` is a {}", n.name, v.ty().name(), n.name, d.ty().name()),
+                            format!(
+                                "`--set {}={text}` gives {}, but `{}` is {}",
+                                n.name,
+                                with_article(v.ty()),
+                                n.name,
+                                with_article(d.ty())
+                            ),
                             n.span,
                         )
                         .with_label("declared here"),
@@ -965,9 +1194,13 @@ impl Checker<'_> {
                 (Some(v), _) => Some(v),
                 (None, _) => {
                     self.err(
-                        Diagnostic::error(codes::BAD_OVERRIDE, format!("`--set {}={text}`: `{text}` is not a number", n.name), n.span)
-                            .with_label("the constant overridden")
-                            .with_help("write `--set NAME=VALUE` with a number, e.g. `--set N=30`"),
+                        Diagnostic::error(
+                            codes::BAD_OVERRIDE,
+                            format!("`--set {}={text}`: `{text}` is not a number", n.name),
+                            n.span,
+                        )
+                        .with_label("the constant overridden")
+                        .with_help("write `--set NAME=VALUE` with a number, e.g. `--set N=30`"),
                     );
                     None
                 }
@@ -982,8 +1215,12 @@ impl Checker<'_> {
         let (l, h) = (l?, h?);
         if l >= h {
             self.err(
-                Diagnostic::error(codes::EMPTY_RANGE, format!("the interval [{l}, {h}] of `{}` is empty", n.name), lo.span.to(hi.span))
-                    .with_label("the low end must be below the high end"),
+                Diagnostic::error(
+                    codes::EMPTY_RANGE,
+                    format!("the interval [{l}, {h}] of `{}` is empty", n.name),
+                    lo.span.to(hi.span),
+                )
+                .with_label("the low end must be below the high end"),
             );
             return None;
         }
@@ -992,7 +1229,13 @@ impl Checker<'_> {
 }
 
 impl Checker<'_> {
-    fn mode(&mut self, name: &str, span: Span, items: &[&ast::ModeItem], states: &[StateVar]) -> Mode {
+    fn mode(
+        &mut self,
+        name: &str,
+        span: Span,
+        items: &[&ast::ModeItem],
+        states: &[StateVar],
+    ) -> Mode {
         let mut mode = Mode {
             name: name.to_string(),
             invariant: None,
@@ -1007,9 +1250,13 @@ impl Checker<'_> {
         let mut once = |c: &mut Self, what: &'static str, at: Span| -> bool {
             if let Some(first) = seen.get(what) {
                 c.err(
-                    Diagnostic::error(codes::DUPLICATE_DECL, format!("mode `{name}` has a second `{what}`"), at)
-                        .with_secondary(*first, "the first one")
-                        .with_help(format!("a mode has at most one `{what}`; combine them")),
+                    Diagnostic::error(
+                        codes::DUPLICATE_DECL,
+                        format!("mode `{name}` has a second `{what}`"),
+                        at,
+                    )
+                    .with_secondary(*first, "the first one")
+                    .with_help(format!("a mode has at most one `{what}`; combine them")),
                 );
                 return false;
             }
@@ -1030,7 +1277,13 @@ impl Checker<'_> {
                     for (v, e) in odes {
                         let rhs = self.typed(e, DYNAMIC, Type::Real, "a derivative");
                         let var = match self.names.get(&v.name) {
-                            Some((Name::State(i), _)) if states.get(*i).is_some_and(|s| matches!(s.domain, Domain::Real { .. })) => Some(*i),
+                            Some((Name::State(i), _))
+                                if states
+                                    .get(*i)
+                                    .is_some_and(|s| matches!(s.domain, Domain::Real { .. })) =>
+                            {
+                                Some(*i)
+                            }
                             Some((Name::State(_), _)) => {
                                 self.err(
                                     Diagnostic::error(codes::BAD_FLOW, format!("`{}` is an int state variable; flows apply to real state only", v.name), v.span)
@@ -1041,8 +1294,15 @@ impl Checker<'_> {
                             }
                             Some(_) => {
                                 self.err(
-                                    Diagnostic::error(codes::BAD_FLOW, format!("`{}` is not a state variable, so it has no derivative", v.name), v.span)
-                                        .with_label("not a state variable"),
+                                    Diagnostic::error(
+                                        codes::BAD_FLOW,
+                                        format!(
+                                            "`{}` is not a state variable, so it has no derivative",
+                                            v.name
+                                        ),
+                                        v.span,
+                                    )
+                                    .with_label("not a state variable"),
                                 );
                                 None
                             }
@@ -1053,7 +1313,11 @@ impl Checker<'_> {
                         };
                         if let Some(var) = var {
                             if mode.flow.iter().any(|(x, _)| *x == var) {
-                                self.err(Diagnostic::error(codes::BAD_FLOW, format!("`{}'` is given twice in this flow", v.name), v.span));
+                                self.err(Diagnostic::error(
+                                    codes::BAD_FLOW,
+                                    format!("`{}'` is given twice in this flow", v.name),
+                                    v.span,
+                                ));
                             } else if let Some(rhs) = rhs {
                                 mode.flow.push((var, rhs));
                             }
@@ -1069,42 +1333,86 @@ impl Checker<'_> {
                     if let Some(first) = mode.actions.iter().find(|x| x.name == a.name.name) {
                         let first = first.span;
                         self.err(
-                            Diagnostic::error(codes::DUPLICATE_NAME, format!("action `{}` is declared twice in mode `{name}`", a.name.name), a.name.span)
-                                .with_secondary(first, "first declared here"),
+                            Diagnostic::error(
+                                codes::DUPLICATE_NAME,
+                                format!(
+                                    "action `{}` is declared twice in mode `{name}`",
+                                    a.name.name
+                                ),
+                                a.name.span,
+                            )
+                            .with_secondary(first, "first declared here"),
                         );
                         continue;
                     }
-                    let guard = a.guard.as_ref().map(|g| self.typed(g, GUARD, Type::Bool, "a guard"));
+                    let guard = a
+                        .guard
+                        .as_ref()
+                        .map(|g| self.typed(g, GUARD, Type::Bool, "a guard"));
                     let cost = a.term.as_ref().map(|t| self.term(t, GUARD));
                     let branches = self.branches(&a.branches, item.span, false);
-                    if let (Some(guard), Some(cost), Some(branches)) = (lift(guard), lift(cost), branches) {
-                        mode.actions.push(Action { name: a.name.name.clone(), guard, branches, cost, span: item.span });
+                    if let (Some(guard), Some(cost), Some(branches)) =
+                        (lift(guard), lift(cost), branches)
+                    {
+                        mode.actions.push(Action {
+                            name: a.name.name.clone(),
+                            guard,
+                            branches,
+                            cost,
+                            span: item.span,
+                        });
                     } else {
                         // Keep the name so that behaviors repeating it do not report it missing.
-                        mode.actions.push(Action { name: a.name.name.clone(), guard: None, branches: Vec::new(), cost: None, span: item.span });
+                        mode.actions.push(Action {
+                            name: a.name.name.clone(),
+                            guard: None,
+                            branches: Vec::new(),
+                            cost: None,
+                            span: item.span,
+                        });
                     }
                 }
                 ModeItemKind::Jump(j) | ModeItemKind::Switch(j) => {
                     let is_switch = matches!(item.kind, ModeItemKind::Switch(_));
                     let target = self.mode_ref(&j.target);
-                    let guard = j.guard.as_ref().map(|g| self.typed(g, GUARD, Type::Bool, "a guard"));
+                    let guard = j
+                        .guard
+                        .as_ref()
+                        .map(|g| self.typed(g, GUARD, Type::Bool, "a guard"));
                     let cost = j.term.as_ref().map(|t| self.term(t, GUARD));
                     let resets = self.resets(&j.resets, item.span, is_switch);
                     let default_name = format!("to_{}", j.target.name);
                     let jname = j.name.as_ref().map_or(default_name, |n| n.name.clone());
-                    let list = if is_switch { &mode.switches } else { &mode.jumps };
+                    let list = if is_switch {
+                        &mode.switches
+                    } else {
+                        &mode.jumps
+                    };
                     if let Some(first) = list.iter().find(|x| x.name == jname) {
                         let first = first.span;
                         let what = if is_switch { "switch" } else { "jump" };
                         self.err(
-                            Diagnostic::error(codes::DUPLICATE_NAME, format!("two {what}es of mode `{name}` are named `{jname}`"), item.span)
-                                .with_secondary(first, "the first one")
-                                .with_help(format!("name them: `{what} NAME when ...`")),
+                            Diagnostic::error(
+                                codes::DUPLICATE_NAME,
+                                format!("two {what}es of mode `{name}` are named `{jname}`"),
+                                item.span,
+                            )
+                            .with_secondary(first, "the first one")
+                            .with_help(format!("name them: `{what} NAME when ...`")),
                         );
                         continue;
                     }
-                    if let (Some(target), Some(guard), Some(cost), Some(resets)) = (target, lift(guard), lift(cost), resets) {
-                        let jump = Jump { name: jname, guard, target, resets, cost, span: item.span };
+                    if let (Some(target), Some(guard), Some(cost), Some(resets)) =
+                        (target, lift(guard), lift(cost), resets)
+                    {
+                        let jump = Jump {
+                            name: jname,
+                            guard,
+                            target,
+                            resets,
+                            cost,
+                            span: item.span,
+                        };
                         if is_switch {
                             mode.switches.push(jump);
                         } else {
@@ -1117,13 +1425,22 @@ impl Checker<'_> {
         mode
     }
 
-    fn resets(&mut self, branches: &[ast::Branch], span: Span, allow_sets: bool) -> Option<Vec<(usize, Update)>> {
+    fn resets(
+        &mut self,
+        branches: &[ast::Branch],
+        span: Span,
+        allow_sets: bool,
+    ) -> Option<Vec<(usize, Update)>> {
         if branches.len() > 1 || branches.iter().any(|b| b.probability.is_some()) {
             let at = branches.first().map_or(span, |b| b.span);
             self.err(
-                Diagnostic::error(codes::BAD_RESET, "resets of a jump or switch cannot have probabilities", at)
-                    .with_label("probabilistic branch")
-                    .with_help("jumps are deterministic: write `{ x := E; y := F }`"),
+                Diagnostic::error(
+                    codes::BAD_RESET,
+                    "resets of a jump or switch cannot have probabilities",
+                    at,
+                )
+                .with_label("probabilistic branch")
+                .with_help("jumps are deterministic: write `{ x := E; y := F }`"),
             );
             return None;
         }
@@ -1131,7 +1448,12 @@ impl Checker<'_> {
         Some(b.pop().map(|b| b.updates).unwrap_or_default())
     }
 
-    fn branches(&mut self, branches: &[ast::Branch], span: Span, allow_sets: bool) -> Option<Vec<Branch>> {
+    fn branches(
+        &mut self,
+        branches: &[ast::Branch],
+        span: Span,
+        allow_sets: bool,
+    ) -> Option<Vec<Branch>> {
         let mut out = Vec::new();
         let mut ok = true;
         let many = branches.len() > 1;
@@ -1147,8 +1469,12 @@ impl Checker<'_> {
                                 let v = v.as_f64();
                                 if !(0.0..=1.0).contains(&v) {
                                     self.err(
-                                        Diagnostic::error(codes::PROBABILITY_RANGE, format!("the probability {v} is outside [0, 1]"), p.span)
-                                            .with_label("not a probability"),
+                                        Diagnostic::error(
+                                            codes::PROBABILITY_RANGE,
+                                            format!("the probability {v} is outside [0, 1]"),
+                                            p.span,
+                                        )
+                                        .with_label("not a probability"),
                                     );
                                     ok = false;
                                 }
@@ -1181,15 +1507,23 @@ impl Checker<'_> {
                 };
                 if updates.iter().any(|(v, _)| *v == var) {
                     self.err(
-                        Diagnostic::error(codes::BAD_UPDATE, format!("`{}` is assigned twice in one branch", u.target.name), u.span)
-                            .with_help("updates happen at once from the old state; assign each variable once"),
+                        Diagnostic::error(
+                            codes::BAD_UPDATE,
+                            format!("`{}` is assigned twice in one branch", u.target.name),
+                            u.span,
+                        )
+                        .with_help(
+                            "updates happen at once from the old state; assign each variable once",
+                        ),
                     );
                     ok = false;
                     continue;
                 }
                 let ty = self.state_types[var];
                 let value = match &u.value {
-                    ast::UpdateValue::Expr(e) => self.update_expr(e, ty, &u.target).map(Update::Expr),
+                    ast::UpdateValue::Expr(e) => {
+                        self.update_expr(e, ty, &u.target).map(Update::Expr)
+                    }
                     ast::UpdateValue::Any(..) | ast::UpdateValue::OneOf(_) if !allow_sets => None,
                     ast::UpdateValue::Any(a, c) => {
                         let x = self.update_expr(a, ty, &u.target);
@@ -1200,15 +1534,29 @@ impl Checker<'_> {
                         }
                     }
                     ast::UpdateValue::OneOf(vs) => {
-                        let vs: Vec<Option<TExpr>> = vs.iter().map(|v| self.update_expr(v, ty, &u.target)).collect();
-                        vs.into_iter().collect::<Option<Vec<_>>>().map(Update::OneOf)
+                        let vs: Vec<Option<TExpr>> = vs
+                            .iter()
+                            .map(|v| self.update_expr(v, ty, &u.target))
+                            .collect();
+                        vs.into_iter()
+                            .collect::<Option<Vec<_>>>()
+                            .map(Update::OneOf)
                     }
                 };
-                if !allow_sets && matches!(u.value, ast::UpdateValue::Any(..) | ast::UpdateValue::OneOf(_)) {
+                if !allow_sets
+                    && matches!(
+                        u.value,
+                        ast::UpdateValue::Any(..) | ast::UpdateValue::OneOf(_)
+                    )
+                {
                     self.err(
-                        Diagnostic::error(codes::BAD_RESET, "a destination set is only allowed in a `switch` reset", u.span)
-                            .with_label("the controller picks from a set only when it switches")
-                            .with_help("write a single value: `x := EXPR`"),
+                        Diagnostic::error(
+                            codes::BAD_RESET,
+                            "a destination set is only allowed in a `switch` reset",
+                            u.span,
+                        )
+                        .with_label("the controller picks from a set only when it switches")
+                        .with_help("write a single value: `x := EXPR`"),
                     );
                 }
                 match value {
@@ -1217,7 +1565,11 @@ impl Checker<'_> {
                 }
             }
             if let Some(probability) = probability {
-                out.push(Branch { probability, updates, span: b.span });
+                out.push(Branch {
+                    probability,
+                    updates,
+                    span: b.span,
+                });
             }
         }
         if let Some(sum) = constant_sum
@@ -1225,11 +1577,18 @@ impl Checker<'_> {
             && ok
             && (sum - 1.0).abs() > 1e-9
         {
-            let all = branches.first().map_or(span, |b| b.span).to(branches.last().map_or(span, |b| b.span));
+            let all = branches
+                .first()
+                .map_or(span, |b| b.span)
+                .to(branches.last().map_or(span, |b| b.span));
             self.err(
-                Diagnostic::error(codes::PROBABILITY_SUM, format!("the probabilities sum to {sum}, not 1"), all)
-                    .with_label("these branches")
-                    .with_help("make the branch probabilities add up to 1"),
+                Diagnostic::error(
+                    codes::PROBABILITY_SUM,
+                    format!("the probabilities sum to {sum}, not 1"),
+                    all,
+                )
+                .with_label("these branches")
+                .with_help("make the branch probabilities add up to 1"),
             );
             ok = false;
         }
@@ -1244,25 +1603,50 @@ impl Checker<'_> {
             (Type::Real, Type::Int) => Some(to_real(t)),
             (Type::Int, Type::Real) => {
                 self.err(
-                    Diagnostic::error(codes::INT_UPDATE, format!("`{}` is an int, but this value is real", target.name), t.span)
-                        .with_label("real-valued")
-                        .with_help("round it: `floor(...)`, `round(...)` or `ceil(...)` give an int"),
+                    Diagnostic::error(
+                        codes::INT_UPDATE,
+                        format!("`{}` is an int, but this value is real", target.name),
+                        t.span,
+                    )
+                    .with_label("real-valued")
+                    .with_help("round it: `floor(...)`, `round(...)` or `ceil(...)` give an int"),
                 );
                 None
             }
-            _ => self.mismatch(t.span, &format!("a value for `{}`", target.name), &t, "assign a number"),
+            _ => self.mismatch(
+                t.span,
+                &format!("a value for `{}`", target.name),
+                &t,
+                "assign a number",
+            ),
         }
     }
 
     fn behavior(&mut self, b: &ast::Behavior, span: Span, modes: &[Mode]) -> Option<Behavior> {
-        let guard = b.guard.as_ref().map(|g| self.typed(g, GUARD, Type::Bool, "an initiation condition"));
+        let guard = b
+            .guard
+            .as_ref()
+            .map(|g| self.typed(g, GUARD, Type::Bool, "an initiation condition"));
         let body = match &b.body {
             ast::BehaviorBody::Repeat { action, until } => {
                 let until = self.typed(until, CONDITION, Type::Bool, "a termination condition");
-                if !modes.iter().any(|m| m.actions.iter().any(|a| a.name == action.name)) {
-                    let all: Vec<&str> = modes.iter().flat_map(|m| m.actions.iter().map(|a| a.name.as_str())).collect();
-                    let mut d = Diagnostic::error(codes::BAD_BEHAVIOR, format!("behavior `{}` repeats `{}`, which is not an action", b.name.name, action.name), action.span)
-                        .with_label("no action has this name");
+                if !modes
+                    .iter()
+                    .any(|m| m.actions.iter().any(|a| a.name == action.name))
+                {
+                    let all: Vec<&str> = modes
+                        .iter()
+                        .flat_map(|m| m.actions.iter().map(|a| a.name.as_str()))
+                        .collect();
+                    let mut d = Diagnostic::error(
+                        codes::BAD_BEHAVIOR,
+                        format!(
+                            "behavior `{}` repeats `{}`, which is not an action",
+                            b.name.name, action.name
+                        ),
+                        action.span,
+                    )
+                    .with_label("no action has this name");
                     d = match closest(&action.name, all.iter().copied()) {
                         Some(s) => d.with_help(format!("did you mean `{s}`?")),
                         None if all.is_empty() => d.with_note("the model declares no `action`"),
@@ -1271,16 +1655,31 @@ impl Checker<'_> {
                     self.err(d);
                     return None;
                 }
-                BehaviorBody::Repeat { action: action.name.clone(), until: until? }
+                BehaviorBody::Repeat {
+                    action: action.name.clone(),
+                    until: until?,
+                }
             }
-            ast::BehaviorBody::Hold { control, law, mode, until } => {
+            ast::BehaviorBody::Hold {
+                control,
+                law,
+                mode,
+                until,
+            } => {
                 let c = match self.names.get(&control.name) {
                     Some((Name::Control(i), _)) => Some(*i),
                     _ => {
                         self.err(
-                            Diagnostic::error(codes::BAD_BEHAVIOR, format!("behavior `{}` holds `{}`, which is not a control", b.name.name, control.name), control.span)
-                                .with_label("not a control")
-                                .with_help("declare it with `control NAME: real in [LO, HI]`"),
+                            Diagnostic::error(
+                                codes::BAD_BEHAVIOR,
+                                format!(
+                                    "behavior `{}` holds `{}`, which is not a control",
+                                    b.name.name, control.name
+                                ),
+                                control.span,
+                            )
+                            .with_label("not a control")
+                            .with_help("declare it with `control NAME: real in [LO, HI]`"),
                         );
                         None
                     }
@@ -1291,15 +1690,42 @@ impl Checker<'_> {
                     None => Some(None),
                 };
                 let until = self.typed(until, CONDITION, Type::Bool, "a termination condition");
-                BehaviorBody::Hold { control: c?, law: law?, mode: m?, until: until? }
+                BehaviorBody::Hold {
+                    control: c?,
+                    law: law?,
+                    mode: m?,
+                    until: until?,
+                }
             }
         };
-        Some(Behavior { name: b.name.name.clone(), guard: lift(guard)?, body, span })
+        Some(Behavior {
+            name: b.name.name.clone(),
+            guard: lift(guard)?,
+            body,
+            span,
+        })
     }
 }
 
-const SOLVE_SETTINGS: [&str; 9] = ["grid", "control", "dt", "scheme", "method", "tolerance", "max_iterations", "use", "max_steps"];
-const LEARN_SETTINGS: [&str; 6] = ["algorithm", "episodes", "alpha", "epsilon", "seed", "max_steps"];
+const SOLVE_SETTINGS: [&str; 9] = [
+    "grid",
+    "control",
+    "dt",
+    "scheme",
+    "method",
+    "tolerance",
+    "max_iterations",
+    "use",
+    "max_steps",
+];
+const LEARN_SETTINGS: [&str; 6] = [
+    "algorithm",
+    "episodes",
+    "alpha",
+    "epsilon",
+    "seed",
+    "max_steps",
+];
 
 impl Checker<'_> {
     fn settings(&mut self, file: &ast::File) -> Settings {
@@ -1347,9 +1773,13 @@ impl Checker<'_> {
             };
             if let Some(first) = block_seen.get(block) {
                 self.err(
-                    Diagnostic::error(codes::DUPLICATE_DECL, format!("a second `{block}` block"), item.span)
-                        .with_secondary(*first, "the first one")
-                        .with_help("put all settings into one block"),
+                    Diagnostic::error(
+                        codes::DUPLICATE_DECL,
+                        format!("a second `{block}` block"),
+                        item.span,
+                    )
+                    .with_secondary(*first, "the first one")
+                    .with_help("put all settings into one block"),
                 );
                 continue;
             }
@@ -1358,11 +1788,18 @@ impl Checker<'_> {
             for st in settings {
                 let name = st.name.name.as_str();
                 if !allowed.contains(&name) {
-                    let mut d = Diagnostic::error(codes::BAD_SETTING, format!("unknown `{block}` setting `{name}`"), st.name.span)
-                        .with_label("not a setting");
+                    let mut d = Diagnostic::error(
+                        codes::BAD_SETTING,
+                        format!("unknown `{block}` setting `{name}`"),
+                        st.name.span,
+                    )
+                    .with_label("not a setting");
                     d = match closest(name, allowed.iter().copied()) {
                         Some(c) => d.with_help(format!("did you mean `{c}`?")),
-                        None => d.with_note(format!("the `{block}` settings are: {}", allowed.join(", "))),
+                        None => d.with_note(format!(
+                            "the `{block}` settings are: {}",
+                            allowed.join(", ")
+                        )),
                     };
                     self.err(d);
                     continue;
@@ -1374,8 +1811,12 @@ impl Checker<'_> {
                 if let Some((_, first)) = seen.iter().find(|(k, _)| *k == key) {
                     let first = *first;
                     self.err(
-                        Diagnostic::error(codes::DUPLICATE_DECL, format!("`{key}` is set twice"), st.span)
-                            .with_secondary(first, "first set here"),
+                        Diagnostic::error(
+                            codes::DUPLICATE_DECL,
+                            format!("`{key}` is set twice"),
+                            st.span,
+                        )
+                        .with_secondary(first, "first set here"),
                     );
                     continue;
                 }
@@ -1415,11 +1856,18 @@ impl Checker<'_> {
     fn setting_number(&mut self, st: &ast::Setting) -> Option<(Value, Span)> {
         let expr = match &st.value {
             ast::SettingValue::Expr(e) => e.clone(),
-            ast::SettingValue::Word(w) => ast::Expr { kind: ExprKind::Name(w.name.clone()), span: w.span },
+            ast::SettingValue::Word(w) => ast::Expr {
+                kind: ExprKind::Name(w.name.clone()),
+                span: w.span,
+            },
             ast::SettingValue::Axis(a, _) => {
                 self.err(
-                    Diagnostic::error(codes::BAD_SETTING, format!("`{}` takes a number, not `{}: ...`", st.name.name, a.name), st.span)
-                        .with_help(format!("write `{} VALUE`", st.name.name)),
+                    Diagnostic::error(
+                        codes::BAD_SETTING,
+                        format!("`{}` takes a number, not `{}: ...`", st.name.name, a.name),
+                        st.span,
+                    )
+                    .with_help(format!("write `{} VALUE`", st.name.name)),
                 );
                 return None;
             }
@@ -1434,54 +1882,100 @@ impl Checker<'_> {
             Value::Int(i) if i >= min => Some(i as u64),
             Value::Int(i) => {
                 self.err(
-                    Diagnostic::error(codes::SETTING_RANGE, format!("`{}` must be at least {min}, not {i}", st.name.name), span)
-                        .with_label("too small"),
+                    Diagnostic::error(
+                        codes::SETTING_RANGE,
+                        format!("`{}` must be at least {min}, not {i}", st.name.name),
+                        span,
+                    )
+                    .with_label("too small"),
                 );
                 None
             }
             other => {
                 self.err(
-                    Diagnostic::error(codes::TYPE_MISMATCH, format!("`{}` takes an int, found {}", st.name.name, other.ty().name()), span)
-                        .with_label("not a whole number"),
+                    Diagnostic::error(
+                        codes::TYPE_MISMATCH,
+                        format!(
+                            "`{}` takes an int, found {}",
+                            st.name.name,
+                            other.ty().name()
+                        ),
+                        span,
+                    )
+                    .with_label("not a whole number"),
                 );
                 None
             }
         }
     }
 
-    fn real_in(&mut self, st: &ast::Setting, lo: f64, hi: f64, lo_open: bool, what: &str) -> Option<f64> {
+    fn real_in(
+        &mut self,
+        st: &ast::Setting,
+        lo: f64,
+        hi: f64,
+        lo_open: bool,
+        what: &str,
+    ) -> Option<f64> {
         let (v, span) = self.setting_number(st)?;
         if v.ty() == Type::Bool {
-            self.err(Diagnostic::error(codes::TYPE_MISMATCH, format!("`{}` takes a number, found bool", st.name.name), span));
+            self.err(Diagnostic::error(
+                codes::TYPE_MISMATCH,
+                format!("`{}` takes a number, found bool", st.name.name),
+                span,
+            ));
             return None;
         }
         let x = v.as_f64();
         let ok = (if lo_open { x > lo } else { x >= lo }) && x <= hi;
         if !ok {
             self.err(
-                Diagnostic::error(codes::SETTING_RANGE, format!("`{}` must be {what}, not {x}", st.name.name), span)
-                    .with_label("out of range"),
+                Diagnostic::error(
+                    codes::SETTING_RANGE,
+                    format!("`{}` must be {what}, not {x}", st.name.name),
+                    span,
+                )
+                .with_label("out of range"),
             );
             return None;
         }
         Some(x)
     }
 
-    fn setting(&mut self, st: &ast::Setting, block: &str, s: &mut Settings, states: &[(&str, bool)], controls: &[(&str, bool)]) {
+    fn setting(
+        &mut self,
+        st: &ast::Setting,
+        block: &str,
+        s: &mut Settings,
+        states: &[(&str, bool)],
+        controls: &[(&str, bool)],
+    ) {
         let name = st.name.name.as_str();
         match (block, name) {
             ("solve", "grid") | ("solve", "control") => {
                 let ast::SettingValue::Axis(axis, count) = &st.value else {
                     self.err(
-                        Diagnostic::error(codes::BAD_SETTING, format!("`{name}` names an axis: `{name} NAME: COUNT`"), st.span)
-                            .with_label("axis missing"),
+                        Diagnostic::error(
+                            codes::BAD_SETTING,
+                            format!("`{name}` names an axis: `{name} NAME: COUNT`"),
+                            st.span,
+                        )
+                        .with_label("axis missing"),
                     );
                     return;
                 };
-                let (list, kind) = if name == "grid" { (states, "real state variable") } else { (controls, "real control") };
+                let (list, kind) = if name == "grid" {
+                    (states, "real state variable")
+                } else {
+                    (controls, "real control")
+                };
                 let Some(index) = list.iter().position(|(n, _)| *n == axis.name) else {
-                    let mut d = Diagnostic::error(codes::BAD_SETTING, format!("`{name} {}`: there is no {kind} `{}`", axis.name, axis.name), axis.span)
-                        .with_label("unknown axis");
+                    let mut d = Diagnostic::error(
+                        codes::BAD_SETTING,
+                        format!("`{name} {}`: there is no {kind} `{}`", axis.name, axis.name),
+                        axis.span,
+                    )
+                    .with_label("unknown axis");
                     if let Some(c) = closest(&axis.name, list.iter().map(|(n, _)| *n)) {
                         d = d.with_help(format!("did you mean `{c}`?"));
                     }
@@ -1489,42 +1983,79 @@ impl Checker<'_> {
                     return;
                 };
                 if !list[index].1 {
-                    let what = if name == "grid" { "an int state variable: its values are its grid" } else { "a finite control set: its values are its levels" };
+                    let what = if name == "grid" {
+                        "an int state variable: its values are its grid"
+                    } else {
+                        "a finite control set: its values are its levels"
+                    };
                     self.err(
-                        Diagnostic::error(codes::BAD_SETTING, format!("`{}` is {what}", axis.name), axis.span)
-                            .with_label(format!("`{name}` applies to `real` axes only")),
+                        Diagnostic::error(
+                            codes::BAD_SETTING,
+                            format!("`{}` is {what}", axis.name),
+                            axis.span,
+                        )
+                        .with_label(format!("`{name}` applies to `real` axes only")),
                     );
                     return;
                 }
                 match self.const_int(count, "a grid count") {
                     Some(n) if n >= 2 => {
-                        let map = if name == "grid" { &mut s.grid } else { &mut s.levels };
+                        let map = if name == "grid" {
+                            &mut s.grid
+                        } else {
+                            &mut s.levels
+                        };
                         map.insert(index, n as u64);
                     }
                     Some(n) => {
                         self.err(
-                            Diagnostic::error(codes::GRID_COUNT, format!("`{name} {}: {n}`: at least 2 points are needed", axis.name), count.span)
-                                .with_label("too few")
-                                .with_help("the grid includes both endpoints, so it needs 2 or more points"),
+                            Diagnostic::error(
+                                codes::GRID_COUNT,
+                                format!(
+                                    "`{name} {}: {n}`: at least 2 points are needed",
+                                    axis.name
+                                ),
+                                count.span,
+                            )
+                            .with_label("too few")
+                            .with_help(
+                                "the grid includes both endpoints, so it needs 2 or more points",
+                            ),
                         );
                     }
                     None => {}
                 }
             }
-            ("solve", "dt") => s.solve.dt = self.real_in(st, 0.0, f64::MAX, true, "positive").or(s.solve.dt),
+            ("solve", "dt") => {
+                s.solve.dt = self
+                    .real_in(st, 0.0, f64::MAX, true, "positive")
+                    .or(s.solve.dt)
+            }
             ("solve", "scheme") => {
                 if let Some(i) = self.setting_word(st, &["euler", "rk2", "rk4"]) {
                     s.solve.scheme = [Scheme::Euler, Scheme::Rk2, Scheme::Rk4][i];
                 }
             }
             ("solve", "method") => {
-                let names = ["value_iteration", "policy_iteration", "linear_program", "interval_iteration", "fast_marching"];
+                let names = [
+                    "value_iteration",
+                    "policy_iteration",
+                    "linear_program",
+                    "interval_iteration",
+                    "fast_marching",
+                ];
                 if let Some(i) = self.setting_word(st, &names) {
-                    s.solve.method = [Method::ValueIteration, Method::PolicyIteration, Method::LinearProgram, Method::IntervalIteration, Method::FastMarching][i];
+                    s.solve.method = [
+                        Method::ValueIteration,
+                        Method::PolicyIteration,
+                        Method::LinearProgram,
+                        Method::IntervalIteration,
+                        Method::FastMarching,
+                    ][i];
                 }
             }
             ("solve", "tolerance") => {
-                if let Some(t) = self.real_in(st, 0.0, 1.0, true, "in (0, 1)") {
+                if let Some(t) = self.real_in(st, 0.0, 1.0, true, "in (0, 1]") {
                     s.solve.tolerance = t;
                 }
             }
@@ -1546,7 +2077,13 @@ impl Checker<'_> {
             ("learn", "algorithm") => {
                 let names = ["td0", "q_learning", "sarsa", "smdp_q", "intra_option"];
                 if let Some(i) = self.setting_word(st, &names) {
-                    s.learn.algorithm = [Algorithm::Td0, Algorithm::QLearning, Algorithm::Sarsa, Algorithm::SmdpQ, Algorithm::IntraOption][i];
+                    s.learn.algorithm = [
+                        Algorithm::Td0,
+                        Algorithm::QLearning,
+                        Algorithm::Sarsa,
+                        Algorithm::SmdpQ,
+                        Algorithm::IntraOption,
+                    ][i];
                 }
             }
             ("learn", "episodes") => {

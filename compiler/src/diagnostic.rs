@@ -164,6 +164,4 @@ pub mod codes {
     pub const UNREACHABLE_MODE: &str = "W0001";
     /// A model with neither discount nor target: values may diverge.
     pub const MAY_DIVERGE: &str = "W0002";
-    /// A declared name that is never used.
-    pub const UNUSED: &str = "W0003";
 }

@@ -26,9 +26,15 @@ pub struct Estimate {
 
 /// Computes the estimate.
 pub fn estimate(model: &Model) -> Estimate {
-    let per_mode = model.states.iter().fold(1u128, |acc, s| acc.saturating_mul(s.domain.count()));
+    let per_mode = model
+        .states
+        .iter()
+        .fold(1u128, |acc, s| acc.saturating_mul(s.domain.count()));
     let states = per_mode.saturating_mul(model.modes.len() as u128);
-    Estimate { states, bytes: states.saturating_mul(BYTES_PER_STATE) }
+    Estimate {
+        states,
+        bytes: states.saturating_mul(BYTES_PER_STATE),
+    }
 }
 
 /// Human-readable bytes.
@@ -40,7 +46,11 @@ pub fn show_bytes(b: u128) -> String {
         v /= 1024.0;
         u += 1;
     }
-    if u == 0 { format!("{b} B") } else { format!("{v:.1} {}", UNITS[u]) }
+    if u == 0 {
+        format!("{b} B")
+    } else {
+        format!("{v:.1} {}", UNITS[u])
+    }
 }
 
 /// The diagnostic for a model over the budget, if it is.
@@ -53,7 +63,10 @@ pub fn check_size(model: &Model, budget: u128) -> Option<Diagnostic> {
     let big = model.states.iter().max_by_key(|s| s.domain.count())?;
     let help = match big.domain {
         Domain::Real { .. } => format!("use fewer grid points: `solve {{ grid {}: N }}`", big.name),
-        Domain::Int { .. } => format!("narrow the range of `{}` (or lower the constant it uses, e.g. with `--set`)", big.name),
+        Domain::Int { .. } => format!(
+            "narrow the range of `{}` (or lower the constant it uses, e.g. with `--set`)",
+            big.name
+        ),
     };
     Some(
         Diagnostic::error(

@@ -71,7 +71,9 @@ pub fn binary(op: BinOp, a: Value, b: Value, mode: Arith) -> Result<Value, EvalE
                 _ => x >= y,
             })
         }
-        (BinOp::Add, Int(x), Int(y)) => return int(x.checked_add(y), x.wrapping_add(y), mode, "the sum"),
+        (BinOp::Add, Int(x), Int(y)) => {
+            return int(x.checked_add(y), x.wrapping_add(y), mode, "the sum");
+        }
         (BinOp::Sub, Int(x), Int(y)) => {
             return int(x.checked_sub(y), x.wrapping_sub(y), mode, "the difference");
         }
@@ -145,6 +147,13 @@ pub fn call(f: Func, args: &[Value], mode: Arith) -> Result<Value, EvalError> {
         (Func::Floor, [Real(x)]) => return to_int(x.floor()),
         (Func::Ceil, [Real(x)]) => return to_int(x.ceil()),
         (Func::Round, [Real(x)]) => return to_int(round_half_away(*x)),
+        (Func::Clamp, [_, lo, hi]) if mode == Arith::Checked && lo.as_f64() > hi.as_f64() => {
+            return Err(EvalError(format!(
+                "clamp's low bound {} is above its high bound {}",
+                lo.show(),
+                hi.show()
+            )));
+        }
         (Func::Clamp, [Int(x), Int(lo), Int(hi)]) => Int((*x).max(*lo).min(*hi)),
         (Func::Clamp, [Real(x), Real(lo), Real(hi)]) => Real(x.max(*lo).min(*hi)),
         (Func::Sign, [Int(x)]) => Int(x.signum()),

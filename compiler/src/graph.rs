@@ -49,9 +49,20 @@ impl ModeGraph {
         let mut graph = DiGraph::new();
         let nodes: Vec<NodeIndex> = (0..model.modes.len()).map(|i| graph.add_node(i)).collect();
         for (mi, mode) in model.modes.iter().enumerate() {
-            for (kind, list) in [(EdgeKind::Jump, &mode.jumps), (EdgeKind::Switch, &mode.switches)] {
+            for (kind, list) in [
+                (EdgeKind::Jump, &mode.jumps),
+                (EdgeKind::Switch, &mode.switches),
+            ] {
                 for (index, j) in list.iter().enumerate() {
-                    graph.add_edge(nodes[mi], nodes[j.target], Edge { kind, from: mi, index });
+                    graph.add_edge(
+                        nodes[mi],
+                        nodes[j.target],
+                        Edge {
+                            kind,
+                            from: mi,
+                            index,
+                        },
+                    );
                 }
             }
         }
@@ -92,18 +103,31 @@ impl ModeGraph {
             if !r {
                 let m = &model.modes[i];
                 out.push(
-                    Diagnostic::warning(codes::UNREACHABLE_MODE, format!("mode `{}` cannot be reached from any start state", m.name), m.span)
-                        .with_label("never entered")
-                        .with_help("add a jump or switch into it, or a `start in` it"),
+                    Diagnostic::warning(
+                        codes::UNREACHABLE_MODE,
+                        format!("mode `{}` cannot be reached from any start state", m.name),
+                        m.span,
+                    )
+                    .with_label("never entered")
+                    .with_help("add a jump or switch into it, or a `start in` it"),
                 );
             }
         }
         if let Some(cycle) = self.zeno_cycle(model) {
-            let names: Vec<String> = cycle.iter().map(|e| model.modes[self.graph[*e].from].name.clone()).chain(std::iter::once(model.modes[self.graph[cycle[0]].from].name.clone())).collect();
+            let names: Vec<String> = cycle
+                .iter()
+                .map(|e| model.modes[self.graph[*e].from].name.clone())
+                .chain(std::iter::once(
+                    model.modes[self.graph[cycle[0]].from].name.clone(),
+                ))
+                .collect();
             let first = self.jump(model, cycle[0]);
             let mut d = Diagnostic::error(
                 codes::ZENO,
-                format!("the jumps {} can repeat forever at no cost (a Zeno cycle)", names.join(" -> ")),
+                format!(
+                    "the jumps {} can repeat forever at no cost (a Zeno cycle)",
+                    names.join(" -> ")
+                ),
                 first.span,
             )
             .with_label("this jump starts the cycle");
@@ -127,7 +151,16 @@ impl ModeGraph {
         for start in 0..n {
             let mut path: Vec<EdgeIndex> = Vec::new();
             let mut on_path = vec![false; n];
-            self.cycles_from(model, &domain, NodeIndex::new(start), NodeIndex::new(start), &mut path, &mut on_path, &mut examined, &mut found);
+            self.cycles_from(
+                model,
+                &domain,
+                NodeIndex::new(start),
+                NodeIndex::new(start),
+                &mut path,
+                &mut on_path,
+                &mut examined,
+                &mut found,
+            );
             if found.is_some() || examined >= MAX_CYCLES {
                 break;
             }
@@ -210,8 +243,17 @@ impl ModeGraph {
         let reachable = self.reachable(model);
         for (i, m) in model.modes.iter().enumerate() {
             let style = if reachable[i] { "" } else { ", style=dashed" };
-            let kind = if m.flow.is_empty() { "discrete" } else { "flow" };
-            let _ = writeln!(o, "  m{i} [label=\"{}\\n({kind}, {} actions)\"{style}];", m.name, m.actions.len());
+            let kind = if m.flow.is_empty() {
+                "discrete"
+            } else {
+                "flow"
+            };
+            let _ = writeln!(
+                o,
+                "  m{i} [label=\"{}\\n({kind}, {} actions)\"{style}];",
+                m.name,
+                m.actions.len()
+            );
         }
         for e in self.graph.edge_references() {
             let j = self.jump(model, e.id());
@@ -220,10 +262,23 @@ impl ModeGraph {
                 EdgeKind::Jump => ("jump", "solid"),
                 EdgeKind::Switch => ("switch", "dashed"),
             };
-            let guard = j.guard.as_ref().map(|g| format!(" when {}", print_texpr(model, g))).unwrap_or_default();
-            let cost = j.cost.as_ref().map(|c| format!(" cost {}", print_texpr(model, c))).unwrap_or_default();
+            let guard = j
+                .guard
+                .as_ref()
+                .map(|g| format!(" when {}", print_texpr(model, g)))
+                .unwrap_or_default();
+            let cost = j
+                .cost
+                .as_ref()
+                .map(|c| format!(" cost {}", print_texpr(model, c)))
+                .unwrap_or_default();
             let label = format!("{word} {}{guard}{cost}", j.name).replace('"', "\\\"");
-            let _ = writeln!(o, "  m{} -> m{} [label=\"{label}\", style={style}];", e.source().index(), e.target().index());
+            let _ = writeln!(
+                o,
+                "  m{} -> m{} [label=\"{label}\", style={style}];",
+                e.source().index(),
+                e.target().index()
+            );
         }
         o.push_str("}\n");
         o

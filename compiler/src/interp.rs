@@ -26,7 +26,9 @@ pub fn eval_expr(e: &TExpr, vars: &[i64]) -> Result<Value, String> {
         TExprKind::Bool(v) => Value::Bool(*v),
         TExprKind::State(i) => Value::Int(vars[*i]),
         TExprKind::ToReal(a) => Value::Real(eval_expr(a, vars)?.as_f64()),
-        TExprKind::Unary(op, a) => eval::unary(*op, eval_expr(a, vars)?, Arith::Wrapping).map_err(|e| e.0)?,
+        TExprKind::Unary(op, a) => {
+            eval::unary(*op, eval_expr(a, vars)?, Arith::Wrapping).map_err(|e| e.0)?
+        }
         TExprKind::Binary(op, a, b) => {
             let x = eval_expr(a, vars)?;
             let y = eval_expr(b, vars)?;
@@ -37,7 +39,10 @@ pub fn eval_expr(e: &TExpr, vars: &[i64]) -> Result<Value, String> {
             _ => eval_expr(b, vars)?,
         },
         TExprKind::Call(f, args) => {
-            let vals = args.iter().map(|a| eval_expr(a, vars)).collect::<Result<Vec<_>, _>>()?;
+            let vals = args
+                .iter()
+                .map(|a| eval_expr(a, vars))
+                .collect::<Result<Vec<_>, _>>()?;
             eval::call(*f, &vals, Arith::Wrapping).map_err(|e| e.0)?
         }
         _ => return Err("a behavior condition term outside a behavior".into()),
@@ -74,7 +79,11 @@ impl Interpreter {
     }
 
     fn err(&self, state: usize, choice: Option<u32>, message: String) -> ModelError {
-        ModelError { state, choice, message }
+        ModelError {
+            state,
+            choice,
+            message,
+        }
     }
 
     fn exists(&self, mode: usize, vars: &[i64]) -> Result<bool, String> {
@@ -84,7 +93,8 @@ impl Interpreter {
     /// Whether the state exists (not forbidden, inside its mode's invariant).
     pub fn state_exists(&self, state: usize) -> Result<bool, ModelError> {
         let (mode, vars) = self.ir.layout.decode(state as u64);
-        self.exists(mode, &vars).map_err(|m| self.err(state, None, m))
+        self.exists(mode, &vars)
+            .map_err(|m| self.err(state, None, m))
     }
 
     /// Evaluates choice `c` at `state` (which must exist and not be a target); `None` when
@@ -105,7 +115,12 @@ impl Interpreter {
         let mut total = 0.0;
         for b in &choice.branches {
             let p = number(&b.probability, &vars).map_err(fail)?;
-            let new: Vec<i64> = b.updates.iter().map(|u| int(u, &vars)).collect::<Result<_, _>>().map_err(fail)?;
+            let new: Vec<i64> = b
+                .updates
+                .iter()
+                .map(|u| int(u, &vars))
+                .collect::<Result<_, _>>()
+                .map_err(fail)?;
             let target = match ir.layout.encode(b.to_mode, &new) {
                 Some(t) if self.exists(b.to_mode, &new).map_err(fail)? => t as usize,
                 _ => state,
@@ -113,7 +128,9 @@ impl Interpreter {
             total += p;
             succ.push((target, p));
         }
-        if choice.dynamic_probabilities && (!(total - 1.0).abs().le(&1e-9) || succ.iter().any(|(_, p)| *p < 0.0)) {
+        if choice.dynamic_probabilities
+            && (!(total - 1.0).abs().le(&1e-9) || succ.iter().any(|(_, p)| *p < 0.0))
+        {
             return Err(self.explain(state, Some(c as u32)));
         }
         if !cost.is_finite() || succ.iter().any(|(_, p)| !p.is_finite()) {
@@ -157,29 +174,66 @@ impl Interpreter {
         };
         let mode_ir = &ir.modes[mode];
         if let Some(e) = bad(&mode_ir.terminal) {
-            return self.err(state, choice, format!("the terminal value `{e}` is not a finite number at {at}"));
+            return self.err(
+                state,
+                choice,
+                format!("the terminal value `{e}` is not a finite number at {at}"),
+            );
         }
         if let Some(c) = choice {
             let ch = &ir.choices[c as usize];
             if let Some(e) = bad(&ch.cost) {
-                return self.err(state, choice, format!("the cost of `{}`, `{e}`, is not a finite number at {at}", ch.name));
+                return self.err(
+                    state,
+                    choice,
+                    format!(
+                        "the cost of `{}`, `{e}`, is not a finite number at {at}",
+                        ch.name
+                    ),
+                );
             }
             let mut total = 0.0;
             for b in &ch.branches {
                 if let Some(e) = bad(&b.probability) {
-                    return self.err(state, choice, format!("the probability `{e}` of `{}` is not a finite number at {at}", ch.name));
+                    return self.err(
+                        state,
+                        choice,
+                        format!(
+                            "the probability `{e}` of `{}` is not a finite number at {at}",
+                            ch.name
+                        ),
+                    );
                 }
                 let p = number(&b.probability, &vars).unwrap_or(f64::NAN);
                 if p < 0.0 {
-                    return self.err(state, choice, format!("the probability `{}` of `{}` is {p} at {at}", print_texpr(m, &b.probability), ch.name));
+                    return self.err(
+                        state,
+                        choice,
+                        format!(
+                            "the probability `{}` of `{}` is {p} at {at}",
+                            print_texpr(m, &b.probability),
+                            ch.name
+                        ),
+                    );
                 }
                 total += p;
             }
             if (total - 1.0).abs() > 1e-9 {
-                return self.err(state, choice, format!("the probabilities of `{}` sum to {total}, not 1, at {at}", ch.name));
+                return self.err(
+                    state,
+                    choice,
+                    format!(
+                        "the probabilities of `{}` sum to {total}, not 1, at {at}",
+                        ch.name
+                    ),
+                );
             }
         }
-        self.err(state, choice, format!("a value is not a finite number at {at}"))
+        self.err(
+            state,
+            choice,
+            format!("a value is not a finite number at {at}"),
+        )
     }
 }
 
@@ -203,7 +257,12 @@ impl Model for Interpreter {
         self.terminal_value(state).ok().flatten()
     }
 
-    fn successors(&self, state: usize, choice: u32, out: &mut Vec<(usize, f64)>) -> Result<Option<Step>, ModelError> {
+    fn successors(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64)>,
+    ) -> Result<Option<Step>, ModelError> {
         out.clear();
         if !self.state_exists(state)? || self.terminal_value(state)?.is_some() {
             return Ok(None);
@@ -217,7 +276,15 @@ impl Model for Interpreter {
         }
     }
 
-    fn update_block(&self, first: usize, read: &[f64], values: &mut [f64], policy: &mut [u32], in_place: bool, forward: bool) -> Result<f64, ModelError> {
+    fn update_block(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        forward: bool,
+    ) -> Result<f64, ModelError> {
         let objective = self.objective();
         let n = values.len();
         let mut max_change: f64 = 0.0;
@@ -233,15 +300,29 @@ impl Model for Interpreter {
                 let mut best = objective.infeasible();
                 let mut arg = NO_CHOICE;
                 for c in self.ir.modes[mode].choices.clone() {
-                    let Some((cost, beta, succ)) = self.evaluate(s, c)? else { continue };
+                    let Some((cost, beta, succ)) = self.evaluate(s, c)? else {
+                        continue;
+                    };
                     let mut acc = 0.0;
                     for (t, p) in succ {
-                        let v = if in_place && t >= first && t < first + n { values[t - first] } else { read[t] };
+                        let v = if in_place && t >= first && t < first + n {
+                            values[t - first]
+                        } else {
+                            read[t]
+                        };
                         acc += p * v;
                     }
                     let q = cost + beta * acc;
                     if q.is_nan() {
-                        return Err(self.err(s, Some(c as u32), format!("the value of `{}` is not a number at {}", self.ir.choices[c].name, self.state_name(s))));
+                        return Err(self.err(
+                            s,
+                            Some(c as u32),
+                            format!(
+                                "the value of `{}` is not a number at {}",
+                                self.ir.choices[c].name,
+                                self.state_name(s)
+                            ),
+                        ));
                     }
                     if arg == NO_CHOICE || objective.better(q, best) {
                         best = q;
@@ -260,7 +341,10 @@ impl Model for Interpreter {
     }
 
     fn choice_name(&self, choice: u32) -> String {
-        self.ir.choices.get(choice as usize).map_or_else(|| format!("choice {choice}"), |c| c.name.clone())
+        self.ir
+            .choices
+            .get(choice as usize)
+            .map_or_else(|| format!("choice {choice}"), |c| c.name.clone())
     }
 
     fn state_name(&self, state: usize) -> String {

@@ -23,7 +23,12 @@ pub struct Interval {
 impl Interval {
     /// The closed interval `[lo, hi]`.
     pub fn closed(lo: f64, hi: f64) -> Interval {
-        Interval { lo, hi, lo_open: false, hi_open: false }
+        Interval {
+            lo,
+            hi,
+            lo_open: false,
+            hi_open: false,
+        }
     }
 
     /// The whole line.
@@ -33,14 +38,30 @@ impl Interval {
 
     /// True when no number is inside.
     pub fn is_empty(&self) -> bool {
-        self.lo > self.hi || (self.lo == self.hi && (self.lo_open || self.hi_open)) || self.lo.is_nan() || self.hi.is_nan()
+        self.lo > self.hi
+            || (self.lo == self.hi && (self.lo_open || self.hi_open))
+            || self.lo.is_nan()
+            || self.hi.is_nan()
     }
 
     /// The intersection.
     pub fn meet(self, o: Interval) -> Interval {
-        let (lo, lo_open) = if self.lo > o.lo || (self.lo == o.lo && self.lo_open) { (self.lo, self.lo_open) } else { (o.lo, o.lo_open) };
-        let (hi, hi_open) = if self.hi < o.hi || (self.hi == o.hi && self.hi_open) { (self.hi, self.hi_open) } else { (o.hi, o.hi_open) };
-        Interval { lo, hi, lo_open, hi_open }
+        let (lo, lo_open) = if self.lo > o.lo || (self.lo == o.lo && self.lo_open) {
+            (self.lo, self.lo_open)
+        } else {
+            (o.lo, o.lo_open)
+        };
+        let (hi, hi_open) = if self.hi < o.hi || (self.hi == o.hi && self.hi_open) {
+            (self.hi, self.hi_open)
+        } else {
+            (o.hi, o.hi_open)
+        };
+        Interval {
+            lo,
+            hi,
+            lo_open,
+            hi_open,
+        }
     }
 
     /// The smallest interval containing both.
@@ -51,25 +72,64 @@ impl Interval {
         if o.is_empty() {
             return self;
         }
-        let (lo, lo_open) = if self.lo < o.lo || (self.lo == o.lo && !self.lo_open) { (self.lo, self.lo_open) } else { (o.lo, o.lo_open) };
-        let (hi, hi_open) = if self.hi > o.hi || (self.hi == o.hi && !self.hi_open) { (self.hi, self.hi_open) } else { (o.hi, o.hi_open) };
-        Interval { lo, hi, lo_open, hi_open }
+        let (lo, lo_open) = if self.lo < o.lo || (self.lo == o.lo && !self.lo_open) {
+            (self.lo, self.lo_open)
+        } else {
+            (o.lo, o.lo_open)
+        };
+        let (hi, hi_open) = if self.hi > o.hi || (self.hi == o.hi && !self.hi_open) {
+            (self.hi, self.hi_open)
+        } else {
+            (o.hi, o.hi_open)
+        };
+        Interval {
+            lo,
+            hi,
+            lo_open,
+            hi_open,
+        }
     }
 
     fn neg(self) -> Interval {
-        Interval { lo: -self.hi, hi: -self.lo, lo_open: self.hi_open, hi_open: self.lo_open }
+        Interval {
+            lo: -self.hi,
+            hi: -self.lo,
+            lo_open: self.hi_open,
+            hi_open: self.lo_open,
+        }
     }
 
     fn add(self, o: Interval) -> Interval {
-        Interval { lo: self.lo + o.lo, hi: self.hi + o.hi, lo_open: self.lo_open || o.lo_open, hi_open: self.hi_open || o.hi_open }.sane()
+        Interval {
+            lo: self.lo + o.lo,
+            hi: self.hi + o.hi,
+            lo_open: self.lo_open || o.lo_open,
+            hi_open: self.hi_open || o.hi_open,
+        }
+        .sane()
     }
 
     fn scale(self, k: f64) -> Interval {
         if k == 0.0 {
             return Interval::closed(0.0, 0.0);
         }
-        let s = Interval { lo: self.lo * k, hi: self.hi * k, lo_open: self.lo_open, hi_open: self.hi_open };
-        if k > 0.0 { s.sane() } else { Interval { lo: s.hi, hi: s.lo, lo_open: s.hi_open, hi_open: s.lo_open }.sane() }
+        let s = Interval {
+            lo: self.lo * k,
+            hi: self.hi * k,
+            lo_open: self.lo_open,
+            hi_open: self.hi_open,
+        };
+        if k > 0.0 {
+            s.sane()
+        } else {
+            Interval {
+                lo: s.hi,
+                hi: s.lo,
+                lo_open: s.hi_open,
+                hi_open: s.lo_open,
+            }
+            .sane()
+        }
     }
 
     fn mul(self, o: Interval) -> Interval {
@@ -79,14 +139,23 @@ impl Interval {
         if o.lo == o.hi && !o.is_empty() {
             return self.scale(o.lo);
         }
-        let c = [self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi];
+        let c = [
+            self.lo * o.lo,
+            self.lo * o.hi,
+            self.hi * o.lo,
+            self.hi * o.hi,
+        ];
         let lo = c.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         Interval::closed(lo, hi).sane()
     }
 
     fn sane(self) -> Interval {
-        if self.lo.is_nan() || self.hi.is_nan() { Interval::all() } else { self }
+        if self.lo.is_nan() || self.hi.is_nan() {
+            Interval::all()
+        } else {
+            self
+        }
     }
 }
 
@@ -115,13 +184,21 @@ pub fn eval(e: &TExpr, b: &[Interval]) -> Interval {
         TExprKind::Binary(BinOp::Mul, x, y) => eval(x, b).mul(eval(y, b)),
         TExprKind::Binary(BinOp::Div, x, y) => {
             let d = eval(y, b);
-            if d.lo == d.hi && d.lo != 0.0 { eval(x, b).scale(1.0 / d.lo) } else { Interval::all() }
+            if d.lo == d.hi && d.lo != 0.0 {
+                eval(x, b).scale(1.0 / d.lo)
+            } else {
+                Interval::all()
+            }
         }
         TExprKind::If(_, x, y) => eval(x, b).join(eval(y, b)),
         TExprKind::Call(Func::Abs, a) => {
             let v = eval(&a[0], b);
             let m = v.lo.abs().max(v.hi.abs());
-            let lo = if v.lo <= 0.0 && v.hi >= 0.0 { 0.0 } else { v.lo.abs().min(v.hi.abs()) };
+            let lo = if v.lo <= 0.0 && v.hi >= 0.0 {
+                0.0
+            } else {
+                v.lo.abs().min(v.hi.abs())
+            };
             Interval::closed(lo, m)
         }
         TExprKind::Call(Func::Min, a) | TExprKind::Call(Func::Max, a) => {
@@ -140,9 +217,10 @@ pub fn eval(e: &TExpr, b: &[Interval]) -> Interval {
             let v = eval(&a[0], b);
             Interval::closed(v.lo.exp(), v.hi.exp())
         }
-        TExprKind::Call(Func::Sign, _) | TExprKind::Call(Func::Sin, _) | TExprKind::Call(Func::Cos, _) | TExprKind::Call(Func::Tanh, _) => {
-            Interval::closed(-1.0, 1.0)
-        }
+        TExprKind::Call(Func::Sign, _)
+        | TExprKind::Call(Func::Sin, _)
+        | TExprKind::Call(Func::Cos, _)
+        | TExprKind::Call(Func::Tanh, _) => Interval::closed(-1.0, 1.0),
         _ => Interval::all(),
     }
 }
@@ -159,7 +237,12 @@ fn narrow_into(g: &TExpr, b: &mut [Interval]) {
     match &g.kind {
         TExprKind::Bool(false) => {
             for x in b.iter_mut() {
-                *x = Interval { lo: 1.0, hi: 0.0, lo_open: false, hi_open: false };
+                *x = Interval {
+                    lo: 1.0,
+                    hi: 0.0,
+                    lo_open: false,
+                    hi_open: false,
+                };
             }
         }
         TExprKind::Binary(BinOp::And, x, y) => {
@@ -182,9 +265,19 @@ fn narrow_into(g: &TExpr, b: &mut [Interval]) {
             };
             let inf = f64::INFINITY;
             let k = match op {
-                BinOp::Lt => Interval { lo: -inf, hi: c, lo_open: false, hi_open: true },
+                BinOp::Lt => Interval {
+                    lo: -inf,
+                    hi: c,
+                    lo_open: false,
+                    hi_open: true,
+                },
                 BinOp::Le => Interval::closed(-inf, c),
-                BinOp::Gt => Interval { lo: c, hi: inf, lo_open: true, hi_open: false },
+                BinOp::Gt => Interval {
+                    lo: c,
+                    hi: inf,
+                    lo_open: true,
+                    hi_open: false,
+                },
                 BinOp::Ge => Interval::closed(c, inf),
                 BinOp::Eq => Interval::closed(c, c),
                 _ => return,
@@ -215,7 +308,15 @@ pub fn reset(resets: &[(usize, Update)], b: &[Interval]) -> Vec<Interval> {
                 let (x, y) = (eval(x, b), eval(y, b));
                 Interval::closed(x.lo.min(y.lo), x.hi.max(y.hi))
             }
-            Update::OneOf(vs) => vs.iter().fold(Interval { lo: 1.0, hi: 0.0, lo_open: false, hi_open: false }, |acc, e| acc.join(eval(e, b))),
+            Update::OneOf(vs) => vs.iter().fold(
+                Interval {
+                    lo: 1.0,
+                    hi: 0.0,
+                    lo_open: false,
+                    hi_open: false,
+                },
+                |acc, e| acc.join(eval(e, b)),
+            ),
         };
     }
     out

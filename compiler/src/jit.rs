@@ -17,7 +17,9 @@ use crate::lower::KernelIr;
 use crate::model::{Func, TExpr, TExprKind, Type};
 use cranelift_codegen::Context;
 use cranelift_codegen::ir::condcodes::{FloatCC, IntCC};
-use cranelift_codegen::ir::{AbiParam, Block, FuncRef, InstBuilder, MemFlagsData, Signature, Value, types};
+use cranelift_codegen::ir::{
+    AbiParam, Block, FuncRef, InstBuilder, MemFlagsData, Signature, Value, types,
+};
 use cranelift_codegen::settings::{self, Configurable};
 use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
 use cranelift_jit::{JITBuilder, JITModule};
@@ -28,7 +30,8 @@ use std::collections::HashMap;
 /// `bellman(read, values, policy, first, len, flags, err) -> max relative change` where
 /// `flags` bit 0 = in place (Gauss-Seidel), bit 1 = forward; on failure it writes the state and
 /// choice to `err[0..2]` and returns NaN.
-type BellmanFn = unsafe extern "C" fn(*const f64, *mut f64, *mut u32, u64, u64, u64, *mut u64) -> f64;
+type BellmanFn =
+    unsafe extern "C" fn(*const f64, *mut f64, *mut u32, u64, u64, u64, *mut u64) -> f64;
 /// `successors(state, choice, out_idx, out_prob, out_step) -> count` (-1: not allowed, -2:
 /// failure); `out_step` receives cost and discount; the output arrays hold `max_branches`.
 type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64) -> i64;
@@ -86,8 +89,12 @@ const UNARY_LIBCALLS: [(&str, extern "C" fn(f64) -> f64); 7] = [
     ("hyb_tanh", hyb_tanh),
     ("hyb_round", hyb_round),
 ];
-const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] =
-    [("hyb_pow", hyb_pow), ("hyb_atan2", hyb_atan2), ("hyb_fmin", hyb_fmin), ("hyb_fmax", hyb_fmax)];
+const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] = [
+    ("hyb_pow", hyb_pow),
+    ("hyb_atan2", hyb_atan2),
+    ("hyb_fmin", hyb_fmin),
+    ("hyb_fmax", hyb_fmax),
+];
 
 /// The compiled kernels of one model.
 pub struct CompiledKernel {
@@ -129,7 +136,9 @@ impl CompiledKernel {
         let e = |x: &dyn std::fmt::Display| CodegenError(x.to_string());
         let mut flags = settings::builder();
         flags.set("opt_level", "speed").map_err(|x| e(&x))?;
-        flags.set("use_colocated_libcalls", "false").map_err(|x| e(&x))?;
+        flags
+            .set("use_colocated_libcalls", "false")
+            .map_err(|x| e(&x))?;
         flags.set("is_pic", "false").map_err(|x| e(&x))?;
         let isa = cranelift_native::builder()
             .map_err(|x| e(&x))?
@@ -146,13 +155,29 @@ impl CompiledKernel {
         let mut libcalls = HashMap::new();
         for (name, _) in UNARY_LIBCALLS {
             let s = sig(&module, &[types::F64], &[types::F64]);
-            libcalls.insert(name, module.declare_function(name, Linkage::Import, &s).map_err(|x| e(&x))?);
+            libcalls.insert(
+                name,
+                module
+                    .declare_function(name, Linkage::Import, &s)
+                    .map_err(|x| e(&x))?,
+            );
         }
         for (name, _) in BINARY_LIBCALLS {
             let s = sig(&module, &[types::F64, types::F64], &[types::F64]);
-            libcalls.insert(name, module.declare_function(name, Linkage::Import, &s).map_err(|x| e(&x))?);
+            libcalls.insert(
+                name,
+                module
+                    .declare_function(name, Linkage::Import, &s)
+                    .map_err(|x| e(&x))?,
+            );
         }
-        let max_branches = ir.choices.iter().map(|c| c.branches.len()).max().unwrap_or(0).max(1);
+        let max_branches = ir
+            .choices
+            .iter()
+            .map(|c| c.branches.len())
+            .max()
+            .unwrap_or(0)
+            .max(1);
         let frontend = module.isa().frontend_config();
         let mut fctx = FunctionBuilderContext::new();
         let mut ctx = module.make_context();
@@ -160,7 +185,9 @@ impl CompiledKernel {
 
         let p = types::I64;
         ctx.func.signature = sig(&module, &[p, p, p, p, p, p, p], &[types::F64]);
-        let bellman_id = module.declare_function("bellman", Linkage::Local, &ctx.func.signature).map_err(|x| e(&x))?;
+        let bellman_id = module
+            .declare_function("bellman", Linkage::Local, &ctx.func.signature)
+            .map_err(|x| e(&x))?;
         {
             let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
             g.bellman();
@@ -169,7 +196,9 @@ impl CompiledKernel {
         define(&mut module, &mut ctx, bellman_id, &mut clif)?;
 
         ctx.func.signature = sig(&module, &[p, p, p, p, p], &[types::I64]);
-        let succ_id = module.declare_function("successors", Linkage::Local, &ctx.func.signature).map_err(|x| e(&x))?;
+        let succ_id = module
+            .declare_function("successors", Linkage::Local, &ctx.func.signature)
+            .map_err(|x| e(&x))?;
         {
             let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
             g.successors();
@@ -191,7 +220,14 @@ impl CompiledKernel {
                 std::mem::transmute::<*const u8, SuccessorsFn>(succ_ptr),
             )
         };
-        Ok(CompiledKernel { module: std::sync::Mutex::new(Some(module)), bellman, successors, max_branches, interp: Interpreter::new(ir), clif })
+        Ok(CompiledKernel {
+            module: std::sync::Mutex::new(Some(module)),
+            bellman,
+            successors,
+            max_branches,
+            interp: Interpreter::new(ir),
+            clif,
+        })
     }
 
     /// The CLIF text of both functions, after cranelift's verifier accepted them.
@@ -205,14 +241,23 @@ impl CompiledKernel {
     }
 }
 
-fn define(module: &mut JITModule, ctx: &mut Context, id: FuncId, clif: &mut String) -> Result<(), CodegenError> {
+fn define(
+    module: &mut JITModule,
+    ctx: &mut Context,
+    id: FuncId,
+    clif: &mut String,
+) -> Result<(), CodegenError> {
     if let Err(errors) = cranelift_codegen::verify_function(&ctx.func, module.isa().flags()) {
         module.clear_context(ctx);
-        return Err(CodegenError(format!("the verifier rejected the generated code: {errors}")));
+        return Err(CodegenError(format!(
+            "the verifier rejected the generated code: {errors}"
+        )));
     }
     clif.push_str(&ctx.func.display().to_string());
     clif.push('\n');
-    let r = module.define_function(id, ctx).map_err(|x| CodegenError(format!("{x:?}")));
+    let r = module
+        .define_function(id, ctx)
+        .map_err(|x| CodegenError(format!("{x:?}")));
     module.clear_context(ctx);
     r
 }
@@ -272,7 +317,11 @@ impl<'a> Gen<'a> {
             }
             TExprKind::Unary(UnOp::Neg, a) => {
                 let x = self.expr(a, vars);
-                if a.ty == Type::Int { self.b.ins().ineg(x) } else { self.b.ins().fneg(x) }
+                if a.ty == Type::Int {
+                    self.b.ins().ineg(x)
+                } else {
+                    self.b.ins().fneg(x)
+                }
             }
             TExprKind::Unary(UnOp::Not, a) => {
                 let x = self.expr(a, vars);
@@ -297,7 +346,9 @@ impl<'a> Gen<'a> {
             // Behavior condition terms never reach a Bellman kernel (the lowering refuses
             // behaviors); a constant keeps the code well formed.
             TExprKind::Control(_) => self.fconst(0.0),
-            TExprKind::Blocked | TExprKind::Jumped | TExprKind::InMode(_) => self.b.ins().iconst(types::I8, 0),
+            TExprKind::Blocked | TExprKind::Jumped | TExprKind::InMode(_) => {
+                self.b.ins().iconst(types::I8, 0)
+            }
             TExprKind::Steps => self.iconst(0),
             TExprKind::Time => self.fconst(0.0),
         }
@@ -415,7 +466,11 @@ impl<'a> Gen<'a> {
         let axes = l.axes.clone();
         let mut vars = Vec::new();
         for a in &axes {
-            let q = if a.stride == 1 { r } else { self.b.ins().udiv_imm_u(r, a.stride as i64) };
+            let q = if a.stride == 1 {
+                r
+            } else {
+                self.b.ins().udiv_imm_u(r, a.stride as i64)
+            };
             let v = if a.stride == l.per_mode / a.count.max(1) && a.stride * a.count == l.per_mode {
                 q
             } else {
@@ -433,7 +488,10 @@ impl<'a> Gen<'a> {
         let mut idx = self.iconst((to_mode as u64 * l.per_mode) as i64);
         for (a, v) in l.axes.iter().zip(new) {
             let off = self.b.ins().iadd_imm_s(*v, -a.lo);
-            let ok = self.b.ins().icmp_imm_s(IntCC::UnsignedLessThan, off, a.count as i64);
+            let ok = self
+                .b
+                .ins()
+                .icmp_imm_s(IntCC::UnsignedLessThan, off, a.count as i64);
             inb = self.b.ins().band(inb, ok);
             let scaled = self.b.ins().imul_imm_s(off, a.stride as i64);
             idx = self.b.ins().iadd(idx, scaled);
@@ -450,8 +508,9 @@ impl<'a> Gen<'a> {
         self.b.append_block_params_for_function_params(entry);
         self.b.switch_to_block(entry);
         let params = self.b.block_params(entry).to_vec();
-        let (read, values, policy, first, len, flags, err) =
-            (params[0], params[1], params[2], params[3], params[4], params[5], params[6]);
+        let (read, values, policy, first, len, flags, err) = (
+            params[0], params[1], params[2], params[3], params[4], params[5], params[6],
+        );
         let mem = MemFlagsData::trusted();
         let in_place = self.b.ins().band_imm_u(flags, 1);
         let forward = self.b.ins().band_imm_u(flags, 2);
@@ -535,7 +594,9 @@ impl<'a> Gen<'a> {
             let fin = self.finite(tv);
             let ok = self.b.create_block();
             let nc = self.iconst(i64::from(NO_CHOICE));
-            self.b.ins().brif(fin, ok, &[], fail, &[s.into(), nc.into()]);
+            self.b
+                .ins()
+                .brif(fin, ok, &[], fail, &[s.into(), nc.into()]);
             self.b.switch_to_block(ok);
             self.b.def_var(new_var, tv);
             self.b.ins().jump(store, &[]);
@@ -589,7 +650,9 @@ impl<'a> Gen<'a> {
                 let okv = self.b.ins().bxor_imm_u(all_finite, 1);
                 let bad = self.b.ins().bor(is_nan, okv);
                 let good = self.b.create_block();
-                self.b.ins().brif(bad, fail, &[s.into(), ci_val.into()], good, &[]);
+                self.b
+                    .ins()
+                    .brif(bad, fail, &[s.into(), ci_val.into()], good, &[]);
                 self.b.switch_to_block(good);
                 let best = self.b.use_var(new_var);
                 let arg = self.b.use_var(arg_var);
@@ -598,7 +661,10 @@ impl<'a> Gen<'a> {
                     Sense::Maximize => FloatCC::GreaterThan,
                 };
                 let better = self.b.ins().fcmp(cc, q, best);
-                let none = self.b.ins().icmp_imm_s(IntCC::Equal, arg, i64::from(NO_CHOICE as i32));
+                let none = self
+                    .b
+                    .ins()
+                    .icmp_imm_s(IntCC::Equal, arg, i64::from(NO_CHOICE as i32));
                 let take = self.b.ins().bor(better, none);
                 let nb = self.b.ins().select(take, q, best);
                 let ci32 = self.b.ins().iconst(types::I32, ci as i64);
@@ -662,7 +728,8 @@ impl<'a> Gen<'a> {
         self.b.append_block_params_for_function_params(entry);
         self.b.switch_to_block(entry);
         let params = self.b.block_params(entry).to_vec();
-        let (s, choice, out_idx, out_p, out_step) = (params[0], params[1], params[2], params[3], params[4]);
+        let (s, choice, out_idx, out_p, out_step) =
+            (params[0], params[1], params[2], params[3], params[4]);
         let mem = MemFlagsData::trusted();
         let not_allowed = self.b.create_block();
         let failed = self.b.create_block();
@@ -743,7 +810,12 @@ impl Model for CompiledKernel {
         self.interp.terminal(state)
     }
 
-    fn successors(&self, state: usize, choice: u32, out: &mut Vec<(usize, f64)>) -> Result<Option<Step>, ModelError> {
+    fn successors(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64)>,
+    ) -> Result<Option<Step>, ModelError> {
         out.clear();
         if state >= self.num_states() || choice as usize >= self.num_choices() {
             return Ok(None);
@@ -764,21 +836,48 @@ impl Model for CompiledKernel {
         // least `max_branches` elements, the most branches any choice has, which is all the code
         // writes; `step` holds the two values written.
         #[allow(unsafe_code)]
-        let n = unsafe { (self.successors)(state as u64, u64::from(choice), idx.as_mut_ptr(), prob.as_mut_ptr(), step.as_mut_ptr()) };
+        let n = unsafe {
+            (self.successors)(
+                state as u64,
+                u64::from(choice),
+                idx.as_mut_ptr(),
+                prob.as_mut_ptr(),
+                step.as_mut_ptr(),
+            )
+        };
         match n {
             -1 => Ok(None),
             n if n < 0 => Err(self.interp.explain(state, Some(choice))),
             n => {
-                out.extend(idx[..n as usize].iter().zip(&prob[..n as usize]).map(|(i, p)| (*i as usize, *p)));
-                Ok(Some(Step { cost: step[0], discount: step[1] }))
+                out.extend(
+                    idx[..n as usize]
+                        .iter()
+                        .zip(&prob[..n as usize])
+                        .map(|(i, p)| (*i as usize, *p)),
+                );
+                Ok(Some(Step {
+                    cost: step[0],
+                    discount: step[1],
+                }))
             }
         }
     }
 
-    fn update_block(&self, first: usize, read: &[f64], values: &mut [f64], policy: &mut [u32], in_place: bool, forward: bool) -> Result<f64, ModelError> {
+    fn update_block(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        forward: bool,
+    ) -> Result<f64, ModelError> {
         let n = self.num_states();
         assert!(read.len() == n, "read must hold every state's value");
-        assert!(values.len() == policy.len() && first + values.len() <= n, "block out of range");
+        assert!(
+            values.len() == policy.len() && first + values.len() <= n,
+            "block out of range"
+        );
         if values.is_empty() {
             return Ok(0.0);
         }
@@ -790,7 +889,15 @@ impl Model for CompiledKernel {
         // the code reads and writes there; `err` holds the two words written on failure.
         #[allow(unsafe_code)]
         let change = unsafe {
-            (self.bellman)(read.as_ptr(), values.as_mut_ptr(), policy.as_mut_ptr(), first as u64, values.len() as u64, flags, err.as_mut_ptr())
+            (self.bellman)(
+                read.as_ptr(),
+                values.as_mut_ptr(),
+                policy.as_mut_ptr(),
+                first as u64,
+                values.len() as u64,
+                flags,
+                err.as_mut_ptr(),
+            )
         };
         if change.is_nan() {
             let choice = (err[1] != u64::from(NO_CHOICE)).then_some(err[1] as u32);

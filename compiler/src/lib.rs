@@ -2,19 +2,25 @@
 //!
 //! Stages (each a function from one form to the next plus diagnostics):
 //! `parser::parse` (text -> [`ast::File`]) -> `check::check` (AST -> [`model::Model`]) ->
-//! `graph` (mode graph, Zeno cycles, DOT) -> `estimate` (state-space size).
+//! `graph` (mode graph, Zeno cycles, DOT) -> `estimate` (state-space size) -> `lower` (kernel
+//! IR) -> `jit` (cranelift kernels) or `interp` (the reference interpreter).
+
+// Diagnostics are returned by value on the error path of a few small functions; they are
+// built once per failure, so their size does not matter.
+#![allow(clippy::result_large_err)]
 
 pub mod ast;
-pub mod diagnostic;
-pub mod parser;
-pub mod render;
-pub mod span;
 pub mod check;
+pub mod diagnostic;
 pub mod estimate;
 pub mod eval;
 pub mod graph;
 pub mod interval;
 pub mod model;
+pub mod parser;
+pub mod prism;
+pub mod render;
+pub mod span;
 
 use diagnostic::Diagnostic;
 
@@ -33,7 +39,11 @@ pub struct Front {
 pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u128) -> Front {
     let (ast, mut diagnostics) = parser::parse(source);
     let Some(file) = ast else {
-        return Front { ast: None, model: None, diagnostics };
+        return Front {
+            ast: None,
+            model: None,
+            diagnostics,
+        };
     };
     let (model, check_diags) = check::check(&file, overrides);
     diagnostics.extend(check_diags);
@@ -44,7 +54,11 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
         }
         None => Some(m),
     });
-    Front { ast: Some(file), model, diagnostics }
+    Front {
+        ast: Some(file),
+        model,
+        diagnostics,
+    }
 }
 
 /// Decodes a file's bytes as source text, or says where it is not text.

@@ -45,7 +45,11 @@ impl Layout {
     pub fn decode(&self, s: u64) -> (usize, Vec<i64>) {
         let mode = (s / self.per_mode) as usize;
         let r = s % self.per_mode;
-        let vals = self.axes.iter().map(|a| a.lo + ((r / a.stride) % a.count) as i64).collect();
+        let vals = self
+            .axes
+            .iter()
+            .map(|a| a.lo + ((r / a.stride) % a.count) as i64)
+            .collect();
         (mode, vals)
     }
 
@@ -69,7 +73,12 @@ impl Layout {
         if self.modes.len() > 1 {
             parts.push(format!("mode={}", self.modes[m]));
         }
-        parts.extend(self.axes.iter().zip(&vals).map(|(a, v)| format!("{}={v}", a.name)));
+        parts.extend(
+            self.axes
+                .iter()
+                .zip(&vals)
+                .map(|(a, v)| format!("{}={v}", a.name)),
+        );
         format!("({})", parts.join(", "))
     }
 }
@@ -155,18 +164,30 @@ pub struct LowerError {
 }
 
 fn boolean(v: bool) -> TExpr {
-    TExpr { kind: TExprKind::Bool(v), ty: Type::Bool, span: Span::default() }
+    TExpr {
+        kind: TExprKind::Bool(v),
+        ty: Type::Bool,
+        span: Span::default(),
+    }
 }
 
 fn real(v: f64) -> TExpr {
-    TExpr { kind: TExprKind::Real(v), ty: Type::Real, span: Span::default() }
+    TExpr {
+        kind: TExprKind::Real(v),
+        ty: Type::Real,
+        span: Span::default(),
+    }
 }
 
 fn and(a: TExpr, b: TExpr) -> TExpr {
     match (&a.kind, &b.kind) {
         (TExprKind::Bool(true), _) => b,
         (_, TExprKind::Bool(true)) => a,
-        _ => TExpr { span: a.span, kind: TExprKind::Binary(BinOp::And, Box::new(a), Box::new(b)), ty: Type::Bool },
+        _ => TExpr {
+            span: a.span,
+            kind: TExprKind::Binary(BinOp::And, Box::new(a), Box::new(b)),
+            ty: Type::Bool,
+        },
     }
 }
 
@@ -174,14 +195,22 @@ fn or(a: TExpr, b: TExpr) -> TExpr {
     match (&a.kind, &b.kind) {
         (TExprKind::Bool(false), _) => b,
         (_, TExprKind::Bool(false)) => a,
-        _ => TExpr { span: a.span, kind: TExprKind::Binary(BinOp::Or, Box::new(a), Box::new(b)), ty: Type::Bool },
+        _ => TExpr {
+            span: a.span,
+            kind: TExprKind::Binary(BinOp::Or, Box::new(a), Box::new(b)),
+            ty: Type::Bool,
+        },
     }
 }
 
 fn not(a: TExpr) -> TExpr {
     match a.kind {
         TExprKind::Bool(v) => boolean(!v),
-        _ => TExpr { span: a.span, kind: TExprKind::Unary(crate::ast::UnOp::Not, Box::new(a)), ty: Type::Bool },
+        _ => TExpr {
+            span: a.span,
+            kind: TExprKind::Unary(crate::ast::UnOp::Not, Box::new(a)),
+            ty: Type::Bool,
+        },
     }
 }
 
@@ -189,7 +218,11 @@ fn add(a: TExpr, b: TExpr) -> TExpr {
     match (&a.kind, &b.kind) {
         (TExprKind::Real(x), _) if *x == 0.0 => b,
         (_, TExprKind::Real(y)) if *y == 0.0 => a,
-        _ => TExpr { span: a.span, kind: TExprKind::Binary(BinOp::Add, Box::new(a), Box::new(b)), ty: Type::Real },
+        _ => TExpr {
+            span: a.span,
+            kind: TExprKind::Binary(BinOp::Add, Box::new(a), Box::new(b)),
+            ty: Type::Real,
+        },
     }
 }
 
@@ -206,15 +239,26 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         });
     }
     if use_ == Use::Behaviors {
-        return Err(LowerError { message: "`use behaviors` but the model declares no behavior".into(), span: Span::default() });
+        return Err(LowerError {
+            message: "`use behaviors` but the model declares no behavior".into(),
+            span: Span::default(),
+        });
     }
     let mut axes = Vec::new();
     for s in &model.states {
         match s.domain {
-            Domain::Int { lo, hi } => axes.push(Axis { name: s.name.clone(), lo, count: (hi - lo + 1) as u64, stride: 0 }),
+            Domain::Int { lo, hi } => axes.push(Axis {
+                name: s.name.clone(),
+                lo,
+                count: (hi - lo + 1) as u64,
+                stride: 0,
+            }),
             Domain::Real { .. } => {
                 return Err(LowerError {
-                    message: format!("`{}` is a real state variable: continuous dynamics on grids are not implemented yet in this version", s.name),
+                    message: format!(
+                        "`{}` is a real state variable: continuous dynamics on grids are not implemented yet in this version",
+                        s.name
+                    ),
                     span: s.span,
                 });
             }
@@ -247,18 +291,41 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
     let mut choices = Vec::new();
     for (mi, mode) in model.modes.iter().enumerate() {
         if let Some((_, f)) = mode.flow.first() {
-            return Err(LowerError { message: format!("mode `{}` has a flow: continuous dynamics are not implemented yet in this version", mode.name), span: f.span });
+            return Err(LowerError {
+                message: format!(
+                    "mode `{}` has a flow: continuous dynamics are not implemented yet in this version",
+                    mode.name
+                ),
+                span: f.span,
+            });
         }
         if let Some(j) = mode.jumps.first() {
-            return Err(LowerError { message: format!("mode `{}` has an autonomous jump: jumps are not implemented yet in this version", mode.name), span: j.span });
+            return Err(LowerError {
+                message: format!(
+                    "mode `{}` has an autonomous jump: jumps are not implemented yet in this version",
+                    mode.name
+                ),
+                span: j.span,
+            });
         }
-        let exists = and(not(forbidden.clone()), mode.invariant.clone().unwrap_or(boolean(true)));
-        let target = model.targets.iter().map(|t| t.guard.clone()).fold(boolean(false), or);
+        let exists = and(
+            not(forbidden.clone()),
+            mode.invariant.clone().unwrap_or(boolean(true)),
+        );
+        let target = model
+            .targets
+            .iter()
+            .map(|t| t.guard.clone())
+            .fold(boolean(false), or);
         // The first target that holds gives the terminal value.
         let terminal = model.targets.iter().rev().fold(real(0.0), |rest, t| TExpr {
             span: t.span,
             ty: Type::Real,
-            kind: TExprKind::If(Box::new(t.guard.clone()), Box::new(t.terminal.clone().unwrap_or(real(0.0))), Box::new(rest)),
+            kind: TExprKind::If(
+                Box::new(t.guard.clone()),
+                Box::new(t.terminal.clone().unwrap_or(real(0.0))),
+                Box::new(rest),
+            ),
         });
         let start = choices.len();
         let running = mode.running.clone().unwrap_or(real(0.0));
@@ -281,7 +348,10 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                 guard: a.guard.clone().unwrap_or(boolean(true)),
                 cost: add(a.cost.clone().unwrap_or(real(0.0)), running.clone()),
                 discount: beta,
-                dynamic_probabilities: a.branches.iter().any(|b| b.probability.constant().is_none()),
+                dynamic_probabilities: a
+                    .branches
+                    .iter()
+                    .any(|b| b.probability.constant().is_none()),
                 branches,
             });
         }
@@ -295,27 +365,56 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                 cost: sw.cost.clone().unwrap_or(real(0.0)),
                 discount: 1.0,
                 dynamic_probabilities: false,
-                branches: vec![BranchIr { probability: real(1.0), to_mode: sw.target, updates }],
+                branches: vec![BranchIr {
+                    probability: real(1.0),
+                    to_mode: sw.target,
+                    updates,
+                }],
             });
         }
-        modes.push(ModeIr { exists, target, terminal, choices: start..choices.len() });
+        modes.push(ModeIr {
+            exists,
+            target,
+            terminal,
+            choices: start..choices.len(),
+        });
     }
-    Ok(KernelIr { name: model.name.clone(), sense: model.sense, layout, modes, choices, model: model.clone() })
+    Ok(KernelIr {
+        name: model.name.clone(),
+        sense: model.sense,
+        layout,
+        modes,
+        choices,
+        model: model.clone(),
+    })
 }
 
 fn set_error(span: Span) -> LowerError {
-    LowerError { message: "destination sets (`any in`, `one of`) are not implemented yet in this version".into(), span }
+    LowerError {
+        message: "destination sets (`any in`, `one of`) are not implemented yet in this version"
+            .into(),
+        span,
+    }
 }
 
-fn full_updates<'a>(model: &Model, given: impl Iterator<Item = (usize, &'a Update)>) -> Result<Vec<TExpr>, LowerError> {
+fn full_updates<'a>(
+    model: &Model,
+    given: impl Iterator<Item = (usize, &'a Update)>,
+) -> Result<Vec<TExpr>, LowerError> {
     let mut out: Vec<TExpr> = (0..model.states.len())
-        .map(|i| TExpr { kind: TExprKind::State(i), ty: Type::Int, span: Span::default() })
+        .map(|i| TExpr {
+            kind: TExprKind::State(i),
+            ty: Type::Int,
+            span: Span::default(),
+        })
         .collect();
     for (v, u) in given {
         match u {
             Update::Expr(e) => out[v] = e.clone(),
             Update::Any(a, _) => return Err(set_error(a.span)),
-            Update::OneOf(vs) => return Err(set_error(vs.first().map_or(Span::default(), |e| e.span))),
+            Update::OneOf(vs) => {
+                return Err(set_error(vs.first().map_or(Span::default(), |e| e.span)));
+            }
         }
     }
     Ok(out)
@@ -325,21 +424,60 @@ fn full_updates<'a>(model: &Model, given: impl Iterator<Item = (usize, &'a Updat
 pub fn print_kernel(ir: &KernelIr) -> String {
     let m = &ir.model;
     let mut o = String::new();
-    let _ = writeln!(o, "kernel {} ({})", ir.name, if ir.sense == Sense::Minimize { "minimize" } else { "maximize" });
+    let _ = writeln!(
+        o,
+        "kernel {} ({})",
+        ir.name,
+        if ir.sense == Sense::Minimize {
+            "minimize"
+        } else {
+            "maximize"
+        }
+    );
     let l = &ir.layout;
-    let _ = writeln!(o, "layout: {} states = {} modes x {} per mode", l.num_states, l.modes.len(), l.per_mode);
+    let _ = writeln!(
+        o,
+        "layout: {} states = {} modes x {} per mode",
+        l.num_states,
+        l.modes.len(),
+        l.per_mode
+    );
     for a in &l.axes {
-        let _ = writeln!(o, "  axis {}: {}..{} ({} values, stride {})", a.name, a.lo, a.lo + a.count as i64 - 1, a.count, a.stride);
+        let _ = writeln!(
+            o,
+            "  axis {}: {}..{} ({} values, stride {})",
+            a.name,
+            a.lo,
+            a.lo + a.count as i64 - 1,
+            a.count,
+            a.stride
+        );
     }
     for (mi, mode) in ir.modes.iter().enumerate() {
-        let _ = writeln!(o, "mode #{mi} {} (states {}..{})", l.modes[mi], mi as u64 * l.per_mode, (mi as u64 + 1) * l.per_mode);
+        let _ = writeln!(
+            o,
+            "mode #{mi} {} (states {}..{})",
+            l.modes[mi],
+            mi as u64 * l.per_mode,
+            (mi as u64 + 1) * l.per_mode
+        );
         let _ = writeln!(o, "  exists: {}", print_texpr(m, &mode.exists));
         let _ = writeln!(o, "  target: {}", print_texpr(m, &mode.target));
         let _ = writeln!(o, "  terminal: {}", print_texpr(m, &mode.terminal));
         for ci in mode.choices.clone() {
             let c = &ir.choices[ci];
-            let _ = writeln!(o, "  choice #{ci} {} when {}", c.name, print_texpr(m, &c.guard));
-            let _ = writeln!(o, "    cost {} discount {}", print_texpr(m, &c.cost), crate::ast::format_real(c.discount));
+            let _ = writeln!(
+                o,
+                "  choice #{ci} {} when {}",
+                c.name,
+                print_texpr(m, &c.guard)
+            );
+            let _ = writeln!(
+                o,
+                "    cost {} discount {}",
+                print_texpr(m, &c.cost),
+                crate::ast::format_real(c.discount)
+            );
             for b in &c.branches {
                 let ups: Vec<String> = b
                     .updates
@@ -348,9 +486,21 @@ pub fn print_kernel(ir: &KernelIr) -> String {
                     .filter(|(i, e)| !matches!(e.kind, TExprKind::State(j) if j == *i))
                     .map(|(i, e)| format!("{} := {}", m.states[i].name, print_texpr(m, e)))
                     .collect();
-                let to = if b.to_mode == c.mode { String::new() } else { format!(" -> {}", l.modes[b.to_mode]) };
-                let ups = if ups.is_empty() { "stay".to_string() } else { ups.join("; ") };
-                let _ = writeln!(o, "    | p = {}: {ups}{to} (blocked unless in range and existing)", print_texpr(m, &b.probability));
+                let to = if b.to_mode == c.mode {
+                    String::new()
+                } else {
+                    format!(" -> {}", l.modes[b.to_mode])
+                };
+                let ups = if ups.is_empty() {
+                    "stay".to_string()
+                } else {
+                    ups.join("; ")
+                };
+                let _ = writeln!(
+                    o,
+                    "    | p = {}: {ups}{to} (blocked unless in range and existing)",
+                    print_texpr(m, &b.probability)
+                );
             }
         }
     }

@@ -810,8 +810,17 @@ pub fn print_model(m: &Model) -> String {
                 .unwrap_or_default();
             let _ = writeln!(o, "  action #{ai} {}{g}{c}", a.name);
             for b in &a.branches {
-                let ups: Vec<String> = b.updates.iter().map(|(v, u)| print_update(m, *v, u)).collect();
-                let _ = writeln!(o, "    | {}: {}", print_texpr(m, &b.probability), ups.join("; "));
+                let ups: Vec<String> = b
+                    .updates
+                    .iter()
+                    .map(|(v, u)| print_update(m, *v, u))
+                    .collect();
+                let _ = writeln!(
+                    o,
+                    "    | {}: {}",
+                    print_texpr(m, &b.probability),
+                    ups.join("; ")
+                );
             }
         }
         for (kind, list) in [("jump", &mode.jumps), ("switch", &mode.switches)] {
@@ -826,7 +835,11 @@ pub fn print_model(m: &Model) -> String {
                     .as_ref()
                     .map(|c| format!(" {word} {}", typed(m, c)))
                     .unwrap_or_default();
-                let ups: Vec<String> = j.resets.iter().map(|(v, u)| print_update(m, *v, u)).collect();
+                let ups: Vec<String> = j
+                    .resets
+                    .iter()
+                    .map(|(v, u)| print_update(m, *v, u))
+                    .collect();
                 let r = if ups.is_empty() {
                     String::new()
                 } else {

@@ -64,6 +64,10 @@ fn prescan(source: &str) -> Result<String, Diagnostic> {
         .with_label("NUL byte here"));
     }
     let mut out = bytes.to_vec();
+    // A UTF-8 byte-order mark at the start is not part of the text.
+    if out.starts_with(&[0xEF, 0xBB, 0xBF]) {
+        out[..3].copy_from_slice(b"   ");
+    }
     let mut stack: Vec<(u8, usize)> = Vec::new();
     let mut ifs_in_declaration = 0usize;
     let mut prefix_run = 0usize;
@@ -113,12 +117,10 @@ fn prescan(source: &str) -> Result<String, Diagnostic> {
             b')' | b']' | b'}' => {
                 stack.pop();
             }
-            b'\n' => {
-                match stack.last() {
-                    Some((b'(', _)) | Some((b'[', _)) => out[i] = b' ',
-                    _ => ifs_in_declaration = 0,
-                }
-            }
+            b'\n' => match stack.last() {
+                Some((b'(', _)) | Some((b'[', _)) => out[i] = b' ',
+                _ => ifs_in_declaration = 0,
+            },
             b';' => ifs_in_declaration = 0,
             _ => {}
         }
@@ -139,7 +141,9 @@ fn prescan(source: &str) -> Result<String, Diagnostic> {
         }
         if b == b'i'
             && bytes.get(i + 1) == Some(&b'f')
-            && !bytes.get(i + 2).is_some_and(|c| c.is_ascii_alphanumeric() || *c == b'_')
+            && !bytes
+                .get(i + 2)
+                .is_some_and(|c| c.is_ascii_alphanumeric() || *c == b'_')
             && (i == 0 || !(bytes[i - 1].is_ascii_alphanumeric() || bytes[i - 1] == b'_'))
         {
             ifs_in_declaration += 1;
@@ -156,7 +160,8 @@ fn prescan(source: &str) -> Result<String, Diagnostic> {
         i += 1;
     }
     // Only ASCII newlines were replaced by spaces, so the text stays valid UTF-8.
-    Ok(String::from_utf8(out).unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned()))
+    Ok(String::from_utf8(out)
+        .unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned()))
 }
 
 /// The language's words for what the parser expected at a failure.
@@ -267,7 +272,9 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
                 span,
             )
             .with_label(format!("expected {expected}"));
-            if source.trim_start().is_empty() || pos == 0 && !source.trim_start().starts_with("system") {
+            if source.trim_start().is_empty()
+                || pos == 0 && !source.trim_start().starts_with("system")
+            {
                 d = d.with_help("a .hyb file starts with `system NAME`");
             } else if found == "end of line" {
                 d = d.with_help(
@@ -456,7 +463,10 @@ impl Builder {
     fn mode_item(&self, p: Pair<Rule>) -> ModeItem {
         let span = span_of(&p);
         let rule = p.as_rule();
-        let mut it = p.into_inner().filter(|q| !is_keyword(q.as_rule())).peekable();
+        let mut it = p
+            .into_inner()
+            .filter(|q| !is_keyword(q.as_rule()))
+            .peekable();
         let kind = match rule {
             Rule::invariant_decl => {
                 ModeItemKind::Invariant(self.expr(it.next().expect("grammar: invariant")))
@@ -673,7 +683,9 @@ impl Builder {
             self.error(
                 Diagnostic::error(
                     codes::TOO_COMPLEX,
-                    format!("this expression has {operands} terms; at most {MAX_TERMS} are allowed"),
+                    format!(
+                        "this expression has {operands} terms; at most {MAX_TERMS} are allowed"
+                    ),
                     Span::new(span.start, span.start),
                 )
                 .with_label("expression starts here")
@@ -767,7 +779,10 @@ impl Builder {
             Rule::boolean => ExprKind::Bool(p.as_str() == "true"),
             Rule::ident => ExprKind::Name(p.as_str().to_string()),
             Rule::paren => {
-                let inner = p.into_inner().next().expect("grammar: parenthesized expression");
+                let inner = p
+                    .into_inner()
+                    .next()
+                    .expect("grammar: parenthesized expression");
                 return self.expr(inner);
             }
             Rule::if_expr => {

@@ -30,10 +30,12 @@ pub fn render(diagnostics: &[Diagnostic], file_name: &str, source: &str, color: 
             )
             .with_code(diagnostic.code)
             .with_message(&diagnostic.message);
-        let mut primary_label = Label::new((file_name.to_string(), primary));
-        if !diagnostic.label.is_empty() {
-            primary_label = primary_label.with_message(&diagnostic.label);
-        }
+        let text = if diagnostic.label.is_empty() {
+            "here"
+        } else {
+            diagnostic.label.as_str()
+        };
+        let primary_label = Label::new((file_name.to_string(), primary)).with_message(text);
         report = report.with_label(primary_label);
         for (span, text) in &diagnostic.labels {
             report = report

@@ -47,6 +47,7 @@ impl Stats {
 }
 
 /// The successor graph over all allowed pairs, with its reverse.
+#[derive(Default)]
 pub(crate) struct Graph {
     /// Pairs of state `s` are `state_pairs[s]..state_pairs[s + 1]`.
     pub state_pairs: Vec<usize>,
@@ -123,7 +124,12 @@ fn check_step(
     out: &[(usize, f64)],
 ) -> Result<(), SolveError> {
     if !step.cost.is_finite() {
-        return Err(invalid(ctx, s, Some(c), format!("the cost is {}", step.cost)));
+        return Err(invalid(
+            ctx,
+            s,
+            Some(c),
+            format!("the cost is {}", step.cost),
+        ));
     }
     if !(0.0..=1.0).contains(&step.discount) {
         return Err(invalid(
@@ -151,7 +157,10 @@ fn check_step(
                 ctx,
                 s,
                 Some(c),
-                format!("the probability {p} of moving to {} is not in [0, 1]", ctx.state(t)),
+                format!(
+                    "the probability {p} of moving to {} is not in [0, 1]",
+                    ctx.state(t)
+                ),
             ));
         }
         sum += p;
@@ -161,10 +170,16 @@ fn check_step(
             ctx,
             s,
             Some(c),
-            format!("the successor probabilities sum to {sum}, not 1"),
+            format!("the successor probabilities sum to {}, not 1", short(sum)),
         ));
     }
     Ok(())
+}
+
+/// A number with at most 9 decimals, trailing zeros removed (`0.8999999999999999` is `0.9`).
+fn short(x: f64) -> String {
+    let s = format!("{x:.9}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
 fn scan_block(
@@ -229,8 +244,8 @@ fn scan_block(
 }
 
 /// One pass over every pair: gathers [`Stats`], checks the contract, and builds the [`Graph`]
-/// when `build` is true.
-pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Option<Graph>), SolveError> {
+/// when `build` is true (else the graph is empty).
+pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Graph), SolveError> {
     let blocks: Vec<Result<BlockScan, SolveError>> = (0..ctx.blocks())
         .into_par_iter()
         .map_init(Vec::new, |buf, b| scan_block(ctx, buf, b, build))
@@ -254,7 +269,7 @@ pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Option<Graph>),
         parts.push(block);
     }
     if !build {
-        return Ok((stats, None));
+        return Ok((stats, Graph::default()));
     }
     let num_pairs: usize = parts.iter().map(|p| p.pair_choice.len()).sum();
     let num_succ: usize = parts.iter().map(|p| p.succ.len()).sum();
@@ -304,7 +319,7 @@ pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Option<Graph>),
     }
     g.rev_start = rev_start;
     g.rev_pairs = rev_pairs;
-    Ok((stats, Some(g)))
+    Ok((stats, g))
 }
 
 /// The "Prob1E" fixpoint: the states from which some policy reaches a target with
@@ -337,8 +352,8 @@ pub(crate) fn prob1e(g: &Graph, is_target: &[bool]) -> Qualitative {
                 r[s] = true;
                 queue.push(s as u32);
             } else if u[s] {
-                let leaking = (g.state_pairs[s]..g.state_pairs[s + 1])
-                    .find(|&p| good[p] && g.pair_leaks[p]);
+                let leaking =
+                    (g.state_pairs[s]..g.state_pairs[s + 1]).find(|&p| good[p] && g.pair_leaks[p]);
                 if let Some(p) = leaking {
                     r[s] = true;
                     attractor[s] = g.pair_choice[p];

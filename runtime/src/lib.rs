@@ -18,9 +18,23 @@
 //! - in a model where some step is undiscounted, a state from which no policy reaches a target
 //!   with probability 1 (counting discounted steps as leaving with probability `1 - discount`)
 //!   gets [`Objective::infeasible`] and [`NO_CHOICE`];
-//! - interval iteration only returns bounds it has proven to be a sub- and a super-solution.
+//! - interval iteration only returns bounds it has proven to be a sub- and a super-solution
+//!   (up to floating-point rounding in the Bellman operator itself).
 //!
-//! Entry point: [`solve`].
+//! Entry point: [`solve`]. The method docs, the semantics and the convergence and divergence
+//! rules are in [`mod@solve`].
+//!
+//! ```
+//! use hybridc_runtime::reference::SlipGrid;
+//! use hybridc_runtime::{Method, SolveOptions, solve};
+//!
+//! let grid = SlipGrid { n: 4 };
+//! let options = SolveOptions { method: Method::IntervalIteration, ..SolveOptions::default() };
+//! let solution = solve(&grid, &options).expect("the grid is solvable");
+//! let (lower, upper) = (solution.lower.unwrap(), solution.upper.unwrap());
+//! assert!(lower[0] <= solution.values[0] && solution.values[0] <= upper[0]);
+//! assert_eq!(solution.values[15], 0.0); // The target (3, 3).
+//! ```
 
 pub mod explicit;
 pub mod model;

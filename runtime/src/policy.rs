@@ -282,7 +282,15 @@ pub(crate) fn evaluate(
         let mut residual = f64::INFINITY;
         let mut sweeps = 0u64;
         while residual > tolerance && sweeps < ctx.opts.max_iterations {
-            residual = chain_sweep(ctx, chain, x, &mut read, unit, sweeps % 2 == 0, sweeps + 1)?;
+            residual = chain_sweep(
+                ctx,
+                chain,
+                x,
+                &mut read,
+                unit,
+                sweeps.is_multiple_of(2),
+                sweeps + 1,
+            )?;
             sweeps += 1;
             ctx.report(crate::Phase::PolicyEvaluation, sweeps, residual);
         }

@@ -19,7 +19,8 @@
 //!   (the "Prob1E" fixpoint over the successor graph); infeasible states start at and are held
 //!   at the infeasible value, and do not count in the residual. When every step is discounted
 //!   the pre-pass is skipped (values of dead ends become infinite through the sweeps).
-//! - [`Method::PolicyIteration`]: a few value-iteration sweeps give a first greedy policy,
+//! - [`Method::PolicyIteration`]: value iteration to the coarse residual
+//!   `max(tolerance, min(sqrt(tolerance), 1e-4))` gives a first greedy policy,
 //!   whose improper states (those that never reach a target) take the "attractor" choice of the
 //!   pre-pass; then the policy is evaluated (a dense LU solve of `(I - bP) v = g` when at most
 //!   [`SolveOptions::exact_threshold`] states are unknown, else Gauss-Seidel to
@@ -185,7 +186,8 @@ pub struct Solution {
     pub method: Method,
     /// Value of every state (`(lower + upper) / 2` for interval iteration).
     pub values: Vec<f64>,
-    /// Best choice of every state; [`crate::NO_CHOICE`] at targets and infeasible states.
+    /// Best choice of every state; [`crate::NO_CHOICE`] at targets and at states whose value
+    /// is infeasible (infinite).
     pub policy: Vec<u32>,
     /// Certified lower bounds (interval iteration only).
     pub lower: Option<Vec<f64>>,
@@ -239,6 +241,8 @@ pub enum SolveError {
     },
     /// The iteration limit was reached before the tolerance.
     NotConverged {
+        /// What did not converge, e.g. `value iteration` or `policy evaluation`.
+        what: String,
         /// Sweeps or improvement steps done.
         iterations: u64,
         /// The residual (or gap) reached.
@@ -267,15 +271,15 @@ impl fmt::Display for SolveError {
             SolveError::Diverged { message, .. } => write!(f, "the solution diverges: {message}"),
             SolveError::NotANumber { message, .. } => write!(f, "{message}"),
             SolveError::NotConverged {
+                what,
                 iterations,
                 residual,
                 tolerance,
-                partial,
+                ..
             } => write!(
                 f,
-                "{} did not converge: residual {residual:.3e} after {iterations} iterations \
-                 is above the tolerance {tolerance:.3e} (raise the iteration limit or the tolerance)",
-                partial.method
+                "{what} did not converge: residual {residual:.3e} after {iterations} iterations \
+                 is above the tolerance {tolerance:.3e} (raise the iteration limit or the tolerance)"
             ),
             SolveError::Unsupported(m) => write!(f, "{m}"),
             SolveError::ThreadPool(m) => write!(f, "cannot start the solver threads: {m}"),

@@ -63,12 +63,7 @@ pub(crate) fn not_a_number(ctx: &Ctx<'_>, s: usize, sweeps: u64) -> SolveError {
 }
 
 /// Checks one new value: NaN, wrong-sign infinity and [`VALUE_LIMIT`].
-pub(crate) fn check_value(
-    ctx: &Ctx<'_>,
-    s: usize,
-    v: f64,
-    sweeps: u64,
-) -> Result<(), SolveError> {
+pub(crate) fn check_value(ctx: &Ctx<'_>, s: usize, v: f64, sweeps: u64) -> Result<(), SolveError> {
     if v.is_nan() {
         return Err(not_a_number(ctx, s, sweeps));
     }
@@ -125,17 +120,31 @@ impl<'a> Sweeper<'a> {
                 let r = ctx
                     .model
                     .update_block(first, read, vals, pol, in_place, forward)?;
+                if self.block_has_infeasible[b] {
+                    let feasible = self.feasible.unwrap_or(&[]);
+                    for (i, (v, p)) in vals.iter_mut().zip(pol.iter_mut()).enumerate() {
+                        if !feasible[first + i] {
+                            *v = self.infeasible_value;
+                            *p = NO_CHOICE;
+                        }
+                    }
+                }
                 let recompute = r.is_nan() || self.block_has_infeasible[b] || clamp != Clamp::None;
+                // Fast path: every value finite and within the limit (vectorizes).
+                let all_small = vals.iter().all(|v| v.abs() <= VALUE_LIMIT);
+                if all_small && !recompute {
+                    return Ok(r);
+                }
                 let mut residual = if recompute { 0.0 } else { r };
-                for (i, (v, p)) in vals.iter_mut().zip(pol.iter_mut()).enumerate() {
+                for (i, v) in vals.iter_mut().enumerate() {
                     let s = first + i;
                     if self.feasible.is_some_and(|f| !f[s]) {
-                        *v = self.infeasible_value;
-                        *p = NO_CHOICE;
                         continue;
                     }
                     let old = read[s];
-                    check_value(ctx, s, *v, sweeps)?;
+                    if !all_small {
+                        check_value(ctx, s, *v, sweeps)?;
+                    }
                     match clamp {
                         Clamp::None => {}
                         Clamp::NoDecrease => *v = v.max(old),

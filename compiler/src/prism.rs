@@ -1,0 +1,259 @@
+//! Export of the discretized discrete model in the PRISM language, for cross-checking with
+//! Storm or PRISM.
+//!
+//! Input: a [`KernelIr`]. Output: the text of a PRISM `mdp` and of its properties file, or a
+//! message naming what PRISM cannot express.
+//! Invariants: the variables keep the model's names (plus `mode` when there are several modes
+//! and the Boolean sink `hyb_done`); every state is initial, so a model checker reports every
+//! state; a branch that would leave a variable's range or land in a state that does not exist
+//! is blocked (stays put), encoded by splitting each choice into one command per pattern of
+//! blocked branches; a target state's only transition goes to the sink `hyb_done` and earns
+//! the terminal term, so the value of the first property equals hybridc's value function.
+
+use crate::ast::{BinOp, Sense, UnOp};
+use crate::lower::KernelIr;
+use crate::model::{Func, TExpr, TExprKind, Type};
+use std::fmt::Write;
+
+/// Most branches of one choice the export splits by blocked pattern (2^branches commands).
+pub const MAX_SPLIT_BRANCHES: usize = 10;
+
+fn num(v: f64) -> String {
+    if v == v.trunc() && v.abs() < 1e15 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// Prints an expression in PRISM syntax with the variables replaced by `vars`.
+fn expr(e: &TExpr, vars: &[String]) -> Result<String, String> {
+    Ok(match &e.kind {
+        TExprKind::Int(v) => {
+            if *v < 0 {
+                format!("({v})")
+            } else {
+                v.to_string()
+            }
+        }
+        TExprKind::Real(v) => {
+            if *v < 0.0 {
+                format!("({})", num(*v))
+            } else {
+                num(*v)
+            }
+        }
+        TExprKind::Bool(b) => b.to_string(),
+        TExprKind::State(i) => vars[*i].clone(),
+        TExprKind::ToReal(a) => expr(a, vars)?,
+        TExprKind::Unary(UnOp::Neg, a) => format!("(-{})", expr(a, vars)?),
+        TExprKind::Unary(UnOp::Not, a) => format!("(!{})", expr(a, vars)?),
+        TExprKind::Binary(op, a, b) => {
+            let (x, y) = (expr(a, vars)?, expr(b, vars)?);
+            let sym = match op {
+                BinOp::Or => "|",
+                BinOp::And => "&",
+                BinOp::Eq => "=",
+                BinOp::Ne => "!=",
+                BinOp::Pow => return Ok(format!("pow({x}, {y})")),
+                other => other.symbol(),
+            };
+            format!("({x} {sym} {y})")
+        }
+        TExprKind::If(c, a, b) => format!(
+            "({} ? {} : {})",
+            expr(c, vars)?,
+            expr(a, vars)?,
+            expr(b, vars)?
+        ),
+        TExprKind::Call(f, args) => {
+            let a: Vec<String> = args
+                .iter()
+                .map(|x| expr(x, vars))
+                .collect::<Result<_, _>>()?;
+            match f {
+                Func::Abs => format!("max({0}, -{0})", a[0]),
+                Func::Min => format!("min({}, {})", a[0], a[1]),
+                Func::Max => format!("max({}, {})", a[0], a[1]),
+                Func::Clamp => format!("min(max({}, {}), {})", a[0], a[1], a[2]),
+                Func::Floor if args[0].ty == Type::Real => format!("floor({})", a[0]),
+                Func::Ceil if args[0].ty == Type::Real => format!("ceil({})", a[0]),
+                Func::Round if args[0].ty == Type::Real => {
+                    format!("({0} >= 0 ? floor({0} + 0.5) : ceil({0} - 0.5))", a[0])
+                }
+                Func::Floor | Func::Ceil | Func::Round => a[0].clone(),
+                Func::Sqrt => format!("pow({}, 0.5)", a[0]),
+                Func::Sign => format!("({0} > 0 ? 1 : ({0} < 0 ? -1 : 0))", a[0]),
+                other => return Err(format!("PRISM has no `{}` function", other.name())),
+            }
+        }
+        _ => return Err("behavior condition terms cannot be exported".into()),
+    })
+}
+
+/// The exported model and its properties.
+pub struct PrismExport {
+    /// The `.prism` text.
+    pub model: String,
+    /// The `.props` text; its first line computes the value function.
+    pub properties: String,
+}
+
+/// Exports the IR.
+pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
+    let l = &ir.layout;
+    let names: Vec<String> = l.axes.iter().map(|a| a.name.clone()).collect();
+    let multi = l.modes.len() > 1;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "// {} exported by hybridc: the discretized model, every state initial.",
+        ir.name
+    );
+    o.push_str("mdp\n\nmodule main\n");
+    if multi {
+        let _ = writeln!(o, "  mode : [0..{}];", l.modes.len() - 1);
+    }
+    for a in &l.axes {
+        let _ = writeln!(
+            o,
+            "  {} : [{}..{}];",
+            a.name,
+            a.lo,
+            a.lo + a.count as i64 - 1
+        );
+    }
+    o.push_str("  hyb_done : bool;\n\n");
+    let mut rewards = String::new();
+    let discounts: Vec<f64> = ir.choices.iter().map(|c| c.discount).collect();
+    let beta = discounts.first().copied().unwrap_or(1.0);
+    if discounts.iter().any(|d| *d != beta) {
+        return Err(
+            "the choices have different discounts; PRISM properties discount uniformly".into(),
+        );
+    }
+    for (mi, mode) in ir.modes.iter().enumerate() {
+        let in_mode = if multi {
+            format!("mode = {mi} & ")
+        } else {
+            String::new()
+        };
+        let exists = expr(&mode.exists, &names)?;
+        let target = expr(&mode.target, &names)?;
+        let live = format!("!hyb_done & {in_mode}{exists} & !{target}");
+        let _ = writeln!(
+            o,
+            "  [hyb_stop] !hyb_done & {in_mode}{exists} & {target} -> (hyb_done' = true);"
+        );
+        // States that do not exist (forbidden, outside the invariant) are never entered; they
+        // get a transition to the sink so that the model has no deadlocks.
+        let _ = writeln!(
+            o,
+            "  [hyb_none] !hyb_done & {in_mode}!{exists} -> (hyb_done' = true);"
+        );
+        let _ = writeln!(
+            rewards,
+            "  [hyb_stop] !hyb_done & {in_mode}{exists} & {target} : {};",
+            expr(&mode.terminal, &names)?
+        );
+        for ci in mode.choices.clone() {
+            let c = &ir.choices[ci];
+            let label = c.name.replace(':', "_");
+            let guard = expr(&c.guard, &names)?;
+            let b = c.branches.len();
+            if b > MAX_SPLIT_BRANCHES {
+                return Err(format!(
+                    "`{}` has {b} branches; the export splits at most {MAX_SPLIT_BRANCHES}",
+                    c.name
+                ));
+            }
+            let mut oks = Vec::new();
+            let mut updates = Vec::new();
+            for br in &c.branches {
+                let new: Vec<String> = br
+                    .updates
+                    .iter()
+                    .map(|u| expr(u, &names))
+                    .collect::<Result<_, _>>()?;
+                let mut conds = Vec::new();
+                for (a, v) in l.axes.iter().zip(&new) {
+                    conds.push(format!("{v} >= {}", a.lo));
+                    conds.push(format!("{v} <= {}", a.lo + a.count as i64 - 1));
+                }
+                conds.push(expr(&ir.modes[br.to_mode].exists, &new)?);
+                oks.push(format!("({})", conds.join(" & ")));
+                let mut assign: Vec<String> = l
+                    .axes
+                    .iter()
+                    .zip(&new)
+                    .filter(|(a, v)| **v != a.name)
+                    .map(|(a, v)| format!("({}' = {v})", a.name))
+                    .collect();
+                if br.to_mode != mi {
+                    assign.push(format!("(mode' = {})", br.to_mode));
+                }
+                updates.push((
+                    expr(&br.probability, &names)?,
+                    if assign.is_empty() {
+                        "true".to_string()
+                    } else {
+                        assign.join(" & ")
+                    },
+                ));
+            }
+            for pattern in 0..(1usize << b) {
+                let cond: Vec<String> = (0..b)
+                    .map(|i| {
+                        if pattern >> i & 1 == 1 {
+                            oks[i].clone()
+                        } else {
+                            format!("!{}", oks[i])
+                        }
+                    })
+                    .collect();
+                let ups: Vec<String> = updates
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (p, u))| {
+                        if pattern >> i & 1 == 1 {
+                            format!("{p} : {u}")
+                        } else {
+                            format!("{p} : true")
+                        }
+                    })
+                    .collect();
+                let _ = writeln!(
+                    o,
+                    "  [{label}] {live} & {guard} & {} -> {};",
+                    cond.join(" & "),
+                    ups.join(" + ")
+                );
+            }
+            let _ = writeln!(
+                rewards,
+                "  [{label}] {live} & {guard} : {};",
+                expr(&c.cost, &names)?
+            );
+        }
+    }
+    o.push_str("  [hyb_sink] hyb_done -> true;\nendmodule\n\n");
+    o.push_str("init true endinit\n\n");
+    let _ = writeln!(o, "label \"goal\" = hyb_done;\n");
+    o.push_str("rewards \"value\"\n");
+    o.push_str(&rewards);
+    o.push_str("endrewards\n");
+    let sense = if ir.sense == Sense::Minimize {
+        "min"
+    } else {
+        "max"
+    };
+    let properties = if beta < 1.0 {
+        format!("R{{\"value\"}}{sense}=? [ Cdiscount={beta} ]\n")
+    } else {
+        format!("R{{\"value\"}}{sense}=? [ F hyb_done ]\n")
+    };
+    Ok(PrismExport {
+        model: o,
+        properties,
+    })
+}

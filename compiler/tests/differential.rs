@@ -1,0 +1,114 @@
+//! Differential tests: the compiled kernels and the reference interpreter give the same
+//! successors, the same Bellman updates (values, policy, change) and the same errors, on
+//! randomly generated models and expressions.
+
+use hybridc_compiler::{
+    estimate, front_end, interp::Interpreter, jit::CompiledKernel, lower, model::Use,
+};
+use hybridc_runtime::Model;
+use proptest::prelude::*;
+
+fn int_expr() -> impl Strategy<Value = String> {
+    let leaf = prop_oneof![
+        Just("x".to_string()),
+        Just("y".to_string()),
+        (-3i64..4).prop_map(|v| format!("({v})"))
+    ];
+    leaf.prop_recursive(3, 16, 3, |inner| {
+        prop_oneof![
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} + {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} - {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("({a} * {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("min({a}, {b})")),
+            (inner.clone(), inner.clone()).prop_map(|(a, b)| format!("max({a}, {b})")),
+            inner.clone().prop_map(|a| format!("abs({a})")),
+            inner.clone().prop_map(|a| format!("sign({a})")),
+            inner.clone().prop_map(|a| format!("floor({a} / 2)")),
+            inner.clone().prop_map(|a| format!("round({a} * 0.5)")),
+            (inner.clone(), inner.clone(), inner.clone())
+                .prop_map(|(c, a, b)| format!("(if {c} > 0 then {a} else {b})")),
+        ]
+    })
+}
+
+fn real_expr() -> impl Strategy<Value = String> {
+    (int_expr(), int_expr(), 0usize..8).prop_map(|(a, b, f)| match f {
+        0 => format!("sqrt(abs({a}))"),
+        1 => format!("exp({a} * 0.1)"),
+        2 => format!("sin({a}) + cos({b})"),
+        3 => format!("{a} / ({b} * {b} + 1)"),
+        4 => format!("atan2({a}, {b} + 0.5)"),
+        5 => format!("tanh({a}) * 2 ^ ({b} * 0.25)"),
+        6 => format!("ln(abs({a}) + 1) - clamp({b} * 0.3, -1, 1)"),
+        _ => format!("max({a} * 0.5, {b} * 0.25)"),
+    })
+}
+
+fn model_source() -> impl Strategy<Value = String> {
+    (
+        int_expr(),
+        int_expr(),
+        real_expr(),
+        real_expr(),
+        int_expr(),
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_map(|(u1, u2, c1, c2, g, maximize, discount)| {
+            let objective = if maximize {
+                "objective maximize reward"
+            } else {
+                "objective minimize cost"
+            };
+            let word = if maximize { "reward" } else { "cost" };
+            let disc = if discount { "discount 0.9" } else { "" };
+            format!(
+                "system random\n{objective}\n{disc}\nstate x: int in -2..3\nstate y: int in 0..4\n\
+                 forbid x == 1 && y == 2\ntarget x == 3 && y == 4 {word} 5\n\
+                 action a when {g} > -2 {{ 0.5: x := {u1} | 0.5: y := {u2} }} {word} {c1}\n\
+                 action b {{ x := x + 1; y := clamp({u2}, 0, 4) }} {word} {c2}\n\
+                 action c {{ y := y + 1 }} {word} 1\n"
+            )
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn jit_equals_interpreter(source in model_source(), seed in any::<u64>()) {
+        let front = front_end(&source, &[], estimate::DEFAULT_BUDGET);
+        let model = front.model.unwrap_or_else(|| panic!("generated model must check: {:?}\n{source}", front.diagnostics));
+        let ir = lower::lower(&model, Use::Actions).expect("lowers");
+        let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+        let interp = Interpreter::new(ir);
+        let n = jit.num_states();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for s in 0..n {
+            for c in 0..jit.num_choices() as u32 {
+                let x = jit.successors(s, c, &mut a).map(|o| o.map(|st| (st.cost.to_bits(), st.discount.to_bits())));
+                let y = interp.successors(s, c, &mut b).map(|o| o.map(|st| (st.cost.to_bits(), st.discount.to_bits())));
+                prop_assert_eq!(x.is_ok(), y.is_ok(), "state {} choice {}", s, c);
+                if let (Ok(x), Ok(y)) = (x, y) {
+                    prop_assert_eq!(x, y);
+                    prop_assert_eq!(&a, &b);
+                }
+            }
+        }
+        // Random values (a simple LCG from the seed), one Bellman update both ways.
+        let mut r = seed | 1;
+        let read: Vec<f64> = (0..n).map(|_| { r = r.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407); ((r >> 11) as f64 / (1u64 << 53) as f64) * 20.0 - 10.0 }).collect();
+        for (in_place, forward) in [(false, true), (true, true), (true, false)] {
+            let (mut va, mut vb) = (read.clone(), read.clone());
+            let (mut pa, mut pb) = (vec![0u32; n], vec![0u32; n]);
+            let ra = jit.update_block(0, &read, &mut va, &mut pa, in_place, forward);
+            let rb = interp.update_block(0, &read, &mut vb, &mut pb, in_place, forward);
+            prop_assert_eq!(ra.is_ok(), rb.is_ok());
+            if let (Ok(ca), Ok(cb)) = (ra, rb) {
+                prop_assert_eq!(ca.to_bits(), cb.to_bits());
+                prop_assert_eq!(va.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+                prop_assert_eq!(pa, pb);
+            }
+        }
+    }
+}

@@ -1,0 +1,279 @@
+//! Interval iteration: certified lower and upper bounds on the optimal values.
+//!
+//! Input: the model and options. Output: bounds `L <= V* <= U` at every state whose largest
+//! relative gap `(U - L) / max(|U|, 1)` over the feasible non-target states is at most the
+//! tolerance, the value `(L + U) / 2` and the greedy policy of the pessimistic bound (`U` when
+//! minimizing, `L` when maximizing). Targets hold their terminal value in both bounds and
+//! infeasible states the infeasible value.
+//!
+//! # Starting bounds
+//!
+//! Both bounds are swept with the same monotone Bellman operator `T` (Gauss-Seidel, fixed
+//! blocks). If `T L >= L` then every sweep keeps `L` a lower bound: by induction the values a
+//! state reads are `>= L` and `<= V*`, so its update is `>= (T L)(s) >= L(s)` and
+//! `<= (T V*)(s) = V*(s)`; mirror for `U`. Each sweep also clamps `L` to never decrease and `U`
+//! to never increase, against rounding. Starting bounds:
+//!
+//! - **Every step discounted** (largest discount `b < 1`, costs in `[g_min, g_max]`, terminal
+//!   values in `[t_min, t_max]`): `L = l = min(0, t_min, g_min / (1 - b))` and
+//!   `U = u = max(0, t_max, g_max / (1 - b))` at feasible non-targets. Proof of `T L >= L`:
+//!   at such a state, a choice whose successors are all feasible exists, and a choice with an
+//!   infeasible successor has value `+inf` (minimizing) or is never the maximum (maximizing);
+//!   for a choice with feasible successors, discount `d <= b` and cost `g >= g_min`, the
+//!   successors' mean `x >= l` (as `l <= t_min`), so `g + d x >= g_min + d l >= g_min + b l`
+//!   (as `l <= 0`, `d <= b`) `>= l` (as `l <= g_min / (1 - b)`). Mirror for `T U <= U` with
+//!   `u >= 0`, `u >= t_max`, `u >= g_max / (1 - b)`. Steps with different discounts are
+//!   covered because only `d <= b` is used.
+//! - **Some step undiscounted, minimizing**: every allowed step whose successors are all
+//!   feasible must cost `>= 0`, else [`SolveError::Unsupported`]. Then `L = min(0, t_min)`
+//!   (`g + d x >= 0 + d l >= l` for `l <= 0`). For `U`, `L` is swept to the coarse residual
+//!   `max(tolerance, min(sqrt(tolerance), 1e-4))`, its greedy
+//!   policy is made proper (attractor choices where it never reaches a target), and the
+//!   policy's values `v` and expected step counts `N` are evaluated; `U = v + eta N` with `eta`
+//!   large enough that `T_pi U <= U` is checked at every state (see `policy::certify`), which
+//!   gives `V* <= V_pi <= U` and `T U <= U`.
+//! - **Some step undiscounted, maximizing**: the mirror image (rewards `<= 0`,
+//!   `U = max(0, t_max)`, `L = v - eta N`).
+//!
+//! Mixed-sign costs in a model with an undiscounted step have no sound bound here, and give
+//! [`SolveError::Unsupported`].
+
+use rayon::prelude::*;
+
+use crate::graph::{Qualitative, prob1e, scan};
+use crate::model::{NO_CHOICE, Objective};
+use crate::policy::{certify, evaluate, make_proper};
+use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
+use crate::sweep::{Clamp, Sweeper};
+use crate::vi::{active_states, check_stoppable, initial_values, iterate, warm_tolerance};
+
+/// Interval iteration.
+pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
+    let (stats, graph) = scan(ctx, true)?;
+    check_stoppable(&stats)?;
+    let qual = prob1e(&graph, &stats.is_target);
+    drop(graph);
+    let active = active_states(&stats, &qual);
+    let minimize = ctx.objective == Objective::Minimize;
+    let sweeper = Sweeper::new(ctx, Some(&qual.feasible));
+    let mut read = vec![0.0; ctx.n];
+    let mut policy = vec![NO_CHOICE; ctx.n];
+    let mut scratch = vec![NO_CHOICE; ctx.n];
+    let mut sweeps = 0u64;
+    let (mut lower, mut upper);
+    if stats.discount_max < 1.0 {
+        let b = stats.discount_max;
+        let l = 0.0f64
+            .min(stats.terminal_min)
+            .min(stats.cost_min / (1.0 - b));
+        let u = 0.0f64
+            .max(stats.terminal_max)
+            .max(stats.cost_max / (1.0 - b));
+        lower = initial_values(ctx, &stats, Some(&qual.feasible), l);
+        upper = initial_values(ctx, &stats, Some(&qual.feasible), u);
+    } else {
+        check_signs(ctx, stats.cost_min, stats.cost_max, &qual, &active)?;
+        // The constant side, swept to a coarse residual to get a good first policy.
+        let (constant, clamp) = if minimize {
+            (0.0f64.min(stats.terminal_min), Clamp::NoDecrease)
+        } else {
+            (0.0f64.max(stats.terminal_max), Clamp::NoIncrease)
+        };
+        let mut side = initial_values(ctx, &stats, Some(&qual.feasible), constant);
+        let (warm, _) = iterate(
+            ctx,
+            &sweeper,
+            &mut side,
+            &mut policy,
+            &mut read,
+            clamp,
+            Phase::WarmStart,
+            warm_tolerance(ctx.opts.tolerance),
+        )?;
+        sweeps += warm;
+        let chain = make_proper(ctx, &mut policy, &qual, &active, &stats.is_target)?;
+        let mut v = side.clone();
+        let mut steps = vec![0.0; ctx.n];
+        let ev = evaluate(
+            ctx,
+            &chain,
+            &active,
+            &mut v,
+            Some(&mut steps),
+            ctx.opts.tolerance / 10.0,
+        )?;
+        sweeps += ev.sweeps;
+        if !ev.converged {
+            let partial = Solution {
+                method: Method::IntervalIteration,
+                values: v.clone(),
+                policy: policy.clone(),
+                lower: None,
+                upper: None,
+                iterations: 0,
+                sweeps,
+                residual: ev.residual,
+                converged: false,
+                infeasible_states: qual.infeasible,
+            };
+            return Err(SolveError::NotConverged {
+                what: "the policy evaluation that gives interval iteration its first bound".into(),
+                iterations: ev.sweeps,
+                residual: ev.residual,
+                tolerance: ctx.opts.tolerance / 10.0,
+                partial: Box::new(partial),
+            });
+        }
+        let other = certify(ctx, &chain, &active, &v, &steps, minimize)?;
+        if minimize {
+            lower = side;
+            upper = other;
+        } else {
+            lower = other;
+            upper = side;
+        }
+    }
+    let in_place = ctx.opts.sweep == Sweep::GaussSeidel;
+    let tolerance = ctx.opts.tolerance;
+    let mut iterations = 0u64;
+    let mut gap = bound_gap(ctx, &lower, &upper, &active)?;
+    while gap > tolerance && iterations < ctx.opts.max_iterations {
+        let forward = iterations.is_multiple_of(2);
+        let (lower_policy, upper_policy) = if minimize {
+            (&mut scratch, &mut policy)
+        } else {
+            (&mut policy, &mut scratch)
+        };
+        sweeper.sweep(
+            &mut lower,
+            lower_policy,
+            &mut read,
+            in_place,
+            forward,
+            Clamp::NoDecrease,
+            iterations + 1,
+        )?;
+        sweeper.sweep(
+            &mut upper,
+            upper_policy,
+            &mut read,
+            in_place,
+            forward,
+            Clamp::NoIncrease,
+            iterations + 1,
+        )?;
+        iterations += 1;
+        sweeps += 2;
+        gap = bound_gap(ctx, &lower, &upper, &active)?;
+        ctx.report(Phase::IntervalIteration, iterations, gap);
+    }
+    let values: Vec<f64> = lower
+        .iter()
+        .zip(&upper)
+        .map(|(&l, &u)| if l == u { l } else { 0.5 * (l + u) })
+        .collect();
+    let converged = gap <= tolerance;
+    let solution = Solution {
+        method: Method::IntervalIteration,
+        values,
+        policy,
+        lower: Some(lower),
+        upper: Some(upper),
+        iterations,
+        sweeps,
+        residual: gap,
+        converged,
+        infeasible_states: qual.infeasible,
+    };
+    if converged {
+        Ok(solution)
+    } else {
+        Err(SolveError::NotConverged {
+            what: "interval iteration".into(),
+            iterations,
+            residual: gap,
+            tolerance,
+            partial: Box::new(solution),
+        })
+    }
+}
+
+/// The largest relative gap `(U - L) / max(|U|, 1)` over the active states; an error when the
+/// bounds cross (which would mean a bound is unsound).
+fn bound_gap(
+    ctx: &Ctx<'_>,
+    lower: &[f64],
+    upper: &[f64],
+    active: &[bool],
+) -> Result<f64, SolveError> {
+    let crossed = (0..ctx.n)
+        .into_par_iter()
+        .find_first(|&s| active[s] && lower[s] - upper[s] > 1e-9 * upper[s].abs().max(1.0));
+    if let Some(s) = crossed {
+        return Err(SolveError::Unsupported(format!(
+            "internal error: the interval bounds crossed at {} (lower {:e} > upper {:e})",
+            ctx.state(s),
+            lower[s],
+            upper[s]
+        )));
+    }
+    Ok((0..ctx.n)
+        .into_par_iter()
+        .filter(|&s| active[s])
+        .map(|s| ((upper[s] - lower[s]) / upper[s].abs().max(1.0)).max(0.0))
+        .reduce(|| 0.0, f64::max))
+}
+
+/// In a model with an undiscounted step, the costs of the steps that stay among feasible
+/// states must all be `>= 0` when minimizing (`<= 0` when maximizing).
+fn check_signs(
+    ctx: &Ctx<'_>,
+    cost_min: f64,
+    cost_max: f64,
+    qual: &Qualitative,
+    active: &[bool],
+) -> Result<(), SolveError> {
+    let minimize = ctx.objective == Objective::Minimize;
+    if (minimize && cost_min >= 0.0) || (!minimize && cost_max <= 0.0) {
+        return Ok(());
+    }
+    let found: Vec<Result<Option<(u32, f64)>, SolveError>> = (0..ctx.n)
+        .into_par_iter()
+        .map_init(Vec::new, |buf, s| {
+            if !active[s] {
+                return Ok(None);
+            }
+            for c in 0..ctx.k as u32 {
+                let Some(step) = ctx.model.successors(s, c, buf)? else {
+                    continue;
+                };
+                let wrong = if minimize {
+                    step.cost < 0.0
+                } else {
+                    step.cost > 0.0
+                };
+                let usable = buf.iter().all(|&(t, p)| p == 0.0 || qual.feasible[t]);
+                if wrong && usable {
+                    return Ok(Some((c, step.cost)));
+                }
+            }
+            Ok(None)
+        })
+        .collect();
+    for (s, f) in found.into_iter().enumerate() {
+        if let Some((c, cost)) = f? {
+            let (what, sign) = if minimize {
+                ("cost", "nonnegative costs")
+            } else {
+                ("reward", "nonpositive rewards")
+            };
+            return Err(SolveError::Unsupported(format!(
+                "interval iteration needs {sign} when some step is undiscounted, but choice \
+                 `{}` at {} has {what} {cost}; use value or policy iteration, or add a discount",
+                ctx.choice(c),
+                ctx.state(s)
+            )));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,116 @@
+//! Policy iteration.
+//!
+//! Input: the model and options. Output: a stable policy and its exact (dense LU) or
+//! iterative (Gauss-Seidel to `tolerance / 10`) values.
+//!
+//! Steps: the pre-pass gives the feasible states and an attractor policy; value iteration to
+//! the coarse residual `max(tolerance, min(sqrt(tolerance), 1e-4))` gives a greedy policy,
+//! made proper by taking the attractor choice wherever it never reaches a target; then evaluate and improve until no state switches.
+//! `iterations` counts improvement steps. An improved policy that is improper (which needs a
+//! loop whose repetition does not worsen the value, so the optimum is unbounded or the loop
+//! costs exactly 0) is reported as [`SolveError::Diverged`] rather than evaluated.
+
+use crate::graph::{prob1e, scan};
+use crate::model::{NO_CHOICE, Objective};
+use crate::policy::{build_chain, evaluate, improper_states, improve, make_proper};
+use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
+use crate::sweep::{Clamp, Sweeper};
+use crate::vi::{active_states, check_stoppable, initial_values, iterate, warm_tolerance};
+
+/// Policy iteration.
+pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
+    let (stats, graph) = scan(ctx, true)?;
+    check_stoppable(&stats)?;
+    let qual = prob1e(&graph, &stats.is_target);
+    drop(graph);
+    let active = active_states(&stats, &qual);
+    let mut values = initial_values(ctx, &stats, Some(&qual.feasible), 0.0);
+    let mut policy = vec![NO_CHOICE; ctx.n];
+    let mut read = vec![0.0; ctx.n];
+    let sweeper = Sweeper::new(ctx, Some(&qual.feasible));
+    let (mut sweeps, _) = iterate(
+        ctx,
+        &sweeper,
+        &mut values,
+        &mut policy,
+        &mut read,
+        Clamp::None,
+        Phase::WarmStart,
+        warm_tolerance(ctx.opts.tolerance),
+    )?;
+    let mut chain = make_proper(ctx, &mut policy, &qual, &active, &stats.is_target)?;
+    let exact = active.iter().filter(|&&a| a).count() <= ctx.opts.exact_threshold;
+    let tie = if exact {
+        1e-12
+    } else {
+        ctx.opts.tolerance.max(1e-12)
+    };
+    let mut iterations = 0u64;
+    loop {
+        if iterations > 0 {
+            let improper = improper_states(&chain, &active, &stats.is_target);
+            if let Some(s) = improper.iter().position(|&b| b) {
+                let kind = match ctx.objective {
+                    Objective::Minimize => "a loop with negative (or zero) cost",
+                    Objective::Maximize => "a loop with positive (or zero) reward",
+                };
+                return Err(SolveError::Diverged {
+                    state: s,
+                    message: format!(
+                        "policy iteration: the improved choice `{}` at {} leads into {kind} \
+                         that never reaches a target, and the model has no discount",
+                        ctx.choice(policy[s]),
+                        ctx.state(s)
+                    ),
+                });
+            }
+        }
+        let ev = evaluate(
+            ctx,
+            &chain,
+            &active,
+            &mut values,
+            None,
+            ctx.opts.tolerance / 10.0,
+        )?;
+        sweeps += ev.sweeps;
+        let (changed, residual) = if ev.converged {
+            improve(ctx, &values, &mut policy, &active, tie)?
+        } else {
+            (usize::MAX, ev.residual)
+        };
+        iterations += 1;
+        ctx.report(Phase::PolicyImprovement, iterations, residual);
+        let done = changed == 0;
+        if done || iterations >= ctx.opts.max_iterations || !ev.converged {
+            let solution = Solution {
+                method: Method::PolicyIteration,
+                values,
+                policy,
+                lower: None,
+                upper: None,
+                iterations,
+                sweeps,
+                residual,
+                converged: done,
+                infeasible_states: qual.infeasible,
+            };
+            if done {
+                return Ok(solution);
+            }
+            let what = if ev.converged {
+                "policy iteration".to_string()
+            } else {
+                format!("policy evaluation (improvement step {iterations})")
+            };
+            return Err(SolveError::NotConverged {
+                what,
+                iterations,
+                residual,
+                tolerance: ctx.opts.tolerance,
+                partial: Box::new(solution),
+            });
+        }
+        chain = build_chain(ctx, &policy, &active)?;
+    }
+}

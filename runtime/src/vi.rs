@@ -1,0 +1,201 @@
+//! Value iteration (Gauss-Seidel or Jacobi sweeps), and the helpers the other methods share.
+//!
+//! Input: the model and options. Output: the values and greedy policy after the residual
+//! reached the tolerance, or an error (see the [`crate::solve`] docs for the semantics, the
+//! pre-pass and the divergence checks).
+//!
+//! Invariants: values start at 0, at the terminal value at targets and at the infeasible value
+//! at infeasible states; infeasible states never change.
+
+use crate::graph::{Qualitative, Stats, prob1e, scan};
+use crate::model::{NO_CHOICE, Objective};
+use crate::policy::{build_chain, improper_states};
+use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
+use crate::sweep::{Clamp, Sweeper};
+
+/// The residual to which value iteration runs to give policy and interval iteration their
+/// first policy: `max(tolerance, min(sqrt(tolerance), 1e-4))`. A greedy policy of such
+/// values is usually proper and close to optimal, so its evaluation converges quickly.
+pub(crate) fn warm_tolerance(tolerance: f64) -> f64 {
+    tolerance.max(tolerance.sqrt().min(1e-4))
+}
+
+/// Fails when there is nothing to stop the values from diverging.
+pub(crate) fn check_stoppable(stats: &Stats) -> Result<(), SolveError> {
+    if stats.targets == 0 && !stats.any_discounted {
+        return Err(SolveError::NoDiscountNoTarget);
+    }
+    Ok(())
+}
+
+/// The starting values: terminal values at targets, the infeasible value at infeasible
+/// states, `inside` elsewhere.
+pub(crate) fn initial_values(
+    ctx: &Ctx<'_>,
+    stats: &Stats,
+    feasible: Option<&[bool]>,
+    inside: f64,
+) -> Vec<f64> {
+    (0..ctx.n)
+        .map(|s| {
+            if stats.is_target[s] {
+                stats.terminal[s]
+            } else if feasible.is_some_and(|f| !f[s]) {
+                ctx.objective.infeasible()
+            } else {
+                inside
+            }
+        })
+        .collect()
+}
+
+/// The feasible non-target states.
+pub(crate) fn active_states(stats: &Stats, qual: &Qualitative) -> Vec<bool> {
+    qual.feasible
+        .iter()
+        .zip(&stats.is_target)
+        .map(|(&f, &t)| f && !t)
+        .collect()
+}
+
+/// Runs at most [`crate::SolveOptions::max_iterations`] sweeps, stopping once the residual is
+/// at most `tolerance`. Returns the sweeps run and the last residual (infinite when none ran).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn iterate(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    values: &mut [f64],
+    policy: &mut [u32],
+    read: &mut [f64],
+    clamp: Clamp,
+    phase: Phase,
+    tolerance: f64,
+) -> Result<(u64, f64), SolveError> {
+    let limit = ctx.opts.max_iterations;
+    let in_place = ctx.opts.sweep == Sweep::GaussSeidel;
+    let mut residual = f64::INFINITY;
+    let mut sweeps = 0;
+    while sweeps < limit {
+        residual = sweeper.sweep(
+            values,
+            policy,
+            read,
+            in_place,
+            sweeps.is_multiple_of(2),
+            clamp,
+            sweeps + 1,
+        )?;
+        sweeps += 1;
+        ctx.report(phase, sweeps, residual);
+        if residual <= tolerance {
+            break;
+        }
+    }
+    Ok((sweeps, residual))
+}
+
+/// Value iteration.
+pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
+    let (mut stats, _) = scan(ctx, false)?;
+    check_stoppable(&stats)?;
+    let qual = if stats.any_undiscounted() {
+        let (s, graph) = scan(ctx, true)?;
+        stats = s;
+        Some(prob1e(&graph, &stats.is_target))
+    } else {
+        None
+    };
+    let feasible = qual.as_ref().map(|q| q.feasible.as_slice());
+    let mut values = initial_values(ctx, &stats, feasible, 0.0);
+    let mut policy = vec![NO_CHOICE; ctx.n];
+    let mut read = vec![0.0; ctx.n];
+    let sweeper = Sweeper::new(ctx, feasible);
+    let (sweeps, residual) = iterate(
+        ctx,
+        &sweeper,
+        &mut values,
+        &mut policy,
+        &mut read,
+        Clamp::None,
+        Phase::ValueIteration,
+        ctx.opts.tolerance,
+    )?;
+    if let Some(q) = &qual
+        && sweeps > 0
+    {
+        check_final_policy(ctx, &stats, q, &values, &read, &policy, sweeps)?;
+    }
+    // A state whose every choice is infeasible takes no choice (the kernel reports its
+    // lowest allowed choice when no pre-pass ran).
+    let infeasible = ctx.objective.infeasible();
+    for (p, v) in policy.iter_mut().zip(&values) {
+        if *v == infeasible {
+            *p = NO_CHOICE;
+        }
+    }
+    let converged = residual <= ctx.opts.tolerance;
+    let solution = Solution {
+        method: Method::ValueIteration,
+        values,
+        policy,
+        lower: None,
+        upper: None,
+        iterations: sweeps,
+        sweeps,
+        residual: if sweeps == 0 { 0.0 } else { residual },
+        converged: converged || ctx.n == 0,
+        infeasible_states: qual.as_ref().map_or(0, |q| q.infeasible),
+    };
+    if solution.converged {
+        Ok(solution)
+    } else {
+        Err(SolveError::NotConverged {
+            what: "value iteration".into(),
+            iterations: sweeps,
+            residual,
+            tolerance: ctx.opts.tolerance,
+            partial: Box::new(solution),
+        })
+    }
+}
+
+/// Divergence check of the final greedy policy: a state that never reaches a target under it,
+/// and whose value moved in the improving direction in the last sweep, sits on a loop whose
+/// repetition improves the value without bound.
+fn check_final_policy(
+    ctx: &Ctx<'_>,
+    stats: &Stats,
+    qual: &Qualitative,
+    values: &[f64],
+    before: &[f64],
+    policy: &[u32],
+    sweeps: u64,
+) -> Result<(), SolveError> {
+    let active = active_states(stats, qual);
+    let chain = build_chain(ctx, policy, &active)?;
+    let improper = improper_states(&chain, &active, &stats.is_target);
+    let obj = ctx.objective;
+    let culprit = (0..ctx.n).find(|&s| improper[s] && obj.better(values[s], before[s]));
+    if let Some(s) = culprit {
+        let (loop_kind, direction) = match obj {
+            Objective::Minimize => ("a loop with negative cost", "decreases"),
+            Objective::Maximize => ("a loop with positive reward", "increases"),
+        };
+        let choice = if policy[s] == NO_CHOICE {
+            String::new()
+        } else {
+            format!(" (best choice `{}`)", ctx.choice(policy[s]))
+        };
+        return Err(SolveError::Diverged {
+            state: s,
+            message: format!(
+                "under the best choices, {}{choice} never reaches a target and its value still \
+                 {direction} every sweep (it is {:e} after {sweeps} sweeps): {loop_kind} can be \
+                 repeated forever, and the model has no discount",
+                ctx.state(s),
+                values[s]
+            ),
+        });
+    }
+    Ok(())
+}

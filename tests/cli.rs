@@ -1,0 +1,167 @@
+//! End-to-end tests of the `hybridc` binary: exit codes, bad input, solving, outputs.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn hybridc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hybridc"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("runs")
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).expect("write");
+    p.display().to_string()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn every_example_checks_clean() {
+    for e in [
+        "peg_in_hole",
+        "slip_grid",
+        "thermostat",
+        "bouncing_ball",
+        "gearbox",
+        "stairs",
+    ] {
+        let o = hybridc(&["check", &format!("examples/{e}.hyb")]);
+        assert_eq!(o.status.code(), Some(0), "{e}: {}", stderr(&o));
+    }
+}
+
+#[test]
+fn hostile_inputs_get_diagnostics_not_crashes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let nested = format!(
+        "system s\nconst a = {}1{}\n",
+        "(".repeat(20_000),
+        ")".repeat(20_000)
+    );
+    let long = format!("system s\nconst a = {}1\n", "1 + ".repeat(200_000));
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("empty.hyb", Vec::new(), "H0001"),
+        ("garbage.hyb", vec![0xff, 0xfe, 0x00, 0x13, 0x80, 0x99], "H0005"),
+        ("nested.hyb", nested.into_bytes(), "H0003"),
+        ("long.hyb", long.into_bytes(), "H0003"),
+        ("comment.hyb", b"system s\n/* never closed\nstate x: int in 0..3\n".to_vec(), "H0002"),
+        ("huge.hyb", b"system s\nconst a = 123456789012345678901234567890\n".to_vec(), "H0004"),
+        ("huge_real.hyb", b"system s\nconst a = 1e999\n".to_vec(), "H0004"),
+        ("big_range.hyb", b"system s\nstate x: int in 0..9223372036854775807\nstate y: int in 0..9223372036854775807\ntarget x == 0\n".to_vec(), "H0035"),
+    ];
+    for (name, bytes, code) in cases {
+        let path = write(d, name, &bytes);
+        let o = hybridc(&["check", &path]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{name}: {err}");
+        assert!(err.contains(code), "{name}: expected {code} in\n{err}");
+        assert!(!err.contains("panicked"), "{name} panicked: {err}");
+    }
+}
+
+#[test]
+fn usage_and_io_errors_exit_2() {
+    assert_eq!(
+        hybridc(&["check", "no/such/file.hyb"]).status.code(),
+        Some(2)
+    );
+    assert_eq!(hybridc(&["frobnicate"]).status.code(), Some(2));
+    assert_eq!(
+        hybridc(&["check", "examples/slip_grid.hyb", "--set", "oops"])
+            .status
+            .code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn set_overrides_constants_and_rejects_unknown_ones() {
+    let o = hybridc(&["check", "examples/slip_grid.hyb", "--set", "M=3"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("H0038"));
+    let o = hybridc(&["check", "examples/slip_grid.hyb", "--set", "N=abc"]);
+    assert!(stderr(&o).contains("H0038"));
+    let o = hybridc(&["run", "examples/slip_grid.hyb", "--set", "N=3"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("states     9 "));
+}
+
+fn values_csv(args: &[&str]) -> String {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out");
+    let mut all: Vec<&str> = args.to_vec();
+    let o = out.display().to_string();
+    all.extend(["--out", &o]);
+    let r = hybridc(&all);
+    assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
+    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    assert!(summary.contains("\"iterations\""));
+    std::fs::read_to_string(out.join("values.csv")).expect("values.csv")
+}
+
+#[test]
+fn results_do_not_depend_on_thread_count() {
+    let a = values_csv(&[
+        "run",
+        "examples/slip_grid.hyb",
+        "--set",
+        "N=40",
+        "--threads",
+        "1",
+    ]);
+    let b = values_csv(&[
+        "run",
+        "examples/slip_grid.hyb",
+        "--set",
+        "N=40",
+        "--threads",
+        "2",
+    ]);
+    let c = values_csv(&[
+        "run",
+        "examples/slip_grid.hyb",
+        "--set",
+        "N=40",
+        "--threads",
+        "3",
+    ]);
+    assert_eq!(a, b);
+    assert_eq!(a, c);
+}
+
+#[test]
+fn compiled_and_interpreted_runs_agree() {
+    let a = values_csv(&["run", "examples/slip_grid.hyb", "--set", "N=12"]);
+    let b = values_csv(&[
+        "run",
+        "examples/slip_grid.hyb",
+        "--set",
+        "N=12",
+        "--interpret",
+    ]);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn nan_from_a_user_expression_is_an_error_naming_state_and_expression() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(dir.path(), "nan.hyb", b"system s\nstate x: int in 0..20\ntarget x == 20\naction up { x := x + 1 } cost sqrt(x - 9)\n");
+    let o = hybridc(&["run", &p]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("sqrt") && err.contains("(x="), "{err}");
+}
+
+#[test]
+fn behaviors_are_refused_until_implemented() {
+    let o = hybridc(&["run", "examples/peg_in_hole.hyb", "--use", "behaviors"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("not implemented yet"));
+}

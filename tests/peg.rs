@@ -1,0 +1,88 @@
+//! The peg-in-hole problem with primitive actions: every optimal value pinned.
+//!
+//! The values were computed by hand from the Bellman equation V(s) = max_a [r(s,a) + 0.9 V(s')]
+//! with V(goal) = 1000, working outward from the hole (and agree with Storm on the PRISM
+//! export; see tests/storm_check.py):
+//! - (3,2): `down` reaches the goal: -1 + 0.9 * 1000 = 899.
+//! - (3,3): `down` to (3,2): -1 + 0.9 * 899 = 808.1.
+//! - (2,2): `right` slides along the surface to (3,2): -5 + 0.9 * 899 = 804.1 (the alternative
+//!   `up` to (2,3) then over is worth less: -1 + 0.9 * 726.29 = 652.661).
+//! - (1,2): `right` to (2,2): -5 + 0.9 * 804.1 = 718.69.
+//! - (2,3): `right` to (3,3): -1 + 0.9 * 808.1 = 726.29, better than `down` to (2,2):
+//!   -1 + 0.9 * 804.1 = 722.69.
+//! - (1,3): `right` to (2,3): -1 + 0.9 * 726.29 = 652.661, better than `down` to (1,2):
+//!   -1 + 0.9 * 718.69 = 645.821.
+//! - x = 4, 5 mirror x = 2, 1 with `left`.
+
+use hybridc_compiler::{
+    self as compiler, estimate, interp::Interpreter, jit::CompiledKernel, lower, model::Use,
+};
+use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
+
+const TABLE: [((i64, i64), f64, &str); 11] = [
+    ((1, 2), 718.69, "right"),
+    ((1, 3), 652.661, "right"),
+    ((2, 2), 804.1, "right"),
+    ((2, 3), 726.29, "right"),
+    ((3, 1), 1000.0, ""),
+    ((3, 2), 899.0, "down"),
+    ((3, 3), 808.1, "down"),
+    ((4, 2), 804.1, "left"),
+    ((4, 3), 726.29, "left"),
+    ((5, 2), 718.69, "left"),
+    ((5, 3), 652.661, "left"),
+];
+
+fn peg() -> lower::KernelIr {
+    let source = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/peg_in_hole.hyb"
+    ))
+    .expect("example");
+    let front = compiler::front_end(&source, &[], estimate::DEFAULT_BUDGET);
+    let model = front.model.expect("peg_in_hole checks");
+    lower::lower(&model, Use::Actions).expect("lowers")
+}
+
+fn check_table(name: &str, ir: &lower::KernelIr, model: &dyn Model, method: Method) {
+    let options = SolveOptions {
+        method,
+        tolerance: 1e-12,
+        ..SolveOptions::default()
+    };
+    let sol = runtime::solve(model, &options).expect("solves");
+    let interp = Interpreter::new(ir.clone());
+    let existing = (0..model.num_states())
+        .filter(|s| interp.state_exists(*s).expect("evaluates"))
+        .count();
+    assert_eq!(existing, 11, "the peg can occupy 11 cells");
+    for ((x, z), value, action) in TABLE {
+        let s = ir.layout.encode(0, &[x, z]).expect("in range") as usize;
+        assert!(
+            (sol.values[s] - value).abs() < 1e-9,
+            "{name} {method}: V(x={x}, z={z}) = {} (want {value})",
+            sol.values[s]
+        );
+        let chosen = if sol.policy[s] == NO_CHOICE {
+            String::new()
+        } else {
+            model.choice_name(sol.policy[s])
+        };
+        assert_eq!(chosen, action, "{name} {method}: policy at (x={x}, z={z})");
+    }
+}
+
+#[test]
+fn every_peg_value_is_pinned_for_every_method_and_both_evaluators() {
+    let ir = peg();
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir.clone());
+    for method in [
+        Method::ValueIteration,
+        Method::PolicyIteration,
+        Method::IntervalIteration,
+    ] {
+        check_table("compiled", &ir, &jit, method);
+        check_table("interpreted", &ir, &interp, method);
+    }
+}
