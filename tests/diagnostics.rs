@@ -40,6 +40,7 @@ fn corpus_snapshots_and_codes() {
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .expect("corpus exists")
         .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "hyb"))
         .collect();
     files.sort();
     assert!(files.len() >= 30, "at least 30 malformed inputs");

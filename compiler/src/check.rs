@@ -89,6 +89,9 @@ struct Checker<'o> {
     sense: Sense,
     sense_span: Option<Span>,
     state_types: Vec<Type>,
+    /// Names of lets, states and controls, known before they are declared, so that a
+    /// constant using one gets the right message.
+    later: HashMap<String, &'static str>,
 }
 
 fn edit_distance(a: &str, b: &str) -> usize {
@@ -154,6 +157,7 @@ impl<'o> Checker<'o> {
             sense: Sense::Minimize,
             sense_span: None,
             state_types: Vec::new(),
+            later: HashMap::new(),
         }
     }
 
@@ -337,6 +341,14 @@ impl<'o> Checker<'o> {
 
     fn name(&mut self, n: &str, span: Span, scope: Scope) -> Option<TExpr> {
         let Some((name, _)) = self.names.get(n).cloned() else {
+            if let Some(kind) = self.later.get(n) {
+                self.err(
+                    Diagnostic::error(codes::NOT_CONSTANT, format!("`{n}` is a {kind}, which {} cannot use", scope.what), span)
+                        .with_label("not a constant")
+                        .with_help("constants are evaluated before the model's variables; use a `let` for expressions over the state"),
+                );
+                return None;
+            }
             let suggestion = closest(n, self.names.keys().map(String::as_str)).map(str::to_string);
             let mut d = Diagnostic::error(codes::UNKNOWN_NAME, format!("unknown name `{n}`"), span)
                 .with_label("not declared");
@@ -864,6 +876,15 @@ impl Checker<'_> {
         let mut consts = Vec::new();
         let mut states = Vec::new();
         let mut controls = Vec::new();
+        for item in &file.items {
+            let (n, kind) = match &item.kind {
+                ItemKind::Let(n, _) => (n, "`let`"),
+                ItemKind::State(n, _) => (n, "state variable"),
+                ItemKind::Control(n, _) => (n, "control"),
+                _ => continue,
+            };
+            self.later.entry(n.name.clone()).or_insert(kind);
+        }
         // Constants first (each may use the ones before it), so that every later declaration
         // and setting may use any constant.
         for item in &file.items {

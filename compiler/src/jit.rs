@@ -460,9 +460,15 @@ impl<'a> Gen<'a> {
     /// Decodes a state index into (mode, variable values).
     fn decode(&mut self, s: Value) -> (Value, Vec<Value>) {
         let l = &self.ir.layout;
-        let per_mode = self.iconst(l.per_mode as i64);
-        let mode = self.b.ins().udiv(s, per_mode);
-        let r = self.b.ins().urem(s, per_mode);
+        let (mode, r) = if l.modes.len() == 1 {
+            (self.iconst(0), s)
+        } else {
+            let per_mode = self.iconst(l.per_mode as i64);
+            (
+                self.b.ins().udiv(s, per_mode),
+                self.b.ins().urem(s, per_mode),
+            )
+        };
         let axes = l.axes.clone();
         let mut vars = Vec::new();
         for a in &axes {
@@ -692,7 +698,8 @@ impl<'a> Gen<'a> {
         let diff = self.b.ins().fabs(diff);
         let an = self.b.ins().fabs(new);
         let one = self.fconst(1.0);
-        let denom = self.call2("hyb_fmax", an, one);
+        let above = self.b.ins().fcmp(FloatCC::GreaterThan, an, one);
+        let denom = self.b.ins().select(above, an, one);
         let rel = self.b.ins().fdiv(diff, denom);
         let inf = self.fconst(f64::INFINITY);
         let rel_nan = self.b.ins().fcmp(FloatCC::Unordered, rel, rel);

@@ -21,7 +21,7 @@
 //! - interval iteration only returns bounds it has proven to be a sub- and a super-solution
 //!   (up to floating-point rounding in the Bellman operator itself).
 //!
-//! Entry point: [`solve`]. The method docs, the semantics and the convergence and divergence
+//! Entry point: [`solve()`]. The method docs, the semantics and the convergence and divergence
 //! rules are in [`mod@solve`].
 //!
 //! ```

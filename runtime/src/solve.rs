@@ -9,7 +9,7 @@
 //! the minimum under [`Objective::Minimize`] and the maximum under [`Objective::Maximize`].
 //! A step with discount `b < 1` is treated as leaving the system with probability `1 - b`, so
 //! a state has a finite value only if some policy reaches a target or leaves with probability
-//! 1 ("feasible"); other states get [`Objective::infeasible`] and [`NO_CHOICE`].
+//! 1 ("feasible"); other states get [`Objective::infeasible`] and [`NO_CHOICE`](crate::NO_CHOICE).
 //!
 //! # Methods
 //!
