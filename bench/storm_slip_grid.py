@@ -1,0 +1,11 @@
+import time, resource, stormpy
+t0=time.time()
+prog=stormpy.parse_prism_program("/tmp/sg1000.prism")
+props=stormpy.parse_properties(open("/tmp/sg1000.props").read().strip(), prog)
+opts=stormpy.BuilderOptions([p.get_raw_formula() for p in props])
+model=stormpy.build_model(prog, options=opts) if hasattr(stormpy,'build_model') else stormpy.build_sparse_model_with_options(prog, opts)
+t1=time.time()
+env=stormpy.Environment()
+res=stormpy.model_checking(model, props[0], only_initial_states=False, environment=env)
+t2=time.time()
+print("states", model.nr_states, "transitions", model.nr_transitions, "build", round(t1-t0,2), "solve", round(t2-t1,2), "peak RSS MiB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss//1024)
