@@ -11,7 +11,7 @@
 use crate::eval::{self, Arith};
 use crate::lower::KernelIr;
 use crate::model::{TExpr, TExprKind, Value, print_texpr};
-use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step};
+use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step, relative_change};
 
 /// Evaluates the kernel IR directly.
 pub struct Interpreter {
@@ -349,15 +349,5 @@ impl Model for Interpreter {
 
     fn state_name(&self, state: usize) -> String {
         self.ir.layout.state_name(state as u64)
-    }
-}
-
-/// `|new - old| / max(|new|, 1)`, 0 when they are equal (equal infinities included).
-pub fn relative_change(new: f64, old: f64) -> f64 {
-    if new == old {
-        0.0
-    } else {
-        let d = (new - old).abs() / new.abs().max(1.0);
-        if d.is_nan() { f64::INFINITY } else { d }
     }
 }
