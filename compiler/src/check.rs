@@ -1479,7 +1479,6 @@ impl Checker<'_> {
         let mut ok = true;
         let many = branches.len() > 1;
         let mut constant_sum = Some(0.0);
-        let mut first_nonconst = None;
         for b in branches {
             let probability = match &b.probability {
                 Some(p) => {
@@ -1503,7 +1502,6 @@ impl Checker<'_> {
                             }
                             None => {
                                 constant_sum = None;
-                                first_nonconst.get_or_insert(p.span);
                             }
                         }
                     }
@@ -1613,7 +1611,14 @@ impl Checker<'_> {
             );
             ok = false;
         }
-        let _ = first_nonconst;
+        // `{ }` is a move that changes nothing: one branch that stays put.
+        if ok && out.is_empty() {
+            out.push(Branch {
+                probability: lit(Value::Real(1.0), span),
+                updates: Vec::new(),
+                span,
+            });
+        }
         ok.then_some(out)
     }
 

@@ -303,16 +303,20 @@ impl Model for Interpreter {
                     let Some((cost, beta, succ)) = self.evaluate(s, c)? else {
                         continue;
                     };
-                    let mut acc = 0.0;
+                    // The sum starts from its first term, as in the compiled kernel.
+                    let mut acc: Option<f64> = None;
                     for (t, p) in succ {
                         let v = if in_place && t >= first && t < first + n {
                             values[t - first]
                         } else {
                             read[t]
                         };
-                        acc += p * v;
+                        // A zero-probability branch contributes nothing (not 0 * inf = NaN).
+                        let term = if p == 0.0 { 0.0 } else { p * v };
+                        acc = Some(acc.map_or(term, |a| a + term));
                     }
-                    let q = cost + beta * acc;
+                    let acc = acc.unwrap_or(0.0);
+                    let q = cost + if beta == 1.0 { acc } else { beta * acc };
                     if q.is_nan() {
                         return Err(self.err(
                             s,

@@ -21,11 +21,11 @@ use cranelift_codegen::ir::{
     AbiParam, Block, FuncRef, InstBuilder, MemFlagsData, Signature, Value, types,
 };
 use cranelift_codegen::settings::{self, Configurable};
-use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
+use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext, Variable};
 use cranelift_jit::{JITBuilder, JITModule};
 use cranelift_module::{FuncId, Linkage, Module};
 use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// `bellman(read, values, policy, first, len, flags, err) -> max relative change` where
 /// `flags` bit 0 = in place (Gauss-Seidel), bit 1 = forward; on failure it writes the state and
@@ -152,7 +152,7 @@ impl CompiledKernel {
             jb.symbol(name, f as *const u8);
         }
         let mut module = JITModule::new(jb);
-        let mut libcalls = HashMap::new();
+        let mut libcalls = BTreeMap::new();
         for (name, _) in UNARY_LIBCALLS {
             let s = sig(&module, &[types::F64], &[types::F64]);
             libcalls.insert(
@@ -273,7 +273,7 @@ impl<'a> Gen<'a> {
         module: &mut JITModule,
         ctx: &'a mut Context,
         fctx: &'a mut FunctionBuilderContext,
-        libcalls: &HashMap<&'static str, FuncId>,
+        libcalls: &BTreeMap<&'static str, FuncId>,
         ir: &'a KernelIr,
     ) -> Gen<'a> {
         let b = FunctionBuilder::new(&mut ctx.func, fctx);
@@ -488,24 +488,101 @@ impl<'a> Gen<'a> {
     }
 
     /// The successor index of a branch: its target when in range and existing, else `s`.
-    fn successor(&mut self, s: Value, to_mode: usize, new: &[Value]) -> Value {
+    ///
+    /// Specialized at compile time: a variable the branch leaves unchanged needs no range test
+    /// (the current state is in range), `x := x + c` moves the index by a constant, and an
+    /// `exists` that is constantly true is not tested.
+    #[allow(clippy::too_many_arguments)]
+    fn successor(
+        &mut self,
+        s: Value,
+        from_mode: usize,
+        to_mode: usize,
+        vars: &[Value],
+        updates: &[TExpr],
+        new: &[Value],
+    ) -> Value {
         let l = self.ir.layout.clone();
-        let mut inb = self.b.ins().iconst(types::I8, 1);
-        let mut idx = self.iconst((to_mode as u64 * l.per_mode) as i64);
-        for (a, v) in l.axes.iter().zip(new) {
-            let off = self.b.ins().iadd_imm_s(*v, -a.lo);
-            let ok = self
+        let mut ok: Option<Value> = None;
+        let mut shift = (to_mode as i64 - from_mode as i64) * l.per_mode as i64;
+        let mut idx = s;
+        for (i, a) in l.axes.iter().enumerate() {
+            if matches!(updates[i].kind, TExprKind::State(j) if j == i) && to_mode == from_mode {
+                continue;
+            }
+            let off = self.b.ins().iadd_imm_s(new[i], -a.lo);
+            let in_range = self
                 .b
                 .ins()
                 .icmp_imm_s(IntCC::UnsignedLessThan, off, a.count as i64);
-            inb = self.b.ins().band(inb, ok);
-            let scaled = self.b.ins().imul_imm_s(off, a.stride as i64);
-            idx = self.b.ins().iadd(idx, scaled);
+            ok = Some(match ok {
+                Some(o) => self.b.ins().band(o, in_range),
+                None => in_range,
+            });
+            match constant_step(&updates[i], i) {
+                Some(c) => shift += c * a.stride as i64,
+                None => {
+                    let d = self.b.ins().isub(new[i], vars[i]);
+                    let d = self.b.ins().imul_imm_s(d, a.stride as i64);
+                    idx = self.b.ins().iadd(idx, d);
+                }
+            }
+        }
+        if shift != 0 {
+            idx = self.b.ins().iadd_imm_s(idx, shift);
         }
         let exists = self.ir.modes[to_mode].exists.clone();
-        let ex = self.expr(&exists, new);
-        let ok = self.b.ins().band(inb, ex);
-        self.b.ins().select(ok, idx, s)
+        if exists.kind != TExprKind::Bool(true) {
+            let ex = self.expr(&exists, new);
+            ok = Some(match ok {
+                Some(o) => self.b.ins().band(o, ex),
+                None => ex,
+            });
+        }
+        match ok {
+            Some(o) => self.b.ins().select(o, idx, s),
+            None => idx,
+        }
+    }
+
+    /// Steps the odometer `(mode, axes...)` and the state index to the next state (forward) or
+    /// the previous one (backward), carrying through the axes as a mixed-radix counter.
+    fn advance(
+        &mut self,
+        forward: Value,
+        s_var: Variable,
+        mode_var: Variable,
+        axis_vars: &[Variable],
+    ) {
+        let axes = self.ir.layout.axes.clone();
+        let s = self.b.use_var(s_var);
+        let s_next = self.b.ins().iadd_imm_s(s, 1);
+        let s_prev = self.b.ins().iadd_imm_s(s, -1);
+        let s_new = self.b.ins().select(forward, s_next, s_prev);
+        self.b.def_var(s_var, s_new);
+        let mut carry = self.b.ins().iconst(types::I8, 1);
+        for (a, var) in axes.iter().zip(axis_vars).rev() {
+            let hi = a.lo + a.count as i64 - 1;
+            let v = self.b.use_var(*var);
+            let c64 = self.b.ins().uextend(types::I64, carry);
+            let up = self.b.ins().iadd(v, c64);
+            let down = self.b.ins().isub(v, c64);
+            let over = self.b.ins().icmp_imm_s(IntCC::SignedGreaterThan, up, hi);
+            let under = self.b.ins().icmp_imm_s(IntCC::SignedLessThan, down, a.lo);
+            let lo_v = self.iconst(a.lo);
+            let hi_v = self.iconst(hi);
+            let up = self.b.ins().select(over, lo_v, up);
+            let down = self.b.ins().select(under, hi_v, down);
+            let next = self.b.ins().select(forward, up, down);
+            self.b.def_var(*var, next);
+            carry = self.b.ins().select(forward, over, under);
+        }
+        let mode = self.b.use_var(mode_var);
+        let c64 = self.b.ins().uextend(types::I64, carry);
+        let up = self.b.ins().iadd(mode, c64);
+        let down = self.b.ins().isub(mode, c64);
+        let next = self.b.ins().select(forward, up, down);
+        self.b.def_var(mode_var, next);
     }
 
     fn bellman(&mut self) {
@@ -519,11 +596,38 @@ impl<'a> Gen<'a> {
         );
         let mem = MemFlagsData::trusted();
         let in_place = self.b.ins().band_imm_u(flags, 1);
+        let in_place = self.b.ins().icmp_imm_s(IntCC::NotEqual, in_place, 0);
         let forward = self.b.ins().band_imm_u(flags, 2);
+        let forward = self.b.ins().icmp_imm_s(IntCC::NotEqual, forward, 0);
+        // Successors within `first..first + gs_len` are read from this block's new values:
+        // the whole block under Gauss-Seidel, none under Jacobi.
+        let zero_len = self.iconst(0);
+        let gs_len = self.b.ins().select(in_place, len, zero_len);
+        // `values` indexed by state: values_base + 8 * s is state s's slot in this block.
+        let first8 = self.b.ins().imul_imm_s(first, 8);
+        let values_base = self.b.ins().isub(values, first8);
+        // The states are visited with an odometer over the layout: decoded once here, then
+        // stepped without division.
+        let last = self.b.ins().iadd_imm_s(len, -1);
+        let first_s = self.b.ins().iadd(first, last);
+        let s0 = self.b.ins().select(forward, first, first_s);
+        let (mode0, vars0) = self.decode(s0);
+        let s_var = self.b.declare_var(types::I64);
+        let mode_var = self.b.declare_var(types::I64);
+        let axis_vars: Vec<_> = vars0
+            .iter()
+            .map(|_| self.b.declare_var(types::I64))
+            .collect();
+        self.b.def_var(s_var, s0);
+        self.b.def_var(mode_var, mode0);
+        for (v, x) in axis_vars.iter().zip(&vars0) {
+            self.b.def_var(*v, *x);
+        }
         let k_var = self.b.declare_var(types::I64);
         let maxc_var = self.b.declare_var(types::F64);
         let new_var = self.b.declare_var(types::F64);
         let arg_var = self.b.declare_var(types::I32);
+        let bad_var = self.b.declare_var(types::I8);
         let zero = self.iconst(0);
         self.b.def_var(k_var, zero);
         let fz = self.fconst(0.0);
@@ -544,11 +648,10 @@ impl<'a> Gen<'a> {
         self.b.ins().brif(done, exit, &[], body, &[]);
 
         self.b.switch_to_block(body);
-        let last = self.b.ins().iadd_imm_s(len, -1);
-        let back = self.b.ins().isub(last, k);
-        let idx = self.b.ins().select(forward, k, back);
-        let s = self.b.ins().iadd(first, idx);
-        let (mode, vars) = self.decode(s);
+        let s = self.b.use_var(s_var);
+        let mode = self.b.use_var(mode_var);
+        let vars: Vec<Value> = axis_vars.iter().map(|v| self.b.use_var(*v)).collect();
+        let idx = self.b.ins().isub(s, first);
         let infeasible = self.fconst(match ir.sense {
             Sense::Minimize => f64::INFINITY,
             Sense::Maximize => f64::NEG_INFINITY,
@@ -570,18 +673,11 @@ impl<'a> Gen<'a> {
         let values_addr = |g: &mut Gen, succ: Value| -> Value {
             // Read a successor inside this block from `values` when in place, else from `read`.
             let local = g.b.ins().isub(succ, first);
-            let inside = g.b.ins().icmp(IntCC::UnsignedLessThan, local, len);
-            let ip = in_place_bool(g, in_place);
-            let use_local = g.b.ins().band(inside, ip);
-            let la = g.b.ins().imul_imm_s(local, 8);
-            let la = g.b.ins().iadd(values, la);
-            let ra = g.b.ins().imul_imm_s(succ, 8);
-            let ra = g.b.ins().iadd(read, ra);
-            g.b.ins().select(use_local, la, ra)
+            let use_local = g.b.ins().icmp(IntCC::UnsignedLessThan, local, gs_len);
+            let base = g.b.ins().select(use_local, values_base, read);
+            let off = g.b.ins().ishl_imm_u(succ, 3);
+            g.b.ins().iadd(base, off)
         };
-        fn in_place_bool(g: &mut Gen, in_place: Value) -> Value {
-            g.b.ins().icmp_imm_s(IntCC::NotEqual, in_place, 0)
-        }
 
         for (mi, mb) in mode_blocks.iter().enumerate() {
             let m = &ir.modes[mi];
@@ -608,32 +704,78 @@ impl<'a> Gen<'a> {
             self.b.ins().jump(store, &[]);
 
             self.b.switch_to_block(choices);
+            let clean = self.b.ins().iconst(types::I8, 0);
+            self.b.def_var(bad_var, clean);
+            // Until a choice allowed everywhere has been seen, the best may still be "none".
+            let mut maybe_none = true;
+            let mut shared_memo: HashMap<String, Value> = HashMap::new();
             for ci in m.choices.clone() {
+                let mut local_memo: HashMap<String, Value> = HashMap::new();
                 let c = &ir.choices[ci];
-                let g = self.expr(&c.guard, &vars);
-                let cbody = self.b.create_block();
+                // A choice allowed everywhere gets no branch, so that the successors and
+                // value loads it shares with other choices are computed once.
+                let guarded = c.guard.kind != TExprKind::Bool(true);
                 let cnext = self.b.create_block();
-                self.b.ins().brif(g, cbody, &[], cnext, &[]);
-                self.b.switch_to_block(cbody);
-                let ci_val = self.iconst(ci as i64);
+                if guarded {
+                    let g = self.expr(&c.guard, &vars);
+                    let cbody = self.b.create_block();
+                    self.b.ins().brif(g, cbody, &[], cnext, &[]);
+                    self.b.switch_to_block(cbody);
+                }
                 let cost = self.expr(&c.cost, &vars);
-                let mut all_finite = self.finite(cost);
-                let mut acc = self.fconst(0.0);
+                // Constants are finite (the checker folds them with overflow checks), so only
+                // computed costs and probabilities are tested.
+                let mut all_finite = if c.cost.constant().is_some() {
+                    self.b.ins().iconst(types::I8, 1)
+                } else {
+                    self.finite(cost)
+                };
+                // The sum starts from its first term (the interpreter sums the same way).
+                let mut acc: Option<Value> = None;
                 let mut psum = self.fconst(0.0);
                 let mut nonneg = self.b.ins().iconst(types::I8, 1);
                 for br in &c.branches {
+                    let constant_p = br.probability.constant().map(|v| v.as_f64());
                     let p = self.expr(&br.probability, &vars);
-                    let pf = self.finite(p);
-                    all_finite = self.b.ins().band(all_finite, pf);
-                    let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, &vars)).collect();
-                    let succ = self.successor(s, br.to_mode, &new);
-                    let addr = values_addr(self, succ);
-                    let v = self.b.ins().load(types::F64, mem, addr, 0);
+                    if constant_p.is_none() {
+                        let pf = self.finite(p);
+                        all_finite = self.b.ins().band(all_finite, pf);
+                    }
+                    // The same successor under several choices is computed and loaded once
+                    // (nothing is stored while a state's choices are evaluated). A value made
+                    // inside a guarded choice is reused only within that choice, where its
+                    // block dominates the use.
+                    let key = successor_key(&ir.model, br);
+                    let cached = local_memo.get(&key).or(shared_memo.get(&key)).copied();
+                    let v = match cached {
+                        Some(v) => v,
+                        None => {
+                            let new: Vec<Value> =
+                                br.updates.iter().map(|u| self.expr(u, &vars)).collect();
+                            let succ = self.successor(s, mi, br.to_mode, &vars, &br.updates, &new);
+                            let addr = values_addr(self, succ);
+                            let v = self.b.ins().load(types::F64, mem, addr, 0);
+                            if guarded {
+                                local_memo.insert(key, v);
+                            } else {
+                                shared_memo.insert(key, v);
+                            }
+                            v
+                        }
+                    };
                     let pv = self.b.ins().fmul(p, v);
                     let zero = self.fconst(0.0);
-                    let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
-                    let contrib = self.b.ins().select(pz, zero, pv);
-                    acc = self.b.ins().fadd(acc, contrib);
+                    // A zero-probability branch contributes nothing (not 0 * inf = NaN).
+                    let contrib = if constant_p.is_some_and(|c| c != 0.0) {
+                        pv
+                    } else {
+                        let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
+                        self.b.ins().select(pz, zero, pv)
+                    };
+                    acc = Some(match acc {
+                        Some(a) => self.b.ins().fadd(a, contrib),
+                        None => contrib,
+                    });
                     if c.dynamic_probabilities {
                         psum = self.b.ins().fadd(psum, p);
                         let ge = self.b.ins().fcmp(FloatCC::GreaterThanOrEqual, p, zero);
@@ -649,38 +791,75 @@ impl<'a> Gen<'a> {
                     all_finite = self.b.ins().band(all_finite, close);
                     all_finite = self.b.ins().band(all_finite, nonneg);
                 }
-                let beta = self.fconst(c.discount);
-                let bacc = self.b.ins().fmul(beta, acc);
+                let acc = match acc {
+                    Some(a) => a,
+                    None => self.fconst(0.0),
+                };
+                // Multiplying by a discount of 1 is exact, so it is left out.
+                let bacc = if c.discount == 1.0 {
+                    acc
+                } else {
+                    let beta = self.fconst(c.discount);
+                    self.b.ins().fmul(beta, acc)
+                };
                 let q = self.b.ins().fadd(cost, bacc);
-                let is_nan = self.b.ins().fcmp(FloatCC::Unordered, q, q);
-                let okv = self.b.ins().bxor_imm_u(all_finite, 1);
-                let bad = self.b.ins().bor(is_nan, okv);
-                let good = self.b.create_block();
-                self.b
-                    .ins()
-                    .brif(bad, fail, &[s.into(), ci_val.into()], good, &[]);
-                self.b.switch_to_block(good);
+                // A failure is remembered and reported after the last choice, so that the
+                // choices need no branches between them. With a constant cost and constant
+                // probabilities nothing can fail: constants are finite, and the values read
+                // are never NaN nor infinite of the wrong sign (the runtime checks every
+                // value it stores), so the Q-value cannot be NaN.
+                let constant_choice = c.cost.constant().is_some()
+                    && c.branches
+                        .iter()
+                        .all(|b| b.probability.constant().is_some());
+                if !constant_choice {
+                    let is_nan = self.b.ins().fcmp(FloatCC::Unordered, q, q);
+                    let okv = self.b.ins().bxor_imm_u(all_finite, 1);
+                    let bad = self.b.ins().bor(is_nan, okv);
+                    let seen = self.b.use_var(bad_var);
+                    let seen = self.b.ins().bor(seen, bad);
+                    self.b.def_var(bad_var, seen);
+                }
                 let best = self.b.use_var(new_var);
                 let arg = self.b.use_var(arg_var);
                 let cc = match ir.sense {
                     Sense::Minimize => FloatCC::LessThan,
                     Sense::Maximize => FloatCC::GreaterThan,
                 };
-                let better = self.b.ins().fcmp(cc, q, best);
-                let none = self
-                    .b
-                    .ins()
-                    .icmp_imm_s(IntCC::Equal, arg, i64::from(NO_CHOICE as i32));
-                let take = self.b.ins().bor(better, none);
-                let nb = self.b.ins().select(take, q, best);
                 let ci32 = self.b.ins().iconst(types::I32, ci as i64);
-                let na = self.b.ins().select(take, ci32, arg);
+                let (nb, na) = if maybe_none && !guarded && ci == m.choices.start {
+                    // The first choice, allowed everywhere: it is the best so far.
+                    (q, ci32)
+                } else {
+                    let better = self.b.ins().fcmp(cc, q, best);
+                    let take = if maybe_none {
+                        let none =
+                            self.b
+                                .ins()
+                                .icmp_imm_s(IntCC::Equal, arg, i64::from(NO_CHOICE as i32));
+                        self.b.ins().bor(better, none)
+                    } else {
+                        better
+                    };
+                    (
+                        self.b.ins().select(take, q, best),
+                        self.b.ins().select(take, ci32, arg),
+                    )
+                };
+                if !guarded {
+                    maybe_none = false;
+                }
                 self.b.def_var(new_var, nb);
                 self.b.def_var(arg_var, na);
                 self.b.ins().jump(cnext, &[]);
                 self.b.switch_to_block(cnext);
             }
-            self.b.ins().jump(store, &[]);
+            // Which choice failed is found by the interpreter (see `update_block`).
+            let seen = self.b.use_var(bad_var);
+            let unknown = self.iconst(i64::from(NO_CHOICE));
+            self.b
+                .ins()
+                .brif(seen, fail, &[s.into(), unknown.into()], store, &[]);
         }
 
         // Store the new value and choice, and track the largest relative change.
@@ -713,6 +892,7 @@ impl<'a> Gen<'a> {
         self.b.def_var(maxc_var, m2);
         let k1 = self.b.ins().iadd_imm_s(k, 1);
         self.b.def_var(k_var, k1);
+        self.advance(forward, s_var, mode_var, &axis_vars);
         self.b.ins().jump(head, &[]);
 
         self.b.switch_to_block(exit);
@@ -772,7 +952,7 @@ impl<'a> Gen<'a> {
                     let pf = self.finite(p);
                     ok = self.b.ins().band(ok, pf);
                     let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, &vars)).collect();
-                    let succ = self.successor(s, br.to_mode, &new);
+                    let succ = self.successor(s, mi, br.to_mode, &vars, &br.updates, &new);
                     self.b.ins().store(mem, succ, out_idx, (bi * 8) as i32);
                     self.b.ins().store(mem, p, out_p, (bi * 8) as i32);
                 }
@@ -797,6 +977,32 @@ impl<'a> Gen<'a> {
         let m2 = self.iconst(-2);
         self.b.ins().return_(&[m2]);
         self.b.seal_all_blocks();
+    }
+}
+
+/// A key naming a branch's successor: its mode and the printed new values.
+fn successor_key(model: &crate::model::Model, br: &crate::lower::BranchIr) -> String {
+    let ups: Vec<String> = br
+        .updates
+        .iter()
+        .map(|u| crate::model::print_texpr(model, u))
+        .collect();
+    format!("{}:{}", br.to_mode, ups.join(";"))
+}
+
+/// The constant `c` when `update` is `x + c` or `x - c` of variable `var` itself.
+fn constant_step(update: &TExpr, var: usize) -> Option<i64> {
+    match &update.kind {
+        TExprKind::Binary(op @ (BinOp::Add | BinOp::Sub), a, b) => match (&a.kind, &b.kind) {
+            (TExprKind::State(i), TExprKind::Int(c)) if *i == var => Some(if *op == BinOp::Add {
+                *c
+            } else {
+                c.checked_neg()?
+            }),
+            (TExprKind::Int(c), TExprKind::State(i)) if *i == var && *op == BinOp::Add => Some(*c),
+            _ => None,
+        },
+        _ => None,
     }
 }
 
@@ -907,8 +1113,23 @@ impl Model for CompiledKernel {
             )
         };
         if change.is_nan() {
-            let choice = (err[1] != u64::from(NO_CHOICE)).then_some(err[1] as u32);
-            return Err(self.interp.explain(err[0] as usize, choice));
+            let state = err[0] as usize;
+            if err[1] != u64::from(NO_CHOICE) {
+                return Err(self.interp.explain(state, Some(err[1] as u32)));
+            }
+            // The kernel knows the state but not which choice failed: the interpreter, which
+            // evaluates the choices in the same order, finds it and says why.
+            let mut v = [0.0];
+            let mut p = [NO_CHOICE];
+            return Err(
+                match self
+                    .interp
+                    .update_block(state, read, &mut v, &mut p, false, true)
+                {
+                    Err(e) => e,
+                    Ok(_) => self.interp.explain(state, None),
+                },
+            );
         }
         Ok(change)
     }

@@ -34,7 +34,9 @@
 //!
 //! # Sweeps and determinism
 //!
-//! States are cut into fixed blocks of [`SolveOptions::block_size`] states. A sweep copies the
+//! States are cut into fixed blocks of [`SolveOptions::block_size`] states (by default
+//! [`auto_block_size`]: sixteen blocks, at least [`MIN_BLOCK`] states each, so that few
+//! block boundaries slow down the propagation of values). A sweep copies the
 //! values into a snapshot, then updates all blocks in parallel on a local rayon pool of
 //! [`SolveOptions::threads`] threads; a block reads other blocks from the snapshot and (under
 //! Gauss-Seidel) its own states from the values it is updating. Sweep `k` (from 0) runs through
@@ -140,7 +142,8 @@ pub struct SolveOptions {
     pub max_iterations: u64,
     /// Worker threads; 0 means all cores (default 0). Results do not depend on it.
     pub threads: usize,
-    /// States per block (default 4096; must be > 0). Results depend on it, not on threads.
+    /// States per block; 0 (the default) chooses [`auto_block_size`]. Results depend on it,
+    /// not on the thread count.
     pub block_size: usize,
     /// Policy iteration evaluates exactly with a dense LU solve when at most this many states
     /// are unknown (default 2000), else iteratively.
@@ -157,7 +160,7 @@ impl Default for SolveOptions {
             tolerance: 1e-9,
             max_iterations: 100_000,
             threads: 0,
-            block_size: 4096,
+            block_size: 0,
             exact_threshold: 2000,
             progress: None,
         }
@@ -334,6 +337,15 @@ impl Ctx<'_> {
     }
 }
 
+/// The smallest block [`auto_block_size`] chooses.
+pub const MIN_BLOCK: usize = 4096;
+
+/// The default block size for `n` states: `n` cut into 16 blocks, but at least [`MIN_BLOCK`]
+/// states each. It depends on `n` only, never on the thread count.
+pub fn auto_block_size(n: usize) -> usize {
+    n.div_ceil(16).max(MIN_BLOCK)
+}
+
 /// Solves `model` with `options`.
 ///
 /// # Errors
@@ -346,11 +358,6 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
             "the tolerance must be a positive number, not {}",
             options.tolerance
         )));
-    }
-    if options.block_size == 0 {
-        return Err(SolveError::InvalidOptions(
-            "the block size must be at least 1".into(),
-        ));
     }
     let n = model.num_states();
     let k = model.num_choices();
@@ -370,7 +377,11 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
         n,
         k,
         objective: model.objective(),
-        block_size: options.block_size,
+        block_size: if options.block_size == 0 {
+            auto_block_size(n)
+        } else {
+            options.block_size
+        },
     };
     pool.install(|| match options.method {
         Method::ValueIteration => crate::vi::run(&ctx),

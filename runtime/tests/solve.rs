@@ -176,7 +176,23 @@ fn slip_grid_methods_agree() {
     }
     assert_bounds(&ii, &pi.values);
     assert_eq!(pi.policy, pi_iterative.policy);
-    assert_eq!(vi.policy, pi.policy);
+    // Value iteration agrees with policy iteration on the policy wherever the best choice is
+    // unique; where two choices tie exactly (the grid is symmetric about its diagonal, so at
+    // (0, 0) `up` and `right` are equally good), rounding may pick either.
+    let q = |s: usize, c: u32| {
+        let mut out = Vec::new();
+        let step = grid.successors(s, c, &mut out).unwrap().unwrap();
+        step.cost + step.discount * out.iter().map(|(t, p)| p * pi.values[*t]).sum::<f64>()
+    };
+    for s in 0..25 {
+        if vi.policy[s] != pi.policy[s] {
+            let (a, b) = (q(s, vi.policy[s]), q(s, pi.policy[s]));
+            assert!(
+                (a - b).abs() <= 1e-9 * a.abs().max(1.0),
+                "state {s}: {a} vs {b}"
+            );
+        }
+    }
     // The corner next to the target goes straight to it.
     assert_eq!(pi.policy[4 * 5 + 3], 0); // (4, 3): up.
     assert_eq!(pi.policy[3 * 5 + 4], 3); // (3, 4): right.
