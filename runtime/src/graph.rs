@@ -1,12 +1,17 @@
 //! The model scan and the qualitative pre-pass.
 //!
 //! Input: a model (through [`Ctx`]). Output: [`Stats`] (extreme costs, discounts and terminal
-//! values, checked against the [`crate::Model`] contract), optionally a compact successor
-//! [`Graph`] (CSR arrays of `u32`/`usize`, with its reverse), and the [`Qualitative`] sets.
+//! values, checked against the [`crate::Model`] contract), optionally the reverse state
+//! [`Graph`] (which states can move to which, as `u32` CSR arrays), and the [`Qualitative`]
+//! sets.
 //!
-//! Invariants: pairs are numbered state by state, choices in increasing order, so the graph is
-//! the same for every thread count; successor lists hold each successor once and leave out
-//! zero-probability ones; a target has no pairs.
+//! Memory: the graph keeps only predecessor *states*, each once (a few `u32` per state); the
+//! (state, choice) pairs are not stored but enumerated again through the model when the
+//! pre-pass needs them, so the pre-pass of a matrix-free model stays small (the slip grid of
+//! 10^6 states and 1.2 * 10^7 transitions needs about 25 MiB for it).
+//!
+//! Invariants: the graph is the same for every thread count; it leaves out zero-probability
+//! successors and self-loops (which never help to reach a target); a target has no pairs.
 
 use rayon::prelude::*;
 
@@ -46,25 +51,13 @@ impl Stats {
     }
 }
 
-/// The successor graph over all allowed pairs, with its reverse.
+/// The reverse state graph: which states have an allowed choice that can move to `t`.
 #[derive(Default)]
 pub(crate) struct Graph {
-    /// Pairs of state `s` are `state_pairs[s]..state_pairs[s + 1]`.
-    pub state_pairs: Vec<usize>,
-    /// The choice of each pair.
-    pub pair_choice: Vec<u32>,
-    /// Whether each pair's discount is below 1.
-    pub pair_leaks: Vec<bool>,
-    /// The state of each pair.
-    pub pair_state: Vec<u32>,
-    /// Successors of pair `p` are `succ[pair_succ[p]..pair_succ[p + 1]]`.
-    pub pair_succ: Vec<usize>,
-    /// Successor states.
-    pub succ: Vec<u32>,
-    /// Pairs having `t` as successor are `rev_pairs[rev_start[t]..rev_start[t + 1]]`.
-    pub rev_start: Vec<usize>,
-    /// Reverse edges (pair ids).
-    pub rev_pairs: Vec<u32>,
+    /// Predecessors of `t` are `rev[rev_start[t]..rev_start[t + 1]]`.
+    pub rev_start: Vec<u32>,
+    /// Predecessor states, each once per successor, in increasing order.
+    pub rev: Vec<u32>,
 }
 
 /// The result of the qualitative pre-pass.
@@ -82,10 +75,9 @@ pub(crate) struct Qualitative {
 /// What one block of states contributes to the scan.
 struct BlockScan {
     stats: Stats,
-    pairs_per_state: Vec<u32>,
-    pair_choice: Vec<u32>,
-    pair_leaks: Vec<bool>,
-    succ_per_pair: Vec<u32>,
+    /// Number of distinct successors (other than itself) of each state of the block.
+    succ_per_state: Vec<u32>,
+    /// Those successors, state by state.
     succ: Vec<u32>,
 }
 
@@ -195,14 +187,11 @@ fn scan_block(
     st.terminal = vec![0.0; last - first];
     let mut scan = BlockScan {
         stats: empty_stats(),
-        pairs_per_state: Vec::new(),
-        pair_choice: Vec::new(),
-        pair_leaks: Vec::new(),
-        succ_per_pair: Vec::new(),
+        succ_per_state: Vec::new(),
         succ: Vec::new(),
     };
     if build {
-        scan.pairs_per_state = vec![0; last - first];
+        scan.succ_per_state = vec![0; last - first];
     }
     let mut targets_here: Vec<u32> = Vec::new();
     for s in first..last {
@@ -217,6 +206,7 @@ fn scan_block(
             st.terminal[s - first] = t;
             continue;
         }
+        targets_here.clear();
         for c in 0..ctx.k as u32 {
             let Some(step) = ctx.model.successors(s, c, buf)? else {
                 continue;
@@ -227,16 +217,18 @@ fn scan_block(
             st.discount_max = st.discount_max.max(step.discount);
             st.any_discounted |= step.discount < 1.0;
             if build {
-                scan.pairs_per_state[s - first] += 1;
-                scan.pair_choice.push(c);
-                scan.pair_leaks.push(step.discount < 1.0);
-                targets_here.clear();
-                targets_here.extend(buf.iter().filter(|e| e.1 > 0.0).map(|e| e.0 as u32));
-                targets_here.sort_unstable();
-                targets_here.dedup();
-                scan.succ_per_pair.push(targets_here.len() as u32);
-                scan.succ.extend_from_slice(&targets_here);
+                targets_here.extend(
+                    buf.iter()
+                        .filter(|e| e.1 > 0.0 && e.0 != s)
+                        .map(|e| e.0 as u32),
+                );
             }
+        }
+        if build {
+            targets_here.sort_unstable();
+            targets_here.dedup();
+            scan.succ_per_state[s - first] = targets_here.len() as u32;
+            scan.succ.extend_from_slice(&targets_here);
         }
     }
     scan.stats = st;
@@ -271,55 +263,63 @@ pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Graph), SolveEr
     if !build {
         return Ok((stats, Graph::default()));
     }
-    let num_pairs: usize = parts.iter().map(|p| p.pair_choice.len()).sum();
-    let num_succ: usize = parts.iter().map(|p| p.succ.len()).sum();
-    let mut g = Graph {
-        state_pairs: Vec::with_capacity(ctx.n + 1),
-        pair_choice: Vec::with_capacity(num_pairs),
-        pair_leaks: Vec::with_capacity(num_pairs),
-        pair_state: Vec::with_capacity(num_pairs),
-        pair_succ: Vec::with_capacity(num_pairs + 1),
-        succ: Vec::with_capacity(num_succ),
-        rev_start: Vec::new(),
-        rev_pairs: Vec::new(),
-    };
-    g.state_pairs.push(0);
-    g.pair_succ.push(0);
-    let mut s = 0u32;
-    for part in parts {
-        for &count in &part.pairs_per_state {
-            let end = g.state_pairs[g.state_pairs.len() - 1] + count as usize;
-            g.state_pairs.push(end);
-            g.pair_state.extend(std::iter::repeat_n(s, count as usize));
-            s += 1;
-        }
-        for &count in &part.succ_per_pair {
-            let end = g.pair_succ[g.pair_succ.len() - 1] + count as usize;
-            g.pair_succ.push(end);
-        }
-        g.pair_choice.extend_from_slice(&part.pair_choice);
-        g.pair_leaks.extend_from_slice(&part.pair_leaks);
-        g.succ.extend_from_slice(&part.succ);
+    let edges: usize = parts.iter().map(|p| p.succ.len()).sum();
+    if edges >= u32::MAX as usize {
+        return Err(SolveError::Unsupported(format!(
+            "the model has {edges} distinct transitions; the pre-pass supports fewer than {}",
+            u32::MAX
+        )));
     }
-    // The reverse graph: count in-degrees, prefix-sum, then fill.
-    let mut rev_start = vec![0usize; ctx.n + 1];
-    for &t in &g.succ {
-        rev_start[t as usize + 1] += 1;
+    // Count in-degrees, prefix-sum, then fill, consuming the blocks one by one so that the
+    // forward lists and the reverse graph are not both held whole.
+    let mut rev_start = vec![0u32; ctx.n + 1];
+    for part in &parts {
+        for &t in &part.succ {
+            rev_start[t as usize + 1] += 1;
+        }
     }
     for i in 0..ctx.n {
         rev_start[i + 1] += rev_start[i];
     }
-    let mut cursor = rev_start.clone();
-    let mut rev_pairs = vec![0u32; g.succ.len()];
-    for p in 0..num_pairs {
-        for &t in &g.succ[g.pair_succ[p]..g.pair_succ[p + 1]] {
-            rev_pairs[cursor[t as usize]] = p as u32;
-            cursor[t as usize] += 1;
+    let mut cursor: Vec<u32> = rev_start[..ctx.n].to_vec();
+    let mut rev = vec![0u32; edges];
+    let mut s = 0u32;
+    for part in parts {
+        let mut at = 0usize;
+        for &count in &part.succ_per_state {
+            for &t in &part.succ[at..at + count as usize] {
+                rev[cursor[t as usize] as usize] = s;
+                cursor[t as usize] += 1;
+            }
+            at += count as usize;
+            s += 1;
         }
     }
-    g.rev_start = rev_start;
-    g.rev_pairs = rev_pairs;
-    Ok((stats, g))
+    Ok((stats, Graph { rev_start, rev }))
+}
+
+/// Whether choice `c` of `s` is allowed, stays within `u` (all its successors are in `u`),
+/// and leaks (discount below 1) or can move into `r`. Self-loops count as staying in `u`
+/// (the caller only asks about states of `u`).
+fn pair_qualifies(
+    ctx: &Ctx<'_>,
+    buf: &mut Vec<(usize, f64)>,
+    s: usize,
+    c: u32,
+    u: &[bool],
+    r: Option<&[bool]>,
+) -> bool {
+    let Ok(Some(step)) = ctx.model.successors(s, c, buf) else {
+        return false;
+    };
+    let positive = || buf.iter().filter(|e| e.1 > 0.0);
+    if !positive().all(|e| u[e.0]) {
+        return false;
+    }
+    match r {
+        None => step.discount < 1.0,
+        Some(r) => positive().any(|e| r[e.0]),
+    }
 }
 
 /// The "Prob1E" fixpoint: the states from which some policy reaches a target with
@@ -328,49 +328,60 @@ pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Graph), SolveEr
 ///
 /// `u` starts as all states (greatest fixpoint); each round computes the least fixpoint `r`
 /// of `targets ∪ {s ∈ u : some pair of s has all successors in u and (leaks or has a
-/// successor in r)}` by a backward search, and replaces `u` by `r` until they are equal. The
-/// pair through which the last round first reached a state is its attractor choice.
-pub(crate) fn prob1e(g: &Graph, is_target: &[bool]) -> Qualitative {
+/// successor in r)}` by a backward search over the reverse graph, re-enumerating the pairs of
+/// a state through the model when one of its successors joins `r`, and replaces `u` by `r`
+/// until they are equal. The pair through which the last round reached a state is its
+/// attractor choice: its successors stay in `u` and one of them joined `r` earlier, so the
+/// attractor policy reaches a target (or leaks) with probability 1.
+pub(crate) fn prob1e(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool]) -> Qualitative {
     let n = is_target.len();
-    let num_pairs = g.pair_choice.len();
     let mut u = vec![true; n];
     let mut u_count = n;
-    let mut good = vec![false; num_pairs];
     let mut attractor = vec![NO_CHOICE; n];
     let mut queue: Vec<u32> = Vec::with_capacity(n);
+    let mut buf = Vec::new();
     loop {
-        good.par_iter_mut().enumerate().for_each(|(p, ok)| {
-            *ok = g.succ[g.pair_succ[p]..g.pair_succ[p + 1]]
-                .iter()
-                .all(|&t| u[t as usize]);
-        });
         let mut r = vec![false; n];
         attractor.fill(NO_CHOICE);
         queue.clear();
+        // Seeds: the targets, and the states with a leaking pair that stays in `u`.
+        let leaks: Vec<u32> = (0..n)
+            .into_par_iter()
+            .map_init(Vec::new, |buf, s| {
+                if is_target[s] || !u[s] {
+                    return NO_CHOICE;
+                }
+                (0..ctx.k as u32)
+                    .find(|&c| pair_qualifies(ctx, buf, s, c, &u, None))
+                    .unwrap_or(NO_CHOICE)
+            })
+            .collect();
         for s in 0..n {
             if is_target[s] {
                 r[s] = true;
                 queue.push(s as u32);
-            } else if u[s] {
-                let leaking =
-                    (g.state_pairs[s]..g.state_pairs[s + 1]).find(|&p| good[p] && g.pair_leaks[p]);
-                if let Some(p) = leaking {
-                    r[s] = true;
-                    attractor[s] = g.pair_choice[p];
-                    queue.push(s as u32);
-                }
+            } else if leaks[s] != NO_CHOICE {
+                r[s] = true;
+                attractor[s] = leaks[s];
+                queue.push(s as u32);
             }
         }
+        drop(leaks);
         let mut head = 0;
         while head < queue.len() {
             let t = queue[head] as usize;
             head += 1;
-            for &p in &g.rev_pairs[g.rev_start[t]..g.rev_start[t + 1]] {
-                let p = p as usize;
-                let s = g.pair_state[p] as usize;
-                if u[s] && !r[s] && good[p] {
+            let (lo, hi) = (g.rev_start[t] as usize, g.rev_start[t + 1] as usize);
+            for &s in &g.rev[lo..hi] {
+                let s = s as usize;
+                if !u[s] || r[s] {
+                    continue;
+                }
+                let found =
+                    (0..ctx.k as u32).find(|&c| pair_qualifies(ctx, &mut buf, s, c, &u, Some(&r)));
+                if let Some(c) = found {
                     r[s] = true;
-                    attractor[s] = g.pair_choice[p];
+                    attractor[s] = c;
                     queue.push(s as u32);
                 }
             }

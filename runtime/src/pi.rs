@@ -21,7 +21,7 @@ use crate::vi::{active_states, check_stoppable, initial_values, iterate, warm_to
 pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let (stats, graph) = scan(ctx, true)?;
     check_stoppable(&stats)?;
-    let qual = prob1e(&graph, &stats.is_target);
+    let qual = prob1e(ctx, &graph, &stats.is_target);
     drop(graph);
     let active = active_states(&stats, &qual);
     let mut values = initial_values(ctx, &stats, Some(&qual.feasible), 0.0);

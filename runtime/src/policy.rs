@@ -61,48 +61,25 @@ pub(crate) fn build_chain(
     policy: &[u32],
     active: &[bool],
 ) -> Result<Chain, SolveError> {
-    let bs = ctx.block_size;
-    let blocks: Vec<Result<ChainBlock, SolveError>> = (0..ctx.blocks())
-        .into_par_iter()
-        .map_init(Vec::new, |buf, b| {
-            let first = b * bs;
-            let last = (first + bs).min(ctx.n);
-            let mut out = ChainBlock {
-                lens: vec![0; last - first],
-                col: Vec::new(),
-                prob: Vec::new(),
-                cost: vec![0.0; last - first],
-                disc: vec![0.0; last - first],
-                missing: Vec::new(),
-            };
-            for s in first..last {
-                if !active[s] {
-                    continue;
-                }
-                let c = policy[s];
-                let step = if c == NO_CHOICE {
-                    None
-                } else {
-                    ctx.model.successors(s, c, buf)?
-                };
-                let Some(step) = step else {
-                    out.missing.push(s as u32);
-                    continue;
-                };
-                let i = s - first;
-                out.cost[i] = step.cost;
-                out.disc[i] = step.discount;
-                for &(t, p) in buf.iter() {
-                    if p != 0.0 {
-                        out.col.push(t as u32);
-                        out.prob.push(p);
-                        out.lens[i] += 1;
-                    }
-                }
-            }
-            Ok(out)
-        })
-        .collect();
+    chain_of(ctx, policy, active, true)
+}
+
+/// The chain's structure only (successors, discounts, missing choices; no probabilities or
+/// costs): what [`improper_states`] needs, in less memory.
+pub(crate) fn build_structure(
+    ctx: &Ctx<'_>,
+    policy: &[u32],
+    active: &[bool],
+) -> Result<Chain, SolveError> {
+    chain_of(ctx, policy, active, false)
+}
+
+fn chain_of(
+    ctx: &Ctx<'_>,
+    policy: &[u32],
+    active: &[bool],
+    numbers: bool,
+) -> Result<Chain, SolveError> {
     let mut chain = Chain {
         row_start: Vec::with_capacity(ctx.n + 1),
         col: Vec::new(),
@@ -112,19 +89,95 @@ pub(crate) fn build_chain(
         missing: Vec::new(),
     };
     chain.row_start.push(0);
-    for block in blocks {
-        let block = block?;
-        for &len in &block.lens {
-            let end = chain.row_start[chain.row_start.len() - 1] + len as usize;
-            chain.row_start.push(end);
+    // Blocks are built in parallel a group at a time and appended in order, so that the
+    // result does not depend on the thread count and at most one group of blocks is held
+    // beside the chain.
+    let group = rayon::current_num_threads().max(1);
+    let blocks = ctx.blocks();
+    let mut b0 = 0;
+    while b0 < blocks {
+        let b1 = (b0 + group).min(blocks);
+        let built: Vec<Result<ChainBlock, SolveError>> = (b0..b1)
+            .into_par_iter()
+            .map_init(Vec::new, |buf, b| {
+                chain_block(ctx, policy, active, numbers, buf, b)
+            })
+            .collect();
+        for block in built {
+            let block = block?;
+            for &len in &block.lens {
+                let end = chain.row_start[chain.row_start.len() - 1] + len as usize;
+                chain.row_start.push(end);
+            }
+            chain.col.extend_from_slice(&block.col);
+            chain.prob.extend_from_slice(&block.prob);
+            chain.cost.extend_from_slice(&block.cost);
+            chain.disc.extend_from_slice(&block.disc);
+            chain.missing.extend_from_slice(&block.missing);
         }
-        chain.col.extend_from_slice(&block.col);
-        chain.prob.extend_from_slice(&block.prob);
-        chain.cost.extend_from_slice(&block.cost);
-        chain.disc.extend_from_slice(&block.disc);
-        chain.missing.extend_from_slice(&block.missing);
+        b0 = b1;
     }
+    chain.col.shrink_to_fit();
+    chain.prob.shrink_to_fit();
     Ok(chain)
+}
+
+/// The rows of block `b` of the chain of `policy`.
+fn chain_block(
+    ctx: &Ctx<'_>,
+    policy: &[u32],
+    active: &[bool],
+    numbers: bool,
+    buf: &mut Vec<(usize, f64)>,
+    b: usize,
+) -> Result<ChainBlock, SolveError> {
+    let bs = ctx.block_size;
+    let first = b * bs;
+    let last = (first + bs).min(ctx.n);
+    let mut out = ChainBlock {
+        lens: vec![0; last - first],
+        col: Vec::new(),
+        prob: Vec::new(),
+        cost: if numbers {
+            vec![0.0; last - first]
+        } else {
+            Vec::new()
+        },
+        disc: vec![0.0; last - first],
+        missing: Vec::new(),
+    };
+    for s in first..last {
+        if !active[s] {
+            continue;
+        }
+        let c = policy[s];
+        let step = if c == NO_CHOICE {
+            None
+        } else {
+            ctx.model.successors(s, c, buf)?
+        };
+        let Some(step) = step else {
+            out.missing.push(s as u32);
+            continue;
+        };
+        let i = s - first;
+        if numbers {
+            out.cost[i] = step.cost;
+        }
+        out.disc[i] = step.discount;
+        for &(t, p) in buf.iter() {
+            if p != 0.0 {
+                out.col.push(t as u32);
+                if numbers {
+                    out.prob.push(p);
+                }
+                out.lens[i] += 1;
+            }
+        }
+    }
+    out.col.shrink_to_fit();
+    out.prob.shrink_to_fit();
+    Ok(out)
 }
 
 /// The active states where the policy is improper: its value there is not a finite solution

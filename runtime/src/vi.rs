@@ -10,7 +10,7 @@
 
 use crate::graph::{Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
-use crate::policy::{build_chain, improper_states};
+use crate::policy::{build_structure, improper_states};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
 use crate::sweep::{Clamp, Sweeper};
 
@@ -127,7 +127,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let qual = if stats.any_undiscounted() {
         let (s, graph) = scan(ctx, true)?;
         stats = s;
-        Some(prob1e(&graph, &stats.is_target))
+        Some(prob1e(ctx, &graph, &stats.is_target))
     } else {
         None
     };
@@ -202,7 +202,7 @@ fn check_final_policy(
     sweeps: u64,
 ) -> Result<(), SolveError> {
     let active = active_states(stats, qual);
-    let chain = build_chain(ctx, policy, &active)?;
+    let chain = build_structure(ctx, policy, &active)?;
     let improper = improper_states(&chain, &active, &stats.is_target);
     let obj = ctx.objective;
     let culprit = (0..ctx.n).find(|&s| improper[s] && obj.better(values[s], before[s]));
