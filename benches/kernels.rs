@@ -10,22 +10,48 @@ use hybridc_compiler::{
 use hybridc_runtime::{Model, reference::SlipGrid};
 use std::time::Instant;
 
-fn sweep_seconds(model: &dyn Model, sweeps: usize) -> f64 {
-    let n = model.num_states();
-    let read = vec![0.0; n];
-    let mut values = vec![0.0; n];
-    let mut policy = vec![0u32; n];
-    let mut times = Vec::new();
-    for i in 0..sweeps {
+/// One in-place Gauss-Seidel sweep of a whole model at a time, timed.
+struct Sweeper<'m> {
+    model: &'m dyn Model,
+    read: Vec<f64>,
+    values: Vec<f64>,
+    policy: Vec<u32>,
+    times: Vec<f64>,
+}
+
+impl<'m> Sweeper<'m> {
+    fn new(model: &'m dyn Model) -> Self {
+        let n = model.num_states();
+        Sweeper {
+            model,
+            read: vec![0.0; n],
+            values: vec![0.0; n],
+            policy: vec![0; n],
+            times: Vec::new(),
+        }
+    }
+
+    fn sweep(&mut self, forward: bool) {
         let t = Instant::now();
-        let change = model
-            .update_block(0, &read, &mut values, &mut policy, true, i % 2 == 0)
+        let change = self
+            .model
+            .update_block(
+                0,
+                &self.read,
+                &mut self.values,
+                &mut self.policy,
+                true,
+                forward,
+            )
             .expect("sweep");
-        times.push(t.elapsed().as_secs_f64());
+        self.times.push(t.elapsed().as_secs_f64());
         std::hint::black_box(change);
     }
-    times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+
+    fn median(&mut self) -> f64 {
+        self.times.sort_by(f64::total_cmp);
+        self.times[self.times.len() / 2]
+    }
 }
 
 fn main() {
@@ -49,11 +75,22 @@ fn main() {
     let compiled = CompiledKernel::compile(ir.clone()).expect("compiles");
     let interp = Interpreter::new(ir);
     let hand = SlipGrid { n };
-    let t_hand = sweep_seconds(&hand, 21);
-    let t_jit = sweep_seconds(&compiled, 21);
-    let t_interp = sweep_seconds(&interp, 3);
+    // The kernels take turns sweep by sweep, so that both see the same machine load.
+    let (mut h, mut j, mut i) = (
+        Sweeper::new(&hand),
+        Sweeper::new(&compiled),
+        Sweeper::new(&interp),
+    );
+    for k in 0..41 {
+        h.sweep(k % 2 == 0);
+        j.sweep(k % 2 == 0);
+        if k % 8 == 0 {
+            i.sweep(k % 2 == 0);
+        }
+    }
+    let (t_hand, t_jit, t_interp) = (h.median(), j.median(), i.median());
     println!(
-        "slip grid {n}x{n} ({} states), median time of one Gauss-Seidel sweep:",
+        "slip grid {n}x{n} ({} states), median of 41 interleaved Gauss-Seidel sweeps (interpreter: 6):",
         n * n
     );
     println!("  hand-written Rust kernel  {:8.3} ms", t_hand * 1e3);

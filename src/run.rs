@@ -272,7 +272,23 @@ fn report(
             }
         }
     }
+    if choices == 0
+        && let Some(&s) = existing.iter().find(|s| kernel.terminal(**s).is_none())
+    {
+        eprintln!(
+            "error: no choice is allowed at any state that is not a target (for example at {}): every guard is false; check the `when` conditions of the actions and switches",
+            kernel.state_name(s)
+        );
+        return 1;
+    }
     let starts = start_states(model, ir, kernel, sol);
+    if let Some(&s) = starts.iter().find(|s| sol.values[**s].is_infinite()) {
+        eprintln!(
+            "warning: the start state {} cannot reach a target with probability 1 under any policy: its value is {}",
+            kernel.state_name(s),
+            fmt_value(sol.values[s])
+        );
+    }
     let start_mean = if starts.is_empty() {
         f64::NAN
     } else {

@@ -165,3 +165,33 @@ fn behaviors_are_refused_until_implemented() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("not implemented yet"));
 }
+
+#[test]
+fn a_model_with_no_allowed_choice_is_an_error_naming_a_state() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(dir.path(), "none.hyb", b"system s\nstate x: int in 0..3\ntarget x == 3\naction up when x > 5 { x := x + 1 } cost 1\n");
+    let o = hybridc(&["run", &p]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no choice is allowed") && err.contains("(x=0)"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_negative_cost_loop_without_discount_is_reported_as_divergence() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(
+        dir.path(),
+        "loop.hyb",
+        b"system s\nstate x: int in 0..3\ntarget x == 3\naction up { x := x + 1 } cost 1\naction back { x := x - 1 } cost -2\nsolve { max_iterations 2000 }\n",
+    );
+    let o = hybridc(&["run", &p]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("diverges") && err.contains("negative cost"),
+        "{err}"
+    );
+}
