@@ -85,14 +85,14 @@ pub fn lower(model: &Checked, use_: Use, loaded: &Loaded) -> Result<KernelIr, i3
 }
 
 struct Timings {
-    front: f64,
+    parse: f64,
+    check: f64,
     compile: f64,
     solve: f64,
 }
 
 /// Runs `hybridc run`; returns the exit code.
 pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
-    let t0 = Instant::now();
     let (loaded, f) = match front(args) {
         Ok(x) => x,
         Err(code) => return code,
@@ -100,7 +100,6 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
     let Some(model) = f.model.clone() else {
         return 1;
     };
-    let front_s = t0.elapsed().as_secs_f64();
     let use_ = match opts.use_ {
         Some(UseArg::Actions) => Use::Actions,
         Some(UseArg::Behaviors) => Use::Behaviors,
@@ -186,7 +185,8 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         }
     };
     let timings = Timings {
-        front: front_s,
+        parse: f.seconds.0,
+        check: f.seconds.1,
         compile: compile_s,
         solve: solve_s,
     };
@@ -319,8 +319,8 @@ fn report(
     let _ = writeln!(out, "residual   {:.3e}", sol.residual);
     let _ = writeln!(
         out,
-        "seconds    front end {:.3}, compile {:.3}, solve {:.3}",
-        t.front, t.compile, t.solve
+        "seconds    parse {:.3}, check {:.3}, compile {:.3}, solve {:.3}",
+        t.parse, t.check, t.compile, t.solve
     );
     let _ = writeln!(
         out,
@@ -404,7 +404,7 @@ fn write_outputs(
         "sweeps": sol.sweeps,
         "residual": sol.residual,
         "converged": sol.converged,
-        "seconds": { "front_end": t.front, "compile": t.compile, "solve": t.solve },
+        "seconds": { "parse": t.parse, "check": t.check, "compile": t.compile, "solve": t.solve },
         "start": start_values,
     });
     std::fs::write(

@@ -33,16 +33,21 @@ pub struct Front {
     pub model: Option<model::Model>,
     /// All diagnostics, errors and warnings.
     pub diagnostics: Vec<Diagnostic>,
+    /// Seconds spent parsing and checking (graph and size estimate included).
+    pub seconds: (f64, f64),
 }
 
 /// Runs the front end: parse, check, mode graph, size estimate.
 pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u128) -> Front {
+    let start = std::time::Instant::now();
     let (ast, mut diagnostics) = parser::parse(source);
+    let parsed = start.elapsed().as_secs_f64();
     let Some(file) = ast else {
         return Front {
             ast: None,
             model: None,
             diagnostics,
+            seconds: (parsed, 0.0),
         };
     };
     let (model, check_diags) = check::check(&file, overrides);
@@ -58,6 +63,7 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
         ast: Some(file),
         model,
         diagnostics,
+        seconds: (parsed, start.elapsed().as_secs_f64() - parsed),
     }
 }
 
