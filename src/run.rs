@@ -2,6 +2,7 @@
 
 use crate::cli::{Loaded, ModelArgs, front};
 use clap::ValueEnum;
+use hybridc_compiler::behavior::{self, Stepper};
 use hybridc_compiler::diagnostic::{Diagnostic, codes};
 use hybridc_compiler::interp::eval_expr;
 use hybridc_compiler::jit::CompiledKernel;
@@ -136,7 +137,7 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         Ok(ir) => ir,
         Err(code) => return code,
     };
-    let kernel: Box<dyn Model> = if opts.interpret {
+    let kernel: Box<dyn Stepper> = if opts.interpret {
         Box::new(hybridc_compiler::interp::Interpreter::new(ir.clone()))
     } else {
         match CompiledKernel::compile(ir.clone()) {
@@ -146,6 +147,23 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
                 return 1;
             }
         }
+    };
+    // With behaviors, the planner works on the semi-MDP whose behavior choices are computed
+    // here, by the compiled kernel's successor function (exact macro models).
+    let planning = if ir.behaviors.is_empty() {
+        None
+    } else {
+        match behavior::planning_model(kernel.as_ref(), &ir, model.solve.max_steps) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return 1;
+            }
+        }
+    };
+    let planner: &dyn Model = match &planning {
+        Some(m) => m,
+        None => kernel.as_ref(),
     };
     let compile_s = t1.elapsed().as_secs_f64();
 
@@ -172,7 +190,7 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         }));
     }
     let t2 = Instant::now();
-    let result = runtime::solve(kernel.as_ref(), &options);
+    let result = runtime::solve(planner, &options);
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
@@ -190,15 +208,7 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         compile: compile_s,
         solve: solve_s,
     };
-    report(
-        &loaded,
-        &model,
-        &ir,
-        kernel.as_ref(),
-        &solution,
-        &timings,
-        opts,
-    )
+    report(&loaded, &model, &ir, planner, &solution, &timings, opts)
 }
 
 fn progress_bar() -> Option<indicatif::ProgressBar> {

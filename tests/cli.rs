@@ -160,10 +160,10 @@ fn nan_from_a_user_expression_is_an_error_naming_state_and_expression() {
 }
 
 #[test]
-fn behaviors_are_refused_until_implemented() {
-    let o = hybridc(&["run", "examples/peg_in_hole.hyb", "--use", "behaviors"]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("not implemented yet"));
+fn behaviors_plan_from_the_command_line_and_name_the_behavior_chosen() {
+    let csv = values_csv(&["run", "examples/peg_in_hole.hyb", "--use", "behaviors"]);
+    assert!(csv.contains("main,1,3,580.2389"), "{csv}");
+    assert!(csv.contains(",down_to_contact"), "{csv}");
 }
 
 #[test]

@@ -15,7 +15,8 @@
 //! - x = 4, 5 mirror x = 2, 1 with `left`.
 
 use hybridc_compiler::{
-    self as compiler, estimate, interp::Interpreter, jit::CompiledKernel, lower, model::Use,
+    self as compiler, behavior, estimate, interp::Interpreter, jit::CompiledKernel, lower,
+    model::Use,
 };
 use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
 
@@ -34,6 +35,10 @@ const TABLE: [((i64, i64), f64, &str); 11] = [
 ];
 
 fn peg() -> lower::KernelIr {
+    peg_with(Use::Actions)
+}
+
+fn peg_with(use_: Use) -> lower::KernelIr {
     let source = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/examples/peg_in_hole.hyb"
@@ -41,7 +46,7 @@ fn peg() -> lower::KernelIr {
     .expect("example");
     let front = compiler::front_end(&source, &[], estimate::DEFAULT_BUDGET);
     let model = front.model.expect("peg_in_hole checks");
-    lower::lower(&model, Use::Actions).expect("lowers")
+    lower::lower(&model, use_).expect("lowers")
 }
 
 fn check_table(name: &str, ir: &lower::KernelIr, model: &dyn Model, method: Method) {
@@ -85,4 +90,101 @@ fn every_peg_value_is_pinned_for_every_method_and_both_evaluators() {
         check_table("compiled", &ir, &jit, method);
         check_table("interpreted", &ir, &interp, method);
     }
+}
+
+/// The same peg planned over the four behaviors alone (problem 2). Computed by hand from the
+/// semi-MDP equation V(s) = max_b [R(s,b) + 0.9^k V(end)], k the behavior's steps:
+/// - (3,2): `down_to_contact` reaches the goal: -1 + 0.9 * 1000 = 899 (as with actions).
+/// - (2,2): `right_to_contact` slides to (3,2) and feels the hole there: -5 + 0.9 * 899 = 804.1.
+/// - (1,2): `right_to_contact` slides two cells: -5 - 0.9 * 5 + 0.81 * 899 = 718.69.
+/// - (3,3): `down_to_contact` stops over the hole at (3,2): -1 + 0.9 * 899 = 808.1.
+/// - (2,3): `down_to_contact` moves to (2,2), then pushes into the part (blocked, paid):
+///   -1 - 0.9 + 0.81 * 804.1 = 649.421, where `right` would have given 726.29: a horizontal
+///   behavior at height 3 runs to the wall, never feeling the hole below.
+/// - (1,3): the same way down: -1.9 + 0.81 * 718.69 = 580.2389 (optimal: 652.661).
+///
+/// Values differ from the optimal ones exactly in the four off-centre cells of height 3.
+const BEHAVIOR_TABLE: [((i64, i64), f64, &str); 11] = [
+    ((1, 2), 718.69, "right_to_contact"),
+    ((1, 3), 580.2389, "down_to_contact"),
+    ((2, 2), 804.1, "right_to_contact"),
+    ((2, 3), 649.421, "down_to_contact"),
+    ((3, 1), 1000.0, ""),
+    ((3, 2), 899.0, "down_to_contact"),
+    ((3, 3), 808.1, "down_to_contact"),
+    ((4, 2), 804.1, "left_to_contact"),
+    ((4, 3), 649.421, "down_to_contact"),
+    ((5, 2), 718.69, "left_to_contact"),
+    ((5, 3), 580.2389, "down_to_contact"),
+];
+
+#[test]
+fn every_peg_value_planned_with_behaviors_is_pinned_and_differs_where_expected() {
+    let ir = peg_with(Use::Behaviors);
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir.clone());
+    let compiled_model = behavior::planning_model(&jit, &ir, 10_000).expect("behavior models");
+    let interpreted_model =
+        behavior::planning_model(&interp, &ir, 10_000).expect("behavior models");
+    for (name, model) in [
+        ("compiled", &compiled_model),
+        ("interpreted", &interpreted_model),
+    ] {
+        for method in [
+            Method::ValueIteration,
+            Method::PolicyIteration,
+            Method::IntervalIteration,
+        ] {
+            let options = SolveOptions {
+                method,
+                tolerance: 1e-12,
+                ..SolveOptions::default()
+            };
+            let sol = runtime::solve(model, &options).expect("solves");
+            for (((x, z), value, action), (_, optimal, _)) in
+                BEHAVIOR_TABLE.iter().zip(TABLE.iter())
+            {
+                let s = ir.layout.encode(0, &[*x, *z]).expect("in range") as usize;
+                assert!(
+                    (sol.values[s] - value).abs() < 1e-9,
+                    "{name} {method}: V(x={x}, z={z}) = {}",
+                    sol.values[s]
+                );
+                let chosen = if sol.policy[s] == NO_CHOICE {
+                    String::new()
+                } else {
+                    model.choice_name(sol.policy[s])
+                };
+                assert_eq!(
+                    chosen, *action,
+                    "{name} {method}: behavior at (x={x}, z={z})"
+                );
+                let differs = (value - optimal).abs() > 1e-9;
+                assert_eq!(
+                    differs,
+                    *z == 3 && *x != 3,
+                    "the price of behaviors shows at (x={x}, z={z}) only off-centre at height 3"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_behavior_that_never_ends_is_an_error_naming_it_and_its_start() {
+    let source = "system s\nstate x: int in 0..3\ntarget x == 3\naction stay { x := x } cost 1\n\
+                  action go { x := x + 1 } cost 1\nbehavior loiter = repeat stay until x == 2\n\
+                  solve { use all; max_steps 50 }\n";
+    let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
+    let model = front.model.expect("checks");
+    let ir = lower::lower(&model, Use::All).expect("lowers");
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let err = behavior::planning_model(&jit, &ir, model.solve.max_steps).expect_err("never ends");
+    assert!(
+        err.message.contains("`loiter`")
+            && err.message.contains("(x=0)")
+            && err.message.contains("50 steps"),
+        "{}",
+        err.message
+    );
 }

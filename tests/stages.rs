@@ -47,12 +47,16 @@ fn every_stage_of_every_example() {
             &source,
             &graph::ModeGraph::new(&m).to_dot(&m),
         );
-        let use_ = if m.behaviors.is_empty() {
-            m.solve.use_
-        } else {
-            model::Use::Actions
-        };
-        match lower::lower(&m, use_) {
+        if !m.behaviors.is_empty()
+            && let Ok(ir) = lower::lower(&m, model::Use::All)
+        {
+            snapshot(
+                &format!("{name}__kernel_behaviors"),
+                &source,
+                &lower::print_kernel(&ir),
+            );
+        }
+        match lower::lower(&m, m.solve.use_) {
             Ok(ir) => {
                 snapshot(
                     &format!("{name}__kernel"),

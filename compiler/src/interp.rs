@@ -18,34 +18,68 @@ pub struct Interpreter {
     ir: KernelIr,
 }
 
+/// The condition terms of a behavior's `until`, after one of its steps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Conditions {
+    /// The step was blocked.
+    pub blocked: bool,
+    /// The step made a jump.
+    pub jumped: bool,
+    /// Steps taken so far (this one included).
+    pub steps: i64,
+    /// Time elapsed so far (one unit per discrete step).
+    pub time: f64,
+    /// The mode now.
+    pub mode: usize,
+}
+
 /// Evaluates an expression with the given state variable values.
 pub fn eval_expr(e: &TExpr, vars: &[i64]) -> Result<Value, String> {
+    eval_in(e, vars, None)
+}
+
+/// Evaluates an expression with the given state variable values and, for behavior
+/// conditions, the condition terms.
+pub fn eval_in(e: &TExpr, vars: &[i64], cond: Option<&Conditions>) -> Result<Value, String> {
+    let rec = |x: &TExpr| eval_in(x, vars, cond);
     Ok(match &e.kind {
         TExprKind::Int(v) => Value::Int(*v),
         TExprKind::Real(v) => Value::Real(*v),
         TExprKind::Bool(v) => Value::Bool(*v),
         TExprKind::State(i) => Value::Int(vars[*i]),
-        TExprKind::ToReal(a) => Value::Real(eval_expr(a, vars)?.as_f64()),
-        TExprKind::Unary(op, a) => {
-            eval::unary(*op, eval_expr(a, vars)?, Arith::Wrapping).map_err(|e| e.0)?
-        }
+        TExprKind::ToReal(a) => Value::Real(rec(a)?.as_f64()),
+        TExprKind::Unary(op, a) => eval::unary(*op, rec(a)?, Arith::Wrapping).map_err(|e| e.0)?,
         TExprKind::Binary(op, a, b) => {
-            let x = eval_expr(a, vars)?;
-            let y = eval_expr(b, vars)?;
+            let x = rec(a)?;
+            let y = rec(b)?;
             eval::binary(*op, x, y, Arith::Wrapping).map_err(|e| e.0)?
         }
-        TExprKind::If(c, a, b) => match eval_expr(c, vars)? {
-            Value::Bool(true) => eval_expr(a, vars)?,
-            _ => eval_expr(b, vars)?,
+        TExprKind::If(c, a, b) => match rec(c)? {
+            Value::Bool(true) => rec(a)?,
+            _ => rec(b)?,
         },
         TExprKind::Call(f, args) => {
-            let vals = args
-                .iter()
-                .map(|a| eval_expr(a, vars))
-                .collect::<Result<Vec<_>, _>>()?;
+            let vals = args.iter().map(rec).collect::<Result<Vec<_>, _>>()?;
             eval::call(*f, &vals, Arith::Wrapping).map_err(|e| e.0)?
         }
-        _ => return Err("a behavior condition term outside a behavior".into()),
+        TExprKind::Blocked
+        | TExprKind::Jumped
+        | TExprKind::Steps
+        | TExprKind::Time
+        | TExprKind::InMode(_) => {
+            let Some(c) = cond else {
+                return Err("a behavior condition term outside a behavior".into());
+            };
+            match &e.kind {
+                TExprKind::Blocked => Value::Bool(c.blocked),
+                TExprKind::Jumped => Value::Bool(c.jumped),
+                TExprKind::Steps => Value::Int(c.steps),
+                TExprKind::Time => Value::Real(c.time),
+                TExprKind::InMode(m) => Value::Bool(c.mode == *m),
+                _ => Value::Bool(false),
+            }
+        }
+        TExprKind::Control(_) => return Err("a control outside a flow".into()),
     })
 }
 
@@ -65,7 +99,7 @@ fn int(e: &TExpr, vars: &[i64]) -> Result<i64, String> {
 }
 
 /// One evaluated choice: cost, discount and (successor, probability) pairs.
-type Evaluated = (f64, f64, Vec<(usize, f64)>);
+type Evaluated = (f64, f64, Vec<(usize, f64, bool)>);
 
 impl Interpreter {
     /// Wraps the IR.
@@ -88,6 +122,26 @@ impl Interpreter {
 
     fn exists(&self, mode: usize, vars: &[i64]) -> Result<bool, String> {
         truth(&self.ir.modes[mode].exists, vars)
+    }
+
+    /// Successors of `(state, choice)` with, for each branch, whether it was blocked.
+    pub fn successors_blocked(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64, bool)>,
+    ) -> Result<Option<Step>, ModelError> {
+        out.clear();
+        if !self.state_exists(state)? || self.terminal_value(state)?.is_some() {
+            return Ok(None);
+        }
+        match self.evaluate(state, choice as usize)? {
+            None => Ok(None),
+            Some((cost, discount, succ)) => {
+                out.extend(succ);
+                Ok(Some(Step { cost, discount }))
+            }
+        }
     }
 
     /// Whether the state exists (not forbidden, inside its mode's invariant).
@@ -121,19 +175,19 @@ impl Interpreter {
                 .map(|u| int(u, &vars))
                 .collect::<Result<_, _>>()
                 .map_err(fail)?;
-            let target = match ir.layout.encode(b.to_mode, &new) {
-                Some(t) if self.exists(b.to_mode, &new).map_err(fail)? => t as usize,
-                _ => state,
+            let (target, blocked) = match ir.layout.encode(b.to_mode, &new) {
+                Some(t) if self.exists(b.to_mode, &new).map_err(fail)? => (t as usize, false),
+                _ => (state, true),
             };
             total += p;
-            succ.push((target, p));
+            succ.push((target, p, blocked));
         }
         if choice.dynamic_probabilities
-            && (!(total - 1.0).abs().le(&1e-9) || succ.iter().any(|(_, p)| *p < 0.0))
+            && (!(total - 1.0).abs().le(&1e-9) || succ.iter().any(|(_, p, _)| *p < 0.0))
         {
             return Err(self.explain(state, Some(c as u32)));
         }
-        if !cost.is_finite() || succ.iter().any(|(_, p)| !p.is_finite()) {
+        if !cost.is_finite() || succ.iter().any(|(_, p, _)| !p.is_finite()) {
             return Err(self.explain(state, Some(c as u32)));
         }
         Ok(Some((cost, choice.discount, succ)))
@@ -270,7 +324,7 @@ impl Model for Interpreter {
         match self.evaluate(state, choice as usize)? {
             None => Ok(None),
             Some((cost, discount, succ)) => {
-                out.extend(succ);
+                out.extend(succ.into_iter().map(|(t, p, _)| (t, p)));
                 Ok(Some(Step { cost, discount }))
             }
         }
@@ -305,7 +359,7 @@ impl Model for Interpreter {
                     };
                     // The sum starts from its first term, as in the compiled kernel.
                     let mut acc: Option<f64> = None;
-                    for (t, p) in succ {
+                    for (t, p, _) in succ {
                         let v = if in_place && t >= first && t < first + n {
                             values[t - first]
                         } else {

@@ -32,9 +32,10 @@ use std::collections::{BTreeMap, HashMap};
 /// choice to `err[0..2]` and returns NaN.
 type BellmanFn =
     unsafe extern "C" fn(*const f64, *mut f64, *mut u32, u64, u64, u64, *mut u64) -> f64;
-/// `successors(state, choice, out_idx, out_prob, out_step) -> count` (-1: not allowed, -2:
-/// failure); `out_step` receives cost and discount; the output arrays hold `max_branches`.
-type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64) -> i64;
+/// `successors(state, choice, out_idx, out_prob, out_step, out_blocked) -> count` (-1: not
+/// allowed, -2: failure); `out_step` receives cost and discount, `out_blocked` one byte per
+/// branch (1 when blocked); the output arrays hold `max_branches`.
+type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64, *mut u8) -> i64;
 
 /// Why compilation failed (a cranelift error: a bug, reported rather than hidden).
 #[derive(Debug)]
@@ -195,7 +196,7 @@ impl CompiledKernel {
         }
         define(&mut module, &mut ctx, bellman_id, &mut clif)?;
 
-        ctx.func.signature = sig(&module, &[p, p, p, p, p], &[types::I64]);
+        ctx.func.signature = sig(&module, &[p, p, p, p, p, p], &[types::I64]);
         let succ_id = module
             .declare_function("successors", Linkage::Local, &ctx.func.signature)
             .map_err(|x| e(&x))?;
@@ -228,6 +229,73 @@ impl CompiledKernel {
             interp: Interpreter::new(ir),
             clif,
         })
+    }
+
+    /// Successors of `(state, choice)` with, for each branch, whether it was blocked:
+    /// `out` receives `(successor, probability, blocked)`.
+    pub fn successors_blocked(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64, bool)>,
+    ) -> Result<Option<Step>, ModelError> {
+        out.clear();
+        self.enumerate(state, choice, |t, p, b| out.push((t, p, b)))
+    }
+
+    /// Calls the compiled successor function and hands each branch to `each`.
+    fn enumerate(
+        &self,
+        state: usize,
+        choice: u32,
+        mut each: impl FnMut(usize, f64, bool),
+    ) -> Result<Option<Step>, ModelError> {
+        if state >= self.interp.num_states() || choice as usize >= self.interp.num_choices() {
+            return Ok(None);
+        }
+        let mut idx_stack = [0u64; 16];
+        let mut prob_stack = [0f64; 16];
+        let mut blocked_stack = [0u8; 16];
+        let mut idx_heap = Vec::new();
+        let mut prob_heap = Vec::new();
+        let mut blocked_heap = Vec::new();
+        let (idx, prob, blocked): (&mut [u64], &mut [f64], &mut [u8]) = if self.max_branches <= 16 {
+            (&mut idx_stack, &mut prob_stack, &mut blocked_stack)
+        } else {
+            idx_heap.resize(self.max_branches, 0);
+            prob_heap.resize(self.max_branches, 0.0);
+            blocked_heap.resize(self.max_branches, 0);
+            (&mut idx_heap, &mut prob_heap, &mut blocked_heap)
+        };
+        let mut step = [0f64; 2];
+        // SAFETY: `state` and `choice` are in range (checked above); `idx`, `prob` and
+        // `blocked` hold at least `max_branches` elements, the most branches any choice has,
+        // which is all the code writes; `step` holds the two values written.
+        #[allow(unsafe_code)]
+        let n = unsafe {
+            (self.successors)(
+                state as u64,
+                u64::from(choice),
+                idx.as_mut_ptr(),
+                prob.as_mut_ptr(),
+                step.as_mut_ptr(),
+                blocked.as_mut_ptr(),
+            )
+        };
+        match n {
+            -1 => Ok(None),
+            n if n < 0 => Err(self.interp.explain(state, Some(choice))),
+            n => {
+                let n = n as usize;
+                for i in 0..n {
+                    each(idx[i] as usize, prob[i], blocked[i] != 0);
+                }
+                Ok(Some(Step {
+                    cost: step[0],
+                    discount: step[1],
+                }))
+            }
+        }
     }
 
     /// The CLIF text of both functions, after cranelift's verifier accepted them.
@@ -502,6 +570,22 @@ impl<'a> Gen<'a> {
         updates: &[TExpr],
         new: &[Value],
     ) -> Value {
+        self.successor_checked(s, from_mode, to_mode, vars, updates, new)
+            .0
+    }
+
+    /// The successor index and, unless the branch can never be blocked, the i8 that is 1 when
+    /// it is in range and exists (not blocked).
+    #[allow(clippy::too_many_arguments)]
+    fn successor_checked(
+        &mut self,
+        s: Value,
+        from_mode: usize,
+        to_mode: usize,
+        vars: &[Value],
+        updates: &[TExpr],
+        new: &[Value],
+    ) -> (Value, Option<Value>) {
         let l = self.ir.layout.clone();
         let mut ok: Option<Value> = None;
         let mut shift = (to_mode as i64 - from_mode as i64) * l.per_mode as i64;
@@ -540,8 +624,25 @@ impl<'a> Gen<'a> {
             });
         }
         match ok {
-            Some(o) => self.b.ins().select(o, idx, s),
-            None => idx,
+            Some(o) => (self.b.ins().select(o, idx, s), Some(o)),
+            None => (idx, None),
+        }
+    }
+
+    /// Like [`Gen::successor`], also giving an i8 that is 1 when the branch is blocked.
+    #[allow(clippy::too_many_arguments)]
+    fn successor_and_blocked(
+        &mut self,
+        s: Value,
+        from_mode: usize,
+        to_mode: usize,
+        vars: &[Value],
+        updates: &[TExpr],
+        new: &[Value],
+    ) -> (Value, Value) {
+        match self.successor_checked(s, from_mode, to_mode, vars, updates, new) {
+            (idx, Some(ok)) => (idx, self.b.ins().bxor_imm_u(ok, 1)),
+            (idx, None) => (idx, self.b.ins().iconst(types::I8, 0)),
         }
     }
 
@@ -915,8 +1016,9 @@ impl<'a> Gen<'a> {
         self.b.append_block_params_for_function_params(entry);
         self.b.switch_to_block(entry);
         let params = self.b.block_params(entry).to_vec();
-        let (s, choice, out_idx, out_p, out_step) =
-            (params[0], params[1], params[2], params[3], params[4]);
+        let (s, choice, out_idx, out_p, out_step, out_blocked) = (
+            params[0], params[1], params[2], params[3], params[4], params[5],
+        );
         let mem = MemFlagsData::trusted();
         let not_allowed = self.b.create_block();
         let failed = self.b.create_block();
@@ -952,7 +1054,9 @@ impl<'a> Gen<'a> {
                     let pf = self.finite(p);
                     ok = self.b.ins().band(ok, pf);
                     let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, &vars)).collect();
-                    let succ = self.successor(s, mi, br.to_mode, &vars, &br.updates, &new);
+                    let (succ, blocked) =
+                        self.successor_and_blocked(s, mi, br.to_mode, &vars, &br.updates, &new);
+                    self.b.ins().store(mem, blocked, out_blocked, bi as i32);
                     self.b.ins().store(mem, succ, out_idx, (bi * 8) as i32);
                     self.b.ins().store(mem, p, out_p, (bi * 8) as i32);
                 }
@@ -1030,50 +1134,7 @@ impl Model for CompiledKernel {
         out: &mut Vec<(usize, f64)>,
     ) -> Result<Option<Step>, ModelError> {
         out.clear();
-        if state >= self.num_states() || choice as usize >= self.num_choices() {
-            return Ok(None);
-        }
-        let mut idx_stack = [0u64; 16];
-        let mut prob_stack = [0f64; 16];
-        let mut idx_heap = Vec::new();
-        let mut prob_heap = Vec::new();
-        let (idx, prob): (&mut [u64], &mut [f64]) = if self.max_branches <= 16 {
-            (&mut idx_stack, &mut prob_stack)
-        } else {
-            idx_heap.resize(self.max_branches, 0);
-            prob_heap.resize(self.max_branches, 0.0);
-            (&mut idx_heap, &mut prob_heap)
-        };
-        let mut step = [0f64; 2];
-        // SAFETY: `state` and `choice` are in range (checked above); `idx` and `prob` hold at
-        // least `max_branches` elements, the most branches any choice has, which is all the code
-        // writes; `step` holds the two values written.
-        #[allow(unsafe_code)]
-        let n = unsafe {
-            (self.successors)(
-                state as u64,
-                u64::from(choice),
-                idx.as_mut_ptr(),
-                prob.as_mut_ptr(),
-                step.as_mut_ptr(),
-            )
-        };
-        match n {
-            -1 => Ok(None),
-            n if n < 0 => Err(self.interp.explain(state, Some(choice))),
-            n => {
-                out.extend(
-                    idx[..n as usize]
-                        .iter()
-                        .zip(&prob[..n as usize])
-                        .map(|(i, p)| (*i as usize, *p)),
-                );
-                Ok(Some(Step {
-                    cost: step[0],
-                    discount: step[1],
-                }))
-            }
-        }
+        self.enumerate(state, choice, |t, p, _| out.push((t, p)))
     }
 
     fn update_block(

@@ -10,6 +10,7 @@
 #![allow(clippy::result_large_err)]
 
 pub mod ast;
+pub mod behavior;
 pub mod check;
 pub mod diagnostic;
 pub mod estimate;

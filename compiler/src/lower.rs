@@ -10,7 +10,9 @@
 //! that does not exist (forbidden, outside the invariant) is blocked and stays put.
 
 use crate::ast::{BinOp, Sense};
-use crate::model::{Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use, print_texpr};
+use crate::model::{
+    BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use, print_texpr,
+};
 use crate::span::Span;
 use std::fmt::Write;
 
@@ -150,8 +152,26 @@ pub struct KernelIr {
     pub modes: Vec<ModeIr>,
     /// All choices, grouped by mode.
     pub choices: Vec<ChoiceIr>,
+    /// The behaviors the planner may use (empty under `use actions`).
+    pub behaviors: Vec<BehaviorIr>,
+    /// Whether the planner may use the primitive choices (not under `use behaviors`).
+    pub primitives: bool,
     /// The checked model's state names, for printing expressions.
     pub model: Model,
+}
+
+/// A `repeat ACTION until COND` behavior, lowered.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BehaviorIr {
+    /// Its name.
+    pub name: String,
+    /// Initiation set (bool).
+    pub guard: TExpr,
+    /// Per mode, the index in `choices` of the repeated action (none where the mode has no
+    /// action of that name: the behavior cannot start or continue there).
+    pub action: Vec<Option<usize>>,
+    /// Termination condition, evaluated after each step (may use condition terms).
+    pub until: TExpr,
 }
 
 /// Why a model cannot be lowered by this version.
@@ -229,16 +249,7 @@ fn add(a: TExpr, b: TExpr) -> TExpr {
 /// Lowers a checked model for planning with `use_` (this version plans over primitive
 /// actions and switches of discrete models).
 pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
-    if use_ != Use::Actions && !model.behaviors.is_empty() {
-        return Err(LowerError {
-            message: format!(
-                "planning with behaviors (`use {}`) is not implemented yet; run with `--use actions` to plan over primitive actions",
-                use_.name()
-            ),
-            span: model.behaviors[0].span,
-        });
-    }
-    if use_ == Use::Behaviors {
+    if use_ == Use::Behaviors && model.behaviors.is_empty() {
         return Err(LowerError {
             message: "`use behaviors` but the model declares no behavior".into(),
             span: Span::default(),
@@ -379,14 +390,49 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
             choices: start..choices.len(),
         });
     }
+    let behaviors = if use_ == Use::Actions {
+        Vec::new()
+    } else {
+        lower_behaviors(model, &choices)?
+    };
     Ok(KernelIr {
         name: model.name.clone(),
         sense: model.sense,
         layout,
         modes,
         choices,
+        behaviors,
+        primitives: use_ != Use::Behaviors,
         model: model.clone(),
     })
+}
+
+fn lower_behaviors(model: &Model, choices: &[ChoiceIr]) -> Result<Vec<BehaviorIr>, LowerError> {
+    model
+        .behaviors
+        .iter()
+        .map(|b| match &b.body {
+            BehaviorBody::Repeat { action, until } => Ok(BehaviorIr {
+                name: b.name.clone(),
+                guard: b.guard.clone().unwrap_or(boolean(true)),
+                action: (0..model.modes.len())
+                    .map(|m| {
+                        choices
+                            .iter()
+                            .position(|c| c.mode == m && c.kind == ChoiceKind::Action && c.name == *action)
+                    })
+                    .collect(),
+                until: until.clone(),
+            }),
+            BehaviorBody::Hold { .. } => Err(LowerError {
+                message: format!(
+                    "behavior `{}` holds a control under a flow: feedback behaviors need continuous dynamics, which are not implemented yet in this version",
+                    b.name
+                ),
+                span: b.span,
+            }),
+        })
+        .collect()
 }
 
 fn set_error(span: Span) -> LowerError {
@@ -503,6 +549,25 @@ pub fn print_kernel(ir: &KernelIr) -> String {
                 );
             }
         }
+    }
+    for b in &ir.behaviors {
+        let actions: Vec<String> = b
+            .action
+            .iter()
+            .enumerate()
+            .map(|(mi, a)| match a {
+                Some(c) => format!("{}: choice #{c}", l.modes[mi]),
+                None => format!("{}: -", l.modes[mi]),
+            })
+            .collect();
+        let _ = writeln!(o, "behavior {} when {}", b.name, print_texpr(m, &b.guard));
+        let _ = writeln!(o, "  repeats [{}]", actions.join(", "));
+        let _ = writeln!(
+            o,
+            "  until {} (or a target is reached)",
+            print_texpr(m, &b.until)
+        );
+        o.push_str("  macro-step: accumulated discounted cost, discount of its duration, end distribution\n");
     }
     o
 }

@@ -86,8 +86,8 @@ proptest! {
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for s in 0..n {
             for c in 0..jit.num_choices() as u32 {
-                let x = jit.successors(s, c, &mut a).map(|o| o.map(|st| (st.cost.to_bits(), st.discount.to_bits())));
-                let y = interp.successors(s, c, &mut b).map(|o| o.map(|st| (st.cost.to_bits(), st.discount.to_bits())));
+                let x = jit.successors_blocked(s, c, &mut a).map(|o| o.map(|st| (st.cost.to_bits(), st.discount.to_bits())));
+                let y = interp.successors_blocked(s, c, &mut b).map(|o| o.map(|st| (st.cost.to_bits(), st.discount.to_bits())));
                 prop_assert_eq!(x.is_ok(), y.is_ok(), "state {} choice {}", s, c);
                 if let (Ok(x), Ok(y)) = (x, y) {
                     prop_assert_eq!(x, y);

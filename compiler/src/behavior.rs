@@ -1,0 +1,225 @@
+//! Behaviors as macro-actions: the semi-Markov model of each `repeat ACTION until COND` from
+//! each state, and the planning model that offers them beside (or instead of) the primitive
+//! choices.
+//!
+//! Input: a [`KernelIr`] with its behaviors and a [`Stepper`] (the compiled kernel, or the
+//! interpreter) that enumerates one step's successors with their blocked flags. Output: for a
+//! behavior and a start state, its [`MacroStep`] — the accumulated discounted cost, the
+//! discount of its duration and the distribution of where it ends — and an explicit
+//! `runtime::Model` over primitive choices and behaviors that every solver method can plan
+//! with (a semi-MDP: `Q(s, b) = C(s, b) + D(s, b) * sum p(s'|s, b) V(s')`).
+//!
+//! Invariants and semantics:
+//! - a behavior can start where its initiation guard holds and its action is allowed; it takes
+//!   one step at a time; after each step it ends when `COND` holds (with `blocked`, `steps`,
+//!   `time` = steps, `in MODE` of that step; `jumped` is false in discrete models), when a
+//!   target is reached, or when its action is no longer allowed;
+//! - the model is exact: the distribution over the states where the behavior is still running
+//!   is propagated step by step (a deterministic behavior is a plain roll-out); only mass below
+//!   1e-15 of the start's is dropped, which bounds the error of a probabilistic behavior that
+//!   runs forever with vanishing probability;
+//! - a behavior still running after `max_steps` steps (with more mass than that) is a run-time
+//!   error naming the behavior and the state it started from.
+
+use crate::interp::{Conditions, Interpreter, eval_expr, eval_in};
+use crate::jit::CompiledKernel;
+use crate::lower::{BehaviorIr, KernelIr};
+use crate::model::Value;
+use hybridc_runtime::explicit::ExplicitModel;
+use hybridc_runtime::{Model, ModelError, Step};
+use std::collections::BTreeMap;
+
+/// Mass below which a probabilistic behavior counts as ended.
+pub const NEGLIGIBLE_MASS: f64 = 1e-15;
+
+/// A model that can enumerate one step with the blocked flag of each branch.
+pub trait Stepper: Model {
+    /// Successors `(state, probability, blocked)` of `(state, choice)`.
+    fn successors_blocked(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64, bool)>,
+    ) -> Result<Option<Step>, ModelError>;
+}
+
+impl Stepper for CompiledKernel {
+    fn successors_blocked(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64, bool)>,
+    ) -> Result<Option<Step>, ModelError> {
+        CompiledKernel::successors_blocked(self, state, choice, out)
+    }
+}
+
+impl Stepper for Interpreter {
+    fn successors_blocked(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64, bool)>,
+    ) -> Result<Option<Step>, ModelError> {
+        Interpreter::successors_blocked(self, state, choice, out)
+    }
+}
+
+/// One behavior from one start state, as a single semi-Markov step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MacroStep {
+    /// Expected accumulated discounted cost (reward) of its steps.
+    pub cost: f64,
+    /// Expected discount of its duration, `E[beta^steps]`.
+    pub discount: f64,
+    /// Where it ends: `(state, probability)`, weighted by the discount of each ending so that
+    /// `discount * sum p V` is the expected discounted value at the end.
+    pub ends: Vec<(usize, f64)>,
+    /// Expected number of steps.
+    pub steps: f64,
+}
+
+fn holds(e: &crate::model::TExpr, vars: &[i64], cond: Option<&Conditions>) -> Result<bool, String> {
+    Ok(matches!(eval_in(e, vars, cond)?, Value::Bool(true)))
+}
+
+/// The macro step of behavior `b` from `start`, or `None` where it cannot start.
+pub fn macro_step(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    b: &BehaviorIr,
+    start: usize,
+    max_steps: u64,
+) -> Result<Option<MacroStep>, ModelError> {
+    let fail = |state: usize, message: String| ModelError {
+        state,
+        choice: None,
+        message,
+    };
+    if sim.terminal(start).is_some() {
+        return Ok(None);
+    }
+    let (mode, vars) = ir.layout.decode(start as u64);
+    let exists = holds(&ir.modes[mode].exists, &vars, None).map_err(|m| fail(start, m))?;
+    let can_start = exists && holds(&b.guard, &vars, None).map_err(|m| fail(start, m))?;
+    let Some(first_action) = b.action[mode].filter(|_| can_start) else {
+        return Ok(None);
+    };
+    let mut buf = Vec::new();
+    if sim
+        .successors_blocked(start, first_action as u32, &mut buf)?
+        .is_none()
+    {
+        return Ok(None);
+    }
+    let mut running: BTreeMap<usize, f64> = BTreeMap::from([(start, 1.0)]);
+    let mut ends: BTreeMap<usize, f64> = BTreeMap::new();
+    let (mut cost, mut steps, mut weight) = (0.0, 0.0, 1.0);
+    for k in 1..=max_steps {
+        let mut next: BTreeMap<usize, f64> = BTreeMap::new();
+        let mut step_discount = 1.0;
+        for (&t, &mass) in &running {
+            let (mode_t, _) = ir.layout.decode(t as u64);
+            let step = match b.action[mode_t] {
+                Some(a) => sim.successors_blocked(t, a as u32, &mut buf)?,
+                None => None,
+            };
+            let Some(step) = step else {
+                // The action is not allowed here any more: the behavior ends before stepping.
+                *ends.entry(t).or_insert(0.0) += weight * mass;
+                continue;
+            };
+            step_discount = step.discount;
+            cost += weight * mass * step.cost;
+            steps += mass;
+            for &(u, p, blocked) in &buf {
+                if p == 0.0 {
+                    continue;
+                }
+                let m = mass * p;
+                let (mode_u, vars_u) = ir.layout.decode(u as u64);
+                let cond = Conditions {
+                    blocked,
+                    jumped: false,
+                    steps: k as i64,
+                    time: k as f64,
+                    mode: mode_u,
+                };
+                let done = sim.terminal(u).is_some()
+                    || holds(&b.until, &vars_u, Some(&cond)).map_err(|msg| fail(u, msg))?;
+                if done {
+                    *ends.entry(u).or_insert(0.0) += weight * step.discount * m;
+                } else {
+                    *next.entry(u).or_insert(0.0) += m;
+                }
+            }
+        }
+        weight *= step_discount;
+        let remaining: f64 = next.values().sum();
+        if remaining <= NEGLIGIBLE_MASS {
+            let total: f64 = ends.values().sum();
+            let ends = ends.into_iter().map(|(s, d)| (s, d / total)).collect();
+            return Ok(Some(MacroStep {
+                cost,
+                discount: total,
+                ends,
+                steps,
+            }));
+        }
+        running = next;
+    }
+    Err(fail(
+        start,
+        format!(
+            "behavior `{}` started at {} has not ended after {max_steps} steps (max_steps); its condition may never hold there: raise `max_steps` in the solve block or change the condition",
+            b.name,
+            ir.layout.state_name(start as u64)
+        ),
+    ))
+}
+
+/// The planning model: the primitive choices (when `ir.primitives`) followed by one choice per
+/// behavior, as an explicit model every solver method accepts.
+pub fn planning_model(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    max_steps: u64,
+) -> Result<ExplicitModel, ModelError> {
+    let n = sim.num_states();
+    let k_prim = if ir.primitives { sim.num_choices() } else { 0 };
+    let k = k_prim + ir.behaviors.len();
+    let mut m = ExplicitModel::new(n, k, sim.objective());
+    let mut buf = Vec::new();
+    for s in 0..n {
+        m.set_state_name(s, ir.layout.state_name(s as u64));
+        if let Some(t) = sim.terminal(s) {
+            m.set_target(s, t);
+            continue;
+        }
+        let (mode, vars) = ir.layout.decode(s as u64);
+        let exists = matches!(
+            eval_expr(&ir.modes[mode].exists, &vars),
+            Ok(Value::Bool(true))
+        );
+        if !exists {
+            continue;
+        }
+        for c in 0..k_prim as u32 {
+            if let Some(step) = sim.successors(s, c, &mut buf)? {
+                m.add_choice(s, c, step.cost, step.discount, &buf);
+            }
+        }
+        for (i, b) in ir.behaviors.iter().enumerate() {
+            if let Some(ms) = macro_step(sim, ir, b, s, max_steps)? {
+                m.add_choice(s, (k_prim + i) as u32, ms.cost, ms.discount, &ms.ends);
+            }
+        }
+    }
+    for c in 0..k_prim as u32 {
+        m.set_choice_name(c, sim.choice_name(c));
+    }
+    for (i, b) in ir.behaviors.iter().enumerate() {
+        m.set_choice_name((k_prim + i) as u32, b.name.clone());
+    }
+    Ok(m)
+}
