@@ -42,6 +42,13 @@ enum Command {
         #[command(flatten)]
         solve: crate::run::SolveArgs,
     },
+    /// Learn values and a policy from simulated experience on the compiled model.
+    Learn {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        learn: crate::learn::LearnArgs,
+    },
     /// Export the discretized model (PRISM language) for a model checker.
     Export {
         /// The format (`prism`).
@@ -62,12 +69,14 @@ enum Command {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
 enum ExportFormat {
     /// The PRISM language (Storm, PRISM).
     Prism,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
 enum Stage {
     /// The syntax tree.
     Ast,
@@ -95,6 +104,7 @@ pub fn main() -> i32 {
         Command::Check { model } => check(&model),
         Command::Emit { stage, model } => emit(stage, &model),
         Command::Run { model, solve } => crate::run::run(&model, &solve),
+        Command::Learn { model, learn } => crate::learn::learn(&model, &learn),
         Command::Export {
             format: ExportFormat::Prism,
             model,

@@ -5,6 +5,7 @@
 //! or I/O error. All IO of the project happens here; the compiler and runtime crates do none.
 
 mod cli;
+mod learn;
 mod run;
 
 fn main() {

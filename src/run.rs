@@ -22,7 +22,7 @@ pub struct SolveArgs {
     #[arg(long, value_enum)]
     method: Option<MethodArg>,
     /// Value-iteration sweep: gauss_seidel (default) or jacobi.
-    #[arg(long, value_enum, default_value = "gauss-seidel")]
+    #[arg(long, value_enum, default_value = "gauss_seidel")]
     sweep: SweepArg,
     /// Stop when the largest relative change of a sweep is at most this.
     #[arg(long)]
@@ -46,6 +46,7 @@ pub struct SolveArgs {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
 enum MethodArg {
     ValueIteration,
     PolicyIteration,
@@ -55,12 +56,14 @@ enum MethodArg {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
 enum SweepArg {
     GaussSeidel,
     Jacobi,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
 enum UseArg {
     Actions,
     Behaviors,
@@ -222,34 +225,32 @@ fn progress_bar() -> Option<indicatif::ProgressBar> {
 }
 
 /// The states where a start declaration holds (all existing states when there is none).
-fn start_states(
-    model: &Checked,
-    ir: &KernelIr,
-    kernel: &dyn Model,
-    solution: &Solution,
-) -> Vec<usize> {
-    let interp_exists = hybridc_compiler::interp::Interpreter::new(ir.clone());
-    let n = kernel.num_states();
-    let mut out = Vec::new();
-    for s in 0..n {
-        if !interp_exists.state_exists(s).unwrap_or(false) {
-            continue;
-        }
-        let (mode, vars) = ir.layout.decode(s as u64);
-        let holds = model.starts.is_empty()
-            || model.starts.iter().any(|st| {
-                st.mode.is_none_or(|m| m == mode)
-                    && matches!(eval_expr(&st.guard, &vars), Ok(Value::Bool(true)))
-            });
-        if holds {
-            out.push(s);
-        }
-    }
-    let _ = solution;
-    out
+/// The states that exist (not forbidden, inside their mode's invariant).
+pub fn existing_states(ir: &KernelIr) -> Vec<usize> {
+    let interp = hybridc_compiler::interp::Interpreter::new(ir.clone());
+    (0..ir.layout.num_states as usize)
+        .filter(|s| interp.state_exists(*s).unwrap_or(false))
+        .collect()
 }
 
-fn fmt_value(v: f64) -> String {
+/// The existing states where a start declaration holds (all of them when there is none).
+pub fn start_states(model: &Checked, ir: &KernelIr, existing: &[usize]) -> Vec<usize> {
+    existing
+        .iter()
+        .copied()
+        .filter(|&s| {
+            let (mode, vars) = ir.layout.decode(s as u64);
+            model.starts.is_empty()
+                || model.starts.iter().any(|st| {
+                    st.mode.is_none_or(|m| m == mode)
+                        && matches!(eval_expr(&st.guard, &vars), Ok(Value::Bool(true)))
+                })
+        })
+        .collect()
+}
+
+/// A value as `values.csv` writes it: full precision, `inf` and `-inf` for infinities.
+pub fn fmt_value(v: f64) -> String {
     if v == f64::INFINITY {
         "inf".into()
     } else if v == f64::NEG_INFINITY {
@@ -268,11 +269,8 @@ fn report(
     t: &Timings,
     opts: &SolveArgs,
 ) -> i32 {
-    let exists = hybridc_compiler::interp::Interpreter::new(ir.clone());
     let n = kernel.num_states();
-    let existing: Vec<usize> = (0..n)
-        .filter(|s| exists.state_exists(*s).unwrap_or(false))
-        .collect();
+    let existing = existing_states(ir);
     let mut buf = Vec::new();
     let mut choices = 0usize;
     for s in &existing {
@@ -291,7 +289,7 @@ fn report(
         );
         return 1;
     }
-    let starts = start_states(model, ir, kernel, sol);
+    let starts = start_states(model, ir, &existing);
     if let Some(&s) = starts.iter().find(|s| sol.values[**s].is_infinite()) {
         eprintln!(
             "warning: the start state {} cannot reach a target with probability 1 under any policy: its value is {}",
@@ -357,6 +355,51 @@ fn report(
     0
 }
 
+/// Writes `values.csv`: `mode,<state vars>,value,action` (plus `lower,upper` when given), one
+/// row per existing state.
+#[allow(clippy::too_many_arguments)]
+pub fn write_values(
+    path: &std::path::Path,
+    model: &Checked,
+    ir: &KernelIr,
+    names_from: &dyn Model,
+    values: &[f64],
+    policy: &[u32],
+    existing: &[usize],
+    bounds: Option<(&[f64], &[f64])>,
+) -> std::io::Result<()> {
+    let file = std::fs::File::create(path)?;
+    let mut w = std::io::BufWriter::new(file);
+    let names: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
+    write!(w, "mode,{},value,action", names.join(","))?;
+    if bounds.is_some() {
+        write!(w, ",lower,upper")?;
+    }
+    writeln!(w)?;
+    for &s in existing {
+        let (mode, vars) = ir.layout.decode(s as u64);
+        let vars: Vec<String> = vars.iter().map(i64::to_string).collect();
+        let action = if policy[s] == NO_CHOICE {
+            String::new()
+        } else {
+            names_from.choice_name(policy[s])
+        };
+        write!(
+            w,
+            "{},{},{},{}",
+            ir.layout.modes[mode],
+            vars.join(","),
+            fmt_value(values[s]),
+            action
+        )?;
+        if let Some((lo, hi)) = bounds {
+            write!(w, ",{},{}", fmt_value(lo[s]), fmt_value(hi[s]))?;
+        }
+        writeln!(w)?;
+    }
+    w.flush()
+}
+
 #[allow(clippy::too_many_arguments)]
 fn write_outputs(
     dir: &PathBuf,
@@ -370,37 +413,20 @@ fn write_outputs(
     t: &Timings,
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
-    let file = std::fs::File::create(dir.join("values.csv"))?;
-    let mut w = std::io::BufWriter::new(file);
-    let names: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
-    let bounds = sol.lower.is_some() && sol.upper.is_some();
-    write!(w, "mode,{},value,action", names.join(","))?;
-    if bounds {
-        write!(w, ",lower,upper")?;
-    }
-    writeln!(w)?;
-    for &s in existing {
-        let (mode, vars) = ir.layout.decode(s as u64);
-        let vars: Vec<String> = vars.iter().map(i64::to_string).collect();
-        let action = if sol.policy[s] == NO_CHOICE {
-            String::new()
-        } else {
-            kernel.choice_name(sol.policy[s])
-        };
-        write!(
-            w,
-            "{},{},{},{}",
-            ir.layout.modes[mode],
-            vars.join(","),
-            fmt_value(sol.values[s]),
-            action
-        )?;
-        if let (Some(lo), Some(hi)) = (&sol.lower, &sol.upper) {
-            write!(w, ",{},{}", fmt_value(lo[s]), fmt_value(hi[s]))?;
-        }
-        writeln!(w)?;
-    }
-    w.flush()?;
+    let bounds = match (&sol.lower, &sol.upper) {
+        (Some(lo), Some(hi)) => Some((lo.as_slice(), hi.as_slice())),
+        _ => None,
+    };
+    write_values(
+        &dir.join("values.csv"),
+        model,
+        ir,
+        kernel,
+        &sol.values,
+        &sol.policy,
+        existing,
+        bounds,
+    )?;
     let start_values: Vec<serde_json::Value> = starts
         .iter()
         .map(|s| serde_json::json!({ "state": kernel.state_name(*s), "value": json_number(sol.values[*s]) }))

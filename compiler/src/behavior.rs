@@ -32,6 +32,25 @@ use std::collections::BTreeMap;
 /// Mass below which a probabilistic behavior counts as ended.
 pub const NEGLIGIBLE_MASS: f64 = 1e-15;
 
+/// One sampled step: `(successor, cost, discount, blocked)`.
+pub type Sample = (usize, f64, f64, bool);
+
+/// Picks the branch of `u` in [0, 1): the branch `i` with positive probability whose
+/// preceding cumulative probability is at most `u` and is the largest such (so `u` falls in
+/// `[cum(i-1), cum(i))`, and rounding that leaves `u` above the total picks the last positive
+/// branch). Zero-probability branches are never picked.
+pub fn pick<T: Copy>(branches: impl Iterator<Item = (T, f64)>, u: f64) -> Option<T> {
+    let mut acc = 0.0;
+    let mut chosen = None;
+    for (t, p) in branches {
+        if p > 0.0 && (chosen.is_none() || acc <= u) {
+            chosen = Some(t);
+        }
+        acc += p;
+    }
+    chosen
+}
+
 /// A model that can enumerate one step with the blocked flag of each branch.
 pub trait Stepper: Model {
     /// Successors `(state, probability, blocked)` of `(state, choice)`.
@@ -41,6 +60,16 @@ pub trait Stepper: Model {
         choice: u32,
         out: &mut Vec<(usize, f64, bool)>,
     ) -> Result<Option<Step>, ModelError>;
+
+    /// Samples one step of `(state, choice)` with the uniform number `u` in [0, 1).
+    fn sample(&self, state: usize, choice: u32, u: f64) -> Result<Option<Sample>, ModelError> {
+        let mut out = Vec::new();
+        let Some(step) = self.successors_blocked(state, choice, &mut out)? else {
+            return Ok(None);
+        };
+        Ok(pick(out.iter().map(|&(t, p, b)| ((t, b), p)), u)
+            .map(|(t, b)| (t, step.cost, step.discount, b)))
+    }
 }
 
 impl Stepper for CompiledKernel {
@@ -51,6 +80,10 @@ impl Stepper for CompiledKernel {
         out: &mut Vec<(usize, f64, bool)>,
     ) -> Result<Option<Step>, ModelError> {
         CompiledKernel::successors_blocked(self, state, choice, out)
+    }
+
+    fn sample(&self, state: usize, choice: u32, u: f64) -> Result<Option<Sample>, ModelError> {
+        CompiledKernel::sample(self, state, choice, u)
     }
 }
 

@@ -36,6 +36,9 @@ type BellmanFn =
 /// allowed, -2: failure); `out_step` receives cost and discount, `out_blocked` one byte per
 /// branch (1 when blocked); the output arrays hold `max_branches`.
 type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64, *mut u8) -> i64;
+/// `sample(state, choice, u, out) -> status` (0, or -1: not allowed, -2: failure); `out`
+/// receives `[successor, cost, discount, blocked]` (8 bytes each) for the branch of `u`.
+type SampleFn = unsafe extern "C" fn(u64, u64, f64, *mut u64) -> i64;
 
 /// Why compilation failed (a cranelift error: a bug, reported rather than hidden).
 #[derive(Debug)]
@@ -102,6 +105,7 @@ pub struct CompiledKernel {
     module: std::sync::Mutex<Option<JITModule>>,
     bellman: BellmanFn,
     successors: SuccessorsFn,
+    sampler: SampleFn,
     max_branches: usize,
     interp: Interpreter,
     clif: String,
@@ -202,29 +206,43 @@ impl CompiledKernel {
             .map_err(|x| e(&x))?;
         {
             let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-            g.successors();
+            g.successors(false);
             g.b.finalize(frontend);
         }
         define(&mut module, &mut ctx, succ_id, &mut clif)?;
 
+        ctx.func.signature = sig(&module, &[p, p, types::F64, p], &[types::I64]);
+        let sample_id = module
+            .declare_function("sample", Linkage::Local, &ctx.func.signature)
+            .map_err(|x| e(&x))?;
+        {
+            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
+            g.successors(true);
+            g.b.finalize(frontend);
+        }
+        define(&mut module, &mut ctx, sample_id, &mut clif)?;
+
         module.finalize_definitions().map_err(|x| e(&x))?;
         let bellman_ptr = module.get_finalized_function(bellman_id);
         let succ_ptr = module.get_finalized_function(succ_id);
-        // SAFETY: both pointers are functions just compiled by cranelift with exactly the
-        // signatures of `BellmanFn` and `SuccessorsFn` (seven / five i64-sized arguments in the
-        // platform's C calling convention), and the module owning them lives in `self` until
-        // drop.
+        let sample_ptr = module.get_finalized_function(sample_id);
+        // SAFETY: the three pointers are functions just compiled by cranelift with exactly the
+        // signatures of `BellmanFn`, `SuccessorsFn` and `SampleFn` (their parameters and
+        // results, in the platform's C calling convention), and the module owning them lives
+        // in `self` until drop.
         #[allow(unsafe_code)]
-        let (bellman, successors) = unsafe {
+        let (bellman, successors, sampler) = unsafe {
             (
                 std::mem::transmute::<*const u8, BellmanFn>(bellman_ptr),
                 std::mem::transmute::<*const u8, SuccessorsFn>(succ_ptr),
+                std::mem::transmute::<*const u8, SampleFn>(sample_ptr),
             )
         };
         Ok(CompiledKernel {
             module: std::sync::Mutex::new(Some(module)),
             bellman,
             successors,
+            sampler,
             max_branches,
             interp: Interpreter::new(ir),
             clif,
@@ -243,6 +261,35 @@ impl CompiledKernel {
         self.enumerate(state, choice, |t, p, b| out.push((t, p, b)))
     }
 
+    /// Samples one step of `(state, choice)` with the uniform number `u` in [0, 1), without
+    /// allocating: `(successor, cost, discount, blocked)`.
+    pub fn sample(
+        &self,
+        state: usize,
+        choice: u32,
+        u: f64,
+    ) -> Result<Option<crate::behavior::Sample>, ModelError> {
+        if state >= self.interp.num_states() || choice as usize >= self.interp.num_choices() {
+            return Ok(None);
+        }
+        let mut out = [0u64; 4];
+        // SAFETY: `state` and `choice` are in range (checked above); `out` holds the four
+        // 8-byte words the sampler writes.
+        #[allow(unsafe_code)]
+        let status =
+            unsafe { (self.sampler)(state as u64, u64::from(choice), u, out.as_mut_ptr()) };
+        match status {
+            -1 => Ok(None),
+            0 => Ok(Some((
+                out[0] as usize,
+                f64::from_bits(out[1]),
+                f64::from_bits(out[2]),
+                out[3] != 0,
+            ))),
+            _ => Err(self.interp.explain(state, Some(choice))),
+        }
+    }
+
     /// Calls the compiled successor function and hands each branch to `each`.
     fn enumerate(
         &self,
@@ -253,13 +300,13 @@ impl CompiledKernel {
         if state >= self.interp.num_states() || choice as usize >= self.interp.num_choices() {
             return Ok(None);
         }
-        let mut idx_stack = [0u64; 16];
-        let mut prob_stack = [0f64; 16];
-        let mut blocked_stack = [0u8; 16];
+        let mut idx_stack = [0u64; 8];
+        let mut prob_stack = [0f64; 8];
+        let mut blocked_stack = [0u8; 8];
         let mut idx_heap = Vec::new();
         let mut prob_heap = Vec::new();
         let mut blocked_heap = Vec::new();
-        let (idx, prob, blocked): (&mut [u64], &mut [f64], &mut [u8]) = if self.max_branches <= 16 {
+        let (idx, prob, blocked): (&mut [u64], &mut [f64], &mut [u8]) = if self.max_branches <= 8 {
             (&mut idx_stack, &mut prob_stack, &mut blocked_stack)
         } else {
             idx_heap.resize(self.max_branches, 0);
@@ -527,32 +574,50 @@ impl<'a> Gen<'a> {
 
     /// Decodes a state index into (mode, variable values).
     fn decode(&mut self, s: Value) -> (Value, Vec<Value>) {
-        let l = &self.ir.layout;
+        let l = self.ir.layout.clone();
         let (mode, r) = if l.modes.len() == 1 {
             (self.iconst(0), s)
         } else {
-            let per_mode = self.iconst(l.per_mode as i64);
-            (
-                self.b.ins().udiv(s, per_mode),
-                self.b.ins().urem(s, per_mode),
-            )
+            self.divmod(s, l.per_mode)
         };
-        let axes = l.axes.clone();
         let mut vars = Vec::new();
-        for a in &axes {
+        for a in &l.axes {
             let q = if a.stride == 1 {
                 r
             } else {
-                self.b.ins().udiv_imm_u(r, a.stride as i64)
+                self.divmod(r, a.stride).0
             };
-            let v = if a.stride == l.per_mode / a.count.max(1) && a.stride * a.count == l.per_mode {
+            let v = if a.stride * a.count == l.per_mode {
                 q
             } else {
-                self.b.ins().urem_imm_u(q, a.count as i64)
+                self.divmod(q, a.count).1
             };
             vars.push(self.b.ins().iadd_imm_s(v, a.lo));
         }
         (mode, vars)
+    }
+
+    /// `(x / d, x % d)` for a state index `x < 2^32` and a constant `d`, by multiplication:
+    /// with `m = ceil(2^64 / d)`, `floor(x * m / 2^64) = floor(x / d)` exactly whenever
+    /// `x < 2^32` and `d < 2^32` (the error term `x * (m - 2^64 / d) / 2^64` is below
+    /// `2^-32 <= 1/d`, which the fraction of `x / d` never exceeds `1 - 1/d` by). The runtime
+    /// refuses models with 2^32 states or more; larger divisors fall back to division.
+    fn divmod(&mut self, x: Value, d: u64) -> (Value, Value) {
+        if d == 1 {
+            return (x, self.iconst(0));
+        }
+        let q = if d.is_power_of_two() {
+            self.b.ins().ushr_imm_u(x, i64::from(d.trailing_zeros()))
+        } else if d < (1 << 32) {
+            // ceil(2^64 / d), as d does not divide 2^64.
+            let m = self.iconst((u64::MAX / d + 1) as i64);
+            self.b.ins().umulhi(x, m)
+        } else {
+            self.b.ins().udiv_imm_u(x, d as i64)
+        };
+        let qd = self.b.ins().imul_imm_s(q, d as i64);
+        let r = self.b.ins().isub(x, qd);
+        (q, r)
     }
 
     /// The successor index of a branch: its target when in range and existing, else `s`.
@@ -1010,15 +1075,18 @@ impl<'a> Gen<'a> {
         self.b.seal_all_blocks();
     }
 
-    fn successors(&mut self) {
+    /// The successor function (`sample == false`): every branch into the output arrays; or
+    /// the sampler (`sample == true`): `sample(state, choice, u, out) -> status` picks the
+    /// branch of `u` in [0, 1) by the rule of `behavior::pick` and writes `[successor, cost,
+    /// discount, blocked]` to `out`. Both return -1 when the choice is not allowed and -2 on a
+    /// non-finite cost or probability.
+    fn successors(&mut self, sample: bool) {
         let ir = self.ir;
         let entry = self.b.create_block();
         self.b.append_block_params_for_function_params(entry);
         self.b.switch_to_block(entry);
         let params = self.b.block_params(entry).to_vec();
-        let (s, choice, out_idx, out_p, out_step, out_blocked) = (
-            params[0], params[1], params[2], params[3], params[4], params[5],
-        );
+        let (s, choice) = (params[0], params[1]);
         let mem = MemFlagsData::trusted();
         let not_allowed = self.b.create_block();
         let failed = self.b.create_block();
@@ -1049,6 +1117,10 @@ impl<'a> Gen<'a> {
                 self.b.switch_to_block(allowed);
                 let cost = self.expr(&c.cost, &vars);
                 let mut ok = self.finite(cost);
+                let mut acc = self.fconst(0.0);
+                let mut chosen = s;
+                let mut chosen_blocked = self.b.ins().iconst(types::I8, 0);
+                let mut have = self.b.ins().iconst(types::I8, 0);
                 for (bi, br) in c.branches.iter().enumerate() {
                     let p = self.expr(&br.probability, &vars);
                     let pf = self.finite(p);
@@ -1056,18 +1128,44 @@ impl<'a> Gen<'a> {
                     let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, &vars)).collect();
                     let (succ, blocked) =
                         self.successor_and_blocked(s, mi, br.to_mode, &vars, &br.updates, &new);
-                    self.b.ins().store(mem, blocked, out_blocked, bi as i32);
-                    self.b.ins().store(mem, succ, out_idx, (bi * 8) as i32);
-                    self.b.ins().store(mem, p, out_p, (bi * 8) as i32);
+                    if sample {
+                        // take = p > 0 && (nothing chosen yet || acc <= u)
+                        let zero = self.fconst(0.0);
+                        let positive = self.b.ins().fcmp(FloatCC::GreaterThan, p, zero);
+                        let below = self.b.ins().fcmp(FloatCC::LessThanOrEqual, acc, params[2]);
+                        let none = self.b.ins().bxor_imm_u(have, 1);
+                        let either = self.b.ins().bor(none, below);
+                        let take = self.b.ins().band(positive, either);
+                        chosen = self.b.ins().select(take, succ, chosen);
+                        chosen_blocked = self.b.ins().select(take, blocked, chosen_blocked);
+                        have = self.b.ins().bor(have, take);
+                        acc = self.b.ins().fadd(acc, p);
+                    } else {
+                        let (out_idx, out_p, out_blocked) = (params[2], params[3], params[5]);
+                        self.b.ins().store(mem, blocked, out_blocked, bi as i32);
+                        self.b.ins().store(mem, succ, out_idx, (bi * 8) as i32);
+                        self.b.ins().store(mem, p, out_p, (bi * 8) as i32);
+                    }
                 }
-                self.b.ins().store(mem, cost, out_step, 0);
                 let beta = self.fconst(c.discount);
-                self.b.ins().store(mem, beta, out_step, 8);
+                let result = if sample {
+                    let out = params[3];
+                    self.b.ins().store(mem, chosen, out, 0);
+                    self.b.ins().store(mem, cost, out, 8);
+                    self.b.ins().store(mem, beta, out, 16);
+                    let b64 = self.b.ins().uextend(types::I64, chosen_blocked);
+                    self.b.ins().store(mem, b64, out, 24);
+                    self.iconst(0)
+                } else {
+                    let out_step = params[4];
+                    self.b.ins().store(mem, cost, out_step, 0);
+                    self.b.ins().store(mem, beta, out_step, 8);
+                    self.iconst(c.branches.len() as i64)
+                };
                 let done = self.b.create_block();
                 self.b.ins().brif(ok, done, &[], failed, &[]);
                 self.b.switch_to_block(done);
-                let n = self.iconst(c.branches.len() as i64);
-                self.b.ins().return_(&[n]);
+                self.b.ins().return_(&[result]);
                 self.b.switch_to_block(other);
             }
             self.b.ins().jump(not_allowed, &[]);

@@ -84,4 +84,5 @@ pub fn decode(bytes: &[u8]) -> Result<&str, Diagnostic> {
 pub mod interp;
 #[allow(unsafe_code)]
 pub mod jit;
+pub mod learn;
 pub mod lower;

@@ -3,7 +3,8 @@
 //! randomly generated models and expressions.
 
 use hybridc_compiler::{
-    estimate, front_end, interp::Interpreter, jit::CompiledKernel, lower, model::Use,
+    behavior::Stepper, estimate, front_end, interp::Interpreter, jit::CompiledKernel, lower,
+    model::Use,
 };
 use hybridc_runtime::Model;
 use proptest::prelude::*;
@@ -92,6 +93,20 @@ proptest! {
                 if let (Ok(x), Ok(y)) = (x, y) {
                     prop_assert_eq!(x, y);
                     prop_assert_eq!(&a, &b);
+                }
+            }
+        }
+        // Sampling: the compiled sampler picks the same branch as the interpreter's rule.
+        let mut r = seed | 1;
+        for s in 0..n {
+            for c in 0..jit.num_choices() as u32 {
+                r = r.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let u = (r >> 11) as f64 / (1u64 << 53) as f64;
+                let x = Stepper::sample(&jit, s, c, u).map(|o| o.map(|(t, cost, d, b)| (t, cost.to_bits(), d.to_bits(), b)));
+                let y = Stepper::sample(&interp, s, c, u).map(|o| o.map(|(t, cost, d, b)| (t, cost.to_bits(), d.to_bits(), b)));
+                prop_assert_eq!(x.is_ok(), y.is_ok());
+                if let (Ok(x), Ok(y)) = (x, y) {
+                    prop_assert_eq!(x, y, "state {} choice {} u {}", s, c, u);
                 }
             }
         }

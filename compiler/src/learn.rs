@@ -1,0 +1,608 @@
+//! Reinforcement learning on the compiled model used as a simulator: TD(0) policy evaluation,
+//! Q-learning and SARSA over primitive choices, SMDP Q-learning and intra-option Q-learning
+//! over behaviors.
+//!
+//! Input: a [`Stepper`] (the compiled kernel: its successor function is the simulator), the
+//! [`KernelIr`] (layout, behaviors), the start states, the planner's values for the same
+//! choice set (the yardstick of the learning curve) and, for TD(0), the policy to evaluate.
+//! Output: [`Learned`]: the learned values, the greedy policy and one [`EpisodeRecord`] per
+//! episode.
+//!
+//! Invariants:
+//! - one thread, one seeded xoshiro256++ stream: the same seed gives the same curve on any
+//!   machine and thread count;
+//! - the learned value of a state is `best_c Q(s, c)` (TD(0): `V(s)`), targets keep their
+//!   terminal value; the errors of the curve are relative, `|learned - planned| / max(|planned|,
+//!   1)`, over the existing non-target states whose planned value is finite;
+//! - a choice is executed exactly as the planner models it: a primitive choice is one sampled
+//!   step, a behavior runs primitive steps until its condition holds, a target is reached or
+//!   its action is no longer allowed, accumulating discounted rewards;
+//! - a learning run whose values leave the finite range below 1e12 in magnitude stops with an
+//!   error naming the episode (a too-large constant alpha).
+
+use crate::behavior::Stepper;
+use crate::interp::{Conditions, eval_in};
+use crate::lower::KernelIr;
+use crate::model::{Algorithm, Value};
+use hybridc_runtime::{ModelError, NO_CHOICE, Objective};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// Largest magnitude a learned value may reach.
+pub const LEARN_LIMIT: f64 = 1e12;
+
+/// Learning settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnOptions {
+    /// The algorithm.
+    pub algorithm: Algorithm,
+    /// Episodes to run.
+    pub episodes: u64,
+    /// Learning rate.
+    pub alpha: f64,
+    /// Step size schedule: `alpha / (1 + alpha_decay * visits(s, c))` (0: constant).
+    pub alpha_decay: f64,
+    /// Exploration rate of epsilon-greedy choices.
+    pub epsilon: f64,
+    /// Exploration schedule: `epsilon / (1 + epsilon_decay * episode)` (0: constant).
+    pub epsilon_decay: f64,
+    /// Seed of the sampler.
+    pub seed: u64,
+    /// Most primitive steps of one episode.
+    pub max_steps: u64,
+    /// Most primitive steps of one behavior.
+    pub behavior_max_steps: u64,
+    /// Whether to measure the errors after every episode (the learning curve); without it the
+    /// curve's error columns are NaN (used to time the simulator alone).
+    pub record_errors: bool,
+}
+
+/// One row of the learning curve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeRecord {
+    /// Episode number, from 1.
+    pub episode: u64,
+    /// Root-mean-square relative error of the learned values.
+    pub rms_error: f64,
+    /// Largest relative error.
+    pub max_error: f64,
+    /// Discounted return of the episode (terminal term included).
+    pub ret: f64,
+    /// Primitive steps taken.
+    pub steps: u64,
+}
+
+/// The result of a learning run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Learned {
+    /// Learned value of every state.
+    pub values: Vec<f64>,
+    /// Greedy choice of every state (NO_CHOICE at targets and where nothing is allowed).
+    pub policy: Vec<u32>,
+    /// One record per episode.
+    pub curve: Vec<EpisodeRecord>,
+    /// Primitive steps simulated in all.
+    pub steps: u64,
+}
+
+/// Why learning failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LearnError {
+    /// The model's code failed.
+    Model(ModelError),
+    /// The algorithm does not fit the choice set, or the options are out of range.
+    Setup(String),
+    /// The values left the finite range.
+    Diverged(String),
+}
+
+impl std::fmt::Display for LearnError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LearnError::Model(e) => write!(f, "{e}"),
+            LearnError::Setup(m) | LearnError::Diverged(m) => f.write_str(m),
+        }
+    }
+}
+
+impl From<ModelError> for LearnError {
+    fn from(e: ModelError) -> Self {
+        LearnError::Model(e)
+    }
+}
+
+/// Called with every primitive step a choice takes: (learner, from, primitive action,
+/// reward, discount, to, blocked).
+type OnStep<'f> = dyn for<'a, 'b> FnMut(
+        &'a mut Learner<'b>,
+        usize,
+        u32,
+        f64,
+        f64,
+        usize,
+        bool,
+    ) -> Result<(), LearnError>
+    + 'f;
+
+/// What one executed choice produced.
+struct Outcome {
+    next: usize,
+    reward: f64,
+    discount: f64,
+    steps: u64,
+}
+
+struct Learner<'a> {
+    sim: &'a dyn Stepper,
+    ir: &'a KernelIr,
+    opts: &'a LearnOptions,
+    prims: usize,
+    k: usize,
+    sense: f64,
+    q: Vec<f64>,
+    visits: Vec<u32>,
+    /// Allowed choices of state `s`: `allowed[allowed_start[s]..allowed_start[s + 1]]`.
+    allowed: Vec<u32>,
+    allowed_start: Vec<usize>,
+    terminal: Vec<Option<f64>>,
+    rng: Xoshiro256PlusPlus,
+}
+
+impl Learner<'_> {
+    fn allowed(&self, s: usize) -> &[u32] {
+        &self.allowed[self.allowed_start[s]..self.allowed_start[s + 1]]
+    }
+
+    fn is_allowed(&self, s: usize, c: u32) -> bool {
+        self.allowed(s).contains(&c)
+    }
+
+    fn value(&self, s: usize) -> f64 {
+        if let Some(t) = self.terminal[s] {
+            return t;
+        }
+        match self.greedy(s) {
+            NO_CHOICE => 0.0,
+            c => self.q[s * self.k + c as usize],
+        }
+    }
+
+    /// The best allowed choice (the lowest index among equals).
+    fn greedy(&self, s: usize) -> u32 {
+        let row = &self.q[s * self.k..(s + 1) * self.k];
+        let allowed = self.allowed(s);
+        let Some((&first, rest)) = allowed.split_first() else {
+            return NO_CHOICE;
+        };
+        let mut best = first;
+        let mut best_v = self.sense * row[first as usize];
+        // Written as selects: the comparisons depend on learned values and would mispredict.
+        for &c in rest {
+            let v = self.sense * row[c as usize];
+            let better = v > best_v;
+            best = if better { c } else { best };
+            best_v = if better { v } else { best_v };
+        }
+        best
+    }
+
+    fn choose(&mut self, s: usize, epsilon: f64) -> u32 {
+        let g = self.greedy(s);
+        self.choose_given(s, epsilon, g)
+    }
+
+    /// Epsilon-greedy, with the greedy choice `g` of `s` already known.
+    fn choose_given(&mut self, s: usize, epsilon: f64, g: u32) -> u32 {
+        let n = self.allowed_start[s + 1] - self.allowed_start[s];
+        if n == 0 {
+            return NO_CHOICE;
+        }
+        if self.rng.random::<f64>() < epsilon {
+            let i = self.rng.random_range(0..n);
+            self.allowed[self.allowed_start[s] + i]
+        } else {
+            g
+        }
+    }
+
+    /// One sampled primitive step: (next, reward, discount, blocked).
+    fn step(&mut self, s: usize, c: u32) -> Result<Option<(usize, f64, f64, bool)>, ModelError> {
+        let u: f64 = self.rng.random();
+        self.sim.sample(s, c, u)
+    }
+
+    fn behavior_ends(
+        &self,
+        b: usize,
+        t: usize,
+        blocked: bool,
+        steps: u64,
+    ) -> Result<bool, ModelError> {
+        if self.terminal[t].is_some() {
+            return Ok(true);
+        }
+        let beh = &self.ir.behaviors[b];
+        let (mode, vars) = self.ir.layout.decode(t as u64);
+        if beh.action[mode].is_none() {
+            return Ok(true);
+        }
+        let cond = Conditions {
+            blocked,
+            jumped: false,
+            steps: steps as i64,
+            time: steps as f64,
+            mode,
+        };
+        match eval_in(&beh.until, &vars, Some(&cond)) {
+            Ok(Value::Bool(v)) => Ok(v),
+            Ok(_) => Ok(false),
+            Err(message) => Err(ModelError {
+                state: t,
+                choice: None,
+                message,
+            }),
+        }
+    }
+
+    /// Executes choice `c` from `s`; `each_step` sees every primitive step (for intra-option
+    /// updates): (from, primitive action, reward, discount, to, blocked).
+    fn execute(
+        &mut self,
+        s: usize,
+        c: u32,
+        each_step: &mut OnStep<'_>,
+    ) -> Result<Outcome, LearnError> {
+        if (c as usize) < self.prims {
+            let (t, r, d, blocked) = self.step(s, c)?.ok_or_else(|| {
+                LearnError::Setup(format!(
+                    "choice {c} is not allowed at {}",
+                    self.ir.layout.state_name(s as u64)
+                ))
+            })?;
+            each_step(self, s, c, r, d, t, blocked)?;
+            return Ok(Outcome {
+                next: t,
+                reward: r,
+                discount: d,
+                steps: 1,
+            });
+        }
+        let b = c as usize - self.prims;
+        let (mut at, mut reward, mut discount, mut steps) = (s, 0.0, 1.0, 0u64);
+        loop {
+            let (mode, _) = self.ir.layout.decode(at as u64);
+            let Some(a) = self.ir.behaviors[b].action[mode] else {
+                break;
+            };
+            let Some((t, r, d, blocked)) = self.step(at, a as u32)? else {
+                break;
+            };
+            each_step(self, at, a as u32, r, d, t, blocked)?;
+            reward += discount * r;
+            discount *= d;
+            steps += 1;
+            at = t;
+            if self.behavior_ends(b, t, blocked, steps)? {
+                break;
+            }
+            if steps >= self.opts.behavior_max_steps {
+                return Err(LearnError::Model(ModelError {
+                    state: s,
+                    choice: Some(c),
+                    message: format!(
+                        "behavior `{}` started at {} has not ended after {steps} steps (max_steps)",
+                        self.ir.behaviors[b].name,
+                        self.ir.layout.state_name(s as u64)
+                    ),
+                }));
+            }
+        }
+        Ok(Outcome {
+            next: at,
+            reward,
+            discount,
+            steps,
+        })
+    }
+
+    fn rate(&mut self, s: usize, c: u32) -> f64 {
+        if self.opts.alpha_decay == 0.0 {
+            return self.opts.alpha;
+        }
+        let i = s * self.k + c as usize;
+        let n = self.visits[i];
+        self.visits[i] = n.saturating_add(1);
+        self.opts.alpha / (1.0 + self.opts.alpha_decay * f64::from(n))
+    }
+
+    fn update(&mut self, s: usize, c: u32, target: f64, episode: u64) -> Result<(), LearnError> {
+        let a = self.rate(s, c);
+        let i = s * self.k + c as usize;
+        self.q[i] += a * (target - self.q[i]);
+        if self.q[i].is_nan() || self.q[i].abs() >= LEARN_LIMIT {
+            return Err(LearnError::Diverged(format!(
+                "learning diverged in episode {episode}: the value of `{}` at {} reached {:e}; lower --alpha (or give it a decaying schedule with --alpha-decay)",
+                self.choice_name(c),
+                self.ir.layout.state_name(s as u64),
+                self.q[i]
+            )));
+        }
+        Ok(())
+    }
+
+    fn choice_name(&self, c: u32) -> String {
+        if (c as usize) < self.prims {
+            self.sim.choice_name(c)
+        } else {
+            self.ir.behaviors[c as usize - self.prims].name.clone()
+        }
+    }
+}
+
+/// Runs a learning experiment. `reference` holds the planner's values for the same choice
+/// set; `policy` the planner's policy (evaluated by TD(0)).
+pub fn learn(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    starts: &[usize],
+    reference: &[f64],
+    policy: &[u32],
+    opts: &LearnOptions,
+) -> Result<Learned, LearnError> {
+    let with_behaviors = !ir.behaviors.is_empty();
+    match opts.algorithm {
+        Algorithm::SmdpQ | Algorithm::IntraOption if !with_behaviors => {
+            return Err(LearnError::Setup(format!(
+                "`{}` learns over behaviors, but the choice set has none: use --use behaviors or --use all (with a model that declares behaviors)",
+                opts.algorithm.name()
+            )));
+        }
+        Algorithm::QLearning | Algorithm::Sarsa if with_behaviors => {
+            return Err(LearnError::Setup(format!(
+                "`{}` learns over primitive actions; with behaviors use smdp_q or intra_option, or --use actions",
+                opts.algorithm.name()
+            )));
+        }
+        _ => {}
+    }
+    if starts.is_empty() {
+        return Err(LearnError::Setup(
+            "the model has no start state to begin episodes from".into(),
+        ));
+    }
+    if !(opts.alpha > 0.0 && opts.alpha.is_finite() && (0.0..=1.0).contains(&opts.epsilon)) {
+        return Err(LearnError::Setup(
+            "alpha must be a positive number and epsilon in [0, 1]".into(),
+        ));
+    }
+    let n = sim.num_states();
+    let prims = if ir.primitives { sim.num_choices() } else { 0 };
+    let k = prims + ir.behaviors.len();
+    let mut buf = Vec::new();
+    let mut allowed = Vec::new();
+    let mut allowed_start = vec![0usize];
+    let mut terminal = vec![None; n];
+    for (s, term) in terminal.iter_mut().enumerate() {
+        *term = sim.terminal(s);
+        if term.is_some() {
+            allowed_start.push(allowed.len());
+            continue;
+        }
+        for c in 0..prims as u32 {
+            if sim.successors_blocked(s, c, &mut buf)?.is_some() {
+                allowed.push(c);
+            }
+        }
+        let (mode, vars) = ir.layout.decode(s as u64);
+        let exists = matches!(
+            eval_in(&ir.modes[mode].exists, &vars, None),
+            Ok(Value::Bool(true))
+        );
+        for (i, b) in ir.behaviors.iter().enumerate() {
+            let guard = matches!(eval_in(&b.guard, &vars, None), Ok(Value::Bool(true)));
+            if let (true, true, Some(a)) = (exists, guard, b.action[mode])
+                && sim.successors_blocked(s, a as u32, &mut buf)?.is_some()
+            {
+                allowed.push((prims + i) as u32);
+            }
+        }
+        allowed_start.push(allowed.len());
+    }
+    let sense = if sim.objective() == Objective::Maximize {
+        1.0
+    } else {
+        -1.0
+    };
+    let mut l = Learner {
+        sim,
+        ir,
+        opts,
+        prims,
+        k,
+        sense,
+        q: vec![0.0; n * k],
+        visits: vec![0; n * k],
+        allowed,
+        allowed_start,
+        terminal,
+        rng: Xoshiro256PlusPlus::seed_from_u64(opts.seed),
+    };
+    // TD(0) learns V, kept in the first column of `q`.
+    let mut v = vec![0.0; n];
+    let mut curve = Vec::with_capacity(opts.episodes.min(1 << 22) as usize);
+    let mut total_steps = 0u64;
+    for episode in 1..=opts.episodes {
+        let epsilon = opts.epsilon / (1.0 + opts.epsilon_decay * (episode - 1) as f64);
+        let mut s = starts[l.rng.random_range(0..starts.len())];
+        let (mut ret, mut disc, mut steps) = (0.0, 1.0, 0u64);
+        let mut c = match opts.algorithm {
+            Algorithm::Td0 => policy[s],
+            _ => l.choose(s, epsilon),
+        };
+        while l.terminal[s].is_none() && steps < opts.max_steps && c != NO_CHOICE {
+            let intra = opts.algorithm == Algorithm::IntraOption;
+            let mut on_step = |l: &mut Learner,
+                               from: usize,
+                               a: u32,
+                               r: f64,
+                               d: f64,
+                               to: usize,
+                               blocked: bool|
+             -> Result<(), LearnError> {
+                if !intra {
+                    return Ok(());
+                }
+                // Every behavior that repeats the action taken learns from the step.
+                let (mode, _) = l.ir.layout.decode(from as u64);
+                for b in 0..l.ir.behaviors.len() {
+                    let o = (l.prims + b) as u32;
+                    if l.ir.behaviors[b].action[mode] != Some(a as usize) || !l.is_allowed(from, o)
+                    {
+                        continue;
+                    }
+                    let ends = l.behavior_ends(b, to, blocked, 1)?;
+                    let cont = if ends || !l.is_allowed(to, o) {
+                        l.value(to)
+                    } else {
+                        l.q[to * l.k + o as usize]
+                    };
+                    l.update(from, o, r + d * cont, episode)?;
+                }
+                if (a as usize) < l.prims && l.is_allowed(from, a) {
+                    let target = r + d * l.value(to);
+                    l.update(from, a, target, episode)?;
+                }
+                Ok(())
+            };
+            let out = l.execute(s, c, &mut on_step)?;
+            ret += disc * out.reward;
+            disc *= out.discount;
+            steps += out.steps;
+            let t = out.next;
+            let next_c = match opts.algorithm {
+                Algorithm::Td0 => {
+                    let target = out.reward + out.discount * l.terminal[t].unwrap_or(v[t]);
+                    let a = l.rate(s, 0);
+                    v[s] += a * (target - v[s]);
+                    if v[s].is_nan() || v[s].abs() >= LEARN_LIMIT {
+                        return Err(LearnError::Diverged(format!(
+                            "learning diverged in episode {episode}: the value at {} reached {:e}; lower --alpha",
+                            ir.layout.state_name(s as u64),
+                            v[s]
+                        )));
+                    }
+                    if l.terminal[t].is_some() {
+                        NO_CHOICE
+                    } else {
+                        policy[t]
+                    }
+                }
+                Algorithm::Sarsa => {
+                    let next = if l.terminal[t].is_some() {
+                        NO_CHOICE
+                    } else {
+                        l.choose(t, epsilon)
+                    };
+                    let q_next = match (l.terminal[t], next) {
+                        (Some(term), _) => term,
+                        (None, NO_CHOICE) => 0.0,
+                        (None, a) => l.q[t * l.k + a as usize],
+                    };
+                    l.update(s, c, out.reward + out.discount * q_next, episode)?;
+                    next
+                }
+                Algorithm::IntraOption => {
+                    if l.terminal[t].is_some() {
+                        NO_CHOICE
+                    } else {
+                        l.choose(t, epsilon)
+                    }
+                }
+                Algorithm::QLearning | Algorithm::SmdpQ => {
+                    // The greedy choice at `t` serves both the target and the next choice
+                    // (recomputed only when the update touched `t` itself).
+                    let (v_t, g) = match l.terminal[t] {
+                        Some(term) => (term, NO_CHOICE),
+                        None => match l.greedy(t) {
+                            NO_CHOICE => (0.0, NO_CHOICE),
+                            g => (l.q[t * l.k + g as usize], g),
+                        },
+                    };
+                    l.update(s, c, out.reward + out.discount * v_t, episode)?;
+                    if l.terminal[t].is_some() {
+                        NO_CHOICE
+                    } else {
+                        let g = if s == t { l.greedy(t) } else { g };
+                        l.choose_given(t, epsilon, g)
+                    }
+                }
+            };
+            s = t;
+            c = next_c;
+        }
+        if let Some(term) = l.terminal[s] {
+            ret += disc * term;
+        }
+        total_steps += steps;
+        let learned = |l: &Learner, s: usize| {
+            if opts.algorithm == Algorithm::Td0 {
+                l.terminal[s].unwrap_or(v[s])
+            } else {
+                l.value(s)
+            }
+        };
+        if !opts.record_errors {
+            curve.push(EpisodeRecord {
+                episode,
+                rms_error: f64::NAN,
+                max_error: f64::NAN,
+                ret,
+                steps,
+            });
+            continue;
+        }
+        let (mut sum, mut count, mut max) = (0.0, 0usize, 0.0f64);
+        for (s, &planned) in reference.iter().enumerate() {
+            if l.terminal[s].is_some() || l.allowed(s).is_empty() || !planned.is_finite() {
+                continue;
+            }
+            let e = (learned(&l, s) - planned).abs() / planned.abs().max(1.0);
+            sum += e * e;
+            count += 1;
+            max = max.max(e);
+        }
+        let rms = if count == 0 {
+            0.0
+        } else {
+            (sum / count as f64).sqrt()
+        };
+        curve.push(EpisodeRecord {
+            episode,
+            rms_error: rms,
+            max_error: max,
+            ret,
+            steps,
+        });
+    }
+    let values: Vec<f64> = (0..n)
+        .map(|s| match (l.terminal[s], opts.algorithm) {
+            (Some(t), _) => t,
+            (None, Algorithm::Td0) => v[s],
+            (None, _) if l.allowed(s).is_empty() => sim.objective().infeasible(),
+            (None, _) => l.value(s),
+        })
+        .collect();
+    let greedy: Vec<u32> = (0..n)
+        .map(|s| match (l.terminal[s], opts.algorithm) {
+            (Some(_), _) => NO_CHOICE,
+            (None, Algorithm::Td0) => policy[s],
+            (None, _) => l.greedy(s),
+        })
+        .collect();
+    Ok(Learned {
+        values,
+        policy: greedy,
+        curve,
+        steps: total_steps,
+    })
+}
