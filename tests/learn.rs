@@ -119,26 +119,34 @@ fn q_learning_over_primitive_actions_reaches_the_optimal_values() {
 
 #[test]
 fn algorithms_that_do_not_fit_the_choice_set_are_refused() {
-    let o = hybridc(&[
-        "learn",
-        "examples/peg_in_hole.hyb",
-        "--algorithm",
-        "q_learning",
-        "--use",
-        "behaviors",
-    ]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("smdp_q or intra_option"));
-    let o = hybridc(&[
-        "learn",
-        "examples/peg_in_hole.hyb",
-        "--algorithm",
-        "smdp_q",
-        "--use",
-        "actions",
-    ]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("learns over behaviors"));
+    for algorithm in ["smdp_q", "intra_option"] {
+        let o = hybridc(&[
+            "learn",
+            "examples/peg_in_hole.hyb",
+            "--algorithm",
+            algorithm,
+            "--use",
+            "actions",
+        ]);
+        assert_eq!(o.status.code(), Some(1));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("learns over behaviors"));
+    }
+}
+
+/// The command of the "done when": the peg's own learn block (q_learning, which over
+/// behaviors is SMDP Q-learning) with behaviors.
+#[test]
+fn learning_the_peg_with_behaviors_from_its_learn_block_works() {
+    let (curve, values) = learn_curve(&["--use", "behaviors"]);
+    assert_eq!(
+        curve.lines().count(),
+        501,
+        "the learn block asks for 500 episodes"
+    );
+    assert!(
+        values.lines().count() == 12 && values.contains("_contact"),
+        "{values}"
+    );
 }
 
 #[test]

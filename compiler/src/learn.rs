@@ -357,12 +357,6 @@ pub fn learn(
                 opts.algorithm.name()
             )));
         }
-        Algorithm::QLearning | Algorithm::Sarsa if with_behaviors => {
-            return Err(LearnError::Setup(format!(
-                "`{}` learns over primitive actions; with behaviors use smdp_q or intra_option, or --use actions",
-                opts.algorithm.name()
-            )));
-        }
         _ => {}
     }
     if starts.is_empty() {
