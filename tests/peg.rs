@@ -188,3 +188,26 @@ fn a_behavior_that_never_ends_is_an_error_naming_it_and_its_start() {
         err.message
     );
 }
+
+#[test]
+fn compiled_termination_conditions_equal_the_interpreted_ones() {
+    let ir = peg_with(Use::Behaviors);
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir.clone());
+    for b in 0..ir.behaviors.len() {
+        for s in 0..jit.num_states() {
+            for blocked in [false, true] {
+                for steps in [1, 2, 7] {
+                    let compiled = behavior::Stepper::until(&jit, &ir, b, s, blocked, steps)
+                        .expect("compiled");
+                    let interpreted = behavior::Stepper::until(&interp, &ir, b, s, blocked, steps)
+                        .expect("interpreted");
+                    assert_eq!(
+                        compiled, interpreted,
+                        "behavior {b} state {s} blocked {blocked} steps {steps}"
+                    );
+                }
+            }
+        }
+    }
+}

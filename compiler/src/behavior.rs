@@ -18,6 +18,9 @@
 //!   is propagated step by step (a deterministic behavior is a plain roll-out); only mass below
 //!   1e-15 of the start's is dropped, which bounds the error of a probabilistic behavior that
 //!   runs forever with vanishing probability;
+//! - with the compiled kernel both the steps (its successor function) and the termination
+//!   conditions (its `until` function) are compiled code; the interpreter gives the same
+//!   answers (tested);
 //! - a behavior still running after `max_steps` steps (with more mass than that) is a run-time
 //!   error naming the behavior and the state it started from.
 
@@ -61,6 +64,31 @@ pub trait Stepper: Model {
         out: &mut Vec<(usize, f64, bool)>,
     ) -> Result<Option<Step>, ModelError>;
 
+    /// Whether behavior `b` of `ir` ends at `state` after a step (blocked or not), `steps`
+    /// steps in (its `until` only; targets and disallowed actions are the caller's).
+    fn until(
+        &self,
+        ir: &KernelIr,
+        b: usize,
+        state: usize,
+        blocked: bool,
+        steps: u64,
+    ) -> Result<bool, ModelError> {
+        let (mode, vars) = ir.layout.decode(state as u64);
+        let cond = Conditions {
+            blocked,
+            jumped: false,
+            steps: steps as i64,
+            time: steps as f64,
+            mode,
+        };
+        holds(&ir.behaviors[b].until, &vars, Some(&cond)).map_err(|message| ModelError {
+            state,
+            choice: None,
+            message,
+        })
+    }
+
     /// Samples one step of `(state, choice)` with the uniform number `u` in [0, 1).
     fn sample(&self, state: usize, choice: u32, u: f64) -> Result<Option<Sample>, ModelError> {
         let mut out = Vec::new();
@@ -84,6 +112,17 @@ impl Stepper for CompiledKernel {
 
     fn sample(&self, state: usize, choice: u32, u: f64) -> Result<Option<Sample>, ModelError> {
         CompiledKernel::sample(self, state, choice, u)
+    }
+
+    fn until(
+        &self,
+        _ir: &KernelIr,
+        b: usize,
+        state: usize,
+        blocked: bool,
+        steps: u64,
+    ) -> Result<bool, ModelError> {
+        Ok(CompiledKernel::until(self, b, state, blocked, steps))
     }
 }
 
@@ -120,10 +159,11 @@ fn holds(e: &crate::model::TExpr, vars: &[i64], cond: Option<&Conditions>) -> Re
 pub fn macro_step(
     sim: &dyn Stepper,
     ir: &KernelIr,
-    b: &BehaviorIr,
+    which: usize,
     start: usize,
     max_steps: u64,
 ) -> Result<Option<MacroStep>, ModelError> {
+    let b: &BehaviorIr = &ir.behaviors[which];
     let fail = |state: usize, message: String| ModelError {
         state,
         choice: None,
@@ -170,16 +210,7 @@ pub fn macro_step(
                     continue;
                 }
                 let m = mass * p;
-                let (mode_u, vars_u) = ir.layout.decode(u as u64);
-                let cond = Conditions {
-                    blocked,
-                    jumped: false,
-                    steps: k as i64,
-                    time: k as f64,
-                    mode: mode_u,
-                };
-                let done = sim.terminal(u).is_some()
-                    || holds(&b.until, &vars_u, Some(&cond)).map_err(|msg| fail(u, msg))?;
+                let done = sim.terminal(u).is_some() || sim.until(ir, which, u, blocked, k)?;
                 if done {
                     *ends.entry(u).or_insert(0.0) += weight * step.discount * m;
                 } else {
@@ -242,8 +273,8 @@ pub fn planning_model(
                 m.add_choice(s, c, step.cost, step.discount, &buf);
             }
         }
-        for (i, b) in ir.behaviors.iter().enumerate() {
-            if let Some(ms) = macro_step(sim, ir, b, s, max_steps)? {
+        for i in 0..ir.behaviors.len() {
+            if let Some(ms) = macro_step(sim, ir, i, s, max_steps)? {
                 m.add_choice(s, (k_prim + i) as u32, ms.cost, ms.discount, &ms.ends);
             }
         }

@@ -39,6 +39,8 @@ type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64,
 /// `sample(state, choice, u, out) -> status` (0, or -1: not allowed, -2: failure); `out`
 /// receives `[successor, cost, discount, blocked]` (8 bytes each) for the branch of `u`.
 type SampleFn = unsafe extern "C" fn(u64, u64, f64, *mut u64) -> i64;
+/// `until(behavior, state, blocked, steps) -> 1 or 0`: a behavior's termination condition.
+type UntilFn = unsafe extern "C" fn(u64, u64, u64, u64) -> i64;
 
 /// Why compilation failed (a cranelift error: a bug, reported rather than hidden).
 #[derive(Debug)]
@@ -106,6 +108,7 @@ pub struct CompiledKernel {
     bellman: BellmanFn,
     successors: SuccessorsFn,
     sampler: SampleFn,
+    until: UntilFn,
     max_branches: usize,
     interp: Interpreter,
     clif: String,
@@ -222,20 +225,33 @@ impl CompiledKernel {
         }
         define(&mut module, &mut ctx, sample_id, &mut clif)?;
 
+        ctx.func.signature = sig(&module, &[p, p, p, p], &[types::I64]);
+        let until_id = module
+            .declare_function("until", Linkage::Local, &ctx.func.signature)
+            .map_err(|x| e(&x))?;
+        {
+            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
+            g.until();
+            g.b.finalize(frontend);
+        }
+        define(&mut module, &mut ctx, until_id, &mut clif)?;
+
         module.finalize_definitions().map_err(|x| e(&x))?;
         let bellman_ptr = module.get_finalized_function(bellman_id);
         let succ_ptr = module.get_finalized_function(succ_id);
         let sample_ptr = module.get_finalized_function(sample_id);
-        // SAFETY: the three pointers are functions just compiled by cranelift with exactly the
-        // signatures of `BellmanFn`, `SuccessorsFn` and `SampleFn` (their parameters and
-        // results, in the platform's C calling convention), and the module owning them lives
-        // in `self` until drop.
+        let until_ptr = module.get_finalized_function(until_id);
+        // SAFETY: the four pointers are functions just compiled by cranelift with exactly the
+        // signatures of `BellmanFn`, `SuccessorsFn`, `SampleFn` and `UntilFn` (their
+        // parameters and results, in the platform's C calling convention), and the module
+        // owning them lives in `self` until drop.
         #[allow(unsafe_code)]
-        let (bellman, successors, sampler) = unsafe {
+        let (bellman, successors, sampler, until) = unsafe {
             (
                 std::mem::transmute::<*const u8, BellmanFn>(bellman_ptr),
                 std::mem::transmute::<*const u8, SuccessorsFn>(succ_ptr),
                 std::mem::transmute::<*const u8, SampleFn>(sample_ptr),
+                std::mem::transmute::<*const u8, UntilFn>(until_ptr),
             )
         };
         Ok(CompiledKernel {
@@ -243,6 +259,7 @@ impl CompiledKernel {
             bellman,
             successors,
             sampler,
+            until,
             max_branches,
             interp: Interpreter::new(ir),
             clif,
@@ -288,6 +305,19 @@ impl CompiledKernel {
             ))),
             _ => Err(self.interp.explain(state, Some(choice))),
         }
+    }
+
+    /// Whether behavior `behavior`'s condition holds at `state` after a step (blocked or not),
+    /// `steps` steps into the behavior; false for a behavior index out of range.
+    pub fn until(&self, behavior: usize, state: usize, blocked: bool, steps: u64) -> bool {
+        if state >= self.interp.num_states() {
+            return false;
+        }
+        // SAFETY: `state` is in range (checked above); the function reads nothing but its
+        // four integer arguments, and answers 0 for a behavior index it does not know.
+        #[allow(unsafe_code)]
+        let r = unsafe { (self.until)(behavior as u64, state as u64, u64::from(blocked), steps) };
+        r != 0
     }
 
     /// Calls the compiled successor function and hands each branch to `each`.
@@ -381,6 +411,9 @@ struct Gen<'a> {
     b: FunctionBuilder<'a>,
     ir: &'a KernelIr,
     calls: HashMap<&'static str, FuncRef>,
+    /// The condition terms while compiling a behavior's `until`: blocked (i8), steps (i64),
+    /// mode (i64).
+    cond: Option<(Value, Value, Value)>,
 }
 
 impl<'a> Gen<'a> {
@@ -396,7 +429,12 @@ impl<'a> Gen<'a> {
         for (name, id) in libcalls {
             calls.insert(*name, module.declare_func_in_func(*id, b.func));
         }
-        Gen { b, ir, calls }
+        Gen {
+            b,
+            ir,
+            calls,
+            cond: None,
+        }
     }
 
     fn fconst(&mut self, v: f64) -> Value {
@@ -458,14 +496,28 @@ impl<'a> Gen<'a> {
                 let int = args.first().is_some_and(|a| a.ty == Type::Int);
                 self.func(*f, int, &vals)
             }
-            // Behavior condition terms never reach a Bellman kernel (the lowering refuses
-            // behaviors); a constant keeps the code well formed.
+            // Condition terms appear only in behavior conditions (the checker sees to it),
+            // compiled with `cond` set; controls only under flows, which are not lowered yet.
+            // Constants keep any other code well formed.
             TExprKind::Control(_) => self.fconst(0.0),
-            TExprKind::Blocked | TExprKind::Jumped | TExprKind::InMode(_) => {
-                self.b.ins().iconst(types::I8, 0)
-            }
-            TExprKind::Steps => self.iconst(0),
-            TExprKind::Time => self.fconst(0.0),
+            TExprKind::Blocked => match self.cond {
+                Some((blocked, _, _)) => blocked,
+                None => self.b.ins().iconst(types::I8, 0),
+            },
+            TExprKind::Jumped => self.b.ins().iconst(types::I8, 0),
+            TExprKind::InMode(m) => match self.cond {
+                Some((_, _, mode)) => self.b.ins().icmp_imm_s(IntCC::Equal, mode, *m as i64),
+                None => self.b.ins().iconst(types::I8, 0),
+            },
+            TExprKind::Steps => match self.cond {
+                Some((_, steps, _)) => steps,
+                None => self.iconst(0),
+            },
+            TExprKind::Time => match self.cond {
+                // In discrete models time counts steps.
+                Some((_, steps, _)) => self.b.ins().fcvt_from_sint(types::F64, steps),
+                None => self.fconst(0.0),
+            },
         }
     }
 
@@ -1072,6 +1124,36 @@ impl<'a> Gen<'a> {
         let nan = self.fconst(f64::NAN);
         self.b.ins().return_(&[nan]);
 
+        self.b.seal_all_blocks();
+    }
+
+    /// `until(behavior, state, blocked, steps) -> 1 or 0`: whether behavior `behavior`'s
+    /// condition holds at `state` after a step that was (or was not) blocked, `steps` steps
+    /// into the behavior.
+    fn until(&mut self) {
+        let ir = self.ir;
+        let entry = self.b.create_block();
+        self.b.append_block_params_for_function_params(entry);
+        self.b.switch_to_block(entry);
+        let params = self.b.block_params(entry).to_vec();
+        let (which, s, blocked, steps) = (params[0], params[1], params[2], params[3]);
+        let (mode, vars) = self.decode(s);
+        let blocked = self.b.ins().icmp_imm_s(IntCC::NotEqual, blocked, 0);
+        self.cond = Some((blocked, steps, mode));
+        for (bi, b) in ir.behaviors.iter().enumerate() {
+            let this = self.b.create_block();
+            let other = self.b.create_block();
+            let is = self.b.ins().icmp_imm_s(IntCC::Equal, which, bi as i64);
+            self.b.ins().brif(is, this, &[], other, &[]);
+            self.b.switch_to_block(this);
+            let holds = self.expr(&b.until, &vars);
+            let r = self.b.ins().uextend(types::I64, holds);
+            self.b.ins().return_(&[r]);
+            self.b.switch_to_block(other);
+        }
+        self.cond = None;
+        let zero = self.iconst(0);
+        self.b.ins().return_(&[zero]);
         self.b.seal_all_blocks();
     }
 

@@ -21,7 +21,7 @@
 //!   error naming the episode (a too-large constant alpha).
 
 use crate::behavior::Stepper;
-use crate::interp::{Conditions, eval_in};
+use crate::interp::eval_in;
 use crate::lower::KernelIr;
 use crate::model::{Algorithm, Value};
 use hybridc_runtime::{ModelError, NO_CHOICE, Objective};
@@ -221,27 +221,11 @@ impl Learner<'_> {
         if self.terminal[t].is_some() {
             return Ok(true);
         }
-        let beh = &self.ir.behaviors[b];
-        let (mode, vars) = self.ir.layout.decode(t as u64);
-        if beh.action[mode].is_none() {
+        let (mode, _) = self.ir.layout.decode(t as u64);
+        if self.ir.behaviors[b].action[mode].is_none() {
             return Ok(true);
         }
-        let cond = Conditions {
-            blocked,
-            jumped: false,
-            steps: steps as i64,
-            time: steps as f64,
-            mode,
-        };
-        match eval_in(&beh.until, &vars, Some(&cond)) {
-            Ok(Value::Bool(v)) => Ok(v),
-            Ok(_) => Ok(false),
-            Err(message) => Err(ModelError {
-                state: t,
-                choice: None,
-                message,
-            }),
-        }
+        self.sim.until(self.ir, b, t, blocked, steps)
     }
 
     /// Executes choice `c` from `s`; `each_step` sees every primitive step (for intra-option
