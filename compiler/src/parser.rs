@@ -159,6 +159,20 @@ fn prescan(source: &str) -> Result<String, Diagnostic> {
         }
         i += 1;
     }
+    if let Some(&(b, at)) = stack.last() {
+        let (open, close) = match b {
+            b'(' => ("(", ")"),
+            b'[' => ("[", "]"),
+            _ => ("{", "}"),
+        };
+        return Err(Diagnostic::error(
+            codes::SYNTAX,
+            format!("this `{open}` is never closed"),
+            Span::new(at, at + 1),
+        )
+        .with_label("opened here")
+        .with_help(format!("close it with `{close}`")));
+    }
     // Only ASCII newlines were replaced by spaces, so the text stays valid UTF-8.
     Ok(String::from_utf8(out)
         .unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned()))
@@ -259,6 +273,19 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
     match &e.variant {
         ErrorVariant::ParsingError { positives, .. } => {
             let mut words: Vec<&str> = positives.iter().filter_map(|r| describe(*r)).collect();
+            // Where the file could end, a new declaration could begin as well: the declaration
+            // on this line is complete and what follows needs its own line.
+            let line_start = source[..pos]
+                .trim_end_matches([' ', '\t', '\r'])
+                .ends_with('\n');
+            if found != "end of file" {
+                words.retain(|w| !(line_start && *w == "end of file"));
+                for w in words.iter_mut() {
+                    if *w == "end of file" {
+                        *w = "a new line or `;`";
+                    }
+                }
+            }
             words.sort_unstable();
             words.dedup();
             let expected = match words.len() {
@@ -276,6 +303,20 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
                 || pos == 0 && !source.trim_start().starts_with("system")
             {
                 d = d.with_help("a .hyb file starts with `system NAME`");
+            } else if let Some(keyword) = crate::check::closest(
+                &rest[..len],
+                words
+                    .iter()
+                    .filter_map(|w| w.strip_prefix('`').and_then(|w| w.strip_suffix('`'))),
+            )
+            .filter(|k| len > 0 && *k != &rest[..len])
+            {
+                d = d.with_help(format!("did you mean `{keyword}`?"));
+            } else if is_reserved(&rest[..len]) && words.contains(&"a name") {
+                d = d.with_help(format!(
+                    "`{}` is a reserved word of the language; choose another name",
+                    &rest[..len]
+                ));
             } else if found == "end of line" {
                 d = d.with_help(
                     "a declaration ends at the end of its line; to continue an expression, wrap it in parentheses",
@@ -817,6 +858,11 @@ impl Builder {
         };
         Expr { kind, span }
     }
+}
+
+/// True for the language's reserved words (the grammar's `keyword` rule).
+fn is_reserved(word: &str) -> bool {
+    HybParser::parse(Rule::keyword, word).is_ok_and(|p| p.as_str() == word)
 }
 
 fn clip(text: &str) -> String {
