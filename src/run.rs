@@ -378,7 +378,11 @@ pub fn write_values(
     writeln!(w)?;
     for &s in existing {
         let (mode, vars) = ir.layout.decode(s as u64);
-        let vars: Vec<String> = vars.iter().map(i64::to_string).collect();
+        let vars: Vec<String> = vars
+            .iter()
+            .zip(&ir.layout.axes)
+            .map(|(v, a)| a.show(*v))
+            .collect();
         let action = if policy[s] == NO_CHOICE {
             String::new()
         } else {

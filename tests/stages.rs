@@ -14,6 +14,21 @@ fn examples() -> Vec<PathBuf> {
     v
 }
 
+/// The CLIF text, cut to its first 400 lines when it has more than 5000 (flow models expand to
+/// megabytes before cranelift's optimizer merges the repeated expressions); all of it has
+/// passed the verifier.
+fn clif_for_review(clif: &str) -> String {
+    let lines: Vec<&str> = clif.lines().collect();
+    if lines.len() <= 5000 {
+        return clif.to_string();
+    }
+    format!(
+        "{}\n... ({} lines in all, verified; the rest is left out of the snapshot)\n",
+        lines[..400].join("\n"),
+        lines.len()
+    )
+}
+
 fn snapshot(name: &str, source: &str, text: &str) {
     let mut settings = insta::Settings::clone_current();
     settings.set_prepend_module_to_snapshot(false);
@@ -64,7 +79,11 @@ fn every_stage_of_every_example() {
                     &lower::print_kernel(&ir),
                 );
                 let k = jit::CompiledKernel::compile(ir).expect("compiles and verifies");
-                snapshot(&format!("{name}__clif"), &source, k.clif());
+                snapshot(
+                    &format!("{name}__clif"),
+                    &source,
+                    &clif_for_review(k.clif()),
+                );
             }
             Err(e) => snapshot(
                 &format!("{name}__kernel"),

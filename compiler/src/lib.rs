@@ -15,6 +15,7 @@ pub mod check;
 pub mod diagnostic;
 pub mod estimate;
 pub mod eval;
+pub mod flow;
 pub mod graph;
 pub mod interval;
 pub mod model;

@@ -10,6 +10,7 @@
 //! that does not exist (forbidden, outside the invariant) is blocked and stays put.
 
 use crate::ast::{BinOp, Sense};
+use crate::flow::{self, RealAxis};
 use crate::model::{
     BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use, print_texpr,
 };
@@ -27,6 +28,18 @@ pub struct Axis {
     pub count: u64,
     /// Index distance between neighbouring values.
     pub stride: u64,
+    /// For a real variable, its grid (the axis then holds grid indices `0..count`).
+    pub real: Option<RealAxis>,
+}
+
+impl Axis {
+    /// The value at (integer) coordinate `v` as text: the grid point for a real axis.
+    pub fn show(&self, v: i64) -> String {
+        match self.real {
+            Some(r) => format!("{}", r.lo + r.step * v as f64),
+            None => v.to_string(),
+        }
+    }
 }
 
 /// The mixed-radix layout of the state space.
@@ -79,7 +92,7 @@ impl Layout {
             self.axes
                 .iter()
                 .zip(&vals)
-                .map(|(a, v)| format!("{}={v}", a.name)),
+                .map(|(a, v)| format!("{}={}", a.name, a.show(*v))),
         );
         format!("({})", parts.join(", "))
     }
@@ -101,6 +114,8 @@ pub struct BranchIr {
 pub enum ChoiceKind {
     /// A discrete action.
     Action,
+    /// A flow step at fixed control levels.
+    Flow,
     /// A controlled switch.
     Switch,
 }
@@ -144,6 +159,8 @@ pub struct ModeIr {
 pub struct KernelIr {
     /// The model's name.
     pub name: String,
+    /// The time step of flows (`None` without flows).
+    pub dt: Option<f64>,
     /// Minimize or maximize.
     pub sense: Sense,
     /// The layout.
@@ -263,16 +280,19 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                 lo,
                 count: (hi - lo + 1) as u64,
                 stride: 0,
+                real: None,
             }),
-            Domain::Real { .. } => {
-                return Err(LowerError {
-                    message: format!(
-                        "`{}` is a real state variable: continuous dynamics on grids are not implemented yet in this version",
-                        s.name
-                    ),
-                    span: s.span,
-                });
-            }
+            Domain::Real { lo, hi, points } => axes.push(Axis {
+                name: s.name.clone(),
+                lo: 0,
+                count: points,
+                stride: 0,
+                real: Some(RealAxis {
+                    lo,
+                    step: (hi - lo) / (points - 1) as f64,
+                    points,
+                }),
+            }),
         }
     }
     let mut stride = 1u64;
@@ -287,29 +307,34 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         per_mode,
         num_states: per_mode.saturating_mul(model.modes.len() as u64),
     };
+    // A discrete step takes one unit of time under `discount rate`.
     let beta = match model.discount {
         Discount::None => 1.0,
         Discount::Factor(f) => f,
-        Discount::Rate(_) => {
-            return Err(LowerError {
-                message: "`discount rate` applies to flows, which are not implemented yet in this version; use `discount FACTOR`".into(),
-                span: Span::default(),
-            });
-        }
+        Discount::Rate(l) => (-l).exp(),
     };
-    let forbidden = model.forbids.iter().cloned().fold(boolean(false), or);
+    let reals: Vec<Option<RealAxis>> = layout.axes.iter().map(|a| a.real).collect();
+    // Expressions over state values become expressions over grid indices.
+    let rw = |e: &TExpr| flow::substitute(e, &|i| reals[i].map(|a| flow::coordinate(i, a)), &[]);
+    let values: Vec<TExpr> = (0..reals.len())
+        .map(|i| match reals[i] {
+            Some(a) => flow::coordinate(i, a),
+            None => TExpr {
+                kind: TExprKind::State(i),
+                ty: Type::Int,
+                span: Span::default(),
+            },
+        })
+        .collect();
+    let dt = if model.has_flows() {
+        Some(flow_dt(model, &reals)?)
+    } else {
+        None
+    };
+    let forbidden = rw(&model.forbids.iter().cloned().fold(boolean(false), or));
     let mut modes = Vec::new();
     let mut choices = Vec::new();
     for (mi, mode) in model.modes.iter().enumerate() {
-        if let Some((_, f)) = mode.flow.first() {
-            return Err(LowerError {
-                message: format!(
-                    "mode `{}` has a flow: continuous dynamics are not implemented yet in this version",
-                    mode.name
-                ),
-                span: f.span,
-            });
-        }
         if let Some(j) = mode.jumps.first() {
             return Err(LowerError {
                 message: format!(
@@ -321,34 +346,48 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         }
         let exists = and(
             not(forbidden.clone()),
-            mode.invariant.clone().unwrap_or(boolean(true)),
+            rw(&mode.invariant.clone().unwrap_or(boolean(true))),
         );
-        let target = model
+        let target = rw(&model
             .targets
             .iter()
             .map(|t| t.guard.clone())
-            .fold(boolean(false), or);
+            .fold(boolean(false), or));
         // The first target that holds gives the terminal value.
-        let terminal = model.targets.iter().rev().fold(real(0.0), |rest, t| TExpr {
-            span: t.span,
-            ty: Type::Real,
-            kind: TExprKind::If(
-                Box::new(t.guard.clone()),
-                Box::new(t.terminal.clone().unwrap_or(real(0.0))),
-                Box::new(rest),
-            ),
-        });
+        let terminal = rw(
+            &model.targets.iter().rev().fold(real(0.0), |rest, t| TExpr {
+                span: t.span,
+                ty: Type::Real,
+                kind: TExprKind::If(
+                    Box::new(t.guard.clone()),
+                    Box::new(t.terminal.clone().unwrap_or(real(0.0))),
+                    Box::new(rest),
+                ),
+            }),
+        );
         let start = choices.len();
-        let running = mode.running.clone().unwrap_or(real(0.0));
+        let running = rw(&mode.running.clone().unwrap_or(real(0.0)));
         for a in &mode.actions {
             let branches = a
                 .branches
                 .iter()
                 .map(|b| {
+                    if let Some((v, _)) = b.updates.iter().find(|(v, _)| reals[*v].is_some()) {
+                        return Err(LowerError {
+                            message: format!(
+                                "action `{}` assigns the real variable `{}`: real state changes through flows and resets of jumps and switches",
+                                a.name, model.states[*v].name
+                            ),
+                            span: a.span,
+                        });
+                    }
                     Ok(BranchIr {
-                        probability: b.probability.clone(),
+                        probability: rw(&b.probability),
                         to_mode: mi,
-                        updates: full_updates(model, b.updates.iter().map(|(v, u)| (*v, u)))?,
+                        updates: full_updates(model, b.updates.iter().map(|(v, u)| (*v, u)))?
+                            .iter()
+                            .map(&rw)
+                            .collect(),
                     })
                 })
                 .collect::<Result<Vec<_>, _>>()?;
@@ -356,8 +395,8 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                 name: a.name.clone(),
                 kind: crate::lower::ChoiceKind::Action,
                 mode: mi,
-                guard: a.guard.clone().unwrap_or(boolean(true)),
-                cost: add(a.cost.clone().unwrap_or(real(0.0)), running.clone()),
+                guard: rw(&a.guard.clone().unwrap_or(boolean(true))),
+                cost: add(rw(&a.cost.clone().unwrap_or(real(0.0))), running.clone()),
                 discount: beta,
                 dynamic_probabilities: a
                     .branches
@@ -366,21 +405,66 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                 branches,
             });
         }
+        if !mode.flow.is_empty() {
+            flow_choices(model, mi, &reals, &values, dt.unwrap_or(1.0), &mut choices);
+        }
         for sw in &mode.switches {
-            let updates = full_updates(model, sw.resets.iter().map(|(v, u)| (*v, u)))?;
+            let raw = full_updates(model, sw.resets.iter().map(|(v, u)| (*v, u)))?;
+            // The reset point in state values; real resets are interpolated on the grid.
+            let at: Vec<TExpr> = raw
+                .iter()
+                .enumerate()
+                .map(|(i, u)| {
+                    if matches!(u.kind, TExprKind::State(j) if j == i) {
+                        values[i].clone()
+                    } else {
+                        rw(u)
+                    }
+                })
+                .collect();
+            let moved: Vec<(usize, RealAxis)> = (0..reals.len())
+                .filter(|&i| !matches!(raw[i].kind, TExprKind::State(j) if j == i))
+                .filter_map(|i| reals[i].map(|a| (i, a)))
+                .collect();
+            let mut guard = rw(&sw.guard.clone().unwrap_or(boolean(true)));
+            for &(i, a) in &moved {
+                guard = and(guard, in_interval(&at[i], a));
+            }
+            let branches = flow::corners(&moved, &at)
+                .into_iter()
+                .map(|c| {
+                    let mut updates: Vec<TExpr> = (0..reals.len())
+                        .map(|i| {
+                            if reals[i].is_some() {
+                                TExpr {
+                                    kind: TExprKind::State(i),
+                                    ty: Type::Int,
+                                    span: Span::default(),
+                                }
+                            } else {
+                                at[i].clone()
+                            }
+                        })
+                        .collect();
+                    for (i, idx) in c.indices {
+                        updates[i] = idx;
+                    }
+                    BranchIr {
+                        probability: c.weight,
+                        to_mode: sw.target,
+                        updates,
+                    }
+                })
+                .collect();
             choices.push(ChoiceIr {
                 name: format!("switch:{}", sw.name),
                 kind: ChoiceKind::Switch,
                 mode: mi,
-                guard: sw.guard.clone().unwrap_or(boolean(true)),
-                cost: sw.cost.clone().unwrap_or(real(0.0)),
+                guard,
+                cost: rw(&sw.cost.clone().unwrap_or(real(0.0))),
                 discount: 1.0,
-                dynamic_probabilities: false,
-                branches: vec![BranchIr {
-                    probability: real(1.0),
-                    to_mode: sw.target,
-                    updates,
-                }],
+                dynamic_probabilities: !moved.is_empty(),
+                branches,
             });
         }
         modes.push(ModeIr {
@@ -395,9 +479,25 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
     } else {
         lower_behaviors(model, &choices)?
     };
+    for m in &mut modes {
+        for e in [&mut m.exists, &mut m.target, &mut m.terminal] {
+            *e = small_powers(e);
+        }
+    }
+    for c in &mut choices {
+        c.guard = small_powers(&c.guard);
+        c.cost = small_powers(&c.cost);
+        for b in &mut c.branches {
+            b.probability = small_powers(&b.probability);
+            for u in &mut b.updates {
+                *u = small_powers(u);
+            }
+        }
+    }
     Ok(KernelIr {
         name: model.name.clone(),
         sense: model.sense,
+        dt,
         layout,
         modes,
         choices,
@@ -405,6 +505,213 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         primitives: use_ != Use::Behaviors,
         model: model.clone(),
     })
+}
+
+/// Rewrites `x ^ 2` and `x ^ 3` (constant exponents) as products, in the IR that both the
+/// compiled kernels and the interpreter evaluate: a multiplication instead of a call to `pow`
+/// in the inner loop (a flow's `v^2` drag made `pow` 60% of a solve).
+fn small_powers(e: &TExpr) -> TExpr {
+    let rec = |x: &TExpr| Box::new(small_powers(x));
+    let kind = match &e.kind {
+        TExprKind::Binary(BinOp::Pow, a, b) if matches!(b.kind, TExprKind::Real(n) if n == 2.0 || n == 3.0) =>
+        {
+            let base = small_powers(a);
+            let square =
+                TExprKind::Binary(BinOp::Mul, Box::new(base.clone()), Box::new(base.clone()));
+            if matches!(b.kind, TExprKind::Real(n) if n == 2.0) {
+                square
+            } else {
+                let sq = TExpr {
+                    kind: square,
+                    ty: Type::Real,
+                    span: e.span,
+                };
+                TExprKind::Binary(BinOp::Mul, Box::new(sq), Box::new(base))
+            }
+        }
+        TExprKind::ToReal(a) => TExprKind::ToReal(rec(a)),
+        TExprKind::Unary(op, a) => TExprKind::Unary(*op, rec(a)),
+        TExprKind::Binary(op, a, b) => TExprKind::Binary(*op, rec(a), rec(b)),
+        TExprKind::If(c, a, b) => TExprKind::If(rec(c), rec(a), rec(b)),
+        TExprKind::Call(f, args) => TExprKind::Call(*f, args.iter().map(small_powers).collect()),
+        other => other.clone(),
+    };
+    TExpr {
+        kind,
+        ty: e.ty,
+        span: e.span,
+    }
+}
+
+/// `lo <= x && x <= hi` of a real axis.
+fn in_interval(x: &TExpr, a: RealAxis) -> TExpr {
+    let hi = a.lo + a.step * (a.points - 1) as f64;
+    let ge = TExpr {
+        kind: TExprKind::Binary(BinOp::Ge, Box::new(x.clone()), Box::new(real(a.lo))),
+        ty: Type::Bool,
+        span: Span::default(),
+    };
+    let le = TExpr {
+        kind: TExprKind::Binary(BinOp::Le, Box::new(x.clone()), Box::new(real(hi))),
+        ty: Type::Bool,
+        span: Span::default(),
+    };
+    and(ge, le)
+}
+
+/// The controls a mode's flow and running cost read, with their values.
+fn mode_controls(model: &Model, mi: usize) -> Vec<(usize, Vec<f64>)> {
+    let mode = &model.modes[mi];
+    let mut used = vec![false; model.controls.len()];
+    let mut mark = |e: &TExpr| {
+        e.visit(&mut |x| {
+            if let TExprKind::Control(j) = x.kind {
+                used[j] = true
+            }
+        })
+    };
+    for (_, e) in &mode.flow {
+        mark(e);
+    }
+    if let Some(r) = &mode.running {
+        mark(r);
+    }
+    (0..model.controls.len())
+        .filter(|&j| used[j])
+        .map(|j| (j, model.controls[j].domain.values()))
+        .collect()
+}
+
+/// Every combination of the values of `controls` (the first varying slowest).
+fn combinations(controls: &[(usize, Vec<f64>)], n: usize) -> Vec<Vec<Option<f64>>> {
+    let mut out = vec![vec![None; n]];
+    for (j, vals) in controls {
+        out = out
+            .into_iter()
+            .flat_map(|c| {
+                vals.iter().map(move |v| {
+                    let mut c = c.clone();
+                    c[*j] = Some(*v);
+                    c
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// One choice per combination of control levels: a flow step of length `dt`, interpolated.
+fn flow_choices(
+    model: &Model,
+    mi: usize,
+    reals: &[Option<RealAxis>],
+    values: &[TExpr],
+    dt: f64,
+    choices: &mut Vec<ChoiceIr>,
+) {
+    let mode = &model.modes[mi];
+    let controls = mode_controls(model, mi);
+    let coords = |e: &TExpr, ctl: &[Option<f64>]| {
+        flow::substitute(e, &|i| reals[i].map(|a| flow::coordinate(i, a)), ctl)
+    };
+    let discount = match model.discount {
+        Discount::None => 1.0,
+        Discount::Factor(f) => f,
+        Discount::Rate(l) => (-l * dt).exp(),
+    };
+    let flowing: Vec<(usize, RealAxis)> = mode
+        .flow
+        .iter()
+        .filter_map(|(v, _)| reals[*v].map(|a| (*v, a)))
+        .collect();
+    for ctl in combinations(&controls, model.controls.len()) {
+        let rhs: Vec<Option<TExpr>> = (0..reals.len())
+            .map(|v| {
+                mode.flow
+                    .iter()
+                    .find(|(w, _)| *w == v)
+                    .map(|(_, e)| flow::substitute(e, &|_| None, &ctl))
+            })
+            .collect();
+        let end = flow::integrate(model.solve.scheme, values, &rhs, dt);
+        let mut guard = boolean(true);
+        for &(v, a) in &flowing {
+            guard = and(guard, in_interval(&end[v], a));
+        }
+        if let Some(inv) = &mode.invariant {
+            guard = and(guard, flow::substitute(inv, &|i| Some(end[i].clone()), &[]));
+        }
+        let running = mode.running.as_ref().map_or(real(0.0), |r| coords(r, &ctl));
+        let branches = flow::corners(&flowing, &end)
+            .into_iter()
+            .map(|c| {
+                let mut updates: Vec<TExpr> = (0..reals.len())
+                    .map(|i| TExpr {
+                        kind: TExprKind::State(i),
+                        ty: Type::Int,
+                        span: Span::default(),
+                    })
+                    .collect();
+                for (i, idx) in c.indices {
+                    updates[i] = idx;
+                }
+                BranchIr {
+                    probability: c.weight,
+                    to_mode: mi,
+                    updates,
+                }
+            })
+            .collect();
+        let name = if controls.is_empty() {
+            "flow".to_string()
+        } else {
+            controls
+                .iter()
+                .map(|(j, _)| format!("{}={}", model.controls[*j].name, ctl[*j].unwrap_or(0.0)))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        choices.push(ChoiceIr {
+            name,
+            kind: ChoiceKind::Flow,
+            mode: mi,
+            guard,
+            cost: flow::mul(real(dt), running),
+            discount,
+            dynamic_probabilities: true,
+            branches,
+        });
+    }
+}
+
+/// The time step: the `dt` setting, or one that lets the fastest flow cross two cells per
+/// step (bounded over the state box for every control level).
+fn flow_dt(model: &Model, reals: &[Option<RealAxis>]) -> Result<f64, LowerError> {
+    if let Some(dt) = model.solve.dt {
+        return Ok(dt);
+    }
+    let domain = crate::interval::domain_box(model);
+    let mut best = f64::INFINITY;
+    for (mi, mode) in model.modes.iter().enumerate() {
+        for ctl in combinations(&mode_controls(model, mi), model.controls.len()) {
+            for (v, e) in &mode.flow {
+                let Some(a) = reals[*v] else { continue };
+                let rate = crate::interval::eval(&flow::substitute(e, &|_| None, &ctl), &domain);
+                let fastest = rate.lo.abs().max(rate.hi.abs());
+                if fastest.is_finite() && fastest > 0.0 {
+                    best = best.min(2.0 * a.step / fastest);
+                }
+            }
+        }
+    }
+    if best.is_finite() {
+        Ok(best)
+    } else {
+        Err(LowerError {
+            message: "cannot bound the speed of the flows to choose a time step: set `dt` in the solve block".into(),
+            span: Span::default(),
+        })
+    }
 }
 
 fn lower_behaviors(model: &Model, choices: &[ChoiceIr]) -> Result<Vec<BehaviorIr>, LowerError> {

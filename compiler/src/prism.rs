@@ -102,6 +102,12 @@ pub struct PrismExport {
 /// Exports the IR.
 pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
     let l = &ir.layout;
+    if let Some(a) = l.axes.iter().find(|a| a.real.is_some()) {
+        return Err(format!(
+            "`{}` is a real variable on a grid; this version exports discrete (int) models only",
+            a.name
+        ));
+    }
     let names: Vec<String> = l.axes.iter().map(|a| a.name.clone()).collect();
     let multi = l.modes.len() > 1;
     let mut o = String::new();

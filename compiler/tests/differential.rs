@@ -127,3 +127,57 @@ proptest! {
         }
     }
 }
+
+/// A flow model (two real axes, a control, every integrator, a mode switch with a real reset
+/// and a rate discount): compiled and interpreted kernels agree bit for bit on successors and
+/// Bellman updates.
+#[test]
+fn flows_jit_equals_interpreter() {
+    for scheme in ["euler", "rk2", "rk4"] {
+        let source = format!(
+            "system f\nstate x: real in [-1, 1]\nstate v: real in [-2, 2]\ncontrol u: real in [-1, 1]\n\
+             discount rate 0.5\ntarget abs(x) <= 0.1 && abs(v) <= 0.2\n\
+             mode a {{\n  flow {{ x' = v; v' = u - 0.3 * v^2 * sign(v) }}\n  cost x^2 + 0.1 * u^2\n\
+             switch coast when v > 0 -> b {{ v := v / 2 }} cost 0.5\n}}\n\
+             mode b {{\n  flow {{ x' = v; v' = -0.5 * v }}\n  cost 1 + x^2\n  switch back -> a cost 0.2\n}}\n\
+             solve {{ grid x: 9; grid v: 7; control u: 3; scheme {scheme}; dt 0.1 }}\n"
+        );
+        let front = front_end(&source, &[], estimate::DEFAULT_BUDGET);
+        let model = front
+            .model
+            .unwrap_or_else(|| panic!("{:?}", front.diagnostics));
+        let ir = lower::lower(&model, Use::Actions).expect("lowers");
+        let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+        let interp = Interpreter::new(ir);
+        let n = jit.num_states();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for s in 0..n {
+            for c in 0..jit.num_choices() as u32 {
+                let x = jit.successors_blocked(s, c, &mut a).expect("compiled");
+                let y = interp
+                    .successors_blocked(s, c, &mut b)
+                    .expect("interpreted");
+                assert_eq!(
+                    x.map(|st| (st.cost.to_bits(), st.discount.to_bits())),
+                    y.map(|st| (st.cost.to_bits(), st.discount.to_bits()))
+                );
+                assert_eq!(a, b, "{scheme}: state {s} choice {c}");
+            }
+        }
+        let read: Vec<f64> = (0..n).map(|s| (s as f64 * 0.37).sin() * 5.0).collect();
+        let (mut va, mut vb) = (read.clone(), read.clone());
+        let (mut pa, mut pb) = (vec![0u32; n], vec![0u32; n]);
+        let ca = jit
+            .update_block(0, &read, &mut va, &mut pa, true, true)
+            .expect("compiled");
+        let cb = interp
+            .update_block(0, &read, &mut vb, &mut pb, true, true)
+            .expect("interpreted");
+        assert_eq!(ca.to_bits(), cb.to_bits());
+        assert_eq!(
+            va.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        assert_eq!(pa, pb);
+    }
+}
