@@ -335,10 +335,10 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
     let mut modes = Vec::new();
     let mut choices = Vec::new();
     for (mi, mode) in model.modes.iter().enumerate() {
-        if let Some(j) = mode.jumps.first() {
+        if let Some(j) = mode.jumps.first().filter(|_| mode.flow.is_empty()) {
             return Err(LowerError {
                 message: format!(
-                    "mode `{}` has an autonomous jump: jumps are not implemented yet in this version",
+                    "mode `{}` has an autonomous jump but no flow: jumps happen at the end of flow steps; discrete modes use actions and switches",
                     mode.name
                 ),
                 span: j.span,
@@ -409,63 +409,7 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
             flow_choices(model, mi, &reals, &values, dt.unwrap_or(1.0), &mut choices);
         }
         for sw in &mode.switches {
-            let raw = full_updates(model, sw.resets.iter().map(|(v, u)| (*v, u)))?;
-            // The reset point in state values; real resets are interpolated on the grid.
-            let at: Vec<TExpr> = raw
-                .iter()
-                .enumerate()
-                .map(|(i, u)| {
-                    if matches!(u.kind, TExprKind::State(j) if j == i) {
-                        values[i].clone()
-                    } else {
-                        rw(u)
-                    }
-                })
-                .collect();
-            let moved: Vec<(usize, RealAxis)> = (0..reals.len())
-                .filter(|&i| !matches!(raw[i].kind, TExprKind::State(j) if j == i))
-                .filter_map(|i| reals[i].map(|a| (i, a)))
-                .collect();
-            let mut guard = rw(&sw.guard.clone().unwrap_or(boolean(true)));
-            for &(i, a) in &moved {
-                guard = and(guard, in_interval(&at[i], a));
-            }
-            let branches = flow::corners(&moved, &at)
-                .into_iter()
-                .map(|c| {
-                    let mut updates: Vec<TExpr> = (0..reals.len())
-                        .map(|i| {
-                            if reals[i].is_some() {
-                                TExpr {
-                                    kind: TExprKind::State(i),
-                                    ty: Type::Int,
-                                    span: Span::default(),
-                                }
-                            } else {
-                                at[i].clone()
-                            }
-                        })
-                        .collect();
-                    for (i, idx) in c.indices {
-                        updates[i] = idx;
-                    }
-                    BranchIr {
-                        probability: c.weight,
-                        to_mode: sw.target,
-                        updates,
-                    }
-                })
-                .collect();
-            choices.push(ChoiceIr {
-                name: format!("switch:{}", sw.name),
-                kind: ChoiceKind::Switch,
-                mode: mi,
-                guard,
-                cost: rw(&sw.cost.clone().unwrap_or(real(0.0))),
-                discount: 1.0,
-                dynamic_probabilities: !moved.is_empty(),
-                branches,
-            });
+            lower_switch(model, mi, sw, &reals, &values, &rw, &mut choices)?;
         }
         modes.push(ModeIr {
             exists,
@@ -543,6 +487,207 @@ fn small_powers(e: &TExpr) -> TExpr {
     }
 }
 
+/// Most choices one switch with destination sets may expand into.
+pub const MAX_DESTINATIONS: usize = 4096;
+
+/// One destination of a reset: a value (interpolated on the grid when real), or a grid point
+/// of a real axis chosen from `any in [A, B]` with its membership condition.
+#[derive(Clone)]
+enum Dest {
+    Value(TExpr),
+    GridPoint(u64, TExpr),
+}
+
+/// A controlled switch: one choice, or one per combination of the destinations its sets
+/// (`any in [A, B]`, `one of {...}`) offer; the landing point is interpolated where real.
+fn lower_switch(
+    model: &Model,
+    mi: usize,
+    sw: &crate::model::Jump,
+    reals: &[Option<RealAxis>],
+    values: &[TExpr],
+    rw: &dyn Fn(&TExpr) -> TExpr,
+    choices: &mut Vec<ChoiceIr>,
+) -> Result<(), LowerError> {
+    let n = reals.len();
+    // The destinations of each variable (a variable not reset keeps its value).
+    let mut options: Vec<Vec<Dest>> = (0..n)
+        .map(|i| vec![Dest::Value(values[i].clone())])
+        .collect();
+    let mut set_vars = Vec::new();
+    for (v, u) in &sw.resets {
+        options[*v] = match u {
+            Update::Expr(e) => vec![Dest::Value(rw(e))],
+            Update::OneOf(es) => {
+                set_vars.push(*v);
+                es.iter().map(|e| Dest::Value(rw(e))).collect()
+            }
+            Update::Any(a, b) => {
+                set_vars.push(*v);
+                match reals[*v] {
+                    Some(ax) => (0..ax.points)
+                        .map(|k| {
+                            let c = real(ax.lo + ax.step * k as f64);
+                            let le = |x: TExpr, y: TExpr| TExpr {
+                                kind: TExprKind::Binary(BinOp::Le, Box::new(x), Box::new(y)),
+                                ty: Type::Bool,
+                                span: Span::default(),
+                            };
+                            let member = and(le(to_real(rw(a)), c.clone()), le(c, to_real(rw(b))));
+                            Dest::GridPoint(k, member)
+                        })
+                        .collect(),
+                    None => {
+                        let ax = &model.states[*v];
+                        let (lo, hi) = match ax.domain {
+                            Domain::Int { lo, hi } => (lo, hi),
+                            Domain::Real { lo, hi, .. } => (lo as i64, hi as i64),
+                        };
+                        if (hi - lo) as usize >= MAX_DESTINATIONS {
+                            return Err(LowerError {
+                                message: format!(
+                                    "`{} := any in [..]` would offer {} values; at most {MAX_DESTINATIONS} are supported",
+                                    ax.name,
+                                    hi - lo + 1
+                                ),
+                                span: sw.span,
+                            });
+                        }
+                        (lo..=hi)
+                            .map(|k| {
+                                let c = TExpr {
+                                    kind: TExprKind::Int(k),
+                                    ty: Type::Int,
+                                    span: Span::default(),
+                                };
+                                let le = |x: TExpr, y: TExpr| TExpr {
+                                    kind: TExprKind::Binary(BinOp::Le, Box::new(x), Box::new(y)),
+                                    ty: Type::Bool,
+                                    span: Span::default(),
+                                };
+                                let member = and(le(rw(a), c.clone()), le(c.clone(), rw(b)));
+                                Dest::GridPoint((k - lo) as u64, member)
+                            })
+                            .collect()
+                    }
+                }
+            }
+        };
+    }
+    let total: usize = options.iter().map(Vec::len).product();
+    if total > MAX_DESTINATIONS {
+        return Err(LowerError {
+            message: format!(
+                "switch `{}` offers {total} destinations; at most {MAX_DESTINATIONS} are supported",
+                sw.name
+            ),
+            span: sw.span,
+        });
+    }
+    let mut combo = vec![0usize; n];
+    for _ in 0..total {
+        let mut guard = rw(&sw.guard.clone().unwrap_or(boolean(true)));
+        let mut at: Vec<TExpr> = values.to_vec();
+        let mut exact: Vec<Option<u64>> = vec![None; n];
+        let mut moved: Vec<(usize, RealAxis)> = Vec::new();
+        let mut label = Vec::new();
+        for i in 0..n {
+            match &options[i][combo[i]] {
+                Dest::Value(e) => {
+                    at[i] = e.clone();
+                    let reset = sw.resets.iter().any(|(v, _)| *v == i);
+                    if let (true, Some(ax)) = (reset, reals[i]) {
+                        guard = and(guard, in_interval(&at[i], ax));
+                        moved.push((i, ax));
+                    }
+                    if set_vars.contains(&i) {
+                        label.push(format!("{}#{}", model.states[i].name, combo[i] + 1));
+                    }
+                }
+                Dest::GridPoint(k, member) => {
+                    guard = and(guard, member.clone());
+                    exact[i] = Some(*k);
+                    let shown = match reals[i] {
+                        Some(ax) => format!("{}", ax.lo + ax.step * *k as f64),
+                        None => format!("{}", model.states[i].domain_lo() + *k as i64),
+                    };
+                    label.push(format!("{}={shown}", model.states[i].name));
+                }
+            }
+        }
+        let branches = flow::corners(&moved, &at)
+            .into_iter()
+            .map(|c| {
+                let mut updates: Vec<TExpr> = (0..n)
+                    .map(|i| match (exact[i], reals[i]) {
+                        (Some(k), _) => TExpr {
+                            kind: TExprKind::Int(
+                                k as i64
+                                    + if reals[i].is_some() {
+                                        0
+                                    } else {
+                                        model.states[i].domain_lo()
+                                    },
+                            ),
+                            ty: Type::Int,
+                            span: Span::default(),
+                        },
+                        (None, Some(_)) => TExpr {
+                            kind: TExprKind::State(i),
+                            ty: Type::Int,
+                            span: Span::default(),
+                        },
+                        (None, None) => at[i].clone(),
+                    })
+                    .collect();
+                for (i, idx) in c.indices {
+                    updates[i] = idx;
+                }
+                BranchIr {
+                    probability: c.weight,
+                    to_mode: sw.target,
+                    updates,
+                }
+            })
+            .collect();
+        let name = if label.is_empty() {
+            format!("switch:{}", sw.name)
+        } else {
+            format!("switch:{}[{}]", sw.name, label.join(","))
+        };
+        choices.push(ChoiceIr {
+            name,
+            kind: ChoiceKind::Switch,
+            mode: mi,
+            guard,
+            cost: rw(&sw.cost.clone().unwrap_or(real(0.0))),
+            discount: 1.0,
+            dynamic_probabilities: !moved.is_empty(),
+            branches,
+        });
+        // The next combination (the last variable varying fastest).
+        for i in (0..n).rev() {
+            combo[i] += 1;
+            if combo[i] < options[i].len() {
+                break;
+            }
+            combo[i] = 0;
+        }
+    }
+    Ok(())
+}
+
+fn to_real(e: TExpr) -> TExpr {
+    match e.ty {
+        Type::Int => TExpr {
+            span: e.span,
+            kind: TExprKind::ToReal(Box::new(e)),
+            ty: Type::Real,
+        },
+        _ => e,
+    }
+}
+
 /// `lo <= x && x <= hi` of a real axis.
 fn in_interval(x: &TExpr, a: RealAxis) -> TExpr {
     let hi = a.lo + a.step * (a.points - 1) as f64;
@@ -600,6 +745,81 @@ fn combinations(controls: &[(usize, Vec<f64>)], n: usize) -> Vec<Vec<Option<f64>
     out
 }
 
+/// Most jumps one instant may chain (the Zeno check rules out cycles at no cost; this bounds
+/// the rest).
+pub const MAX_JUMP_CHAIN: usize = 4;
+
+/// A sequence of autonomous jumps from the end of a flow step.
+struct JumpPath {
+    /// `:jump:NAME...` for the choice's name (empty: no jump).
+    suffix: String,
+    /// When this sequence happens (bool, over the grid indices of the start state).
+    guard: TExpr,
+    /// The mode it lands in.
+    mode: usize,
+    /// The landing point: each variable's value.
+    point: Vec<TExpr>,
+    /// Which variables may be off the grid there (flowed or reset).
+    moved: Vec<bool>,
+    /// The jumps' costs.
+    cost: TExpr,
+}
+
+/// Every sequence of jumps from `point` in mode `mi`: none (when no jump guard holds there) or
+/// a jump whose guard holds followed by the sequences from its landing point.
+fn jump_paths(
+    model: &Model,
+    mi: usize,
+    point: Vec<TExpr>,
+    moved: Vec<bool>,
+    depth: usize,
+) -> Vec<JumpPath> {
+    let at = |e: &TExpr, p: &[TExpr]| flow::substitute(e, &|i| Some(p[i].clone()), &[]);
+    let mode = &model.modes[mi];
+    let holds: Vec<TExpr> = mode
+        .jumps
+        .iter()
+        .map(|j| at(j.guard.as_ref().unwrap_or(&boolean(true)), &point))
+        .collect();
+    let none = holds
+        .iter()
+        .cloned()
+        .fold(boolean(true), |acc, h| and(acc, not(h)));
+    let mut out = vec![JumpPath {
+        suffix: String::new(),
+        guard: none,
+        mode: mi,
+        point: point.clone(),
+        moved: moved.clone(),
+        cost: real(0.0),
+    }];
+    if depth >= MAX_JUMP_CHAIN {
+        return out;
+    }
+    for (j, h) in mode.jumps.iter().zip(holds) {
+        let mut landing = point.clone();
+        let mut landed_moved = moved.clone();
+        for (v, u) in &j.resets {
+            if let Update::Expr(e) = u {
+                landing[*v] = at(e, &point);
+                landed_moved[*v] = true;
+            }
+        }
+        let cost = j.cost.as_ref().map_or(real(0.0), |c| at(c, &point));
+        for sub in jump_paths(model, j.target, landing, landed_moved, depth + 1) {
+            out.push(JumpPath {
+                suffix: format!(":jump:{}{}", j.name, sub.suffix),
+                guard: and(h.clone(), sub.guard),
+                mode: sub.mode,
+                point: sub.point,
+                moved: sub.moved,
+                cost: add(cost.clone(), sub.cost),
+            });
+        }
+    }
+    out
+}
+
 /// One choice per combination of control levels: a flow step of length `dt`, interpolated.
 fn flow_choices(
     model: &Model,
@@ -634,33 +854,9 @@ fn flow_choices(
             })
             .collect();
         let end = flow::integrate(model.solve.scheme, values, &rhs, dt);
-        let mut guard = boolean(true);
-        for &(v, a) in &flowing {
-            guard = and(guard, in_interval(&end[v], a));
-        }
-        if let Some(inv) = &mode.invariant {
-            guard = and(guard, flow::substitute(inv, &|i| Some(end[i].clone()), &[]));
-        }
         let running = mode.running.as_ref().map_or(real(0.0), |r| coords(r, &ctl));
-        let branches = flow::corners(&flowing, &end)
-            .into_iter()
-            .map(|c| {
-                let mut updates: Vec<TExpr> = (0..reals.len())
-                    .map(|i| TExpr {
-                        kind: TExprKind::State(i),
-                        ty: Type::Int,
-                        span: Span::default(),
-                    })
-                    .collect();
-                for (i, idx) in c.indices {
-                    updates[i] = idx;
-                }
-                BranchIr {
-                    probability: c.weight,
-                    to_mode: mi,
-                    updates,
-                }
-            })
+        let moved: Vec<bool> = (0..reals.len())
+            .map(|i| flowing.iter().any(|(v, _)| *v == i))
             .collect();
         let name = if controls.is_empty() {
             "flow".to_string()
@@ -671,16 +867,63 @@ fn flow_choices(
                 .collect::<Vec<_>>()
                 .join(",")
         };
-        choices.push(ChoiceIr {
-            name,
-            kind: ChoiceKind::Flow,
-            mode: mi,
-            guard,
-            cost: flow::mul(real(dt), running),
-            discount,
-            dynamic_probabilities: true,
-            branches,
-        });
+        // Where the step ends, the jumps whose guards hold there happen (each sequence of
+        // them is a choice of its own); without one, the end must stay in the mode's domain.
+        for path in jump_paths(model, mi, end, moved, 0) {
+            let mut guard = path.guard;
+            for (v, a) in reals
+                .iter()
+                .enumerate()
+                .filter_map(|(v, a)| a.map(|a| (v, a)))
+            {
+                if path.moved[v] {
+                    guard = and(guard, in_interval(&path.point[v], a));
+                }
+            }
+            if let Some(inv) = &model.modes[path.mode].invariant {
+                guard = and(
+                    guard,
+                    flow::substitute(inv, &|i| Some(path.point[i].clone()), &[]),
+                );
+            }
+            let axes: Vec<(usize, RealAxis)> = (0..reals.len())
+                .filter(|&i| path.moved[i])
+                .filter_map(|i| reals[i].map(|a| (i, a)))
+                .collect();
+            let branches = flow::corners(&axes, &path.point)
+                .into_iter()
+                .map(|c| {
+                    let mut updates: Vec<TExpr> = (0..reals.len())
+                        .map(|i| match reals[i] {
+                            Some(_) => TExpr {
+                                kind: TExprKind::State(i),
+                                ty: Type::Int,
+                                span: Span::default(),
+                            },
+                            None => path.point[i].clone(),
+                        })
+                        .collect();
+                    for (i, idx) in c.indices {
+                        updates[i] = idx;
+                    }
+                    BranchIr {
+                        probability: c.weight,
+                        to_mode: path.mode,
+                        updates,
+                    }
+                })
+                .collect();
+            choices.push(ChoiceIr {
+                name: format!("{name}{}", path.suffix),
+                kind: ChoiceKind::Flow,
+                mode: mi,
+                guard,
+                cost: add(flow::mul(real(dt), running.clone()), path.cost),
+                discount,
+                dynamic_probabilities: true,
+                branches,
+            });
+        }
     }
 }
 

@@ -269,6 +269,16 @@ impl Domain {
     }
 }
 
+impl StateVar {
+    /// The lowest value of an int variable (0 for a real one, whose axis holds grid indices).
+    pub fn domain_lo(&self) -> i64 {
+        match self.domain {
+            Domain::Int { lo, .. } => lo,
+            Domain::Real { .. } => 0,
+        }
+    }
+}
+
 /// A control input.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Control {
