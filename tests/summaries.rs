@@ -1,0 +1,69 @@
+//! Every example solves with `hybridc run` and no flags; its summary (states, choices,
+//! iterations, the value at its start states, rounded) is pinned in a snapshot. Regression
+//! pins: the peg's values are verified by hand and by Storm (tests/peg.rs, tests/storm), the
+//! slip grid's by Storm, the flow discretization against an analytic solution
+//! (tests/accuracy.rs); the gearbox's, thermostat's, bouncing ball's and stairs' by review of
+//! their policies (docs/examples.md).
+
+use std::process::Command;
+
+fn summary(example: &str) -> String {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out");
+    let r = Command::new(env!("CARGO_BIN_EXE_hybridc"))
+        .args([
+            "run",
+            &format!("examples/{example}.hyb"),
+            "--out",
+            &out.display().to_string(),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("runs");
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{example}: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("summary.json")).expect("summary.json"),
+    )
+    .expect("json");
+    let mut text = format!(
+        "states {}\nchoices {}\nmethod {}\niterations {}\nconverged {}\n",
+        json["states"], json["choices"], json["method"], json["iterations"], json["converged"]
+    );
+    let starts = json["start"].as_array().expect("start states");
+    let values: Vec<f64> = starts.iter().filter_map(|s| s["value"].as_f64()).collect();
+    let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
+    text += &format!(
+        "start states {}\nmean start value {:.6e}\n",
+        starts.len(),
+        mean
+    );
+    for s in starts.iter().take(3) {
+        text += &format!(
+            "  {} = {:.6e}\n",
+            s["state"].as_str().unwrap_or("?"),
+            s["value"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    text
+}
+
+#[test]
+fn every_example_solves_and_its_summary_is_pinned() {
+    for example in [
+        "peg_in_hole",
+        "slip_grid",
+        "thermostat",
+        "bouncing_ball",
+        "gearbox",
+        "stairs",
+    ] {
+        let mut settings = insta::Settings::clone_current();
+        settings.set_prepend_module_to_snapshot(false);
+        settings.bind(|| insta::assert_snapshot!(format!("{example}__summary"), summary(example)));
+    }
+}
