@@ -49,6 +49,13 @@ enum Command {
         #[command(flatten)]
         learn: crate::learn::LearnArgs,
     },
+    /// Roll the computed policy through the true continuous dynamics from a point.
+    Simulate {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        simulate: crate::simulate::SimulateArgs,
+    },
     /// Export the discretized model (PRISM language) for a model checker.
     Export {
         /// The format (`prism`).
@@ -105,6 +112,7 @@ pub fn main() -> i32 {
         Command::Emit { stage, model } => emit(stage, &model),
         Command::Run { model, solve } => crate::run::run(&model, &solve),
         Command::Learn { model, learn } => crate::learn::learn(&model, &learn),
+        Command::Simulate { model, simulate } => crate::simulate::run(&model, &simulate),
         Command::Export {
             format: ExportFormat::Prism,
             model,

@@ -7,6 +7,7 @@
 mod cli;
 mod learn;
 mod run;
+mod simulate;
 
 fn main() {
     // The front end recurses over expressions; a large stack keeps deep (but bounded) input

@@ -195,3 +195,67 @@ fn a_negative_cost_loop_without_discount_is_reported_as_divergence() {
         "{err}"
     );
 }
+
+fn simulate(args: &[&str]) -> (f64, f64, String) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out");
+    let o = out.display().to_string();
+    let mut all = vec!["simulate"];
+    all.extend_from_slice(args);
+    all.extend(["--out", &o]);
+    let r = hybridc(&all);
+    let text = String::from_utf8_lossy(&r.stdout).into_owned();
+    assert_eq!(r.status.code(), Some(0), "{}{}", text, stderr(&r));
+    let field = |key: &str| -> f64 {
+        text.lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split_whitespace().nth(if key == "total" { 2 } else { 1 }))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(f64::NAN)
+    };
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
+    (field("total"), field("value"), csv)
+}
+
+/// The gearbox from rest: the policy rolled through the true dynamics takes about as long as
+/// the value function says (both 14.9 s), shifting up where the plan does.
+#[test]
+fn simulating_the_gearbox_agrees_with_its_value_function() {
+    let (total, value, csv) = simulate(&["examples/gearbox.hyb", "--from", "x=0,v=0,mode=gear1"]);
+    assert!(
+        (total - value).abs() / value < 0.01,
+        "simulated {total}, value {value}"
+    );
+    assert!(csv.starts_with("t,mode,x,v,u,event,cost\n"), "{csv}");
+    assert!(
+        csv.contains(",switch:shift_up,") && csv.contains(",target,"),
+        "{csv}"
+    );
+}
+
+/// The bouncing ball from three heights: the simulated discounted cost of the continuous
+/// dynamics is within the discretization error (here under 15%) of the value function.
+#[test]
+fn simulating_the_bouncing_ball_agrees_with_its_value_function() {
+    for h in ["1", "2", "3"] {
+        let (total, value, csv) = simulate(&[
+            "examples/bouncing_ball.hyb",
+            "--from",
+            &format!("h={h},v=0"),
+            "--steps",
+            "2000",
+        ]);
+        assert!(
+            (total - value).abs() / value < 0.15,
+            "h={h}: simulated {total}, value {value}"
+        );
+        assert!(csv.contains(",jump:"), "the ball bounces");
+    }
+}
+
+#[test]
+fn simulate_reports_a_bad_start_point() {
+    let o = hybridc(&["simulate", "examples/gearbox.hyb", "--from", "x=0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("missing: v"), "{}", stderr(&o));
+}

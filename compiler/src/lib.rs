@@ -22,6 +22,7 @@ pub mod model;
 pub mod parser;
 pub mod prism;
 pub mod render;
+pub mod simulate;
 pub mod span;
 
 use diagnostic::Diagnostic;
