@@ -7,7 +7,10 @@ use hybridc_compiler::{
     check::Override, estimate, front_end, interp::Interpreter, jit::CompiledKernel, lower,
     model::Use,
 };
-use hybridc_runtime::{Model, reference::SlipGrid};
+use hybridc_runtime::{
+    Model,
+    reference::{DoubleIntegrator, SlipGrid},
+};
 use std::time::Instant;
 
 /// One in-place Gauss-Seidel sweep of a whole model at a time, timed.
@@ -54,32 +57,25 @@ impl<'m> Sweeper<'m> {
     }
 }
 
-fn main() {
-    let n: usize = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(300);
-    let source = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/slip_grid.hyb"
-    ))
-    .expect("example");
-    let set = [Override {
-        name: "N".into(),
-        value: n.to_string(),
-    }];
-    let model = front_end(&source, &set, estimate::DEFAULT_BUDGET)
+fn compiled(file: &str, set: &[Override]) -> (CompiledKernel, Interpreter) {
+    let source =
+        std::fs::read_to_string(format!("{}/{file}", env!("CARGO_MANIFEST_DIR"))).expect("model");
+    let model = front_end(&source, set, estimate::DEFAULT_BUDGET)
         .model
         .expect("checks");
     let ir = lower::lower(&model, Use::Actions).expect("lowers");
-    let compiled = CompiledKernel::compile(ir.clone()).expect("compiles");
-    let interp = Interpreter::new(ir);
-    let hand = SlipGrid { n };
+    (
+        CompiledKernel::compile(ir.clone()).expect("compiles"),
+        Interpreter::new(ir),
+    )
+}
+
+fn compare(title: &str, hand: &dyn Model, compiled: &dyn Model, interp: &dyn Model) {
     // The kernels take turns sweep by sweep, so that both see the same machine load.
     let (mut h, mut j, mut i) = (
-        Sweeper::new(&hand),
-        Sweeper::new(&compiled),
-        Sweeper::new(&interp),
+        Sweeper::new(hand),
+        Sweeper::new(compiled),
+        Sweeper::new(interp),
     );
     for k in 0..41 {
         h.sweep(k % 2 == 0);
@@ -90,8 +86,8 @@ fn main() {
     }
     let (t_hand, t_jit, t_interp) = (h.median(), j.median(), i.median());
     println!(
-        "slip grid {n}x{n} ({} states), median of 41 interleaved Gauss-Seidel sweeps (interpreter: 6):",
-        n * n
+        "{title} ({} states), median of 41 interleaved Gauss-Seidel sweeps (interpreter: 6):",
+        hand.num_states()
     );
     println!("  hand-written Rust kernel  {:8.3} ms", t_hand * 1e3);
     println!(
@@ -103,5 +99,43 @@ fn main() {
         "  reference interpreter     {:8.3} ms   JIT speed-up over it: {:.1}x",
         t_interp * 1e3,
         t_interp / t_jit
+    );
+}
+
+fn main() {
+    let n: usize = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(300);
+    let set = [Override {
+        name: "N".into(),
+        value: n.to_string(),
+    }];
+    let (jit, interp) = compiled("examples/slip_grid.hyb", &set);
+    compare(
+        &format!("slip grid {n}x{n}"),
+        &SlipGrid { n },
+        &jit,
+        &interp,
+    );
+    // The 2-D flow model: the same grid spacing ratio as bench/double_integrator.hyb.
+    let m = n + 1;
+    let dt = 4.0 / (m - 1) as f64;
+    let set = [
+        Override {
+            name: "N".into(),
+            value: m.to_string(),
+        },
+        Override {
+            name: "DT".into(),
+            value: format!("{dt}"),
+        },
+    ];
+    let (jit, interp) = compiled("bench/double_integrator.hyb", &set);
+    compare(
+        &format!("double integrator {m}x{m} (flows, interpolation)"),
+        &DoubleIntegrator { n: m, dt },
+        &jit,
+        &interp,
     );
 }

@@ -155,7 +155,14 @@ pub fn call(f: Func, args: &[Value], mode: Arith) -> Result<Value, EvalError> {
             )));
         }
         (Func::Clamp, [Int(x), Int(lo), Int(hi)]) => Int((*x).max(*lo).min(*hi)),
-        (Func::Clamp, [Real(x), Real(lo), Real(hi)]) => Real(x.max(*lo).min(*hi)),
+        // By comparisons (a NaN stays NaN), exactly as the compiled kernels do it.
+        (Func::Clamp, [Real(x), Real(lo), Real(hi)]) => Real(if *x < *lo {
+            *lo
+        } else if *x > *hi {
+            *hi
+        } else {
+            *x
+        }),
         (Func::Sign, [Int(x)]) => Int(x.signum()),
         (Func::Sign, [Real(x)]) => Real(if *x > 0.0 {
             1.0

@@ -572,8 +572,11 @@ impl<'a> Gen<'a> {
                 self.b.ins().smin(lo, a[2])
             }
             (Func::Clamp, false) => {
-                let lo = self.call2("hyb_fmax", a[0], a[1]);
-                self.call2("hyb_fmin", lo, a[2])
+                // if x < lo then lo else if x > hi then hi else x (as `eval::call`).
+                let below = self.b.ins().fcmp(FloatCC::LessThan, a[0], a[1]);
+                let above = self.b.ins().fcmp(FloatCC::GreaterThan, a[0], a[2]);
+                let upper = self.b.ins().select(above, a[2], a[0]);
+                self.b.ins().select(below, a[1], upper)
             }
             (Func::Sign, true) => {
                 let zero = self.iconst(0);

@@ -662,7 +662,7 @@ fn lower_switch(
             guard,
             cost: rw(&sw.cost.clone().unwrap_or(real(0.0))),
             discount: 1.0,
-            dynamic_probabilities: !moved.is_empty(),
+            dynamic_probabilities: false,
             branches,
         });
         // The next combination (the last variable varying fastest).
@@ -920,7 +920,8 @@ fn flow_choices(
                 guard,
                 cost: add(flow::mul(real(dt), running.clone()), path.cost),
                 discount,
-                dynamic_probabilities: true,
+                // Interpolation weights are non-negative and sum to 1 by construction.
+                dynamic_probabilities: false,
                 branches,
             });
         }

@@ -172,3 +172,144 @@ impl Model for SlipGrid {
         format!("(x={}, y={})", state / self.n, state % self.n)
     }
 }
+
+/// A hand-written semi-Lagrangian kernel of the minimum-time double integrator
+/// `x' = v, v' = u`, `u in {-1, 0, 1}`, on an `n x n` grid over `[-1, 1]^2` (index
+/// `i * n + j` for `x = -1 + i h`, `v = -1 + j h`), one Euler step of length `dt` per choice
+/// with bilinear interpolation, cost `dt` per step, undiscounted; the target is
+/// `|x| <= 0.05 && |v| <= 0.05`. A step whose end leaves the square is not allowed. It is the
+/// limit that the compiled kernel of `bench/double_integrator.hyb` is measured against.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DoubleIntegrator {
+    /// Grid points per axis (at least 2).
+    pub n: usize,
+    /// Time step.
+    pub dt: f64,
+}
+
+impl DoubleIntegrator {
+    fn h(&self) -> f64 {
+        2.0 / (self.n - 1) as f64
+    }
+
+    fn coords(&self, s: usize) -> (f64, f64) {
+        let h = self.h();
+        (
+            -1.0 + h * (s / self.n) as f64,
+            -1.0 + h * (s % self.n) as f64,
+        )
+    }
+
+    fn is_target(&self, s: usize) -> bool {
+        let (x, v) = self.coords(s);
+        x.abs() <= 0.05 && v.abs() <= 0.05
+    }
+
+    /// The four interpolation corners `(state, weight)` of the step's end, if inside.
+    #[inline(always)]
+    fn corners(&self, x: f64, v: f64, u: f64) -> Option<[(usize, f64); 4]> {
+        let (x1, v1) = (x + self.dt * v, v + self.dt * u);
+        if !((-1.0..=1.0).contains(&x1) && (-1.0..=1.0).contains(&v1)) {
+            return None;
+        }
+        let inv_h = (self.n - 1) as f64 / 2.0;
+        let (gx, gv) = ((x1 + 1.0) * inv_h, (v1 + 1.0) * inv_h);
+        let ix = (gx.floor() as usize).min(self.n - 2);
+        let iv = (gv.floor() as usize).min(self.n - 2);
+        let wx = (gx - ix as f64).clamp(0.0, 1.0);
+        let wv = (gv - iv as f64).clamp(0.0, 1.0);
+        let s = ix * self.n + iv;
+        Some([
+            (s, (1.0 - wx) * (1.0 - wv)),
+            (s + self.n, wx * (1.0 - wv)),
+            (s + 1, (1.0 - wx) * wv),
+            (s + self.n + 1, wx * wv),
+        ])
+    }
+}
+
+impl Model for DoubleIntegrator {
+    fn num_states(&self) -> usize {
+        self.n * self.n
+    }
+
+    fn num_choices(&self) -> usize {
+        3
+    }
+
+    fn objective(&self) -> Objective {
+        Objective::Minimize
+    }
+
+    fn terminal(&self, state: usize) -> Option<f64> {
+        self.is_target(state).then_some(0.0)
+    }
+
+    fn successors(
+        &self,
+        state: usize,
+        choice: u32,
+        out: &mut Vec<(usize, f64)>,
+    ) -> Result<Option<Step>, ModelError> {
+        out.clear();
+        if choice >= 3 || state >= self.num_states() || self.is_target(state) {
+            return Ok(None);
+        }
+        let (x, v) = self.coords(state);
+        let Some(c) = self.corners(x, v, f64::from(choice) - 1.0) else {
+            return Ok(None);
+        };
+        out.extend_from_slice(&c);
+        Ok(Some(Step {
+            cost: self.dt,
+            discount: 1.0,
+        }))
+    }
+
+    fn update_block(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        forward: bool,
+    ) -> Result<f64, ModelError> {
+        let len = values.len();
+        let mut residual = 0.0f64;
+        for step in 0..len {
+            let i = if forward { step } else { len - 1 - step };
+            let s = first + i;
+            let old = values[i];
+            let (new, best) = if self.is_target(s) {
+                (0.0, NO_CHOICE)
+            } else {
+                let (x, v) = self.coords(s);
+                let mut best = (f64::INFINITY, NO_CHOICE);
+                for c in 0..3u32 {
+                    let Some(corners) = self.corners(x, v, f64::from(c) - 1.0) else {
+                        continue;
+                    };
+                    let mut acc = 0.0;
+                    for (t, p) in corners {
+                        let val = if in_place && t.wrapping_sub(first) < len {
+                            values[t - first]
+                        } else {
+                            read[t]
+                        };
+                        acc += if p == 0.0 { 0.0 } else { p * val };
+                    }
+                    let q = self.dt + acc;
+                    if best.1 == NO_CHOICE || q < best.0 {
+                        best = (q, c);
+                    }
+                }
+                best
+            };
+            values[i] = new;
+            policy[i] = best;
+            residual = residual.max(relative_change(new, old));
+        }
+        Ok(residual)
+    }
+}
