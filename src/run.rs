@@ -169,6 +169,9 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         None => kernel.as_ref(),
     };
     let compile_s = t1.elapsed().as_secs_f64();
+    for w in lower::dt_warnings(&model, &ir) {
+        eprintln!("warning: {w}");
+    }
 
     let bar = progress_bar();
     let mut options = SolveOptions {
@@ -323,6 +326,17 @@ fn report(
             " (compiled kernel)"
         }
     );
+    if let Some(dt) = ir.dt {
+        let _ = writeln!(
+            out,
+            "dt         {dt}{}",
+            if model.solve.dt.is_some() {
+                ""
+            } else {
+                " (chosen: the fastest flow crosses two cells per step)"
+            }
+        );
+    }
     let _ = writeln!(out, "iterations {} ({} sweeps)", sol.iterations, sol.sweeps);
     let _ = writeln!(out, "residual   {:.3e}", sol.residual);
     let _ = writeln!(
@@ -441,6 +455,7 @@ fn write_outputs(
         "choices": choices,
         "method": sol.method.to_string(),
         "iterations": sol.iterations,
+        "dt": ir.dt,
         "sweeps": sol.sweeps,
         "residual": sol.residual,
         "converged": sol.converged,

@@ -259,3 +259,15 @@ fn simulate_reports_a_bad_start_point() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("missing: v"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_dt_that_moves_less_than_a_cell_is_warned_about_and_the_dt_is_printed() {
+    let o = hybridc(&["run", "examples/gearbox.hyb"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(
+        stderr(&o).contains("only 0.80 cells per step"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("dt         0.1"));
+}

@@ -190,6 +190,16 @@ pub fn eval(e: &TExpr, b: &[Interval]) -> Interval {
                 Interval::all()
             }
         }
+        TExprKind::Binary(BinOp::Pow, x, y) if matches!(y.kind, TExprKind::Real(n) if n == 2.0) => {
+            let v = eval(x, b);
+            let m = v.lo.abs().max(v.hi.abs());
+            let lo = if v.lo <= 0.0 && v.hi >= 0.0 {
+                0.0
+            } else {
+                v.lo.abs().min(v.hi.abs())
+            };
+            Interval::closed(lo * lo, m * m)
+        }
         TExprKind::If(_, x, y) => eval(x, b).join(eval(y, b)),
         TExprKind::Call(Func::Abs, a) => {
             let v = eval(&a[0], b);

@@ -930,24 +930,35 @@ fn flow_choices(
 
 /// The time step: the `dt` setting, or one that lets the fastest flow cross two cells per
 /// step (bounded over the state box for every control level).
+/// The fastest speed of each real axis's flow over the state box, at any control level
+/// (infinite where interval arithmetic cannot bound it).
+fn flow_speeds(model: &Model, reals: &[Option<RealAxis>]) -> Vec<f64> {
+    let domain = crate::interval::domain_box(model);
+    let mut fastest = vec![0.0f64; reals.len()];
+    for (mi, mode) in model.modes.iter().enumerate() {
+        for ctl in combinations(&mode_controls(model, mi), model.controls.len()) {
+            for (v, e) in &mode.flow {
+                let rate = crate::interval::eval(&flow::substitute(e, &|_| None, &ctl), &domain);
+                fastest[*v] = fastest[*v].max(rate.lo.abs().max(rate.hi.abs()));
+            }
+        }
+    }
+    fastest
+}
+
+/// The time step: the `dt` setting, or one that lets the fastest flow cross two cells per
+/// step (bounded over the state box for every control level).
 fn flow_dt(model: &Model, reals: &[Option<RealAxis>]) -> Result<f64, LowerError> {
     if let Some(dt) = model.solve.dt {
         return Ok(dt);
     }
-    let domain = crate::interval::domain_box(model);
-    let mut best = f64::INFINITY;
-    for (mi, mode) in model.modes.iter().enumerate() {
-        for ctl in combinations(&mode_controls(model, mi), model.controls.len()) {
-            for (v, e) in &mode.flow {
-                let Some(a) = reals[*v] else { continue };
-                let rate = crate::interval::eval(&flow::substitute(e, &|_| None, &ctl), &domain);
-                let fastest = rate.lo.abs().max(rate.hi.abs());
-                if fastest.is_finite() && fastest > 0.0 {
-                    best = best.min(2.0 * a.step / fastest);
-                }
-            }
-        }
-    }
+    let best = flow_speeds(model, reals)
+        .iter()
+        .zip(reals)
+        .filter_map(|(speed, a)| a.map(|a| (speed, a)))
+        .filter(|(speed, _)| speed.is_finite() && **speed > 0.0)
+        .map(|(speed, a)| 2.0 * a.step / speed)
+        .fold(f64::INFINITY, f64::min);
     if best.is_finite() {
         Ok(best)
     } else {
@@ -956,6 +967,30 @@ fn flow_dt(model: &Model, reals: &[Option<RealAxis>]) -> Result<f64, LowerError>
             span: Span::default(),
         })
     }
+}
+
+/// Warnings about a `dt` setting whose fastest step moves less than one cell along an axis
+/// (interpolation then smears the value: on minimum-time problems a one-cell step can cost
+/// over 10% of accuracy).
+pub fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
+    let (Some(dt), Some(_)) = (ir.dt, model.solve.dt) else {
+        return Vec::new();
+    };
+    let reals: Vec<Option<RealAxis>> = ir.layout.axes.iter().map(|a| a.real).collect();
+    flow_speeds(model, &reals)
+        .iter()
+        .zip(&ir.layout.axes)
+        .filter_map(|(speed, a)| {
+            let r = a.real?;
+            let cells = dt * speed / r.step;
+            (speed.is_finite() && *speed > 0.0 && cells < 1.0).then(|| {
+                format!(
+                    "dt {dt} moves the fastest flow of `{}` only {cells:.2} cells per step; a step of under a cell smears the value by interpolation (without `dt` the step crosses two cells)",
+                    a.name
+                )
+            })
+        })
+        .collect()
 }
 
 fn lower_behaviors(model: &Model, choices: &[ChoiceIr]) -> Result<Vec<BehaviorIr>, LowerError> {
