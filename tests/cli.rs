@@ -271,3 +271,20 @@ fn a_dt_that_moves_less_than_a_cell_is_warned_about_and_the_dt_is_printed() {
     );
     assert!(String::from_utf8_lossy(&o.stdout).contains("dt         0.1"));
 }
+
+#[test]
+fn a_flow_that_produces_nan_names_the_expression_and_the_point() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(
+        dir.path(),
+        "nanflow.hyb",
+        b"system s\nstate x: real in [0, 1]\ncontrol u in {0, 1}\ndiscount rate 1\nflow { x' = sqrt(x - 0.5) * u - 0.1 }\ncost x\nsolve { grid x: 11; dt 0.1 }\n",
+    );
+    let o = hybridc(&["run", &p]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("flow step") && err.contains("sqrt") && err.contains("(x=0)"),
+        "{err}"
+    );
+}

@@ -214,18 +214,26 @@ impl Interpreter {
         let (mode, vars) = ir.layout.decode(state as u64);
         let at = ir.layout.state_name(state as u64);
         let m = &ir.model;
-        let bad = |e: &TExpr| -> Option<String> {
-            let mut found = None;
-            e.visit(&mut |x| {
-                if found.is_none()
-                    && let Ok(Value::Real(v)) = eval_expr(x, &vars)
-                    && !v.is_finite()
-                {
-                    found = Some(print_texpr(m, x));
-                }
-            });
-            found
-        };
+        // The innermost sub-expression that is not a finite number (its operands are): the
+        // one that produced it, such as `sqrt((x - 0.5))`.
+        fn origin(m: &crate::model::Model, e: &TExpr, vars: &[i64]) -> Option<String> {
+            let mut children: Vec<&TExpr> = Vec::new();
+            match &e.kind {
+                TExprKind::ToReal(a) | TExprKind::Unary(_, a) => children.push(a),
+                TExprKind::Binary(_, a, b) => children.extend([a.as_ref(), b.as_ref()]),
+                TExprKind::If(c, a, b) => children.extend([c.as_ref(), a.as_ref(), b.as_ref()]),
+                TExprKind::Call(_, args) => children.extend(args.iter()),
+                _ => {}
+            }
+            if let Some(found) = children.iter().find_map(|c| origin(m, c, vars)) {
+                return Some(found);
+            }
+            match eval_expr(e, vars) {
+                Ok(Value::Real(v)) if !v.is_finite() => Some(print_texpr(m, e)),
+                _ => None,
+            }
+        }
+        let bad = |e: &TExpr| origin(m, e, &vars);
         let mode_ir = &ir.modes[mode];
         if let Some(e) = bad(&mode_ir.terminal) {
             return self.err(
@@ -252,10 +260,14 @@ impl Interpreter {
                     return self.err(
                         state,
                         choice,
-                        format!(
-                            "the probability `{e}` of `{}` is not a finite number at {at}",
-                            ch.name
-                        ),
+                        if ch.kind == crate::lower::ChoiceKind::Flow {
+                            format!(
+                                "the flow step `{}` is not a finite number at {at}: `{e}` (a real variable appears there as `lo + step * real(its grid index)`)",
+                                ch.name
+                            )
+                        } else {
+                            format!("the probability `{e}` of `{}` is not a finite number at {at}", ch.name)
+                        },
                     );
                 }
                 let p = number(&b.probability, &vars).unwrap_or(f64::NAN);

@@ -688,6 +688,21 @@ fn to_real(e: TExpr) -> TExpr {
     }
 }
 
+/// `!(abs(x) < inf)`: true when `x` is NaN or infinite.
+fn not_finite(x: &TExpr) -> TExpr {
+    let abs = TExpr {
+        kind: TExprKind::Call(crate::model::Func::Abs, vec![x.clone()]),
+        ty: Type::Real,
+        span: Span::default(),
+    };
+    let lt = TExpr {
+        kind: TExprKind::Binary(BinOp::Lt, Box::new(abs), Box::new(real(f64::INFINITY))),
+        ty: Type::Bool,
+        span: Span::default(),
+    };
+    not(lt)
+}
+
 /// `lo <= x && x <= hi` of a real axis.
 fn in_interval(x: &TExpr, a: RealAxis) -> TExpr {
     let hi = a.lo + a.step * (a.points - 1) as f64;
@@ -869,6 +884,11 @@ fn flow_choices(
         };
         // Where the step ends, the jumps whose guards hold there happen (each sequence of
         // them is a choice of its own); without one, the end must stay in the mode's domain.
+        // A step whose end is not a finite number stays allowed, so that the kernels evaluate
+        // it and report the expression that failed instead of hiding it as infeasible.
+        let broken = flowing
+            .iter()
+            .fold(boolean(false), |acc, &(v, _)| or(acc, not_finite(&end[v])));
         for path in jump_paths(model, mi, end, moved, 0) {
             let mut guard = path.guard;
             for (v, a) in reals
@@ -885,6 +905,9 @@ fn flow_choices(
                     guard,
                     flow::substitute(inv, &|i| Some(path.point[i].clone()), &[]),
                 );
+            }
+            if path.suffix.is_empty() {
+                guard = or(guard, broken.clone());
             }
             let axes: Vec<(usize, RealAxis)> = (0..reals.len())
                 .filter(|&i| path.moved[i])
