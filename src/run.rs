@@ -169,7 +169,7 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         None => kernel.as_ref(),
     };
     let compile_s = t1.elapsed().as_secs_f64();
-    for w in lower::dt_warnings(&model, &ir) {
+    for w in lower::warnings(&model, &ir) {
         eprintln!("warning: {w}");
     }
 

@@ -198,9 +198,13 @@ fn compiled_termination_conditions_equal_the_interpreted_ones() {
         for s in 0..jit.num_states() {
             for blocked in [false, true] {
                 for steps in [1, 2, 7] {
-                    let compiled = behavior::Stepper::until(&jit, &ir, b, s, blocked, steps)
-                        .expect("compiled");
-                    let interpreted = behavior::Stepper::until(&interp, &ir, b, s, blocked, steps)
+                    let last = behavior::LastStep {
+                        blocked,
+                        jumped: false,
+                    };
+                    let compiled =
+                        behavior::Stepper::until(&jit, &ir, b, s, last, steps).expect("compiled");
+                    let interpreted = behavior::Stepper::until(&interp, &ir, b, s, last, steps)
                         .expect("interpreted");
                     assert_eq!(
                         compiled, interpreted,

@@ -1,6 +1,6 @@
-//! Behaviors as macro-actions: the semi-Markov model of each `repeat ACTION until COND` from
-//! each state, and the planning model that offers them beside (or instead of) the primitive
-//! choices.
+//! Behaviors as macro-actions: the semi-Markov model of each `repeat ACTION until COND` and
+//! `hold CONTROL = LAW until COND` from each state, and the planning model that offers them
+//! beside (or instead of) the primitive choices.
 //!
 //! Input: a [`KernelIr`] with its behaviors and a [`Stepper`] (the compiled kernel, or the
 //! interpreter) that enumerates one step's successors with their blocked flags. Output: for a
@@ -10,10 +10,12 @@
 //! with (a semi-MDP: `Q(s, b) = C(s, b) + D(s, b) * sum p(s'|s, b) V(s')`).
 //!
 //! Invariants and semantics:
-//! - a behavior can start where its initiation guard holds and its action is allowed; it takes
-//!   one step at a time; after each step it ends when `COND` holds (with `blocked`, `steps`,
-//!   `time` = steps, `in MODE` of that step; `jumped` is false in discrete models), when a
-//!   target is reached, or when its action is no longer allowed;
+//! - a behavior steps with the choices the lowering gave it per mode (`BehaviorIr::steps`: the
+//!   repeated action, or the flow steps of a feedback law, whose guards exclude each other),
+//!   taking the first allowed; it can start where its initiation guard holds and it has a
+//!   step; after each step it ends when `COND` holds (with `blocked`, `jumped`, `steps`,
+//!   `time` = steps times the step's time, `in MODE` of that step), when a target is reached,
+//!   or when it has no step any more;
 //! - the model is exact: the distribution over the states where the behavior is still running
 //!   is propagated step by step (a deterministic behavior is a plain roll-out); only mass below
 //!   1e-15 of the start's is dropped, which bounds the error of a probabilistic behavior that
@@ -54,7 +56,35 @@ pub fn pick<T: Copy>(branches: impl Iterator<Item = (T, f64)>, u: f64) -> Option
     chosen
 }
 
-/// A model that can enumerate one step with the blocked flag of each branch.
+/// What the condition terms `blocked` and `jumped` see of the step just taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct LastStep {
+    /// The branch taken was blocked.
+    pub blocked: bool,
+    /// The step ended with an autonomous jump.
+    pub jumped: bool,
+}
+
+/// The step behavior `which` takes at `state`: the first of its step choices allowed there
+/// (`(choice id, step)`, with the successors in `out`), or `None` where it has none.
+pub fn behavior_step(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    which: usize,
+    state: usize,
+    out: &mut Vec<(usize, f64, bool)>,
+) -> Result<Option<(usize, Step)>, ModelError> {
+    let (mode, _) = ir.layout.decode(state as u64);
+    for &c in &ir.behaviors[which].steps[mode] {
+        if let Some(step) = sim.successors_blocked(state, c as u32, out)? {
+            return Ok(Some((c, step)));
+        }
+    }
+    Ok(None)
+}
+
+/// A model that can enumerate one step with the blocked flag of each branch. Its choice ids
+/// include the steps of `hold` behaviors (after the primitive choices).
 pub trait Stepper: Model {
     /// Successors `(state, probability, blocked)` of `(state, choice)`.
     fn successors_blocked(
@@ -64,22 +94,23 @@ pub trait Stepper: Model {
         out: &mut Vec<(usize, f64, bool)>,
     ) -> Result<Option<Step>, ModelError>;
 
-    /// Whether behavior `b` of `ir` ends at `state` after a step (blocked or not), `steps`
-    /// steps in (its `until` only; targets and disallowed actions are the caller's).
+    /// Whether behavior `b` of `ir` ends at `state` after a step (blocked or not, with or
+    /// without a jump), `steps` steps in (its `until` only; targets and disallowed steps are
+    /// the caller's).
     fn until(
         &self,
         ir: &KernelIr,
         b: usize,
         state: usize,
-        blocked: bool,
+        last: LastStep,
         steps: u64,
     ) -> Result<bool, ModelError> {
         let (mode, vars) = ir.layout.decode(state as u64);
         let cond = Conditions {
-            blocked,
-            jumped: false,
+            blocked: last.blocked,
+            jumped: last.jumped,
             steps: steps as i64,
-            time: steps as f64,
+            time: steps as f64 * ir.behaviors[b].step_time,
             mode,
         };
         holds(&ir.behaviors[b].until, &vars, Some(&cond)).map_err(|message| ModelError {
@@ -116,13 +147,14 @@ impl Stepper for CompiledKernel {
 
     fn until(
         &self,
-        _ir: &KernelIr,
+        ir: &KernelIr,
         b: usize,
         state: usize,
-        blocked: bool,
+        last: LastStep,
         steps: u64,
     ) -> Result<bool, ModelError> {
-        Ok(CompiledKernel::until(self, b, state, blocked, steps))
+        let time = steps as f64 * ir.behaviors[b].step_time;
+        Ok(CompiledKernel::until(self, b, state, last, steps, time))
     }
 }
 
@@ -175,14 +207,8 @@ pub fn macro_step(
     let (mode, vars) = ir.layout.decode(start as u64);
     let exists = holds(&ir.modes[mode].exists, &vars, None).map_err(|m| fail(start, m))?;
     let can_start = exists && holds(&b.guard, &vars, None).map_err(|m| fail(start, m))?;
-    let Some(first_action) = b.action[mode].filter(|_| can_start) else {
-        return Ok(None);
-    };
     let mut buf = Vec::new();
-    if sim
-        .successors_blocked(start, first_action as u32, &mut buf)?
-        .is_none()
-    {
+    if !can_start || behavior_step(sim, ir, which, start, &mut buf)?.is_none() {
         return Ok(None);
     }
     let mut running: BTreeMap<usize, f64> = BTreeMap::from([(start, 1.0)]);
@@ -192,16 +218,12 @@ pub fn macro_step(
         let mut next: BTreeMap<usize, f64> = BTreeMap::new();
         let mut step_discount = 1.0;
         for (&t, &mass) in &running {
-            let (mode_t, _) = ir.layout.decode(t as u64);
-            let step = match b.action[mode_t] {
-                Some(a) => sim.successors_blocked(t, a as u32, &mut buf)?,
-                None => None,
-            };
-            let Some(step) = step else {
-                // The action is not allowed here any more: the behavior ends before stepping.
+            let Some((c, step)) = behavior_step(sim, ir, which, t, &mut buf)? else {
+                // No step is allowed here any more: the behavior ends before stepping.
                 *ends.entry(t).or_insert(0.0) += weight * mass;
                 continue;
             };
+            let jumped = ir.choice(c).is_some_and(|c| c.jumped);
             step_discount = step.discount;
             cost += weight * mass * step.cost;
             steps += mass;
@@ -210,7 +232,8 @@ pub fn macro_step(
                     continue;
                 }
                 let m = mass * p;
-                let done = sim.terminal(u).is_some() || sim.until(ir, which, u, blocked, k)?;
+                let last = LastStep { blocked, jumped };
+                let done = sim.terminal(u).is_some() || sim.until(ir, which, u, last, k)?;
                 if done {
                     *ends.entry(u).or_insert(0.0) += weight * step.discount * m;
                 } else {

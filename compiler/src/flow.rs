@@ -115,6 +115,29 @@ pub fn substitute(
     }
 }
 
+/// Replaces every occurrence of control `j` by `with` (a feedback law, already over grid
+/// indices).
+pub fn replace_control(e: &TExpr, j: usize, with: &TExpr) -> TExpr {
+    let rec = |x: &TExpr| Box::new(replace_control(x, j, with));
+    let kind = match &e.kind {
+        TExprKind::Control(k) if *k == j => return with.clone(),
+        TExprKind::ToReal(a) => TExprKind::ToReal(rec(a)),
+        TExprKind::Unary(op, a) => TExprKind::Unary(*op, rec(a)),
+        TExprKind::Binary(op, a, b) => TExprKind::Binary(*op, rec(a), rec(b)),
+        TExprKind::If(c, a, b) => TExprKind::If(rec(c), rec(a), rec(b)),
+        TExprKind::Call(f, args) => TExprKind::Call(
+            *f,
+            args.iter().map(|x| replace_control(x, j, with)).collect(),
+        ),
+        other => other.clone(),
+    };
+    TExpr {
+        kind,
+        ty: e.ty,
+        span: e.span,
+    }
+}
+
 /// One flow step of length `dt` from the point `x` (one expression per state variable; int
 /// variables stay): the end point under `scheme`. `rhs[v]` is the derivative of variable `v`
 /// (`None`: 0), with the controls already substituted.

@@ -156,7 +156,9 @@ impl Interpreter {
     fn evaluate(&self, state: usize, c: usize) -> Result<Option<Evaluated>, ModelError> {
         let ir = &self.ir;
         let (mode, vars) = ir.layout.decode(state as u64);
-        let choice = &ir.choices[c];
+        let Some(choice) = ir.choice(c) else {
+            return Ok(None);
+        };
         if choice.mode != mode {
             return Ok(None);
         }
@@ -242,8 +244,7 @@ impl Interpreter {
                 format!("the terminal value `{e}` is not a finite number at {at}"),
             );
         }
-        if let Some(c) = choice {
-            let ch = &ir.choices[c as usize];
+        if let Some(ch) = choice.and_then(|c| ir.choice(c as usize)) {
             if let Some(e) = bad(&ch.cost) {
                 return self.err(
                     state,
@@ -330,7 +331,11 @@ impl Model for Interpreter {
         out: &mut Vec<(usize, f64)>,
     ) -> Result<Option<Step>, ModelError> {
         out.clear();
-        if !self.state_exists(state)? || self.terminal_value(state)?.is_some() {
+        // The steps of `hold` behaviors are not choices of their own.
+        if choice as usize >= self.ir.choices.len()
+            || !self.state_exists(state)?
+            || self.terminal_value(state)?.is_some()
+        {
             return Ok(None);
         }
         match self.evaluate(state, choice as usize)? {
@@ -412,8 +417,7 @@ impl Model for Interpreter {
 
     fn choice_name(&self, choice: u32) -> String {
         self.ir
-            .choices
-            .get(choice as usize)
+            .choice(choice as usize)
             .map_or_else(|| format!("choice {choice}"), |c| c.name.clone())
     }
 

@@ -219,6 +219,20 @@ pub fn eval(e: &TExpr, b: &[Interval]) -> Interval {
                 Interval::closed(x.lo.max(y.lo), x.hi.max(y.hi))
             }
         }
+        TExprKind::Call(Func::Clamp, a) => {
+            // clamp(x, l, h) = min(max(x, l), h).
+            let (x, l, h) = (eval(&a[0], b), eval(&a[1], b), eval(&a[2], b));
+            let m = Interval::closed(x.lo.max(l.lo), x.hi.max(l.hi));
+            Interval::closed(m.lo.min(h.lo), m.hi.min(h.hi))
+        }
+        TExprKind::Call(Func::Floor, a) => {
+            let v = eval(&a[0], b);
+            Interval::closed(v.lo.floor(), v.hi.floor())
+        }
+        TExprKind::Call(Func::Ceil, a) | TExprKind::Call(Func::Round, a) => {
+            let v = eval(&a[0], b);
+            Interval::closed(v.lo.floor(), v.hi.ceil())
+        }
         TExprKind::Call(Func::Sqrt, a) => {
             let v = eval(&a[0], b);
             Interval::closed(v.lo.max(0.0).sqrt(), v.hi.max(0.0).sqrt())

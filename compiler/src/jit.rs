@@ -40,7 +40,7 @@ type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64,
 /// receives `[successor, cost, discount, blocked]` (8 bytes each) for the branch of `u`.
 type SampleFn = unsafe extern "C" fn(u64, u64, f64, *mut u64) -> i64;
 /// `until(behavior, state, blocked, steps) -> 1 or 0`: a behavior's termination condition.
-type UntilFn = unsafe extern "C" fn(u64, u64, u64, u64) -> i64;
+type UntilFn = unsafe extern "C" fn(u64, u64, u64, u64, u64, f64) -> i64;
 
 /// Why compilation failed (a cranelift error: a bug, reported rather than hidden).
 #[derive(Debug)]
@@ -182,6 +182,7 @@ impl CompiledKernel {
         let max_branches = ir
             .choices
             .iter()
+            .chain(&ir.behavior_steps)
             .map(|c| c.branches.len())
             .max()
             .unwrap_or(0)
@@ -225,7 +226,7 @@ impl CompiledKernel {
         }
         define(&mut module, &mut ctx, sample_id, &mut clif)?;
 
-        ctx.func.signature = sig(&module, &[p, p, p, p], &[types::I64]);
+        ctx.func.signature = sig(&module, &[p, p, p, p, p, types::F64], &[types::I64]);
         let until_id = module
             .declare_function("until", Linkage::Local, &ctx.func.signature)
             .map_err(|x| e(&x))?;
@@ -286,7 +287,7 @@ impl CompiledKernel {
         choice: u32,
         u: f64,
     ) -> Result<Option<crate::behavior::Sample>, ModelError> {
-        if state >= self.interp.num_states() || choice as usize >= self.interp.num_choices() {
+        if state >= self.interp.num_states() || choice as usize >= self.interp.ir().num_step_ids() {
             return Ok(None);
         }
         let mut out = [0u64; 4];
@@ -307,16 +308,33 @@ impl CompiledKernel {
         }
     }
 
-    /// Whether behavior `behavior`'s condition holds at `state` after a step (blocked or not),
-    /// `steps` steps into the behavior; false for a behavior index out of range.
-    pub fn until(&self, behavior: usize, state: usize, blocked: bool, steps: u64) -> bool {
+    /// Whether behavior `behavior`'s condition holds at `state` after the step `last`,
+    /// `steps` steps and `time` time into the behavior; false for a behavior index out of
+    /// range.
+    pub fn until(
+        &self,
+        behavior: usize,
+        state: usize,
+        last: crate::behavior::LastStep,
+        steps: u64,
+        time: f64,
+    ) -> bool {
         if state >= self.interp.num_states() {
             return false;
         }
         // SAFETY: `state` is in range (checked above); the function reads nothing but its
-        // four integer arguments, and answers 0 for a behavior index it does not know.
+        // six arguments, and answers 0 for a behavior index it does not know.
         #[allow(unsafe_code)]
-        let r = unsafe { (self.until)(behavior as u64, state as u64, u64::from(blocked), steps) };
+        let r = unsafe {
+            (self.until)(
+                behavior as u64,
+                state as u64,
+                u64::from(last.blocked),
+                u64::from(last.jumped),
+                steps,
+                time,
+            )
+        };
         r != 0
     }
 
@@ -327,7 +345,7 @@ impl CompiledKernel {
         choice: u32,
         mut each: impl FnMut(usize, f64, bool),
     ) -> Result<Option<Step>, ModelError> {
-        if state >= self.interp.num_states() || choice as usize >= self.interp.num_choices() {
+        if state >= self.interp.num_states() || choice as usize >= self.interp.ir().num_step_ids() {
             return Ok(None);
         }
         let mut idx_stack = [0u64; 8];
@@ -407,13 +425,27 @@ fn define(
     r
 }
 
+/// The condition terms as values of the `until` function.
+#[derive(Clone, Copy)]
+struct CondValues {
+    /// The last step was blocked (i8).
+    blocked: Value,
+    /// The last step made a jump (i8).
+    jumped: Value,
+    /// Steps so far (i64).
+    steps: Value,
+    /// Time so far (f64).
+    time: Value,
+    /// The current mode (i64).
+    mode: Value,
+}
+
 struct Gen<'a> {
     b: FunctionBuilder<'a>,
     ir: &'a KernelIr,
     calls: HashMap<&'static str, FuncRef>,
-    /// The condition terms while compiling a behavior's `until`: blocked (i8), steps (i64),
-    /// mode (i64).
-    cond: Option<(Value, Value, Value)>,
+    /// The condition terms while compiling a behavior's `until`.
+    cond: Option<CondValues>,
 }
 
 impl<'a> Gen<'a> {
@@ -501,21 +533,23 @@ impl<'a> Gen<'a> {
             // Constants keep any other code well formed.
             TExprKind::Control(_) => self.fconst(0.0),
             TExprKind::Blocked => match self.cond {
-                Some((blocked, _, _)) => blocked,
+                Some(c) => c.blocked,
                 None => self.b.ins().iconst(types::I8, 0),
             },
-            TExprKind::Jumped => self.b.ins().iconst(types::I8, 0),
+            TExprKind::Jumped => match self.cond {
+                Some(c) => c.jumped,
+                None => self.b.ins().iconst(types::I8, 0),
+            },
             TExprKind::InMode(m) => match self.cond {
-                Some((_, _, mode)) => self.b.ins().icmp_imm_s(IntCC::Equal, mode, *m as i64),
+                Some(c) => self.b.ins().icmp_imm_s(IntCC::Equal, c.mode, *m as i64),
                 None => self.b.ins().iconst(types::I8, 0),
             },
             TExprKind::Steps => match self.cond {
-                Some((_, steps, _)) => steps,
+                Some(c) => c.steps,
                 None => self.iconst(0),
             },
             TExprKind::Time => match self.cond {
-                // In discrete models time counts steps.
-                Some((_, steps, _)) => self.b.ins().fcvt_from_sint(types::F64, steps),
+                Some(c) => c.time,
                 None => self.fconst(0.0),
             },
         }
@@ -1130,19 +1164,28 @@ impl<'a> Gen<'a> {
         self.b.seal_all_blocks();
     }
 
-    /// `until(behavior, state, blocked, steps) -> 1 or 0`: whether behavior `behavior`'s
-    /// condition holds at `state` after a step that was (or was not) blocked, `steps` steps
-    /// into the behavior.
+    /// `until(behavior, state, blocked, jumped, steps, time) -> 1 or 0`: whether behavior
+    /// `behavior`'s condition holds at `state` after a step that was (or was not) blocked and
+    /// made (or did not make) a jump, `steps` steps and `time` time into the behavior.
     fn until(&mut self) {
         let ir = self.ir;
         let entry = self.b.create_block();
         self.b.append_block_params_for_function_params(entry);
         self.b.switch_to_block(entry);
         let params = self.b.block_params(entry).to_vec();
-        let (which, s, blocked, steps) = (params[0], params[1], params[2], params[3]);
+        let (which, s, blocked, jumped, steps, time) = (
+            params[0], params[1], params[2], params[3], params[4], params[5],
+        );
         let (mode, vars) = self.decode(s);
         let blocked = self.b.ins().icmp_imm_s(IntCC::NotEqual, blocked, 0);
-        self.cond = Some((blocked, steps, mode));
+        let jumped = self.b.ins().icmp_imm_s(IntCC::NotEqual, jumped, 0);
+        self.cond = Some(CondValues {
+            blocked,
+            jumped,
+            steps,
+            time,
+            mode,
+        });
         for (bi, b) in ir.behaviors.iter().enumerate() {
             let this = self.b.create_block();
             let other = self.b.create_block();
@@ -1189,8 +1232,15 @@ impl<'a> Gen<'a> {
             let pick = self.b.create_block();
             self.b.ins().brif(live, pick, &[], not_allowed, &[]);
             self.b.switch_to_block(pick);
-            for ci in m.choices.clone() {
-                let c = &ir.choices[ci];
+            // This mode's choices, then the steps of its `hold` behaviors.
+            let own = m.choices.clone().map(|ci| (ci, &ir.choices[ci]));
+            let hidden = ir
+                .behavior_steps
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.mode == mi)
+                .map(|(h, c)| (ir.choices.len() + h, c));
+            for (ci, c) in own.chain(hidden) {
                 let this = self.b.create_block();
                 let other = self.b.create_block();
                 let is_c = self.b.ins().icmp_imm_s(IntCC::Equal, choice, ci as i64);
@@ -1317,6 +1367,10 @@ impl Model for CompiledKernel {
         out: &mut Vec<(usize, f64)>,
     ) -> Result<Option<Step>, ModelError> {
         out.clear();
+        // The steps of `hold` behaviors are not choices of their own.
+        if choice as usize >= self.num_choices() {
+            return Ok(None);
+        }
         self.enumerate(state, choice, |t, p, _| out.push((t, p)))
     }
 

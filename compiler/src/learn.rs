@@ -20,7 +20,7 @@
 //! - a learning run whose values leave the finite range below 1e12 in magnitude stops with an
 //!   error naming the episode (a too-large constant alpha).
 
-use crate::behavior::Stepper;
+use crate::behavior::{LastStep, Stepper, behavior_step};
 use crate::interp::eval_in;
 use crate::lower::KernelIr;
 use crate::model::{Algorithm, Value};
@@ -211,9 +211,12 @@ impl Learner<'_> {
         self.sim.sample(s, c, u)
     }
 
+    /// Whether behavior `b` ends at `t` after step `a` (whose branch was `blocked` or not),
+    /// `steps` steps in.
     fn behavior_ends(
         &self,
         b: usize,
+        a: u32,
         t: usize,
         blocked: bool,
         steps: u64,
@@ -222,10 +225,28 @@ impl Learner<'_> {
             return Ok(true);
         }
         let (mode, _) = self.ir.layout.decode(t as u64);
-        if self.ir.behaviors[b].action[mode].is_none() {
+        if self.ir.behaviors[b].steps[mode].is_empty() {
             return Ok(true);
         }
-        self.sim.until(self.ir, b, t, blocked, steps)
+        let jumped = self.ir.choice(a as usize).is_some_and(|c| c.jumped);
+        self.sim
+            .until(self.ir, b, t, LastStep { blocked, jumped }, steps)
+    }
+
+    /// One sampled step of behavior `b` at `s`: the first of its step choices allowed there.
+    fn behavior_step(
+        &mut self,
+        b: usize,
+        s: usize,
+    ) -> Result<Option<(u32, crate::behavior::Sample)>, ModelError> {
+        let (mode, _) = self.ir.layout.decode(s as u64);
+        let u: f64 = self.rng.random();
+        for &a in &self.ir.behaviors[b].steps[mode] {
+            if let Some(step) = self.sim.sample(s, a as u32, u)? {
+                return Ok(Some((a as u32, step)));
+            }
+        }
+        Ok(None)
     }
 
     /// Executes choice `c` from `s`; `each_step` sees every primitive step (for intra-option
@@ -253,20 +274,13 @@ impl Learner<'_> {
         }
         let b = c as usize - self.prims;
         let (mut at, mut reward, mut discount, mut steps) = (s, 0.0, 1.0, 0u64);
-        loop {
-            let (mode, _) = self.ir.layout.decode(at as u64);
-            let Some(a) = self.ir.behaviors[b].action[mode] else {
-                break;
-            };
-            let Some((t, r, d, blocked)) = self.step(at, a as u32)? else {
-                break;
-            };
-            each_step(self, at, a as u32, r, d, t, blocked)?;
+        while let Some((a, (t, r, d, blocked))) = self.behavior_step(b, at)? {
+            each_step(self, at, a, r, d, t, blocked)?;
             reward += discount * r;
             discount *= d;
             steps += 1;
             at = t;
-            if self.behavior_ends(b, t, blocked, steps)? {
+            if self.behavior_ends(b, a, t, blocked, steps)? {
                 break;
             }
             if steps >= self.opts.behavior_max_steps {
@@ -378,9 +392,7 @@ pub fn learn(
         );
         for (i, b) in ir.behaviors.iter().enumerate() {
             let guard = matches!(eval_in(&b.guard, &vars, None), Ok(Value::Bool(true)));
-            if let (true, true, Some(a)) = (exists, guard, b.action[mode])
-                && sim.successors_blocked(s, a as u32, &mut buf)?.is_some()
-            {
+            if exists && guard && behavior_step(sim, ir, i, s, &mut buf)?.is_some() {
                 allowed.push((prims + i) as u32);
             }
         }
@@ -430,15 +442,17 @@ pub fn learn(
                 if !intra {
                     return Ok(());
                 }
-                // Every behavior that repeats the action taken learns from the step.
+                // Every behavior that would have taken the same step learns from it (a
+                // `repeat` of the action taken; a `hold` behavior's steps are its own).
                 let (mode, _) = l.ir.layout.decode(from as u64);
                 for b in 0..l.ir.behaviors.len() {
                     let o = (l.prims + b) as u32;
-                    if l.ir.behaviors[b].action[mode] != Some(a as usize) || !l.is_allowed(from, o)
+                    if !l.ir.behaviors[b].steps[mode].contains(&(a as usize))
+                        || !l.is_allowed(from, o)
                     {
                         continue;
                     }
-                    let ends = l.behavior_ends(b, to, blocked, 1)?;
+                    let ends = l.behavior_ends(b, a, to, blocked, 1)?;
                     let cont = if ends || !l.is_allowed(to, o) {
                         l.value(to)
                     } else {

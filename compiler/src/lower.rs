@@ -139,6 +139,8 @@ pub struct ChoiceIr {
     pub branches: Vec<BranchIr>,
     /// True when some probability is not a constant (checked to sum to 1 at run time).
     pub dynamic_probabilities: bool,
+    /// True for a flow step that ends with autonomous jumps (the `jumped` condition term).
+    pub jumped: bool,
 }
 
 /// Per mode: which states exist and which are targets.
@@ -169,6 +171,9 @@ pub struct KernelIr {
     pub modes: Vec<ModeIr>,
     /// All choices, grouped by mode.
     pub choices: Vec<ChoiceIr>,
+    /// The steps of `hold` behaviors: flow steps under a feedback law, which the planner does
+    /// not choose on their own. Their choice ids follow the choices' (`choices.len() + i`).
+    pub behavior_steps: Vec<ChoiceIr>,
     /// The behaviors the planner may use (empty under `use actions`).
     pub behaviors: Vec<BehaviorIr>,
     /// Whether the planner may use the primitive choices (not under `use behaviors`).
@@ -177,16 +182,35 @@ pub struct KernelIr {
     pub model: Model,
 }
 
-/// A `repeat ACTION until COND` behavior, lowered.
+impl KernelIr {
+    /// The choice with id `id`: one of `choices`, or one of `behavior_steps` after them.
+    pub fn choice(&self, id: usize) -> Option<&ChoiceIr> {
+        self.choices
+            .get(id)
+            .or_else(|| self.behavior_steps.get(id - self.choices.len()))
+    }
+
+    /// Choice ids in use: the choices and the behaviors' steps.
+    pub fn num_step_ids(&self) -> usize {
+        self.choices.len() + self.behavior_steps.len()
+    }
+}
+
+/// A behavior, lowered: `repeat ACTION until COND` or `hold CONTROL = LAW until COND`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BehaviorIr {
     /// Its name.
     pub name: String,
     /// Initiation set (bool).
     pub guard: TExpr,
-    /// Per mode, the index in `choices` of the repeated action (none where the mode has no
-    /// action of that name: the behavior cannot start or continue there).
-    pub action: Vec<Option<usize>>,
+    /// Per mode, the choice ids the behavior steps with: the repeated action, or the flow
+    /// steps of a feedback law (one per sequence of jumps at the step's end, their guards
+    /// mutually exclusive). At each state the first one allowed is taken; where none is,
+    /// the behavior cannot start or continue.
+    pub steps: Vec<Vec<usize>>,
+    /// The time one step takes, for the `time` condition term: 1 for `repeat`, `dt` for
+    /// `hold`.
+    pub step_time: f64,
     /// Termination condition, evaluated after each step (may use condition terms).
     pub until: TExpr,
 }
@@ -402,6 +426,7 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                     .branches
                     .iter()
                     .any(|b| b.probability.constant().is_none()),
+                jumped: false,
                 branches,
             });
         }
@@ -418,17 +443,17 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
             choices: start..choices.len(),
         });
     }
-    let behaviors = if use_ == Use::Actions {
-        Vec::new()
+    let (behaviors, mut behavior_steps) = if use_ == Use::Actions {
+        (Vec::new(), Vec::new())
     } else {
-        lower_behaviors(model, &choices)?
+        lower_behaviors(model, &choices, &reals, &values, dt)?
     };
     for m in &mut modes {
         for e in [&mut m.exists, &mut m.target, &mut m.terminal] {
             *e = small_powers(e);
         }
     }
-    for c in &mut choices {
+    for c in choices.iter_mut().chain(behavior_steps.iter_mut()) {
         c.guard = small_powers(&c.guard);
         c.cost = small_powers(&c.cost);
         for b in &mut c.branches {
@@ -445,6 +470,7 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         layout,
         modes,
         choices,
+        behavior_steps,
         behaviors,
         primitives: use_ != Use::Behaviors,
         model: model.clone(),
@@ -663,6 +689,7 @@ fn lower_switch(
             cost: rw(&sw.cost.clone().unwrap_or(real(0.0))),
             discount: 1.0,
             dynamic_probabilities: false,
+            jumped: false,
             branches,
         });
         // The next combination (the last variable varying fastest).
@@ -788,6 +815,7 @@ fn jump_paths(
     point: Vec<TExpr>,
     moved: Vec<bool>,
     depth: usize,
+    first_only: bool,
 ) -> Vec<JumpPath> {
     let at = |e: &TExpr, p: &[TExpr]| flow::substitute(e, &|i| Some(p[i].clone()), &[]);
     let mode = &model.modes[mi];
@@ -811,7 +839,15 @@ fn jump_paths(
     if depth >= MAX_JUMP_CHAIN {
         return out;
     }
+    // Under `first_only`, a jump happens only where no jump declared before it holds.
+    let mut earlier_hold = boolean(false);
     for (j, h) in mode.jumps.iter().zip(holds) {
+        let first = if first_only {
+            and(not(earlier_hold.clone()), h.clone())
+        } else {
+            h.clone()
+        };
+        earlier_hold = or(earlier_hold, h.clone());
         let mut landing = point.clone();
         let mut landed_moved = moved.clone();
         for (v, u) in &j.resets {
@@ -821,10 +857,17 @@ fn jump_paths(
             }
         }
         let cost = j.cost.as_ref().map_or(real(0.0), |c| at(c, &point));
-        for sub in jump_paths(model, j.target, landing, landed_moved, depth + 1) {
+        for sub in jump_paths(
+            model,
+            j.target,
+            landing,
+            landed_moved,
+            depth + 1,
+            first_only,
+        ) {
             out.push(JumpPath {
                 suffix: format!(":jump:{}{}", j.name, sub.suffix),
-                guard: and(h.clone(), sub.guard),
+                guard: and(first.clone(), sub.guard),
                 mode: sub.mode,
                 point: sub.point,
                 moved: sub.moved,
@@ -844,10 +887,63 @@ fn flow_choices(
     dt: f64,
     choices: &mut Vec<ChoiceIr>,
 ) {
-    let mode = &model.modes[mi];
     let controls = mode_controls(model, mi);
-    let coords = |e: &TExpr, ctl: &[Option<f64>]| {
-        flow::substitute(e, &|i| reals[i].map(|a| flow::coordinate(i, a)), ctl)
+    for levels in combinations(&controls, model.controls.len()) {
+        let name = if controls.is_empty() {
+            "flow".to_string()
+        } else {
+            controls
+                .iter()
+                .map(|(j, _)| format!("{}={}", model.controls[*j].name, levels[*j].unwrap_or(0.0)))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let setting = ControlSetting {
+            levels,
+            law: None,
+            name,
+            first_jump_only: false,
+        };
+        choices.extend(flow_step(model, mi, reals, values, dt, &setting));
+    }
+}
+
+/// The controls of one flow step: fixed levels, and at most one control set by a feedback law
+/// (an expression over the grid indices of the step's start, held over the step).
+struct ControlSetting {
+    /// The level of each control (`None`: not read, or set by the law).
+    levels: Vec<Option<f64>>,
+    /// `(control, law)`.
+    law: Option<(usize, TExpr)>,
+    /// The choices' name (before any `:jump:` suffix).
+    name: String,
+    /// Where several jumps hold at once, take the first declared (a behavior's fixed law)
+    /// instead of offering each as a choice.
+    first_jump_only: bool,
+}
+
+/// The choices of one flow step of length `dt` under `setting`: one per sequence of jumps
+/// that can happen at its end.
+fn flow_step(
+    model: &Model,
+    mi: usize,
+    reals: &[Option<RealAxis>],
+    values: &[TExpr],
+    dt: f64,
+    setting: &ControlSetting,
+) -> Vec<ChoiceIr> {
+    let mode = &model.modes[mi];
+    let ctl = &setting.levels;
+    let held = |e: TExpr| match &setting.law {
+        Some((j, law)) => flow::replace_control(&e, *j, law),
+        None => e,
+    };
+    let coords = |e: &TExpr| {
+        held(flow::substitute(
+            e,
+            &|i| reals[i].map(|a| flow::coordinate(i, a)),
+            ctl,
+        ))
     };
     let discount = match model.discount {
         Discount::None => 1.0,
@@ -859,95 +955,115 @@ fn flow_choices(
         .iter()
         .filter_map(|(v, _)| reals[*v].map(|a| (*v, a)))
         .collect();
-    for ctl in combinations(&controls, model.controls.len()) {
-        let rhs: Vec<Option<TExpr>> = (0..reals.len())
-            .map(|v| {
-                mode.flow
-                    .iter()
-                    .find(|(w, _)| *w == v)
-                    .map(|(_, e)| flow::substitute(e, &|_| None, &ctl))
+    let rhs: Vec<Option<TExpr>> = (0..reals.len())
+        .map(|v| {
+            mode.flow
+                .iter()
+                .find(|(w, _)| *w == v)
+                .map(|(_, e)| flow::substitute(e, &|_| None, ctl))
+        })
+        .collect();
+    // A held control keeps the law's value at the start over the whole step.
+    let end: Vec<TExpr> = flow::integrate(model.solve.scheme, values, &rhs, dt)
+        .into_iter()
+        .map(held)
+        .collect();
+    let running = mode.running.as_ref().map_or(real(0.0), coords);
+    let moved: Vec<bool> = (0..reals.len())
+        .map(|i| flowing.iter().any(|(v, _)| *v == i))
+        .collect();
+    // A law outside its control's values does not give a step.
+    let law_ok = match &setting.law {
+        Some((j, law)) => law_allowed(&model.controls[*j].domain, law),
+        None => boolean(true),
+    };
+    // Where the step ends, the jumps whose guards hold there happen (each sequence of
+    // them is a choice of its own); without one, the end must stay in the mode's domain.
+    // A step whose end is not a finite number stays allowed, so that the kernels evaluate
+    // it and report the expression that failed instead of hiding it as infeasible.
+    let broken = flowing
+        .iter()
+        .fold(boolean(false), |acc, &(v, _)| or(acc, not_finite(&end[v])));
+    let mut out = Vec::new();
+    for path in jump_paths(model, mi, end, moved, 0, setting.first_jump_only) {
+        let mut guard = path.guard;
+        for (v, a) in reals
+            .iter()
+            .enumerate()
+            .filter_map(|(v, a)| a.map(|a| (v, a)))
+        {
+            if path.moved[v] {
+                guard = and(guard, in_interval(&path.point[v], a));
+            }
+        }
+        if let Some(inv) = &model.modes[path.mode].invariant {
+            guard = and(
+                guard,
+                flow::substitute(inv, &|i| Some(path.point[i].clone()), &[]),
+            );
+        }
+        if path.suffix.is_empty() {
+            guard = or(guard, broken.clone());
+        }
+        guard = and(law_ok.clone(), guard);
+        let axes: Vec<(usize, RealAxis)> = (0..reals.len())
+            .filter(|&i| path.moved[i])
+            .filter_map(|i| reals[i].map(|a| (i, a)))
+            .collect();
+        let branches = flow::corners(&axes, &path.point)
+            .into_iter()
+            .map(|c| {
+                let mut updates: Vec<TExpr> = (0..reals.len())
+                    .map(|i| match reals[i] {
+                        Some(_) => TExpr {
+                            kind: TExprKind::State(i),
+                            ty: Type::Int,
+                            span: Span::default(),
+                        },
+                        None => path.point[i].clone(),
+                    })
+                    .collect();
+                for (i, idx) in c.indices {
+                    updates[i] = idx;
+                }
+                BranchIr {
+                    probability: c.weight,
+                    to_mode: path.mode,
+                    updates,
+                }
             })
             .collect();
-        let end = flow::integrate(model.solve.scheme, values, &rhs, dt);
-        let running = mode.running.as_ref().map_or(real(0.0), |r| coords(r, &ctl));
-        let moved: Vec<bool> = (0..reals.len())
-            .map(|i| flowing.iter().any(|(v, _)| *v == i))
-            .collect();
-        let name = if controls.is_empty() {
-            "flow".to_string()
-        } else {
-            controls
-                .iter()
-                .map(|(j, _)| format!("{}={}", model.controls[*j].name, ctl[*j].unwrap_or(0.0)))
-                .collect::<Vec<_>>()
-                .join(",")
-        };
-        // Where the step ends, the jumps whose guards hold there happen (each sequence of
-        // them is a choice of its own); without one, the end must stay in the mode's domain.
-        // A step whose end is not a finite number stays allowed, so that the kernels evaluate
-        // it and report the expression that failed instead of hiding it as infeasible.
-        let broken = flowing
-            .iter()
-            .fold(boolean(false), |acc, &(v, _)| or(acc, not_finite(&end[v])));
-        for path in jump_paths(model, mi, end, moved, 0) {
-            let mut guard = path.guard;
-            for (v, a) in reals
-                .iter()
-                .enumerate()
-                .filter_map(|(v, a)| a.map(|a| (v, a)))
-            {
-                if path.moved[v] {
-                    guard = and(guard, in_interval(&path.point[v], a));
-                }
-            }
-            if let Some(inv) = &model.modes[path.mode].invariant {
-                guard = and(
-                    guard,
-                    flow::substitute(inv, &|i| Some(path.point[i].clone()), &[]),
-                );
-            }
-            if path.suffix.is_empty() {
-                guard = or(guard, broken.clone());
-            }
-            let axes: Vec<(usize, RealAxis)> = (0..reals.len())
-                .filter(|&i| path.moved[i])
-                .filter_map(|i| reals[i].map(|a| (i, a)))
-                .collect();
-            let branches = flow::corners(&axes, &path.point)
-                .into_iter()
-                .map(|c| {
-                    let mut updates: Vec<TExpr> = (0..reals.len())
-                        .map(|i| match reals[i] {
-                            Some(_) => TExpr {
-                                kind: TExprKind::State(i),
-                                ty: Type::Int,
-                                span: Span::default(),
-                            },
-                            None => path.point[i].clone(),
-                        })
-                        .collect();
-                    for (i, idx) in c.indices {
-                        updates[i] = idx;
-                    }
-                    BranchIr {
-                        probability: c.weight,
-                        to_mode: path.mode,
-                        updates,
-                    }
-                })
-                .collect();
-            choices.push(ChoiceIr {
-                name: format!("{name}{}", path.suffix),
-                kind: ChoiceKind::Flow,
-                mode: mi,
-                guard,
-                cost: add(flow::mul(real(dt), running.clone()), path.cost),
-                discount,
-                // Interpolation weights are non-negative and sum to 1 by construction.
-                dynamic_probabilities: false,
-                branches,
-            });
+        out.push(ChoiceIr {
+            name: format!("{}{}", setting.name, path.suffix),
+            kind: ChoiceKind::Flow,
+            mode: mi,
+            guard,
+            cost: add(flow::mul(real(dt), running.clone()), path.cost),
+            discount,
+            // Interpolation weights are non-negative and sum to 1 by construction.
+            dynamic_probabilities: false,
+            jumped: !path.suffix.is_empty(),
+            branches,
+        });
+    }
+    out
+}
+
+/// Where a feedback law's value is one of its control's values: inside `[lo, hi]` for a real
+/// control, equal to a member for a finite set (false where the law is not a finite number).
+fn law_allowed(domain: &crate::model::ControlDomain, law: &TExpr) -> TExpr {
+    let cmp = |op: BinOp, x: &TExpr, v: f64| TExpr {
+        kind: TExprKind::Binary(op, Box::new(x.clone()), Box::new(real(v))),
+        ty: Type::Bool,
+        span: Span::default(),
+    };
+    match domain {
+        crate::model::ControlDomain::Real { lo, hi, .. } => {
+            and(cmp(BinOp::Ge, law, *lo), cmp(BinOp::Le, law, *hi))
         }
+        crate::model::ControlDomain::Set(vs) => vs
+            .iter()
+            .fold(boolean(false), |acc, v| or(acc, cmp(BinOp::Eq, law, *v))),
     }
 }
 
@@ -992,10 +1108,52 @@ fn flow_dt(model: &Model, reals: &[Option<RealAxis>]) -> Result<f64, LowerError>
     }
 }
 
+/// The warnings about a lowered model: a `dt` that moves less than a cell, a feedback law
+/// that may leave its control's values.
+pub fn warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
+    let mut out = dt_warnings(model, ir);
+    out.extend(law_warnings(model, ir));
+    out
+}
+
+/// Warnings about a `hold` behavior whose law may leave its control's range over the state
+/// box (by interval arithmetic, so possibly where it does not): where it does, the behavior
+/// takes no step.
+fn law_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
+    if ir.behaviors.is_empty() {
+        return Vec::new();
+    }
+    let domain = crate::interval::domain_box(model);
+    model
+        .behaviors
+        .iter()
+        .filter_map(|b| {
+            let BehaviorBody::Hold { control, law, .. } = &b.body else {
+                return None;
+            };
+            let c = &model.controls[*control];
+            let range = crate::interval::eval(law, &domain);
+            let (lo, hi) = match &c.domain {
+                crate::model::ControlDomain::Real { lo, hi, .. } => (*lo, *hi),
+                crate::model::ControlDomain::Set(vs) => (
+                    vs.iter().copied().fold(f64::INFINITY, f64::min),
+                    vs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                ),
+            };
+            (range.lo < lo || range.hi > hi).then(|| {
+                format!(
+                    "the law of behavior `{}` may set `{}` outside [{lo}, {hi}] (it ranges over [{}, {}] on the state box); where it does, the behavior takes no step: clamp the law, as in `clamp(..., {lo}, {hi})`",
+                    b.name, c.name, range.lo, range.hi
+                )
+            })
+        })
+        .collect()
+}
+
 /// Warnings about a `dt` setting whose fastest step moves less than one cell along an axis
 /// (interpolation then smears the value: on minimum-time problems a one-cell step can cost
 /// over 10% of accuracy).
-pub fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
+fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
     let (Some(dt), Some(_)) = (ir.dt, model.solve.dt) else {
         return Vec::new();
     };
@@ -1016,32 +1174,108 @@ pub fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
         .collect()
 }
 
-fn lower_behaviors(model: &Model, choices: &[ChoiceIr]) -> Result<Vec<BehaviorIr>, LowerError> {
-    model
-        .behaviors
-        .iter()
-        .map(|b| match &b.body {
-            BehaviorBody::Repeat { action, until } => Ok(BehaviorIr {
+/// The behaviors, and the flow steps of the `hold` ones (ids after `choices`).
+fn lower_behaviors(
+    model: &Model,
+    choices: &[ChoiceIr],
+    reals: &[Option<RealAxis>],
+    values: &[TExpr],
+    dt: Option<f64>,
+) -> Result<(Vec<BehaviorIr>, Vec<ChoiceIr>), LowerError> {
+    let mut steps_out: Vec<ChoiceIr> = Vec::new();
+    let mut behaviors = Vec::new();
+    // Guards and conditions over state values become expressions over grid indices.
+    let rw = |e: &TExpr| flow::substitute(e, &|i| Some(values[i].clone()), &[]);
+    for b in &model.behaviors {
+        let guard = rw(&b.guard.clone().unwrap_or(boolean(true)));
+        match &b.body {
+            BehaviorBody::Repeat { action, until } => behaviors.push(BehaviorIr {
                 name: b.name.clone(),
-                guard: b.guard.clone().unwrap_or(boolean(true)),
-                action: (0..model.modes.len())
+                guard,
+                steps: (0..model.modes.len())
                     .map(|m| {
                         choices
                             .iter()
-                            .position(|c| c.mode == m && c.kind == ChoiceKind::Action && c.name == *action)
+                            .position(|c| {
+                                c.mode == m && c.kind == ChoiceKind::Action && c.name == *action
+                            })
+                            .into_iter()
+                            .collect()
                     })
                     .collect(),
-                until: until.clone(),
+                step_time: 1.0,
+                until: rw(until),
             }),
-            BehaviorBody::Hold { .. } => Err(LowerError {
-                message: format!(
-                    "behavior `{}` holds a control under a flow: feedback behaviors need continuous dynamics, which are not implemented yet in this version",
-                    b.name
-                ),
-                span: b.span,
-            }),
-        })
-        .collect()
+            BehaviorBody::Hold {
+                control,
+                law,
+                mode,
+                until,
+            } => {
+                let dt = dt.ok_or_else(|| LowerError {
+                    message: format!(
+                        "behavior `{}` holds a control, but the model has no flow to run it under",
+                        b.name
+                    ),
+                    span: b.span,
+                })?;
+                if let Some(m) = mode.filter(|m| model.modes[*m].flow.is_empty()) {
+                    return Err(LowerError {
+                        message: format!(
+                            "behavior `{}` holds `{}` in mode `{}`, which has no flow",
+                            b.name, model.controls[*control].name, model.modes[m].name
+                        ),
+                        span: b.span,
+                    });
+                }
+                let law = flow::substitute(law, &|i| Some(values[i].clone()), &[]);
+                let mut per_mode = Vec::new();
+                for mi in 0..model.modes.len() {
+                    let runs_here =
+                        mode.is_none_or(|m| m == mi) && !model.modes[mi].flow.is_empty();
+                    if !runs_here {
+                        per_mode.push(Vec::new());
+                        continue;
+                    }
+                    if let Some((other, _)) = mode_controls(model, mi)
+                        .into_iter()
+                        .find(|(j, _)| j != control)
+                    {
+                        return Err(LowerError {
+                            message: format!(
+                                "behavior `{}` holds `{}`, but the flow or running cost of mode `{}` also reads the control `{}`, which the behavior does not set: a `hold` behavior sets one control, so run it only in modes that read no other (`in MODE`)",
+                                b.name,
+                                model.controls[*control].name,
+                                model.modes[mi].name,
+                                model.controls[other].name
+                            ),
+                            span: b.span,
+                        });
+                    }
+                    let setting = ControlSetting {
+                        levels: vec![None; model.controls.len()],
+                        law: Some((*control, law.clone())),
+                        name: format!("{}:step", b.name),
+                        first_jump_only: true,
+                    };
+                    let mut ids = Vec::new();
+                    for c in flow_step(model, mi, reals, values, dt, &setting) {
+                        ids.push(choices.len() + steps_out.len());
+                        steps_out.push(c);
+                    }
+                    per_mode.push(ids);
+                }
+                behaviors.push(BehaviorIr {
+                    name: b.name.clone(),
+                    guard,
+                    steps: per_mode,
+                    step_time: dt,
+                    until: rw(until),
+                });
+            }
+        }
+    }
+    Ok((behaviors, steps_out))
 }
 
 fn set_error(span: Span) -> LowerError {
@@ -1120,57 +1354,34 @@ pub fn print_kernel(ir: &KernelIr) -> String {
         let _ = writeln!(o, "  target: {}", print_texpr(m, &mode.target));
         let _ = writeln!(o, "  terminal: {}", print_texpr(m, &mode.terminal));
         for ci in mode.choices.clone() {
-            let c = &ir.choices[ci];
-            let _ = writeln!(
-                o,
-                "  choice #{ci} {} when {}",
-                c.name,
-                print_texpr(m, &c.guard)
-            );
-            let _ = writeln!(
-                o,
-                "    cost {} discount {}",
-                print_texpr(m, &c.cost),
-                crate::ast::format_real(c.discount)
-            );
-            for b in &c.branches {
-                let ups: Vec<String> = b
-                    .updates
-                    .iter()
-                    .enumerate()
-                    .filter(|(i, e)| !matches!(e.kind, TExprKind::State(j) if j == *i))
-                    .map(|(i, e)| format!("{} := {}", m.states[i].name, print_texpr(m, e)))
-                    .collect();
-                let to = if b.to_mode == c.mode {
-                    String::new()
-                } else {
-                    format!(" -> {}", l.modes[b.to_mode])
-                };
-                let ups = if ups.is_empty() {
-                    "stay".to_string()
-                } else {
-                    ups.join("; ")
-                };
-                let _ = writeln!(
-                    o,
-                    "    | p = {}: {ups}{to} (blocked unless in range and existing)",
-                    print_texpr(m, &b.probability)
-                );
-            }
+            print_choice(&mut o, ir, ci, &ir.choices[ci]);
         }
     }
+    for (i, c) in ir.behavior_steps.iter().enumerate() {
+        print_choice(&mut o, ir, ir.choices.len() + i, c);
+    }
     for b in &ir.behaviors {
-        let actions: Vec<String> = b
-            .action
+        let steps: Vec<String> = b
+            .steps
             .iter()
             .enumerate()
-            .map(|(mi, a)| match a {
-                Some(c) => format!("{}: choice #{c}", l.modes[mi]),
-                None => format!("{}: -", l.modes[mi]),
+            .map(|(mi, ids)| {
+                let ids: Vec<String> = ids.iter().map(|c| format!("#{c}")).collect();
+                let ids = if ids.is_empty() {
+                    "-".to_string()
+                } else {
+                    ids.join(" ")
+                };
+                format!("{}: {ids}", l.modes[mi])
             })
             .collect();
         let _ = writeln!(o, "behavior {} when {}", b.name, print_texpr(m, &b.guard));
-        let _ = writeln!(o, "  repeats [{}]", actions.join(", "));
+        let _ = writeln!(
+            o,
+            "  steps with [{}] (the first allowed), {} time per step",
+            steps.join(", "),
+            crate::ast::format_real(b.step_time)
+        );
         let _ = writeln!(
             o,
             "  until {} (or a target is reached)",
@@ -1179,4 +1390,50 @@ pub fn print_kernel(ir: &KernelIr) -> String {
         o.push_str("  macro-step: accumulated discounted cost, discount of its duration, end distribution\n");
     }
     o
+}
+
+/// Prints one choice of `emit kernel`: its guard, cost, discount and branches.
+fn print_choice(o: &mut String, ir: &KernelIr, ci: usize, c: &ChoiceIr) {
+    let (m, l) = (&ir.model, &ir.layout);
+    let hidden = if ci >= ir.choices.len() {
+        format!(" (a step of a behavior, in mode {})", l.modes[c.mode])
+    } else {
+        String::new()
+    };
+    let _ = writeln!(
+        o,
+        "  choice #{ci} {}{hidden} when {}",
+        c.name,
+        print_texpr(m, &c.guard)
+    );
+    let _ = writeln!(
+        o,
+        "    cost {} discount {}",
+        print_texpr(m, &c.cost),
+        crate::ast::format_real(c.discount)
+    );
+    for b in &c.branches {
+        let ups: Vec<String> = b
+            .updates
+            .iter()
+            .enumerate()
+            .filter(|(i, e)| !matches!(e.kind, TExprKind::State(j) if j == *i))
+            .map(|(i, e)| format!("{} := {}", m.states[i].name, print_texpr(m, e)))
+            .collect();
+        let to = if b.to_mode == c.mode {
+            String::new()
+        } else {
+            format!(" -> {}", l.modes[b.to_mode])
+        };
+        let ups = if ups.is_empty() {
+            "stay".to_string()
+        } else {
+            ups.join("; ")
+        };
+        let _ = writeln!(
+            o,
+            "    | p = {}: {ups}{to} (blocked unless in range and existing)",
+            print_texpr(m, &b.probability)
+        );
+    }
 }

@@ -1,0 +1,296 @@
+//! Feedback behaviors (`hold CONTROL = LAW until COND`): values and macro steps pinned by hand.
+//!
+//! The model: x on [0, 2] with 21 grid points (h = 0.1), x' = u, dt = 0.1. Under u = 1 a
+//! step moves exactly one cell, so interpolation is exact and every value is a finite sum:
+//! - mode `a` (running cost 1, invariant x <= 1.2): a step ending at x >= 1 jumps to `b` at
+//!   x = 1; mode `b` (running cost 2): the target is x >= 1.5.
+//! - `run_a` holds u = 1 until `jumped`. From (a, x_i), i <= 9, it takes 10 - i steps at 0.1
+//!   each and ends at (b, 1); from (a, 1.0) and (a, 1.1) one step. In `b` it runs to the
+//!   target, 15 - i steps at 0.2 each.
+//! - `half` holds u = 0.5 until `time >= 0.4`: four steps of half a cell, each split 1/2, 1/2
+//!   between two grid points by interpolation, so it ends on a binomial(4, 1/2) spread of
+//!   shifts 0..4 cells, at cost 4 * 0.2 = 0.8 in `b`. Per cell it costs twice as much as
+//!   `run_a`, so the planner never picks it.
+//!
+//! Planning with behaviors only: V(a, x_i) = 0.1 (10 - i) + V(b, 1.0) = 0.1 (10 - i) + 1.0,
+//! V(a, 1.0) = V(a, 1.1) = 0.1 + 1.0, and V(b, x_i) = 0.2 (15 - i) below the target.
+
+use hybridc_compiler::{
+    self as compiler, behavior, estimate, interp::Interpreter, jit::CompiledKernel, lower,
+    model::Use,
+};
+use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
+
+const LINE: &str = "system hold_line
+state x: real in [0, 2]
+control u: real in [0, 1]
+mode a {
+  invariant x <= 1.2
+  flow { x' = u }
+  cost 1
+  jump when x >= 1 -> b { x := 1 }
+}
+mode b {
+  flow { x' = u }
+  cost 2
+}
+target x >= 1.5
+behavior run_a = hold u = 1 until jumped
+behavior half = hold u = 0.5 until time >= 0.4
+solve { grid x: 21; control u: 3; dt 0.1; use behaviors }
+";
+
+fn lowered(source: &str, use_: Use) -> lower::KernelIr {
+    let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
+    let model = front.model.expect("checks");
+    lower::lower(&model, use_).expect("lowers")
+}
+
+fn state(ir: &lower::KernelIr, mode: usize, i: i64) -> usize {
+    ir.layout.encode(mode, &[i]).expect("in range") as usize
+}
+
+#[test]
+fn hold_behaviors_plan_to_the_hand_computed_values_for_every_method_and_both_evaluators() {
+    let ir = lowered(LINE, Use::Behaviors);
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir.clone());
+    let mut expected: Vec<(usize, f64, &str)> = Vec::new();
+    for i in 0..=9 {
+        expected.push((state(&ir, 0, i), 0.1 * (10 - i) as f64 + 1.0, "run_a"));
+    }
+    for i in [10, 11] {
+        expected.push((state(&ir, 0, i), 1.1, "run_a"));
+    }
+    for i in 0..=14 {
+        expected.push((state(&ir, 1, i), 0.2 * (15 - i) as f64, "run_a"));
+    }
+    for i in 15..=20 {
+        expected.push((state(&ir, 1, i), 0.0, ""));
+    }
+    for (name, sim) in [
+        ("compiled", &jit as &dyn behavior::Stepper),
+        ("interpreted", &interp),
+    ] {
+        let planning = behavior::planning_model(sim, &ir, 10_000).expect("behavior models");
+        for method in [
+            Method::ValueIteration,
+            Method::PolicyIteration,
+            Method::IntervalIteration,
+        ] {
+            let options = SolveOptions {
+                method,
+                tolerance: 1e-12,
+                ..SolveOptions::default()
+            };
+            let sol = runtime::solve(&planning, &options).expect("solves");
+            for &(s, value, action) in &expected {
+                assert!(
+                    (sol.values[s] - value).abs() < 1e-9,
+                    "{name} {method}: V{} = {} (want {value})",
+                    ir.layout.state_name(s as u64),
+                    sol.values[s]
+                );
+                let chosen = match sol.policy[s] {
+                    NO_CHOICE => String::new(),
+                    c => planning.choice_name(c),
+                };
+                assert_eq!(chosen, action, "{name} {method}: policy at {s}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_held_law_steps_through_interpolation_and_ends_on_time_or_on_a_jump() {
+    let ir = lowered(LINE, Use::Behaviors);
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir.clone());
+    let half = ir.behaviors.iter().position(|b| b.name == "half").unwrap();
+    let run_a = ir.behaviors.iter().position(|b| b.name == "run_a").unwrap();
+    for sim in [&jit as &dyn behavior::Stepper, &interp] {
+        // `half` from (b, 0.5): four half-cell steps, a binomial(4, 1/2) spread.
+        let m = behavior::macro_step(sim, &ir, half, state(&ir, 1, 5), 10_000)
+            .expect("runs")
+            .expect("starts");
+        assert!((m.cost - 0.8).abs() < 1e-12, "cost {}", m.cost);
+        assert!((m.discount - 1.0).abs() < 1e-12);
+        assert!((m.steps - 4.0).abs() < 1e-12);
+        let binomial = [1.0, 4.0, 6.0, 4.0, 1.0].map(|c| c / 16.0);
+        assert_eq!(m.ends.len(), 5, "{:?}", m.ends);
+        for (k, p) in binomial.iter().enumerate() {
+            let s = state(&ir, 1, 5 + k as i64);
+            let got = m.ends.iter().find(|(t, _)| *t == s).map_or(0.0, |e| e.1);
+            assert!((got - p).abs() < 1e-12, "shift {k}: {got} (want {p})");
+        }
+        // `run_a` from (a, 0.5): five steps of one cell, the last one jumps to (b, 1).
+        let m = behavior::macro_step(sim, &ir, run_a, state(&ir, 0, 5), 10_000)
+            .expect("runs")
+            .expect("starts");
+        assert!((m.cost - 0.5).abs() < 1e-12, "cost {}", m.cost);
+        assert_eq!(m.ends.len(), 1);
+        assert_eq!(m.ends[0].0, state(&ir, 1, 10));
+        assert!((m.ends[0].1 - 1.0).abs() < 1e-12);
+        assert!((m.steps - 5.0).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn compiled_termination_conditions_with_time_and_jumped_equal_the_interpreted_ones() {
+    let ir = lowered(
+        &LINE.replace(
+            "until time >= 0.4",
+            "until (time >= 0.25 && !jumped) || (in b && x > 0.75 && steps > 2)",
+        ),
+        Use::Behaviors,
+    );
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir.clone());
+    let mut differ = 0;
+    for b in 0..ir.behaviors.len() {
+        for s in 0..jit.num_states() {
+            for (blocked, jumped) in [(false, false), (false, true), (true, false)] {
+                for steps in [1, 2, 3, 7] {
+                    let last = behavior::LastStep { blocked, jumped };
+                    let compiled =
+                        behavior::Stepper::until(&jit, &ir, b, s, last, steps).expect("compiled");
+                    let interpreted = behavior::Stepper::until(&interp, &ir, b, s, last, steps)
+                        .expect("interpreted");
+                    assert_eq!(
+                        compiled, interpreted,
+                        "behavior {b} state {s} {last:?} {steps}"
+                    );
+                    differ += usize::from(compiled);
+                }
+            }
+        }
+    }
+    assert!(differ > 0, "the condition holds somewhere");
+}
+
+#[test]
+fn a_law_outside_its_control_range_gives_no_step_and_a_warning() {
+    let source = LINE.replace("hold u = 0.5", "hold u = 2 * x");
+    let front = compiler::front_end(&source, &[], estimate::DEFAULT_BUDGET);
+    let model = front.model.expect("checks");
+    let ir = lower::lower(&model, Use::Behaviors).expect("lowers");
+    let warnings = lower::warnings(&model, &ir);
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("`half`") && w.contains("outside [0, 1]")),
+        "{warnings:?}"
+    );
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let half = ir.behaviors.iter().position(|b| b.name == "half").unwrap();
+    // u = 2 x is in [0, 1] for x <= 0.5 only: the behavior starts there and nowhere above.
+    for i in 0..=20 {
+        let starts = behavior::macro_step(&jit, &ir, half, state(&ir, 1, i), 10_000)
+            .expect("runs")
+            .is_some();
+        assert_eq!(starts, i <= 5, "start at x index {i}");
+    }
+}
+
+#[test]
+fn hold_behaviors_that_cannot_run_are_refused_with_the_reason() {
+    let cases = [
+        (
+            "system s\nstate x: int in 0..3\ncontrol u: real in [0, 1]\ntarget x == 3\n\
+             action go { x := x + 1 } cost 1\nbehavior b = hold u = 1 until x == 3\n",
+            "no flow",
+        ),
+        (
+            LINE.replace("flow { x' = u }\n  cost 2", "flow { x' = u * w }\n  cost 2")
+                .replace(
+                    "control u: real in [0, 1]",
+                    "control u: real in [0, 1]\ncontrol w: real in [0, 1]",
+                )
+                .leak(),
+            "also reads the control `w`",
+        ),
+        (
+            LINE.replace(
+                "mode b {\n  flow { x' = u }\n  cost 2\n}",
+                "mode b {\n  cost 2\n}",
+            )
+            .replace("hold u = 1 until", "hold u = 1 in b until")
+            .leak(),
+            "which has no flow",
+        ),
+    ];
+    for (source, reason) in cases {
+        let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
+        let model = front.model.expect("checks");
+        let err = lower::lower(&model, Use::Behaviors).expect_err("refused");
+        assert!(err.message.contains(reason), "{}", err.message);
+    }
+}
+
+/// The kernel IR of the hold model: the behaviors' own flow steps (after the choices, with
+/// the law in place of the control and mutually exclusive jump guards) and which steps each
+/// behavior takes in each mode.
+#[test]
+fn the_kernel_of_hold_behaviors_is_reviewed() {
+    let ir = lowered(LINE, Use::Behaviors);
+    insta::assert_snapshot!("hold_line_kernel", lower::print_kernel(&ir));
+    // Two jumps that can hold at once: the primitive flow steps offer each, a behavior's step
+    // takes the first declared (its second jump's guard excludes the first's).
+    let two = LINE.replace(
+        "jump when x >= 1 -> b { x := 1 }",
+        "jump when x >= 1 -> b { x := 1 }\n  jump far when x >= 1.05 -> b { x := 1.4 }",
+    );
+    let ir = lowered(&two, Use::Behaviors);
+    let text = lower::print_kernel(&ir);
+    let run_a_steps: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("run_a:step") && l.contains("in mode a"))
+        .collect();
+    assert_eq!(run_a_steps.len(), 3, "{run_a_steps:#?}");
+    assert!(run_a_steps[2].contains("run_a:step:jump:far") && run_a_steps[2].contains("(!("));
+    insta::assert_snapshot!("hold_two_jumps_kernel", text);
+}
+
+/// Learning over hold behaviors: intra-option Q-learning with alpha 1 on this deterministic
+/// model reaches the planned values.
+#[test]
+fn learning_over_hold_behaviors_reaches_the_planned_values() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("line.hyb");
+    std::fs::write(&file, LINE).expect("write");
+    let out = dir.path().join("out");
+    let r = std::process::Command::new(env!("CARGO_BIN_EXE_hybridc"))
+        .args([
+            "learn",
+            &file.display().to_string(),
+            "--algorithm",
+            "intra_option",
+        ])
+        .args([
+            "--episodes",
+            "2000",
+            "--epsilon",
+            "0.3",
+            "--alpha",
+            "1",
+            "--seed",
+            "3",
+        ])
+        .args(["--out", &out.display().to_string()])
+        .output()
+        .expect("runs");
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let curve = std::fs::read_to_string(out.join("curve.csv")).expect("curve.csv");
+    let rms: f64 = curve
+        .lines()
+        .last()
+        .and_then(|l| l.split(',').nth(1))
+        .and_then(|x| x.parse().ok())
+        .expect("rms column");
+    assert!(rms < 1e-9, "final rms error {rms}");
+}
