@@ -361,7 +361,9 @@ fn report(
     }
     print!("{out}");
     if let Some(dir) = &opts.out
-        && let Err(e) = write_outputs(dir, model, ir, kernel, sol, &existing, &starts, choices, t)
+        && let Err(e) = write_outputs(
+            dir, model, ir, kernel, sol, &existing, &starts, start_mean, choices, t,
+        )
     {
         eprintln!("error: cannot write {}: {e}", dir.display());
         return 2;
@@ -418,6 +420,9 @@ pub fn write_values(
     w.flush()
 }
 
+/// Most start states `summary.json` lists by name (`start_states` counts them all).
+pub const SUMMARY_STARTS: usize = 1000;
+
 #[allow(clippy::too_many_arguments)]
 fn write_outputs(
     dir: &PathBuf,
@@ -427,6 +432,7 @@ fn write_outputs(
     sol: &Solution,
     existing: &[usize],
     starts: &[usize],
+    start_mean: f64,
     choices: usize,
     t: &Timings,
 ) -> std::io::Result<()> {
@@ -445,8 +451,11 @@ fn write_outputs(
         existing,
         bounds,
     )?;
+    // The start states listed by name, up to a bound (a model without a `start` line starts
+    // everywhere: a million entries would take more memory than the solve).
     let start_values: Vec<serde_json::Value> = starts
         .iter()
+        .take(SUMMARY_STARTS)
         .map(|s| serde_json::json!({ "state": kernel.state_name(*s), "value": json_number(sol.values[*s]) }))
         .collect();
     let summary = serde_json::json!({
@@ -460,6 +469,8 @@ fn write_outputs(
         "residual": sol.residual,
         "converged": sol.converged,
         "seconds": { "parse": t.parse, "check": t.check, "compile": t.compile, "solve": t.solve },
+        "start_states": starts.len(),
+        "start_mean": json_number(start_mean),
         "start": start_values,
     });
     std::fs::write(

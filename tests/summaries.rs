@@ -35,13 +35,22 @@ fn summary(example: &str) -> String {
         json["states"], json["choices"], json["method"], json["iterations"], json["converged"]
     );
     let starts = json["start"].as_array().expect("start states");
-    let values: Vec<f64> = starts.iter().filter_map(|s| s["value"].as_f64()).collect();
-    let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
-    text += &format!(
-        "start states {}\nmean start value {:.6e}\n",
-        starts.len(),
-        mean
+    let count = json["start_states"].as_u64().expect("start_states");
+    let mean = json["start_mean"].as_f64().expect("start_mean");
+    assert_eq!(
+        starts.len() as u64,
+        count.min(1000),
+        "{example}: listed starts"
     );
+    if count <= 1000 {
+        let values: Vec<f64> = starts.iter().filter_map(|s| s["value"].as_f64()).collect();
+        let listed = values.iter().sum::<f64>() / values.len().max(1) as f64;
+        assert_eq!(
+            listed, mean,
+            "{example}: start_mean is the mean of the listed values"
+        );
+    }
+    text += &format!("start states {count}\nmean start value {mean:.6e}\n");
     for s in starts.iter().take(3) {
         text += &format!(
             "  {} = {:.6e}\n",

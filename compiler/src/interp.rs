@@ -356,11 +356,66 @@ impl Model for Interpreter {
         in_place: bool,
         forward: bool,
     ) -> Result<f64, ModelError> {
+        let n = values.len();
+        let order = |k: usize| if forward { k } else { n - 1 - k };
+        self.sweep_block(first, read, values, policy, in_place, &order)
+    }
+
+    fn row_len(&self) -> usize {
+        self.ir.layout.axes.last().map_or(1, |a| a.count as usize)
+    }
+
+    fn update_block_rows(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        rows_forward: bool,
+    ) -> Result<f64, ModelError> {
+        let (n, row) = (values.len(), self.row_len());
+        if !(first.is_multiple_of(row) && n.is_multiple_of(row)) {
+            return self.update_block(first, read, values, policy, in_place, rows_forward);
+        }
+        let rows = n / row;
+        // The same order as the compiled kernel's: rows one way, each row the other.
+        let order = |k: usize| {
+            let (r, j) = (k / row, k % row);
+            if rows_forward {
+                r * row + (row - 1 - j)
+            } else {
+                (rows - 1 - r) * row + j
+            }
+        };
+        self.sweep_block(first, read, values, policy, in_place, &order)
+    }
+
+    fn choice_name(&self, choice: u32) -> String {
+        self.choice_name_of(choice)
+    }
+
+    fn state_name(&self, state: usize) -> String {
+        self.state_name_of(state)
+    }
+}
+
+impl Interpreter {
+    /// One Bellman update of a block, visiting its `k`-th state at offset `order(k)`.
+    fn sweep_block(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        order: &dyn Fn(usize) -> usize,
+    ) -> Result<f64, ModelError> {
         let objective = self.objective();
         let n = values.len();
         let mut max_change: f64 = 0.0;
         for k in 0..n {
-            let k = if forward { k } else { n - 1 - k };
+            let k = order(k);
             let s = first + k;
             let (new, choice) = if !self.state_exists(s)? {
                 (objective.infeasible(), NO_CHOICE)
@@ -415,13 +470,13 @@ impl Model for Interpreter {
         Ok(max_change)
     }
 
-    fn choice_name(&self, choice: u32) -> String {
+    fn choice_name_of(&self, choice: u32) -> String {
         self.ir
             .choice(choice as usize)
             .map_or_else(|| format!("choice {choice}"), |c| c.name.clone())
     }
 
-    fn state_name(&self, state: usize) -> String {
+    fn state_name_of(&self, state: usize) -> String {
         self.ir.layout.state_name(state as u64)
     }
 }

@@ -800,23 +800,25 @@ impl<'a> Gen<'a> {
         }
     }
 
-    /// Steps the odometer `(mode, axes...)` and the state index to the next state (forward) or
-    /// the previous one (backward), carrying through the axes as a mixed-radix counter.
+    /// Steps the odometer `(mode, axes...)` and the state index to the next state of the sweep
+    /// order, carrying through the axes as a mixed-radix counter: the last (fastest) axis steps
+    /// in the direction `inner_forward`, the others and the mode in the direction `forward`
+    /// (the same direction for the plain orders, opposite ones for the row orders, where the
+    /// index is then recomputed from the odometer instead of stepped by one).
     fn advance(
         &mut self,
         forward: Value,
+        inner_forward: Value,
+        rows: Value,
         s_var: Variable,
         mode_var: Variable,
         axis_vars: &[Variable],
     ) {
         let axes = self.ir.layout.axes.clone();
-        let s = self.b.use_var(s_var);
-        let s_next = self.b.ins().iadd_imm_s(s, 1);
-        let s_prev = self.b.ins().iadd_imm_s(s, -1);
-        let s_new = self.b.ins().select(forward, s_next, s_prev);
-        self.b.def_var(s_var, s_new);
         let mut carry = self.b.ins().iconst(types::I8, 1);
-        for (a, var) in axes.iter().zip(axis_vars).rev() {
+        let last = axes.len().saturating_sub(1);
+        for (i, (a, var)) in axes.iter().zip(axis_vars).enumerate().rev() {
+            let dir = if i == last { inner_forward } else { forward };
             let hi = a.lo + a.count as i64 - 1;
             let v = self.b.use_var(*var);
             let c64 = self.b.ins().uextend(types::I64, carry);
@@ -828,16 +830,32 @@ impl<'a> Gen<'a> {
             let hi_v = self.iconst(hi);
             let up = self.b.ins().select(over, lo_v, up);
             let down = self.b.ins().select(under, hi_v, down);
-            let next = self.b.ins().select(forward, up, down);
+            let next = self.b.ins().select(dir, up, down);
             self.b.def_var(*var, next);
-            carry = self.b.ins().select(forward, over, under);
+            carry = self.b.ins().select(dir, over, under);
         }
         let mode = self.b.use_var(mode_var);
         let c64 = self.b.ins().uextend(types::I64, carry);
         let up = self.b.ins().iadd(mode, c64);
         let down = self.b.ins().isub(mode, c64);
-        let next = self.b.ins().select(forward, up, down);
-        self.b.def_var(mode_var, next);
+        let next_mode = self.b.ins().select(forward, up, down);
+        self.b.def_var(mode_var, next_mode);
+        let s = self.b.use_var(s_var);
+        let s_next = self.b.ins().iadd_imm_s(s, 1);
+        let s_prev = self.b.ins().iadd_imm_s(s, -1);
+        let stepped = self.b.ins().select(forward, s_next, s_prev);
+        let mut index = self
+            .b
+            .ins()
+            .imul_imm_s(next_mode, self.ir.layout.per_mode as i64);
+        for (a, var) in axes.iter().zip(axis_vars) {
+            let v = self.b.use_var(*var);
+            let off = self.b.ins().iadd_imm_s(v, -a.lo);
+            let term = self.b.ins().imul_imm_s(off, a.stride as i64);
+            index = self.b.ins().iadd(index, term);
+        }
+        let s_new = self.b.ins().select(rows, index, stepped);
+        self.b.def_var(s_var, s_new);
     }
 
     fn bellman(&mut self) {
@@ -854,6 +872,11 @@ impl<'a> Gen<'a> {
         let in_place = self.b.ins().icmp_imm_s(IntCC::NotEqual, in_place, 0);
         let forward = self.b.ins().band_imm_u(flags, 2);
         let forward = self.b.ins().icmp_imm_s(IntCC::NotEqual, forward, 0);
+        // Row orders (bit 2): rows in the direction of `forward`, each row the other way; the
+        // wrapper passes blocks of whole rows only.
+        let rows = self.b.ins().band_imm_u(flags, 4);
+        let rows = self.b.ins().icmp_imm_s(IntCC::NotEqual, rows, 0);
+        let inner_forward = self.b.ins().bxor(forward, rows);
         // Successors within `first..first + gs_len` are read from this block's new values:
         // the whole block under Gauss-Seidel, none under Jacobi.
         let zero_len = self.iconst(0);
@@ -864,8 +887,14 @@ impl<'a> Gen<'a> {
         // The states are visited with an odometer over the layout: decoded once here, then
         // stepped without division.
         let last = self.b.ins().iadd_imm_s(len, -1);
-        let first_s = self.b.ins().iadd(first, last);
-        let s0 = self.b.ins().select(forward, first, first_s);
+        let last_s = self.b.ins().iadd(first, last);
+        let plain_s0 = self.b.ins().select(forward, first, last_s);
+        // Row orders start at the first row's last state, or at the last row's first.
+        let row = self.ir.layout.axes.last().map_or(1, |a| a.count) as i64;
+        let first_row_end = self.b.ins().iadd_imm_s(first, row - 1);
+        let last_row_start = self.b.ins().iadd_imm_s(last_s, 1 - row);
+        let rows_s0 = self.b.ins().select(forward, first_row_end, last_row_start);
+        let s0 = self.b.ins().select(rows, rows_s0, plain_s0);
         let (mode0, vars0) = self.decode(s0);
         let s_var = self.b.declare_var(types::I64);
         let mode_var = self.b.declare_var(types::I64);
@@ -1147,7 +1176,7 @@ impl<'a> Gen<'a> {
         self.b.def_var(maxc_var, m2);
         let k1 = self.b.ins().iadd_imm_s(k, 1);
         self.b.def_var(k_var, k1);
-        self.advance(forward, s_var, mode_var, &axis_vars);
+        self.advance(forward, inner_forward, rows, s_var, mode_var, &axis_vars);
         self.b.ins().jump(head, &[]);
 
         self.b.switch_to_block(exit);
@@ -1383,6 +1412,58 @@ impl Model for CompiledKernel {
         in_place: bool,
         forward: bool,
     ) -> Result<f64, ModelError> {
+        self.sweep_block(first, read, values, policy, in_place, forward, false)
+    }
+
+    fn row_len(&self) -> usize {
+        self.interp.row_len()
+    }
+
+    fn update_block_rows(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        rows_forward: bool,
+    ) -> Result<f64, ModelError> {
+        let row = self.row_len();
+        let whole_rows = first.is_multiple_of(row) && values.len().is_multiple_of(row);
+        self.sweep_block(
+            first,
+            read,
+            values,
+            policy,
+            in_place,
+            rows_forward,
+            whole_rows,
+        )
+    }
+
+    fn choice_name(&self, choice: u32) -> String {
+        self.interp.choice_name(choice)
+    }
+
+    fn state_name(&self, state: usize) -> String {
+        self.interp.state_name(state)
+    }
+}
+
+impl CompiledKernel {
+    /// Runs the compiled Bellman update over one block, in the plain order of `forward` or
+    /// (with `rows`, for blocks of whole rows) in a row order.
+    #[allow(clippy::too_many_arguments)]
+    fn sweep_block(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        forward: bool,
+        rows: bool,
+    ) -> Result<f64, ModelError> {
         let n = self.num_states();
         assert!(read.len() == n, "read must hold every state's value");
         assert!(
@@ -1393,7 +1474,7 @@ impl Model for CompiledKernel {
             return Ok(0.0);
         }
         let mut err = [0u64; 2];
-        let flags = u64::from(in_place) | (u64::from(forward) << 1);
+        let flags = u64::from(in_place) | (u64::from(forward) << 1) | (u64::from(rows) << 2);
         // SAFETY: `read` holds every state (checked above), so every successor index the code
         // computes (always < num_states by the layout's encoding) is in bounds; `values` and
         // `policy` hold exactly `len` elements for the states `first..first+len`, which is all
@@ -1430,13 +1511,5 @@ impl Model for CompiledKernel {
             );
         }
         Ok(change)
-    }
-
-    fn choice_name(&self, choice: u32) -> String {
-        self.interp.choice_name(choice)
-    }
-
-    fn state_name(&self, state: usize) -> String {
-        self.interp.state_name(state)
     }
 }

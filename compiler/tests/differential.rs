@@ -125,6 +125,26 @@ proptest! {
                 prop_assert_eq!(pa, pb);
             }
         }
+        // The row orders, over the whole space and over a block of whole rows inside it: the
+        // compiled odometer visits the states in the interpreter's order (Gauss-Seidel
+        // results depend on it).
+        let row = jit.row_len();
+        prop_assert_eq!(row, interp.row_len());
+        let blocks = [(0, n), (row, n.saturating_sub(2 * row))];
+        for (first, len) in blocks.into_iter().filter(|&(_, len)| len > 0) {
+            for (in_place, rows_forward) in [(true, true), (true, false), (false, true)] {
+                let (mut va, mut vb) = (read[first..first + len].to_vec(), read[first..first + len].to_vec());
+                let (mut pa, mut pb) = (vec![0u32; len], vec![0u32; len]);
+                let ra = jit.update_block_rows(first, &read, &mut va, &mut pa, in_place, rows_forward);
+                let rb = interp.update_block_rows(first, &read, &mut vb, &mut pb, in_place, rows_forward);
+                prop_assert_eq!(ra.is_ok(), rb.is_ok());
+                if let (Ok(ca), Ok(cb)) = (ra, rb) {
+                    prop_assert_eq!(ca.to_bits(), cb.to_bits());
+                    prop_assert_eq!(va.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), "rows {} first {} len {}", rows_forward, first, len);
+                    prop_assert_eq!(pa, pb);
+                }
+            }
+        }
     }
 }
 
@@ -179,5 +199,22 @@ fn flows_jit_equals_interpreter() {
             vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
         );
         assert_eq!(pa, pb);
+        for rows_forward in [true, false] {
+            let (mut va, mut vb) = (read.clone(), read.clone());
+            let (mut pa, mut pb) = (vec![0u32; n], vec![0u32; n]);
+            let ca = jit
+                .update_block_rows(0, &read, &mut va, &mut pa, true, rows_forward)
+                .expect("compiled");
+            let cb = interp
+                .update_block_rows(0, &read, &mut vb, &mut pb, true, rows_forward)
+                .expect("interpreted");
+            assert_eq!(ca.to_bits(), cb.to_bits());
+            assert_eq!(
+                va.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "{scheme}: row order {rows_forward}"
+            );
+            assert_eq!(pa, pb);
+        }
     }
 }

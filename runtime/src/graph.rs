@@ -322,25 +322,73 @@ fn pair_qualifies(
     }
 }
 
+/// Whether some allowed choice of `s` keeps every successor in `u`.
+fn has_safe_pair(ctx: &Ctx<'_>, buf: &mut Vec<(usize, f64)>, s: usize, u: &[bool]) -> bool {
+    (0..ctx.k as u32).any(|c| match ctx.model.successors(s, c, buf) {
+        Ok(Some(_)) => buf.iter().all(|e| e.1 <= 0.0 || u[e.0]),
+        _ => false,
+    })
+}
+
+/// Shrinks `u` to its largest subset in which every non-target state has a choice whose
+/// successors all stay in the subset (a target always stays): no state outside it can reach a
+/// target with probability 1 inside `u`. A worklist over the reverse graph re-checks only the
+/// predecessors of the states removed, so removals that cascade over many steps (states that
+/// must leave the domain sooner or later) cost one pass, not one round each.
+fn keep_safe(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool], u: &mut [bool]) {
+    let n = is_target.len();
+    let unsafe_now: Vec<bool> = (0..n)
+        .into_par_iter()
+        .map_init(Vec::new, |buf, s| {
+            u[s] && !is_target[s] && !has_safe_pair(ctx, buf, s, u)
+        })
+        .collect();
+    let mut work: Vec<u32> = Vec::new();
+    for s in 0..n {
+        if unsafe_now[s] {
+            u[s] = false;
+            work.push(s as u32);
+        }
+    }
+    drop(unsafe_now);
+    let mut buf = Vec::new();
+    while let Some(t) = work.pop() {
+        let t = t as usize;
+        let (lo, hi) = (g.rev_start[t] as usize, g.rev_start[t + 1] as usize);
+        for &s in &g.rev[lo..hi] {
+            let s = s as usize;
+            if u[s] && !is_target[s] && !has_safe_pair(ctx, &mut buf, s, u) {
+                u[s] = false;
+                work.push(s as u32);
+            }
+        }
+    }
+}
+
 /// The "Prob1E" fixpoint: the states from which some policy reaches a target with
 /// probability 1, where a discounted pair counts as reaching a (virtual) target with
 /// probability `1 - discount`.
 ///
-/// `u` starts as all states (greatest fixpoint); each round computes the least fixpoint `r`
-/// of `targets ∪ {s ∈ u : some pair of s has all successors in u and (leaks or has a
-/// successor in r)}` by a backward search over the reverse graph, re-enumerating the pairs of
-/// a state through the model when one of its successors joins `r`, and replaces `u` by `r`
-/// until they are equal. The pair through which the last round reached a state is its
+/// `u` starts as all states (greatest fixpoint); each round first shrinks `u` to its safe
+/// part ([`keep_safe`]: states without a choice that stays in `u` cannot be in the answer),
+/// then computes the least fixpoint `r` of `targets ∪ {s ∈ u : some pair of s has all
+/// successors in u and (leaks or has a successor in r)}` by a backward search over the reverse
+/// graph, re-enumerating the pairs of a state through the model when one of its successors
+/// joins `r`, and replaces `u` by `r` until they are equal. (Without the safe part, a model
+/// whose states near the domain's edge must leave it sooner or later took one round per step
+/// of that cascade: 145 rounds on a 501 x 501 double integrator, 8.1 s, against one round
+/// and 0.1 s with it.) The pair through which the last round reached a state is its
 /// attractor choice: its successors stay in `u` and one of them joined `r` earlier, so the
 /// attractor policy reaches a target (or leaks) with probability 1.
 pub(crate) fn prob1e(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool]) -> Qualitative {
     let n = is_target.len();
     let mut u = vec![true; n];
-    let mut u_count = n;
     let mut attractor = vec![NO_CHOICE; n];
     let mut queue: Vec<u32> = Vec::with_capacity(n);
     let mut buf = Vec::new();
     loop {
+        keep_safe(ctx, g, is_target, &mut u);
+        let u_count = u.iter().filter(|&&x| x).count();
         let mut r = vec![false; n];
         attractor.fill(NO_CHOICE);
         queue.clear();
@@ -391,10 +439,9 @@ pub(crate) fn prob1e(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool]) -> Qualitativ
         if r_count == u_count {
             break;
         }
-        u_count = r_count;
     }
     Qualitative {
-        infeasible: n - u_count,
+        infeasible: n - queue.len(),
         feasible: u,
         attractor,
     }

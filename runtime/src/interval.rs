@@ -44,7 +44,7 @@ use crate::graph::{Qualitative, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{certify, evaluate, make_proper};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
-use crate::sweep::{Clamp, Sweeper};
+use crate::sweep::{Clamp, Order, Sweeper};
 use crate::vi::{active_states, check_stoppable, initial_values, iterate, warm_tolerance};
 
 /// Interval iteration.
@@ -138,7 +138,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let mut iterations = 0u64;
     let mut gap = bound_gap(ctx, &lower, &upper, &active)?;
     while gap > tolerance && iterations < ctx.opts.max_iterations {
-        let forward = iterations.is_multiple_of(2);
+        let order = Order::of_sweep(ctx, iterations);
         let (lower_policy, upper_policy) = if minimize {
             (&mut scratch, &mut policy)
         } else {
@@ -149,7 +149,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             lower_policy,
             &mut read,
             in_place,
-            forward,
+            order,
             Clamp::NoDecrease,
             iterations + 1,
         )?;
@@ -158,7 +158,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             upper_policy,
             &mut read,
             in_place,
-            forward,
+            order,
             Clamp::NoIncrease,
             iterations + 1,
         )?;

@@ -120,6 +120,33 @@ pub trait Model: Sync {
         forward: bool,
     ) -> Result<f64, ModelError>;
 
+    /// The length of a row: the number of values of the fastest-varying coordinate of the
+    /// state index (1, the default, when the model has no such structure). Blocks made of
+    /// whole rows can then be swept in the two mixed orders of
+    /// [`Model::update_block_rows`].
+    fn row_len(&self) -> usize {
+        1
+    }
+
+    /// Like [`Model::update_block`] in place or not, but visiting the block's rows in
+    /// increasing order when `rows_forward` is true (decreasing otherwise) and the states of
+    /// each row in the opposite order: the two sweep orders that, with the two of
+    /// `update_block`, make the four of a fast-sweeping method on a 2-D grid. The caller
+    /// passes blocks of whole rows (`first` and the length multiples of [`Model::row_len`]).
+    /// The default sweeps the block in the order of `rows_forward` (any order converges to
+    /// the same values; this one only propagates them sooner).
+    fn update_block_rows(
+        &self,
+        first: usize,
+        read: &[f64],
+        values: &mut [f64],
+        policy: &mut [u32],
+        in_place: bool,
+        rows_forward: bool,
+    ) -> Result<f64, ModelError> {
+        self.update_block(first, read, values, policy, in_place, rows_forward)
+    }
+
     /// The display name of a choice (for messages), e.g. `up` or `switch:to_on`.
     fn choice_name(&self, choice: u32) -> String {
         format!("choice {choice}")

@@ -36,11 +36,16 @@
 //!
 //! States are cut into fixed blocks of [`SolveOptions::block_size`] states (by default
 //! [`auto_block_size`]: sixteen blocks, at least [`MIN_BLOCK`] states each, so that few
-//! block boundaries slow down the propagation of values). A sweep copies the
+//! block boundaries slow down the propagation of values; rounded up to whole rows of
+//! [`Model::row_len`] where a row fits). A sweep copies the
 //! values into a snapshot, then updates all blocks in parallel on a local rayon pool of
 //! [`SolveOptions::threads`] threads; a block reads other blocks from the snapshot and (under
 //! Gauss-Seidel) its own states from the values it is updating. Sweep `k` (from 0) runs through
-//! each block forward when `k` is even and backward when it is odd (symmetric Gauss-Seidel).
+//! each block forward when `k` is even and backward when it is odd (symmetric Gauss-Seidel);
+//! where the blocks are whole rows of more than one state, sweeps cycle through four orders
+//! instead (forward, backward, rows forward with each row backward, rows backward with each
+//! row forward: the orders of a fast-sweeping method on a 2-D grid, which propagate values
+//! along characteristics in every quadrant).
 //! Since nothing depends on which thread runs a block, results are bit-identical for every
 //! thread count.
 //!
@@ -346,6 +351,18 @@ pub fn auto_block_size(n: usize) -> usize {
     n.div_ceil(16).max(MIN_BLOCK)
 }
 
+/// The default block size for `n` states in rows of `row` ([`Model::row_len`]):
+/// [`auto_block_size`] rounded up to whole rows, so that sweeps can use the row orders
+/// (unchanged when a row is longer than that).
+pub fn auto_block_size_rows(n: usize, row: usize) -> usize {
+    let b = auto_block_size(n);
+    if row > 1 && row <= b {
+        b.div_ceil(row) * row
+    } else {
+        b
+    }
+}
+
 /// Solves `model` with `options`.
 ///
 /// # Errors
@@ -378,7 +395,7 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
         k,
         objective: model.objective(),
         block_size: if options.block_size == 0 {
-            auto_block_size(n)
+            auto_block_size_rows(n, model.row_len())
         } else {
             options.block_size
         },

@@ -12,7 +12,7 @@ use crate::graph::{Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{build_structure, improper_states};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
-use crate::sweep::{Clamp, Sweeper};
+use crate::sweep::{Clamp, Order, Sweeper};
 
 /// The residual to which value iteration runs to give policy and interval iteration their
 /// first policy: `max(tolerance, min(sqrt(tolerance), 1e-4))`. A greedy policy of such
@@ -107,7 +107,7 @@ pub(crate) fn iterate(
             policy,
             read,
             in_place,
-            sweeps.is_multiple_of(2),
+            Order::of_sweep(ctx, sweeps),
             clamp,
             sweeps + 1,
         )?;
