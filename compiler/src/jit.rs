@@ -106,6 +106,8 @@ const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] = [
 pub struct CompiledKernel {
     module: std::sync::Mutex<Option<JITModule>>,
     bellman: BellmanFn,
+    /// The same update in the row orders.
+    bellman_rows: BellmanFn,
     successors: SuccessorsFn,
     sampler: SampleFn,
     until: UntilFn,
@@ -199,10 +201,20 @@ impl CompiledKernel {
             .map_err(|x| e(&x))?;
         {
             let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-            g.bellman();
+            g.bellman(false);
             g.b.finalize(frontend);
         }
         define(&mut module, &mut ctx, bellman_id, &mut clif)?;
+        ctx.func.signature = sig(&module, &[p, p, p, p, p, p, p], &[types::F64]);
+        let bellman_rows_id = module
+            .declare_function("bellman_rows", Linkage::Local, &ctx.func.signature)
+            .map_err(|x| e(&x))?;
+        {
+            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
+            g.bellman(true);
+            g.b.finalize(frontend);
+        }
+        define(&mut module, &mut ctx, bellman_rows_id, &mut clif)?;
 
         ctx.func.signature = sig(&module, &[p, p, p, p, p, p], &[types::I64]);
         let succ_id = module
@@ -239,17 +251,19 @@ impl CompiledKernel {
 
         module.finalize_definitions().map_err(|x| e(&x))?;
         let bellman_ptr = module.get_finalized_function(bellman_id);
+        let bellman_rows_ptr = module.get_finalized_function(bellman_rows_id);
         let succ_ptr = module.get_finalized_function(succ_id);
         let sample_ptr = module.get_finalized_function(sample_id);
         let until_ptr = module.get_finalized_function(until_id);
-        // SAFETY: the four pointers are functions just compiled by cranelift with exactly the
-        // signatures of `BellmanFn`, `SuccessorsFn`, `SampleFn` and `UntilFn` (their
+        // SAFETY: the five pointers are functions just compiled by cranelift with exactly the
+        // signatures of `BellmanFn` (two), `SuccessorsFn`, `SampleFn` and `UntilFn` (their
         // parameters and results, in the platform's C calling convention), and the module
         // owning them lives in `self` until drop.
         #[allow(unsafe_code)]
-        let (bellman, successors, sampler, until) = unsafe {
+        let (bellman, bellman_rows, successors, sampler, until) = unsafe {
             (
                 std::mem::transmute::<*const u8, BellmanFn>(bellman_ptr),
+                std::mem::transmute::<*const u8, BellmanFn>(bellman_rows_ptr),
                 std::mem::transmute::<*const u8, SuccessorsFn>(succ_ptr),
                 std::mem::transmute::<*const u8, SampleFn>(sample_ptr),
                 std::mem::transmute::<*const u8, UntilFn>(until_ptr),
@@ -258,6 +272,7 @@ impl CompiledKernel {
         Ok(CompiledKernel {
             module: std::sync::Mutex::new(Some(module)),
             bellman,
+            bellman_rows,
             successors,
             sampler,
             until,
@@ -803,19 +818,21 @@ impl<'a> Gen<'a> {
     /// Steps the odometer `(mode, axes...)` and the state index to the next state of the sweep
     /// order, carrying through the axes as a mixed-radix counter: the last (fastest) axis steps
     /// in the direction `inner_forward`, the others and the mode in the direction `forward`
-    /// (the same direction for the plain orders, opposite ones for the row orders, where the
-    /// index is then recomputed from the odometer instead of stepped by one).
+    /// (the same direction for the plain orders, opposite ones for the row orders). The index
+    /// moves by one, except where a row order leaves a row: then it moves to the far end of
+    /// the next row, `2 * row - 1` on in the direction of `forward`.
     fn advance(
         &mut self,
         forward: Value,
         inner_forward: Value,
-        rows: Value,
+        rows: bool,
         s_var: Variable,
         mode_var: Variable,
         axis_vars: &[Variable],
     ) {
         let axes = self.ir.layout.axes.clone();
         let mut carry = self.b.ins().iconst(types::I8, 1);
+        let mut row_wrapped = None;
         let last = axes.len().saturating_sub(1);
         for (i, (a, var)) in axes.iter().zip(axis_vars).enumerate().rev() {
             let dir = if i == last { inner_forward } else { forward };
@@ -833,6 +850,9 @@ impl<'a> Gen<'a> {
             let next = self.b.ins().select(dir, up, down);
             self.b.def_var(*var, next);
             carry = self.b.ins().select(dir, over, under);
+            if i == last {
+                row_wrapped = Some(carry);
+            }
         }
         let mode = self.b.use_var(mode_var);
         let c64 = self.b.ins().uextend(types::I64, carry);
@@ -840,25 +860,29 @@ impl<'a> Gen<'a> {
         let down = self.b.ins().isub(mode, c64);
         let next_mode = self.b.ins().select(forward, up, down);
         self.b.def_var(mode_var, next_mode);
+        let one = self.iconst(1);
+        let minus_one = self.iconst(-1);
+        let inner_step = self.b.ins().select(inner_forward, one, minus_one);
+        let delta = match row_wrapped {
+            Some(wrapped) if rows => {
+                let row = axes[last].count as i64;
+                let jump_up = self.iconst(2 * row - 1);
+                let jump_down = self.iconst(1 - 2 * row);
+                let jump = self.b.ins().select(forward, jump_up, jump_down);
+                self.b.ins().select(wrapped, jump, inner_step)
+            }
+            _ => inner_step,
+        };
         let s = self.b.use_var(s_var);
-        let s_next = self.b.ins().iadd_imm_s(s, 1);
-        let s_prev = self.b.ins().iadd_imm_s(s, -1);
-        let stepped = self.b.ins().select(forward, s_next, s_prev);
-        let mut index = self
-            .b
-            .ins()
-            .imul_imm_s(next_mode, self.ir.layout.per_mode as i64);
-        for (a, var) in axes.iter().zip(axis_vars) {
-            let v = self.b.use_var(*var);
-            let off = self.b.ins().iadd_imm_s(v, -a.lo);
-            let term = self.b.ins().imul_imm_s(off, a.stride as i64);
-            index = self.b.ins().iadd(index, term);
-        }
-        let s_new = self.b.ins().select(rows, index, stepped);
+        let s_new = self.b.ins().iadd(s, delta);
         self.b.def_var(s_var, s_new);
     }
 
-    fn bellman(&mut self) {
+    /// The Bellman update of a block: `bellman(read, values, policy, first, len, flags, err)`
+    /// with flags bit 0 = in place (Gauss-Seidel), bit 1 = forward. With `rows` (the
+    /// `bellman_rows` function, for blocks of whole rows) the rows are visited in the
+    /// direction of `forward` and each row's states the other way.
+    fn bellman(&mut self, rows: bool) {
         let ir = self.ir;
         let entry = self.b.create_block();
         self.b.append_block_params_for_function_params(entry);
@@ -872,11 +896,11 @@ impl<'a> Gen<'a> {
         let in_place = self.b.ins().icmp_imm_s(IntCC::NotEqual, in_place, 0);
         let forward = self.b.ins().band_imm_u(flags, 2);
         let forward = self.b.ins().icmp_imm_s(IntCC::NotEqual, forward, 0);
-        // Row orders (bit 2): rows in the direction of `forward`, each row the other way; the
-        // wrapper passes blocks of whole rows only.
-        let rows = self.b.ins().band_imm_u(flags, 4);
-        let rows = self.b.ins().icmp_imm_s(IntCC::NotEqual, rows, 0);
-        let inner_forward = self.b.ins().bxor(forward, rows);
+        let inner_forward = if rows {
+            self.b.ins().bxor_imm_u(forward, 1)
+        } else {
+            forward
+        };
         // Successors within `first..first + gs_len` are read from this block's new values:
         // the whole block under Gauss-Seidel, none under Jacobi.
         let zero_len = self.iconst(0);
@@ -888,13 +912,15 @@ impl<'a> Gen<'a> {
         // stepped without division.
         let last = self.b.ins().iadd_imm_s(len, -1);
         let last_s = self.b.ins().iadd(first, last);
-        let plain_s0 = self.b.ins().select(forward, first, last_s);
-        // Row orders start at the first row's last state, or at the last row's first.
-        let row = self.ir.layout.axes.last().map_or(1, |a| a.count) as i64;
-        let first_row_end = self.b.ins().iadd_imm_s(first, row - 1);
-        let last_row_start = self.b.ins().iadd_imm_s(last_s, 1 - row);
-        let rows_s0 = self.b.ins().select(forward, first_row_end, last_row_start);
-        let s0 = self.b.ins().select(rows, rows_s0, plain_s0);
+        let s0 = if rows {
+            // Row orders start at the first row's last state, or at the last row's first.
+            let row = self.ir.layout.axes.last().map_or(1, |a| a.count) as i64;
+            let first_row_end = self.b.ins().iadd_imm_s(first, row - 1);
+            let last_row_start = self.b.ins().iadd_imm_s(last_s, 1 - row);
+            self.b.ins().select(forward, first_row_end, last_row_start)
+        } else {
+            self.b.ins().select(forward, first, last_s)
+        };
         let (mode0, vars0) = self.decode(s0);
         let s_var = self.b.declare_var(types::I64);
         let mode_var = self.b.declare_var(types::I64);
@@ -1474,14 +1500,21 @@ impl CompiledKernel {
             return Ok(0.0);
         }
         let mut err = [0u64; 2];
-        let flags = u64::from(in_place) | (u64::from(forward) << 1) | (u64::from(rows) << 2);
+        let flags = u64::from(in_place) | (u64::from(forward) << 1);
+        let kernel = if rows {
+            self.bellman_rows
+        } else {
+            self.bellman
+        };
         // SAFETY: `read` holds every state (checked above), so every successor index the code
         // computes (always < num_states by the layout's encoding) is in bounds; `values` and
         // `policy` hold exactly `len` elements for the states `first..first+len`, which is all
-        // the code reads and writes there; `err` holds the two words written on failure.
+        // the code reads and writes there (the row kernel is called only for blocks of whole
+        // rows, whose row order visits exactly those states); `err` holds the two words
+        // written on failure.
         #[allow(unsafe_code)]
         let change = unsafe {
-            (self.bellman)(
+            kernel(
                 read.as_ptr(),
                 values.as_mut_ptr(),
                 policy.as_mut_ptr(),
