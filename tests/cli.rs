@@ -288,3 +288,38 @@ fn a_flow_that_produces_nan_names_the_expression_and_the_point() {
         "{err}"
     );
 }
+
+/// A jump set 0.03 wide, crossed by steps of 0.1: the step from x = 0.5 at u = 1 passes
+/// through it and leaves it (warned about, naming the point, the control and the jump); from
+/// the grid points x = 0.4 and below no step can reach it, and at u = 0.5 the step ends
+/// inside it. A half-space guard cannot be leapt over: no warning.
+#[test]
+fn a_flow_step_that_leaps_over_a_jump_set_is_warned_about() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let model = |guard: &str| {
+        format!(
+            "system leap\nstate x: real in [0, 2]\ncontrol u: real in [0, 1]\n\
+             mode a {{\n  flow {{ x' = u }}\n  cost 1\n  jump gate when {guard} -> b {{ x := 1.5 }}\n}}\n\
+             mode b {{\n  flow {{ x' = u }}\n  cost 1\n}}\n\
+             target x >= 1.9\nsolve {{ grid x: 21; control u: 3; dt 0.1 }}\n"
+        )
+    };
+    let thin = write(
+        dir.path(),
+        "thin.hyb",
+        model("x >= 0.52 && x <= 0.55").as_bytes(),
+    );
+    let o = hybridc(&["run", &thin]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("leaves it before the step ends")
+            && err.contains("(mode=a, x=0.5) at u=1")
+            && err.contains("jump `gate`"),
+        "{err}"
+    );
+    let half = write(dir.path(), "half.hyb", model("x >= 0.52").as_bytes());
+    let o = hybridc(&["run", &half]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("leaves it"), "{}", stderr(&o));
+}

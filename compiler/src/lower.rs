@@ -1108,10 +1108,11 @@ fn flow_dt(model: &Model, reals: &[Option<RealAxis>]) -> Result<f64, LowerError>
     }
 }
 
-/// The warnings about a lowered model: a `dt` that moves less than a cell, a feedback law
-/// that may leave its control's values.
+/// The warnings about a lowered model: a `dt` that moves less than a cell, a flow step that
+/// leaps over a jump set, a feedback law that may leave its control's values.
 pub fn warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
     let mut out = dt_warnings(model, ir);
+    out.extend(crate::simulate::leap_warnings(model, ir));
     out.extend(law_warnings(model, ir));
     out
 }

@@ -528,3 +528,119 @@ fn best_flow(
     }
     Ok(best)
 }
+
+/// Most fine integration steps the leap check takes in all (it samples grid points to stay
+/// within this).
+const LEAP_BUDGET: usize = 400_000;
+
+/// Fine steps per flow step in the leap check.
+const LEAP_SUBSTEPS: usize = 8;
+
+/// Warnings about flow steps that leap over a jump set: from a grid point, at a control
+/// level, the true trajectory (RK4 in [`LEAP_SUBSTEPS`] fine steps) enters the guard of an
+/// autonomous jump and leaves it again before the step ends, so the discretized step, which
+/// tests guards at its end only, misses the jump. One warning per jump, at the first such
+/// point found; grid points are sampled evenly when the modes are large (at most
+/// [`LEAP_BUDGET`] fine steps in all), so a leap at unsampled points can go unreported.
+pub fn leap_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
+    let Some(dt) = ir.dt else {
+        return Vec::new();
+    };
+    let sim = Sim {
+        model,
+        ir,
+        values: &[],
+        sign: 1.0,
+    };
+    let levels = control_levels(model);
+    let l = &ir.layout;
+    let mut out = Vec::new();
+    for (mi, mode) in model.modes.iter().enumerate() {
+        if mode.jumps.is_empty() || mode.flow.is_empty() {
+            continue;
+        }
+        let per_point = levels.len() * LEAP_SUBSTEPS;
+        let points = (LEAP_BUDGET / per_point.max(1)).max(1) as u64;
+        let stride = l.per_mode.div_ceil(points).max(1);
+        let mut reported = vec![false; mode.jumps.len()];
+        let mut r = 0;
+        while r < l.per_mode && reported.iter().any(|done| !done) {
+            let s = mi as u64 * l.per_mode + r;
+            r += stride;
+            let (_, idx) = l.decode(s);
+            let x0: Vec<f64> = idx
+                .iter()
+                .zip(&l.axes)
+                .map(|(v, a)| match a.real {
+                    Some(g) => g.lo + g.step * *v as f64,
+                    None => *v as f64,
+                })
+                .collect();
+            if !matches!(sim.inside(mi, &x0), Ok(true)) {
+                continue;
+            }
+            for u in &levels {
+                if let Some((j, at)) = leap(&sim, mi, &x0, u, dt)
+                    && !reported[j]
+                {
+                    reported[j] = true;
+                    let controls: Vec<String> = model
+                        .controls
+                        .iter()
+                        .zip(u)
+                        .map(|(c, v)| format!("{}={v}", c.name))
+                        .collect();
+                    let with = if controls.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" at {}", controls.join(", "))
+                    };
+                    out.push(format!(
+                        "in mode `{}`, the flow step of dt {dt} from {}{with} passes through the guard of jump `{}` (at t = {at:.3}) and leaves it before the step ends: the discretized step tests guards at its end and misses the jump there; lower `dt`, or widen the guard",
+                        mode.name,
+                        l.state_name(s),
+                        mode.jumps[j].name
+                    ));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The first jump (and the time within the step) whose guard holds inside the step from `x0`
+/// under `u` but at neither end; `None` when there is none (or the trajectory fails).
+fn leap(sim: &Sim<'_>, mode: usize, x0: &[f64], u: &[f64], dt: f64) -> Option<(usize, f64)> {
+    let jumps = &sim.model.modes[mode].jumps;
+    let holds = |x: &[f64]| -> Vec<bool> {
+        jumps
+            .iter()
+            .map(|j| match &j.guard {
+                Some(g) => truth(sim.model, g, x, u).unwrap_or(false),
+                None => true,
+            })
+            .collect()
+    };
+    let at_start = holds(x0);
+    let h = dt / LEAP_SUBSTEPS as f64;
+    let mut x = x0.to_vec();
+    let mut inside: Vec<Option<f64>> = vec![None; jumps.len()];
+    for k in 1..=LEAP_SUBSTEPS {
+        x = sim.step(Scheme::Rk4, mode, &x, u, h).ok()?;
+        if x.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let now = holds(&x);
+        if k == LEAP_SUBSTEPS {
+            return (0..jumps.len())
+                .find(|&j| inside[j].is_some() && !now[j] && !at_start[j])
+                .map(|j| (j, inside[j].unwrap_or(0.0)));
+        }
+        for (j, hit) in now.into_iter().enumerate() {
+            if hit && inside[j].is_none() {
+                inside[j] = Some(k as f64 * h);
+            }
+        }
+    }
+    None
+}
