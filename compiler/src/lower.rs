@@ -559,7 +559,13 @@ fn lower_switch(
                                 ty: Type::Bool,
                                 span: Span::default(),
                             };
-                            let member = and(le(to_real(rw(a)), c.clone()), le(c, to_real(rw(b))));
+                            // A grid point counts as inside when it is within a billionth
+                            // of a cell of the interval: `x + 0.6` and the grid point 4.6
+                            // must not part over the last bit of their roundings.
+                            let eps = ax.step * 1e-9;
+                            let lo = flow::add(to_real(rw(a)), real(-eps));
+                            let hi = flow::add(to_real(rw(b)), real(eps));
+                            let member = and(le(lo, c.clone()), le(c, hi));
                             Dest::GridPoint(k, member)
                         })
                         .collect(),

@@ -1,5 +1,7 @@
-//! Export of the discretized discrete model in the PRISM language, for cross-checking with
-//! Storm or PRISM.
+//! Export of the discretized model in the PRISM language, for cross-checking with Storm or
+//! PRISM: discrete models as they are, gridded ones with each real variable as its grid index
+//! (a comment line per real axis says how to map an index back to its point) and the
+//! interpolation weights of flow steps and resets as the branch probabilities.
 //!
 //! Input: a [`KernelIr`]. Output: the text of a PRISM `mdp` and of its properties file, or a
 //! message naming what PRISM cannot express.
@@ -35,6 +37,11 @@ fn expr(e: &TExpr, vars: &[String]) -> Result<String, String> {
             } else {
                 v.to_string()
             }
+        }
+        TExprKind::Real(v) if !v.is_finite() => {
+            return Err(format!(
+                "PRISM has no `{v}` (the model uses an infinite constant)"
+            ));
         }
         TExprKind::Real(v) => {
             if *v < 0.0 {
@@ -91,6 +98,44 @@ fn expr(e: &TExpr, vars: &[String]) -> Result<String, String> {
     })
 }
 
+/// A PRISM action label for choice `ci`: its name with every character that is not a letter,
+/// a digit or `_` replaced by `_`, after `cN_` so that labels stay distinct (`u=0.5` of choice
+/// 3 is `c3_u_0_5`).
+fn label(ci: usize, name: &str) -> String {
+    let clean: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    format!("c{ci}_{clean}")
+}
+
+/// The guard with its run-time finiteness tests (`!(abs(x) < inf)`, which keep a flow step
+/// that yields NaN allowed so that the solver reports it) replaced by `false`: PRISM has no
+/// infinity, and a model whose flows are finite does not need them.
+fn finite_only(e: &TExpr) -> TExpr {
+    let rec = |x: &TExpr| Box::new(finite_only(x));
+    let kind = match &e.kind {
+        TExprKind::Unary(UnOp::Not, a) if is_finiteness_test(a) => TExprKind::Bool(false),
+        TExprKind::Unary(op, a) => TExprKind::Unary(*op, rec(a)),
+        TExprKind::Binary(op @ (BinOp::And | BinOp::Or), a, b) => {
+            TExprKind::Binary(*op, rec(a), rec(b))
+        }
+        other => other.clone(),
+    };
+    TExpr {
+        kind,
+        ty: e.ty,
+        span: e.span,
+    }
+}
+
+/// `abs(x) < inf`.
+fn is_finiteness_test(e: &TExpr) -> bool {
+    matches!(&e.kind, TExprKind::Binary(BinOp::Lt, a, b)
+        if matches!(a.kind, TExprKind::Call(Func::Abs, _))
+            && matches!(b.kind, TExprKind::Real(v) if v == f64::INFINITY))
+}
+
 /// The exported model and its properties.
 pub struct PrismExport {
     /// The `.prism` text.
@@ -102,12 +147,6 @@ pub struct PrismExport {
 /// Exports the IR.
 pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
     let l = &ir.layout;
-    if let Some(a) = l.axes.iter().find(|a| a.real.is_some()) {
-        return Err(format!(
-            "`{}` is a real variable on a grid; this version exports discrete (int) models only",
-            a.name
-        ));
-    }
     let names: Vec<String> = l.axes.iter().map(|a| a.name.clone()).collect();
     let multi = l.modes.len() > 1;
     let mut o = String::new();
@@ -116,6 +155,21 @@ pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
         "// {} exported by hybridc: the discretized model, every state initial.",
         ir.name
     );
+    for (mi, m) in l.modes.iter().enumerate() {
+        if multi {
+            let _ = writeln!(o, "// mode {mi} = {m}");
+        }
+    }
+    for a in &l.axes {
+        if let Some(r) = a.real {
+            // A real variable is its grid index here; the line says how to map it back.
+            let _ = writeln!(
+                o,
+                "// grid {} lo={:e} step={:e} points={}: the variable is the grid index i of the point lo + step * i",
+                a.name, r.lo, r.step, r.points
+            );
+        }
+    }
     o.push_str("mdp\n\nmodule main\n");
     if multi {
         let _ = writeln!(o, "  mode : [0..{}];", l.modes.len() - 1);
@@ -164,8 +218,8 @@ pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
         );
         for ci in mode.choices.clone() {
             let c = &ir.choices[ci];
-            let label = c.name.replace(':', "_");
-            let guard = expr(&c.guard, &names)?;
+            let label = label(ci, &c.name);
+            let guard = expr(&finite_only(&c.guard), &names)?;
             let b = c.branches.len();
             if b > MAX_SPLIT_BRANCHES {
                 return Err(format!(

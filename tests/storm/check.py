@@ -130,6 +130,26 @@ def mode_map_from_prism(text):
     return m
 
 
+def grids_from_prism(text):
+    """Real axes of a gridded export: `// grid x lo=.. step=.. points=..` (the PRISM variable
+    is the grid index of the point lo + step * i)."""
+    g = {}
+    for name, lo, step, points in re.findall(
+            r"//\s*grid\s+([A-Za-z_][A-Za-z0-9_]*)\s+lo=(\S+)\s+step=(\S+)\s+points=(\d+)", text):
+        g[name] = (float(lo), float(step), int(points))
+    return g
+
+
+def grid_index(text, axis):
+    """The grid index of a values.csv coordinate (it must lie on the grid)."""
+    lo, step, points = axis
+    x = (float(text) - lo) / step
+    i = int(round(x))
+    if abs(x - i) > 1e-6 or not 0 <= i < points:
+        raise ValueError("%s is not a grid point of lo=%g step=%g points=%d" % (text, lo, step, points))
+    return i
+
+
 def main():
     sys.stdout.reconfigure(line_buffering=True)
     a = parse_args()
@@ -142,6 +162,7 @@ def main():
     prop_text = lines[0]
     with open(a.prism) as f:
         prism_text = f.read()
+    grids = grids_from_prism(prism_text)
 
     with open(a.values, newline="") as f:
         rows = list(csv.reader(f))
@@ -218,7 +239,8 @@ def main():
     shown = []
     matched = set()
     for r in rows:
-        vals = [int(x) for x in r[1:-2]]
+        vals = [grid_index(x, grids[n]) if n in grids else int(x)
+                for n, x in zip(state_vars, r[1:-2])]
         if use_mode:
             if r[0] not in mode_index:
                 print("MISSING mode %s in the mode map" % r[0])

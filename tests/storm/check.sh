@@ -58,6 +58,12 @@ run_case() {  # name file [--set ...]
 
 run_case peg_in_hole examples/peg_in_hole.hyb
 run_case slip_grid_30 examples/slip_grid.hyb --set N=30
+# Gridded hybrid models: real variables as grid indices, interpolation weights as the
+# probabilities (the thermostat mixes discounted flow steps with undiscounted switches,
+# which PRISM's uniform discount cannot express, so it is not exported).
+run_case gearbox examples/gearbox.hyb
+run_case bouncing_ball examples/bouncing_ball.hyb
+run_case stairs examples/stairs.hyb
 
 if [ "$status" -eq 0 ]; then echo "== all Storm cross-checks passed"; else echo "== Storm cross-check FAILED"; fi
 exit "$status"
