@@ -359,15 +359,6 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
     let mut modes = Vec::new();
     let mut choices = Vec::new();
     for (mi, mode) in model.modes.iter().enumerate() {
-        if let Some(j) = mode.jumps.first().filter(|_| mode.flow.is_empty()) {
-            return Err(LowerError {
-                message: format!(
-                    "mode `{}` has an autonomous jump but no flow: jumps happen at the end of flow steps; discrete modes use actions and switches",
-                    mode.name
-                ),
-                span: j.span,
-            });
-        }
         let exists = and(
             not(forbidden.clone()),
             rw(&mode.invariant.clone().unwrap_or(boolean(true))),
@@ -434,7 +425,22 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
             flow_choices(model, mi, &reals, &values, dt.unwrap_or(1.0), &mut choices);
         }
         for sw in &mode.switches {
-            lower_switch(model, mi, sw, &reals, &values, &rw, &mut choices)?;
+            lower_switch(model, mi, sw, "switch", &reals, &values, &rw, &mut choices)?;
+        }
+        if mode.flow.is_empty() && !mode.jumps.is_empty() {
+            // Without a flow, an autonomous jump is urgent: where its guard holds it must be
+            // taken at once, so there the enabled jumps are the only choices.
+            let urgent = mode
+                .jumps
+                .iter()
+                .map(|j| rw(&j.guard.clone().unwrap_or(boolean(true))))
+                .fold(boolean(false), or);
+            for c in &mut choices[start..] {
+                c.guard = and(c.guard.clone(), not(urgent.clone()));
+            }
+            for j in &mode.jumps {
+                lower_switch(model, mi, j, "jump", &reals, &values, &rw, &mut choices)?;
+            }
         }
         modes.push(ModeIr {
             exists,
@@ -524,12 +530,15 @@ enum Dest {
     GridPoint(u64, TExpr),
 }
 
-/// A controlled switch: one choice, or one per combination of the destinations its sets
-/// (`any in [A, B]`, `one of {...}`) offer; the landing point is interpolated where real.
+/// A controlled switch (or an urgent jump of a mode without a flow, `prefix` naming which):
+/// one choice, or one per combination of the destinations its sets (`any in [A, B]`,
+/// `one of {...}`) offer; the landing point is interpolated where real.
+#[allow(clippy::too_many_arguments)]
 fn lower_switch(
     model: &Model,
     mi: usize,
     sw: &crate::model::Jump,
+    prefix: &str,
     reals: &[Option<RealAxis>],
     values: &[TExpr],
     rw: &dyn Fn(&TExpr) -> TExpr,
@@ -683,9 +692,9 @@ fn lower_switch(
             })
             .collect();
         let name = if label.is_empty() {
-            format!("switch:{}", sw.name)
+            format!("{prefix}:{}", sw.name)
         } else {
-            format!("switch:{}[{}]", sw.name, label.join(","))
+            format!("{prefix}:{}[{}]", sw.name, label.join(","))
         };
         choices.push(ChoiceIr {
             name,

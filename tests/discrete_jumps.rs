@@ -1,0 +1,70 @@
+//! Autonomous jumps in a mode without a flow are urgent: where a jump's guard holds, the
+//! enabled jumps are the only choices. Values pinned by hand.
+//!
+//! The model: `x` in 0..4, target `x == 4` (in both modes), `inc` moves `x` up by one at cost
+//! 1. In `low` the jump `trap` is forced at `x == 3`: back to `x = 0` in `high`, cost 5. So
+//! V(high, x) = 4 - x; V(low, 3) = 5 + V(high, 0) = 9 (`inc` is not allowed there);
+//! V(low, x) = (3 - x) + 9 for x < 3: 12, 11, 10.
+
+use hybridc_compiler::{
+    self as compiler, estimate, interp::Interpreter, jit::CompiledKernel, lower, model::Use,
+};
+use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
+
+const URGENT: &str = "system urgent
+state x: int in 0..4
+target x == 4
+mode low {
+  action inc { x := x + 1 } cost 1
+  jump trap when x == 3 -> high { x := 0 } cost 5
+}
+mode high {
+  action inc { x := x + 1 } cost 1
+}
+";
+
+#[test]
+fn a_jump_in_a_mode_without_a_flow_is_taken_where_its_guard_holds() {
+    let front = compiler::front_end(URGENT, &[], estimate::DEFAULT_BUDGET);
+    let model = front.model.expect("checks");
+    let ir = lower::lower(&model, Use::All).expect("lowers");
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir.clone());
+    let table = [
+        (0, 0, 12.0, "inc"),
+        (0, 1, 11.0, "inc"),
+        (0, 2, 10.0, "inc"),
+        (0, 3, 9.0, "jump:trap"),
+        (0, 4, 0.0, ""),
+        (1, 0, 4.0, "inc"),
+        (1, 3, 1.0, "inc"),
+        (1, 4, 0.0, ""),
+    ];
+    for (name, m) in [("compiled", &jit as &dyn Model), ("interpreted", &interp)] {
+        for method in [
+            Method::ValueIteration,
+            Method::PolicyIteration,
+            Method::IntervalIteration,
+        ] {
+            let options = SolveOptions {
+                method,
+                tolerance: 1e-12,
+                ..SolveOptions::default()
+            };
+            let sol = runtime::solve(m, &options).expect("solves");
+            for (mode, x, value, action) in table {
+                let s = ir.layout.encode(mode, &[x]).expect("in range") as usize;
+                assert!(
+                    (sol.values[s] - value).abs() < 1e-9,
+                    "{name} {method}: V({mode}, {x}) = {}",
+                    sol.values[s]
+                );
+                let chosen = match sol.policy[s] {
+                    NO_CHOICE => String::new(),
+                    c => m.choice_name(c),
+                };
+                assert_eq!(chosen, action, "{name} {method}: policy at ({mode}, {x})");
+            }
+        }
+    }
+}
