@@ -1,8 +1,8 @@
 //! Autonomous jumps in a mode without a flow are urgent: where a jump's guard holds, the
 //! enabled jumps are the only choices. Values pinned by hand.
 //!
-//! The model: `x` in 0..4, target `x == 4` (in both modes), `inc` moves `x` up by one at cost
-//! 1. In `low` the jump `trap` is forced at `x == 3`: back to `x = 0` in `high`, cost 5. So
+//! The model: `x` in 0..4, target `x == 4` (in both modes), `inc` moves `x` up by one at a
+//! cost of 1. In `low` the jump `trap` is forced at `x == 3`: back to `x = 0` in `high`, cost 5. So
 //! V(high, x) = 4 - x; V(low, 3) = 5 + V(high, 0) = 9 (`inc` is not allowed there);
 //! V(low, x) = (3 - x) + 9 for x < 3: 12, 11, 10.
 
