@@ -655,3 +655,32 @@ proptest! {
         }
     }
 }
+
+/// A line of states 0..=60 with the target at 0: states 1..=20 can step left (cost 1) or right,
+/// states 21..=59 only right, and 60 is a dead end. So 1..=20 have value k and 21..=60 are
+/// infeasible — a cascade of 40 states that must leave, which the pre-pass removes in one
+/// worklist pass (it used to take one round per state).
+#[test]
+fn a_cascade_of_states_that_must_leave_is_infeasible_and_the_rest_exact() {
+    let (n, m) = (61, 20);
+    let mut model = ExplicitModel::new(n, 2, Objective::Minimize);
+    model.set_target(0, 0.0);
+    for k in 1..n - 1 {
+        model.add_choice(k, 0, 1.0, 1.0, &[(k + 1, 1.0)]);
+        if k <= m {
+            model.add_choice(k, 1, 1.0, 1.0, &[(k - 1, 1.0)]);
+        }
+    }
+    for method in ALL {
+        let sol = run(&model, method);
+        assert_eq!(sol.infeasible_states, n - 1 - m, "{method}");
+        for k in 0..n {
+            let want = if k <= m { k as f64 } else { f64::INFINITY };
+            assert!(
+                sol.values[k] == want || (sol.values[k] - want).abs() < 1e-9,
+                "{method}: V({k}) = {}",
+                sol.values[k]
+            );
+        }
+    }
+}
