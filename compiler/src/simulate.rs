@@ -531,10 +531,10 @@ fn best_flow(
 
 /// Most fine integration steps the leap check takes in all (it samples grid points to stay
 /// within this).
-const LEAP_BUDGET: usize = 400_000;
+pub const LEAP_BUDGET: usize = 400_000;
 
 /// Fine steps per flow step in the leap check.
-const LEAP_SUBSTEPS: usize = 8;
+pub const LEAP_SUBSTEPS: usize = 8;
 
 /// Warnings about flow steps that leap over a jump set: from a grid point, at a control
 /// level, the true trajectory (RK4 in [`LEAP_SUBSTEPS`] fine steps) enters the guard of an
