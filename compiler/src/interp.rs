@@ -362,7 +362,7 @@ impl Model for Interpreter {
     }
 
     fn row_len(&self) -> usize {
-        self.ir.layout.axes.last().map_or(1, |a| a.count as usize)
+        self.ir.row_len()
     }
 
     fn update_block_rows(

@@ -106,8 +106,8 @@ const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] = [
 pub struct CompiledKernel {
     module: std::sync::Mutex<Option<JITModule>>,
     bellman: BellmanFn,
-    /// The same update in the row orders.
-    bellman_rows: BellmanFn,
+    /// The same update in the row orders (compiled where the layout has rows).
+    bellman_rows: Option<BellmanFn>,
     successors: SuccessorsFn,
     sampler: SampleFn,
     until: UntilFn,
@@ -205,16 +205,22 @@ impl CompiledKernel {
             g.b.finalize(frontend);
         }
         define(&mut module, &mut ctx, bellman_id, &mut clif)?;
-        ctx.func.signature = sig(&module, &[p, p, p, p, p, p, p], &[types::F64]);
-        let bellman_rows_id = module
-            .declare_function("bellman_rows", Linkage::Local, &ctx.func.signature)
-            .map_err(|x| e(&x))?;
-        {
-            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-            g.bellman(true);
-            g.b.finalize(frontend);
-        }
-        define(&mut module, &mut ctx, bellman_rows_id, &mut clif)?;
+        // The row orders only where the layout has rows (two state variables or more).
+        let bellman_rows_id = if ir.row_len() > 1 {
+            ctx.func.signature = sig(&module, &[p, p, p, p, p, p, p], &[types::F64]);
+            let id = module
+                .declare_function("bellman_rows", Linkage::Local, &ctx.func.signature)
+                .map_err(|x| e(&x))?;
+            {
+                let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
+                g.bellman(true);
+                g.b.finalize(frontend);
+            }
+            define(&mut module, &mut ctx, id, &mut clif)?;
+            Some(id)
+        } else {
+            None
+        };
 
         ctx.func.signature = sig(&module, &[p, p, p, p, p, p], &[types::I64]);
         let succ_id = module
@@ -251,19 +257,19 @@ impl CompiledKernel {
 
         module.finalize_definitions().map_err(|x| e(&x))?;
         let bellman_ptr = module.get_finalized_function(bellman_id);
-        let bellman_rows_ptr = module.get_finalized_function(bellman_rows_id);
+        let bellman_rows_ptr = bellman_rows_id.map(|id| module.get_finalized_function(id));
         let succ_ptr = module.get_finalized_function(succ_id);
         let sample_ptr = module.get_finalized_function(sample_id);
         let until_ptr = module.get_finalized_function(until_id);
-        // SAFETY: the five pointers are functions just compiled by cranelift with exactly the
-        // signatures of `BellmanFn` (two), `SuccessorsFn`, `SampleFn` and `UntilFn` (their
+        // SAFETY: the pointers are functions just compiled by cranelift with exactly the
+        // signatures of `BellmanFn` (one or two), `SuccessorsFn`, `SampleFn` and `UntilFn` (their
         // parameters and results, in the platform's C calling convention), and the module
         // owning them lives in `self` until drop.
         #[allow(unsafe_code)]
         let (bellman, bellman_rows, successors, sampler, until) = unsafe {
             (
                 std::mem::transmute::<*const u8, BellmanFn>(bellman_ptr),
-                std::mem::transmute::<*const u8, BellmanFn>(bellman_rows_ptr),
+                bellman_rows_ptr.map(|p| std::mem::transmute::<*const u8, BellmanFn>(p)),
                 std::mem::transmute::<*const u8, SuccessorsFn>(succ_ptr),
                 std::mem::transmute::<*const u8, SampleFn>(sample_ptr),
                 std::mem::transmute::<*const u8, UntilFn>(until_ptr),
@@ -1501,10 +1507,9 @@ impl CompiledKernel {
         }
         let mut err = [0u64; 2];
         let flags = u64::from(in_place) | (u64::from(forward) << 1);
-        let kernel = if rows {
-            self.bellman_rows
-        } else {
-            self.bellman
+        let kernel = match self.bellman_rows {
+            Some(k) if rows => k,
+            _ => self.bellman,
         };
         // SAFETY: `read` holds every state (checked above), so every successor index the code
         // computes (always < num_states by the layout's encoding) is in bounds; `values` and

@@ -190,6 +190,16 @@ impl KernelIr {
             .or_else(|| self.behavior_steps.get(id - self.choices.len()))
     }
 
+    /// The length of a row of the layout for the row sweep orders: the number of values of
+    /// the last state variable when there are two or more (1, no rows, otherwise: a 1-D
+    /// layout gains little from them and saves compiling a second Bellman function).
+    pub fn row_len(&self) -> usize {
+        match self.layout.axes.as_slice() {
+            [_, .., last] => last.count as usize,
+            _ => 1,
+        }
+    }
+
     /// Choice ids in use: the choices and the behaviors' steps.
     pub fn num_step_ids(&self) -> usize {
         self.choices.len() + self.behavior_steps.len()
