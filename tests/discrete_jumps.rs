@@ -68,3 +68,29 @@ fn a_jump_in_a_mode_without_a_flow_is_taken_where_its_guard_holds() {
         }
     }
 }
+
+/// A discrete action in a model with a real variable it does not assign: the real variable
+/// keeps its grid index (it used to be written as its point, an invalid kernel that cranelift's
+/// verifier rejected with a panic). Every step costs 1 and is discounted by exp(-0.5), so every
+/// state's value is 1 / (1 - exp(-0.5)).
+#[test]
+fn an_action_beside_a_real_variable_keeps_its_grid_index() {
+    let source = "system mixed\nstate x: real in [0, 2]\nstate k: int in 0..3\ndiscount rate 0.5\n\
+                  action tick { k := k - 1 } cost 1\nsolve { grid x: 11 }\n";
+    let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
+    let model = front.model.expect("checks");
+    let ir = lower::lower(&model, Use::All).expect("lowers");
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let want = 1.0 / (1.0 - (-0.5f64).exp());
+    let sol = runtime::solve(
+        &jit,
+        &SolveOptions {
+            tolerance: 1e-12,
+            ..SolveOptions::default()
+        },
+    )
+    .expect("solves");
+    for (s, v) in sol.values.iter().enumerate() {
+        assert!((v - want).abs() < 1e-9, "state {s}: {v} (want {want})");
+    }
+}

@@ -409,9 +409,12 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                     Ok(BranchIr {
                         probability: rw(&b.probability),
                         to_mode: mi,
+                        // A real variable keeps its grid index (actions cannot assign
+                        // one); the int updates read real variables as their points.
                         updates: full_updates(model, b.updates.iter().map(|(v, u)| (*v, u)))?
                             .iter()
-                            .map(&rw)
+                            .enumerate()
+                            .map(|(i, u)| if reals[i].is_some() { u.clone() } else { rw(u) })
                             .collect(),
                     })
                 })
