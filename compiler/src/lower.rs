@@ -4,10 +4,14 @@
 //! Input: a checked [`Model`]. Output: a [`KernelIr`], or a [`LowerError`] for a model that this
 //! version cannot discretize yet (said plainly, never approximated silently).
 //! Invariants: state index = mode * per_mode + mixed-radix index of the variables, the last
-//! variable varying fastest; `choices` are grouped by mode (each mode's actions in declaration
-//! order, then its switches); every branch's `updates` gives the new value of every variable
-//! (unchanged ones read themselves); a branch leaving a variable's range or landing in a state
-//! that does not exist (forbidden, outside the invariant) is blocked and stays put.
+//! variable varying fastest; a real variable's coordinate is its grid index; `choices` are
+//! grouped by mode (each mode's actions in declaration order, then its flow steps — one per
+//! control combination and sequence of jumps at the step's end — then its switches, then, in
+//! a mode without a flow, its urgent jumps); the flow steps of `hold` behaviors follow in
+//! `behavior_steps`, with ids after every choice's; every branch's `updates` gives the new
+//! value of every variable (unchanged ones read themselves); a branch leaving a variable's
+//! range or landing in a state that does not exist (forbidden, outside the invariant) is
+//! blocked and stays put.
 
 use crate::ast::{BinOp, Sense};
 use crate::flow::{self, RealAxis};
