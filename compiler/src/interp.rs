@@ -392,11 +392,13 @@ impl Model for Interpreter {
     }
 
     fn choice_name(&self, choice: u32) -> String {
-        self.choice_name_of(choice)
+        self.ir
+            .choice(choice as usize)
+            .map_or_else(|| format!("choice {choice}"), |c| c.name.clone())
     }
 
     fn state_name(&self, state: usize) -> String {
-        self.state_name_of(state)
+        self.ir.layout.state_name(state as u64)
     }
 }
 
@@ -468,15 +470,5 @@ impl Interpreter {
             policy[k] = choice;
         }
         Ok(max_change)
-    }
-
-    fn choice_name_of(&self, choice: u32) -> String {
-        self.ir
-            .choice(choice as usize)
-            .map_or_else(|| format!("choice {choice}"), |c| c.name.clone())
-    }
-
-    fn state_name_of(&self, state: usize) -> String {
-        self.ir.layout.state_name(state as u64)
     }
 }

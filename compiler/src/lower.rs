@@ -1261,7 +1261,7 @@ fn lower_behaviors(
                         span: b.span,
                     });
                 }
-                let law = flow::substitute(law, &|i| Some(values[i].clone()), &[]);
+                let law = rw(law);
                 let mut per_mode = Vec::new();
                 for mi in 0..model.modes.len() {
                     let runs_here =
