@@ -3,10 +3,9 @@
 //!
 //! Run: `cargo bench --bench kernels` (optionally `-- N` for the grid side, default 300).
 
-use hybridc_compiler::{
-    check::Override, estimate, front_end, interp::Interpreter, jit::CompiledKernel, lower,
-    model::Use,
-};
+use hybridc_compiler::{check::Override, estimate, front_end, lower, model::Use};
+use hybridc_ir::interp::Interpreter;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{
     Model,
     reference::{DoubleIntegrator, SlipGrid},

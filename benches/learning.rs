@@ -6,7 +6,8 @@
 use hybridc_compiler::check::Override;
 use hybridc_compiler::learn::{LearnOptions, learn};
 use hybridc_compiler::model::{Algorithm, Use};
-use hybridc_compiler::{estimate, front_end, jit::CompiledKernel, lower};
+use hybridc_compiler::{estimate, front_end, lower};
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::Model;
 use std::time::Instant;
 

@@ -221,9 +221,9 @@ fn emit(stage: Stage, args: &ModelArgs) -> i32 {
                 Err(code) => return code,
             };
             if matches!(stage, Stage::Kernel) {
-                compiler::lower::print_kernel(&ir)
+                hybridc_ir::print::print_kernel(&ir)
             } else {
-                match compiler::jit::CompiledKernel::compile(ir) {
+                match hybridc_jit::CompiledKernel::compile(ir) {
                     Ok(k) => k.clif().to_string(),
                     Err(e) => {
                         eprintln!("error: {e}");

@@ -5,9 +5,9 @@ use crate::cli::{ModelArgs, front};
 use crate::run::{existing_states, fmt_value, lower, start_states, write_values};
 use clap::ValueEnum;
 use hybridc_compiler::behavior::{self, Stepper};
-use hybridc_compiler::jit::CompiledKernel;
 use hybridc_compiler::learn::{self, LearnOptions};
 use hybridc_compiler::model::{Algorithm, Use};
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{self as runtime, Model, SolveOptions};
 use std::io::Write;
 use std::path::PathBuf;
@@ -130,7 +130,7 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> i32 {
         }
     };
     let existing = existing_states(&ir);
-    let starts = start_states(&model, &ir, &existing);
+    let starts = start_states(&ir, &existing);
     let options = LearnOptions {
         algorithm,
         episodes: opts.episodes.unwrap_or(model.learn.episodes),

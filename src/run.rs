@@ -4,11 +4,10 @@ use crate::cli::{Loaded, ModelArgs, front};
 use clap::ValueEnum;
 use hybridc_compiler::behavior::{self, Stepper};
 use hybridc_compiler::diagnostic::{Diagnostic, codes};
-use hybridc_compiler::interp::eval_expr;
-use hybridc_compiler::jit::CompiledKernel;
 use hybridc_compiler::lower::{self, KernelIr};
-use hybridc_compiler::model::{Method as ModelMethod, Model as Checked, Use, Value};
+use hybridc_compiler::model::{Method as ModelMethod, Model as Checked, Use};
 use hybridc_compiler::render;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{self as runtime, Model, NO_CHOICE, Progress, Solution, SolveOptions};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -141,7 +140,7 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         Err(code) => return code,
     };
     let kernel: Box<dyn Stepper> = if opts.interpret {
-        Box::new(hybridc_compiler::interp::Interpreter::new(ir.clone()))
+        Box::new(hybridc_ir::interp::Interpreter::new(ir.clone()))
     } else {
         match CompiledKernel::compile(ir.clone()) {
             Ok(k) => Box::new(k),
@@ -227,29 +226,14 @@ fn progress_bar() -> Option<indicatif::ProgressBar> {
     Some(bar)
 }
 
-/// The states where a start declaration holds (all existing states when there is none).
 /// The states that exist (not forbidden, inside their mode's invariant).
 pub fn existing_states(ir: &KernelIr) -> Vec<usize> {
-    let interp = hybridc_compiler::interp::Interpreter::new(ir.clone());
-    (0..ir.layout.num_states as usize)
-        .filter(|s| interp.state_exists(*s).unwrap_or(false))
-        .collect()
+    hybridc_ir::interp::Interpreter::new(ir.clone()).existing_states()
 }
 
 /// The existing states where a start declaration holds (all of them when there is none).
-pub fn start_states(model: &Checked, ir: &KernelIr, existing: &[usize]) -> Vec<usize> {
-    existing
-        .iter()
-        .copied()
-        .filter(|&s| {
-            let (mode, vars) = ir.layout.decode(s as u64);
-            model.starts.is_empty()
-                || model.starts.iter().any(|st| {
-                    st.mode.is_none_or(|m| m == mode)
-                        && matches!(eval_expr(&st.guard, &vars), Ok(Value::Bool(true)))
-                })
-        })
-        .collect()
+pub fn start_states(ir: &KernelIr, existing: &[usize]) -> Vec<usize> {
+    hybridc_ir::interp::Interpreter::new(ir.clone()).start_states(existing)
 }
 
 /// A value as `values.csv` writes it: full precision, `inf` and `-inf` for infinities.
@@ -292,7 +276,7 @@ fn report(
         );
         return 1;
     }
-    let starts = start_states(model, ir, &existing);
+    let starts = start_states(ir, &existing);
     if let Some(&s) = starts.iter().find(|s| sol.values[**s].is_infinite()) {
         eprintln!(
             "warning: the start state {} cannot reach a target with probability 1 under any policy: its value is {}",

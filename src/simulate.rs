@@ -2,9 +2,9 @@
 
 use crate::cli::{ModelArgs, front};
 use crate::run::{fmt_value, lower};
-use hybridc_compiler::jit::CompiledKernel;
 use hybridc_compiler::model::Use;
 use hybridc_compiler::simulate::simulate;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{self as runtime, SolveOptions};
 use std::io::Write;
 use std::path::PathBuf;

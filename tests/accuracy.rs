@@ -9,7 +9,8 @@
 //! refined: first order, as a semi-Lagrangian scheme with linear interpolation and a time
 //! step proportional to the cell is expected to be.
 
-use hybridc_compiler::{estimate, front_end, jit::CompiledKernel, lower, model::Use};
+use hybridc_compiler::{estimate, front_end, lower, model::Use};
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{SolveOptions, solve};
 
 fn riccati(a: f64, b: f64, q: f64, r: f64, lambda: f64) -> f64 {

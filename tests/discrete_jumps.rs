@@ -6,9 +6,9 @@
 //! V(high, x) = 4 - x; V(low, 3) = 5 + V(high, 0) = 9 (`inc` is not allowed there);
 //! V(low, x) = (3 - x) + 9 for x < 3: 12, 11, 10.
 
-use hybridc_compiler::{
-    self as compiler, estimate, interp::Interpreter, jit::CompiledKernel, lower, model::Use,
-};
+use hybridc_compiler::{self as compiler, estimate, lower, model::Use};
+use hybridc_ir::interp::Interpreter;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
 
 const URGENT: &str = "system urgent

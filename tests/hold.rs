@@ -15,10 +15,9 @@
 //! Planning with behaviors only: V(a, x_i) = 0.1 (10 - i) + V(b, 1.0) = 0.1 (10 - i) + 1.0,
 //! V(a, 1.0) = V(a, 1.1) = 0.1 + 1.0, and V(b, x_i) = 0.2 (15 - i) below the target.
 
-use hybridc_compiler::{
-    self as compiler, behavior, estimate, interp::Interpreter, jit::CompiledKernel, lower,
-    model::Use,
-};
+use hybridc_compiler::{self as compiler, behavior, estimate, lower, model::Use};
+use hybridc_ir::interp::Interpreter;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
 
 const LINE: &str = "system hold_line
@@ -233,7 +232,7 @@ fn hold_behaviors_that_cannot_run_are_refused_with_the_reason() {
 #[test]
 fn the_kernel_of_hold_behaviors_is_reviewed() {
     let ir = lowered(LINE, Use::Behaviors);
-    insta::assert_snapshot!("hold_line_kernel", lower::print_kernel(&ir));
+    insta::assert_snapshot!("hold_line_kernel", hybridc_ir::print::print_kernel(&ir));
     // Two jumps that can hold at once: the primitive flow steps offer each, a behavior's step
     // takes the first declared (its second jump's guard excludes the first's).
     let two = LINE.replace(
@@ -241,7 +240,7 @@ fn the_kernel_of_hold_behaviors_is_reviewed() {
         "jump when x >= 1 -> b { x := 1 }\n  jump far when x >= 1.05 -> b { x := 1.4 }",
     );
     let ir = lowered(&two, Use::Behaviors);
-    let text = lower::print_kernel(&ir);
+    let text = hybridc_ir::print::print_kernel(&ir);
     let run_a_steps: Vec<&str> = text
         .lines()
         .filter(|l| l.contains("run_a:step") && l.contains("in mode a"))

@@ -14,10 +14,9 @@
 //!   -1 + 0.9 * 718.69 = 645.821.
 //! - x = 4, 5 mirror x = 2, 1 with `left`.
 
-use hybridc_compiler::{
-    self as compiler, behavior, estimate, interp::Interpreter, jit::CompiledKernel, lower,
-    model::Use,
-};
+use hybridc_compiler::{self as compiler, behavior, estimate, lower, model::Use};
+use hybridc_ir::interp::Interpreter;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
 
 const TABLE: [((i64, i64), f64, &str); 11] = [

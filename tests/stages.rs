@@ -1,7 +1,8 @@
 //! Snapshot tests of every stage's output for every example: AST, checked model, mode graph,
 //! kernel IR and CLIF (or, for models this version cannot lower, the reason).
 
-use hybridc_compiler::{self as compiler, ast, estimate, graph, jit, lower, model};
+use hybridc_compiler::{self as compiler, ast, estimate, graph, lower, model};
+use hybridc_jit as jit;
 use std::path::PathBuf;
 
 fn examples() -> Vec<PathBuf> {
@@ -68,7 +69,7 @@ fn every_stage_of_every_example() {
             snapshot(
                 &format!("{name}__kernel_behaviors"),
                 &source,
-                &lower::print_kernel(&ir),
+                &hybridc_ir::print::print_kernel(&ir),
             );
         }
         match lower::lower(&m, m.solve.use_) {
@@ -76,7 +77,7 @@ fn every_stage_of_every_example() {
                 snapshot(
                     &format!("{name}__kernel"),
                     &source,
-                    &lower::print_kernel(&ir),
+                    &hybridc_ir::print::print_kernel(&ir),
                 );
                 let k = jit::CompiledKernel::compile(ir).expect("compiles and verifies");
                 snapshot(

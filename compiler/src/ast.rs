@@ -5,6 +5,7 @@
 //! came from; nothing is resolved, folded or reordered; no pest type appears here.
 
 use crate::span::Span;
+pub use hybridc_ir::ops::{BinOp, Sense, UnOp, format_real};
 use std::fmt::Write;
 
 /// A name as written, with its span.
@@ -14,67 +15,6 @@ pub struct Ident {
     pub name: String,
     /// Where it is written.
     pub span: Span,
-}
-
-/// Unary operators.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum UnOp {
-    /// `-e`
-    Neg,
-    /// `!e`
-    Not,
-}
-
-/// Binary operators.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BinOp {
-    /// `||`
-    Or,
-    /// `&&`
-    And,
-    /// `==`
-    Eq,
-    /// `!=`
-    Ne,
-    /// `<`
-    Lt,
-    /// `<=`
-    Le,
-    /// `>`
-    Gt,
-    /// `>=`
-    Ge,
-    /// `+`
-    Add,
-    /// `-`
-    Sub,
-    /// `*`
-    Mul,
-    /// `/`
-    Div,
-    /// `^`
-    Pow,
-}
-
-impl BinOp {
-    /// The operator as written.
-    pub fn symbol(self) -> &'static str {
-        match self {
-            BinOp::Or => "||",
-            BinOp::And => "&&",
-            BinOp::Eq => "==",
-            BinOp::Ne => "!=",
-            BinOp::Lt => "<",
-            BinOp::Le => "<=",
-            BinOp::Gt => ">",
-            BinOp::Ge => ">=",
-            BinOp::Add => "+",
-            BinOp::Sub => "-",
-            BinOp::Mul => "*",
-            BinOp::Div => "/",
-            BinOp::Pow => "^",
-        }
-    }
 }
 
 /// An expression node.
@@ -181,15 +121,6 @@ pub enum ControlDomain {
     Real(Expr, Expr),
     /// `in {V1, V2, ...}`.
     Set(Vec<Expr>),
-}
-
-/// Objective sense.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Sense {
-    /// `minimize`
-    Minimize,
-    /// `maximize`
-    Maximize,
 }
 
 /// The top-level declarations.
@@ -443,15 +374,6 @@ fn write_expr(out: &mut String, expr: &Expr) {
         ExprKind::InMode(m) => {
             let _ = write!(out, "(in {})", m.name);
         }
-    }
-}
-
-/// Formats a real so that it always reads as a real (`1.0`, `0.5`, `1e-6`).
-pub fn format_real(v: f64) -> String {
-    if v.is_finite() && v == v.trunc() && v.abs() < 1e15 {
-        format!("{v:.1}")
-    } else {
-        format!("{v:?}")
     }
 }
 

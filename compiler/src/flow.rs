@@ -11,146 +11,72 @@
 //! says so), so interpolation never reads outside the grid.
 
 use crate::ast::BinOp;
-use crate::model::{Func, Scheme, TExpr, TExprKind, Type};
-use crate::span::Span;
+use crate::model::{Func, Scheme, TExpr, Type};
+use hybridc_ir::build::binary as bin;
+pub use hybridc_ir::build::{add, and, mul, real, sub};
+use hybridc_ir::expr::{Coord, Expr, ExprKind, GExpr, GExprKind, Space, to_grid};
+pub use hybridc_ir::kernel::RealAxis;
 
-/// The coordinates of a real axis: value at index `i` is `lo + step * i`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RealAxis {
-    /// Low end.
-    pub lo: f64,
-    /// Grid spacing.
-    pub step: f64,
-    /// Grid points.
-    pub points: u64,
+fn t(kind: GExprKind, ty: Type) -> GExpr {
+    GExpr::new(kind, ty)
 }
 
-fn t(kind: TExprKind, ty: Type) -> TExpr {
-    TExpr {
-        kind,
-        ty,
-        span: Span::default(),
-    }
-}
-
-/// A real constant.
-pub fn real(v: f64) -> TExpr {
-    t(TExprKind::Real(v), Type::Real)
-}
-
-fn bin(op: BinOp, a: TExpr, b: TExpr, ty: Type) -> TExpr {
-    t(TExprKind::Binary(op, Box::new(a), Box::new(b)), ty)
-}
-
-/// `a + b` (reals).
-pub fn add(a: TExpr, b: TExpr) -> TExpr {
-    bin(BinOp::Add, a, b, Type::Real)
-}
-
-/// `a * b` (reals).
-pub fn mul(a: TExpr, b: TExpr) -> TExpr {
-    bin(BinOp::Mul, a, b, Type::Real)
-}
-
-fn sub(a: TExpr, b: TExpr) -> TExpr {
-    bin(BinOp::Sub, a, b, Type::Real)
-}
-
-/// `a && b`.
-pub fn and(a: TExpr, b: TExpr) -> TExpr {
-    bin(BinOp::And, a, b, Type::Bool)
-}
-
-/// The index variable `i` of a real axis, as an int.
-fn index(i: usize) -> TExpr {
-    t(TExprKind::State(i), Type::Int)
+/// The coordinate of variable `i` (its value on an int axis, its grid index on a real one).
+pub fn index(i: usize) -> GExpr {
+    t(GExprKind::State(Coord(i)), Type::Int)
 }
 
 /// The coordinate of real axis `i`: `lo + step * real(index)`.
-pub fn coordinate(i: usize, a: RealAxis) -> TExpr {
+pub fn coordinate(i: usize, a: RealAxis) -> GExpr {
     add(
         real(a.lo),
         mul(
             real(a.step),
-            t(TExprKind::ToReal(Box::new(index(i))), Type::Real),
+            t(GExprKind::ToReal(Box::new(index(i))), Type::Real),
         ),
     )
 }
 
-/// Replaces every state variable `i` for which `with(i)` gives an expression, and every
-/// control `j` by `controls[j]` when given.
-pub fn substitute(
-    e: &TExpr,
-    with: &dyn Fn(usize) -> Option<TExpr>,
-    controls: &[Option<f64>],
-) -> TExpr {
-    let rec = |x: &TExpr| Box::new(substitute(x, with, controls));
-    let kind = match &e.kind {
-        TExprKind::State(i) => {
-            if let Some(r) = with(*i) {
-                return r;
-            }
-            TExprKind::State(*i)
-        }
-        TExprKind::Control(j) => {
-            if let Some(Some(v)) = controls.get(*j) {
-                return real(*v);
-            }
-            TExprKind::Control(*j)
-        }
-        TExprKind::ToReal(a) => TExprKind::ToReal(rec(a)),
-        TExprKind::Unary(op, a) => TExprKind::Unary(*op, rec(a)),
-        TExprKind::Binary(op, a, b) => TExprKind::Binary(*op, rec(a), rec(b)),
-        TExprKind::If(c, a, b) => TExprKind::If(rec(c), rec(a), rec(b)),
-        TExprKind::Call(f, args) => TExprKind::Call(
-            *f,
-            args.iter().map(|x| substitute(x, with, controls)).collect(),
-        ),
-        other => other.clone(),
-    };
-    TExpr {
-        kind,
-        ty: e.ty,
-        span: e.span,
-    }
+/// A model expression at a point: each state variable `i` replaced by `point[i]` (the
+/// expression of its value there, over grid coordinates), each control `j` by `controls[j]`
+/// where given.
+pub fn at_point(e: &TExpr, point: &[GExpr], controls: &[Option<f64>]) -> GExpr {
+    to_grid(e, &|i| point[i].clone(), controls)
+}
+
+/// The expression with each control `j` replaced by the constant `controls[j]` where given
+/// (in either space).
+pub fn with_controls<S: Space>(e: &Expr<S>, controls: &[Option<f64>]) -> Expr<S> {
+    e.rewrite(&mut |x| match x.kind {
+        ExprKind::Control(j) => controls
+            .get(j)
+            .copied()
+            .flatten()
+            .map(|v| Expr::new(ExprKind::Real(v), Type::Real)),
+        _ => None,
+    })
 }
 
 /// Replaces every occurrence of control `j` by `with` (a feedback law, already over grid
-/// indices).
-pub fn replace_control(e: &TExpr, j: usize, with: &TExpr) -> TExpr {
-    let rec = |x: &TExpr| Box::new(replace_control(x, j, with));
-    let kind = match &e.kind {
-        TExprKind::Control(k) if *k == j => return with.clone(),
-        TExprKind::ToReal(a) => TExprKind::ToReal(rec(a)),
-        TExprKind::Unary(op, a) => TExprKind::Unary(*op, rec(a)),
-        TExprKind::Binary(op, a, b) => TExprKind::Binary(*op, rec(a), rec(b)),
-        TExprKind::If(c, a, b) => TExprKind::If(rec(c), rec(a), rec(b)),
-        TExprKind::Call(f, args) => TExprKind::Call(
-            *f,
-            args.iter().map(|x| replace_control(x, j, with)).collect(),
-        ),
-        other => other.clone(),
-    };
-    TExpr {
-        kind,
-        ty: e.ty,
-        span: e.span,
-    }
+/// coordinates).
+pub fn replace_control(e: &GExpr, j: usize, with: &GExpr) -> GExpr {
+    e.rewrite(&mut |x| match x.kind {
+        ExprKind::Control(k) if k == j => Some(with.clone()),
+        _ => None,
+    })
 }
 
-/// One flow step of length `dt` from the point `x` (one expression per state variable; int
-/// variables stay): the end point under `scheme`. `rhs[v]` is the derivative of variable `v`
-/// (`None`: 0), with the controls already substituted.
-pub fn integrate(scheme: Scheme, x: &[TExpr], rhs: &[Option<TExpr>], dt: f64) -> Vec<TExpr> {
-    let f = |at: &[TExpr]| -> Vec<Option<TExpr>> {
+/// One flow step of length `dt` from the point `x` (one expression per state variable, of
+/// its value over grid coordinates; int variables stay): the end point under `scheme`.
+/// `rhs[v]` is the derivative of variable `v` (`None`: 0), a model expression with the
+/// controls already substituted.
+pub fn integrate(scheme: Scheme, x: &[GExpr], rhs: &[Option<TExpr>], dt: f64) -> Vec<GExpr> {
+    let f = |at: &[GExpr]| -> Vec<Option<GExpr>> {
         rhs.iter()
-            .map(|r| {
-                r.as_ref()
-                    .map(|r| substitute(r, &|i| Some(at[i].clone()), &[]))
-            })
+            .map(|r| r.as_ref().map(|r| at_point(r, at, &[])))
             .collect()
     };
-    let shift = |at: &[TExpr], k: &[Option<TExpr>], h: f64| -> Vec<TExpr> {
+    let shift = |at: &[GExpr], k: &[Option<GExpr>], h: f64| -> Vec<GExpr> {
         at.iter()
             .zip(k)
             .map(|(a, k)| match k {
@@ -165,7 +91,7 @@ pub fn integrate(scheme: Scheme, x: &[TExpr], rhs: &[Option<TExpr>], dt: f64) ->
             // Heun: average of the slopes at the start and at the Euler end point.
             let k1 = f(x);
             let k2 = f(&shift(x, &k1, dt));
-            let avg: Vec<Option<TExpr>> = k1
+            let avg: Vec<Option<GExpr>> = k1
                 .iter()
                 .zip(&k2)
                 .map(|(a, b)| match (a, b) {
@@ -180,7 +106,7 @@ pub fn integrate(scheme: Scheme, x: &[TExpr], rhs: &[Option<TExpr>], dt: f64) ->
             let k2 = f(&shift(x, &k1, dt / 2.0));
             let k3 = f(&shift(x, &k2, dt / 2.0));
             let k4 = f(&shift(x, &k3, dt));
-            let avg: Vec<Option<TExpr>> = (0..x.len())
+            let avg: Vec<Option<GExpr>> = (0..x.len())
                 .map(|v| match (&k1[v], &k2[v], &k3[v], &k4[v]) {
                     (Some(a), Some(b), Some(c), Some(d)) => Some(mul(
                         real(1.0 / 6.0),
@@ -201,35 +127,35 @@ pub fn integrate(scheme: Scheme, x: &[TExpr], rhs: &[Option<TExpr>], dt: f64) ->
 /// axis.
 pub struct Corner {
     /// The weight (real).
-    pub weight: TExpr,
+    pub weight: GExpr,
     /// `(axis, new index)` (int).
-    pub indices: Vec<(usize, TExpr)>,
+    pub indices: Vec<(usize, GExpr)>,
 }
 
 /// The corners of the multilinear interpolation of the point `at` (coordinates of the axes in
 /// `axes`) on the grid.
-pub fn corners(axes: &[(usize, RealAxis)], at: &[TExpr]) -> Vec<Corner> {
+pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
     // Per axis: the lower index i0 = clamp(floor(g), 0, points - 2) and the weight
     // w = clamp(g - i0, 0, 1) of the upper neighbour, g = (x - lo) / step.
-    let per_axis: Vec<(usize, TExpr, TExpr)> = axes
+    let per_axis: Vec<(usize, GExpr, GExpr)> = axes
         .iter()
         .map(|&(v, a)| {
             let g = mul(sub(at[v].clone(), real(a.lo)), real(1.0 / a.step));
-            let floor = t(TExprKind::Call(Func::Floor, vec![g.clone()]), Type::Int);
+            let floor = t(GExprKind::Call(Func::Floor, vec![g.clone()]), Type::Int);
             let i0 = t(
-                TExprKind::Call(
+                GExprKind::Call(
                     Func::Clamp,
                     vec![
                         floor,
-                        t(TExprKind::Int(0), Type::Int),
-                        t(TExprKind::Int(a.points as i64 - 2), Type::Int),
+                        t(GExprKind::Int(0), Type::Int),
+                        t(GExprKind::Int(a.points as i64 - 2), Type::Int),
                     ],
                 ),
                 Type::Int,
             );
-            let frac = sub(g, t(TExprKind::ToReal(Box::new(i0.clone())), Type::Real));
+            let frac = sub(g, t(GExprKind::ToReal(Box::new(i0.clone())), Type::Real));
             let w = t(
-                TExprKind::Call(Func::Clamp, vec![frac, real(0.0), real(1.0)]),
+                GExprKind::Call(Func::Clamp, vec![frac, real(0.0), real(1.0)]),
                 Type::Real,
             );
             (v, i0, w)
@@ -238,7 +164,7 @@ pub fn corners(axes: &[(usize, RealAxis)], at: &[TExpr]) -> Vec<Corner> {
     let d = per_axis.len();
     (0..(1usize << d))
         .map(|bits| {
-            let mut weight: Option<TExpr> = None;
+            let mut weight: Option<GExpr> = None;
             let mut indices = Vec::new();
             for (k, (v, i0, w)) in per_axis.iter().enumerate() {
                 let up = bits >> k & 1 == 1;
@@ -255,7 +181,7 @@ pub fn corners(axes: &[(usize, RealAxis)], at: &[TExpr]) -> Vec<Corner> {
                     bin(
                         BinOp::Add,
                         i0.clone(),
-                        t(TExprKind::Int(1), Type::Int),
+                        t(GExprKind::Int(1), Type::Int),
                         Type::Int,
                     )
                 } else {

@@ -5,6 +5,7 @@
 //! `graph` (mode graph, Zeno cycles, DOT) -> `estimate` (state-space size) -> `lower` (kernel
 //! IR) -> `jit` (cranelift kernels) or `interp` (the reference interpreter).
 
+#![forbid(unsafe_code)]
 // Diagnostics are returned by value on the error path of a few small functions; they are
 // built once per failure, so their size does not matter.
 #![allow(clippy::result_large_err)]
@@ -14,7 +15,6 @@ pub mod behavior;
 pub mod check;
 pub mod diagnostic;
 pub mod estimate;
-pub mod eval;
 pub mod flow;
 pub mod graph;
 pub mod interval;
@@ -23,7 +23,8 @@ pub mod parser;
 pub mod prism;
 pub mod render;
 pub mod simulate;
-pub mod span;
+
+pub use hybridc_ir::{eval, span};
 
 use diagnostic::Diagnostic;
 
@@ -83,8 +84,5 @@ pub fn decode(bytes: &[u8]) -> Result<&str, Diagnostic> {
         .with_help("a .hyb file is UTF-8 text")
     })
 }
-pub mod interp;
-#[allow(unsafe_code)]
-pub mod jit;
 pub mod learn;
 pub mod lower;

@@ -13,221 +13,15 @@
 //! range or landing in a state that does not exist (forbidden, outside the invariant) is
 //! blocked and stays put.
 
-use crate::ast::{BinOp, Sense};
+use crate::ast::BinOp;
 use crate::flow::{self, RealAxis};
-use crate::model::{
-    BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use, print_texpr,
-};
+use crate::model::{BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use};
 use crate::span::Span;
-use std::fmt::Write;
-
-/// One axis of the layout.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Axis {
-    /// The variable's name.
-    pub name: String,
-    /// Its lowest value.
-    pub lo: i64,
-    /// Its number of values.
-    pub count: u64,
-    /// Index distance between neighbouring values.
-    pub stride: u64,
-    /// For a real variable, its grid (the axis then holds grid indices `0..count`).
-    pub real: Option<RealAxis>,
-}
-
-impl Axis {
-    /// The value at (integer) coordinate `v` as text: the grid point for a real axis.
-    pub fn show(&self, v: i64) -> String {
-        match self.real {
-            Some(r) => format!("{}", r.lo + r.step * v as f64),
-            None => v.to_string(),
-        }
-    }
-}
-
-/// The mixed-radix layout of the state space.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Layout {
-    /// Mode names (index = mode number).
-    pub modes: Vec<String>,
-    /// One axis per state variable, in declaration order.
-    pub axes: Vec<Axis>,
-    /// States per mode.
-    pub per_mode: u64,
-    /// All states (modes x per_mode).
-    pub num_states: u64,
-}
-
-impl Layout {
-    /// Decodes a state index into (mode, variable values).
-    pub fn decode(&self, s: u64) -> (usize, Vec<i64>) {
-        let mode = (s / self.per_mode) as usize;
-        let r = s % self.per_mode;
-        let vals = self
-            .axes
-            .iter()
-            .map(|a| a.lo + ((r / a.stride) % a.count) as i64)
-            .collect();
-        (mode, vals)
-    }
-
-    /// Encodes (mode, values) as a state index; `None` when a value is out of range.
-    pub fn encode(&self, mode: usize, vals: &[i64]) -> Option<u64> {
-        let mut s = mode as u64 * self.per_mode;
-        for (a, v) in self.axes.iter().zip(vals) {
-            let off = v.checked_sub(a.lo)?;
-            if off < 0 || off as u64 >= a.count {
-                return None;
-            }
-            s += off as u64 * a.stride;
-        }
-        Some(s)
-    }
-
-    /// The state's display name, `(x=3, z=2)` with the mode first when there are several.
-    pub fn state_name(&self, s: u64) -> String {
-        let (m, vals) = self.decode(s);
-        let mut parts: Vec<String> = Vec::new();
-        if self.modes.len() > 1 {
-            parts.push(format!("mode={}", self.modes[m]));
-        }
-        parts.extend(
-            self.axes
-                .iter()
-                .zip(&vals)
-                .map(|(a, v)| format!("{}={}", a.name, a.show(*v))),
-        );
-        format!("({})", parts.join(", "))
-    }
-}
-
-/// One branch of a choice.
-#[derive(Clone, Debug, PartialEq)]
-pub struct BranchIr {
-    /// Its probability (real).
-    pub probability: TExpr,
-    /// The mode it lands in.
-    pub to_mode: usize,
-    /// The new value of every variable (int), evaluated on the old state.
-    pub updates: Vec<TExpr>,
-}
-
-/// What kind of model element a choice comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ChoiceKind {
-    /// A discrete action.
-    Action,
-    /// A flow step at fixed control levels.
-    Flow,
-    /// A controlled switch.
-    Switch,
-}
-
-/// One choice: allowed in one mode where its guard holds.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ChoiceIr {
-    /// Display name (`up`, `switch:to_on`).
-    pub name: String,
-    /// Action or switch.
-    pub kind: ChoiceKind,
-    /// The mode it belongs to.
-    pub mode: usize,
-    /// Where it is allowed (bool).
-    pub guard: TExpr,
-    /// Immediate cost (real): the action's cost plus the mode's running cost.
-    pub cost: TExpr,
-    /// Discount of its successors' values.
-    pub discount: f64,
-    /// Its branches.
-    pub branches: Vec<BranchIr>,
-    /// True when some probability is not a constant (checked to sum to 1 at run time).
-    pub dynamic_probabilities: bool,
-    /// True for a flow step that ends with autonomous jumps (the `jumped` condition term).
-    pub jumped: bool,
-}
-
-/// Per mode: which states exist and which are targets.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ModeIr {
-    /// The state exists (not forbidden, inside the invariant) (bool).
-    pub exists: TExpr,
-    /// The state is a target (bool).
-    pub target: TExpr,
-    /// The terminal value at a target (real).
-    pub terminal: TExpr,
-    /// Indices into `choices` of this mode's choices.
-    pub choices: std::ops::Range<usize>,
-}
-
-/// The kernel IR of a whole model.
-#[derive(Clone, Debug, PartialEq)]
-pub struct KernelIr {
-    /// The model's name.
-    pub name: String,
-    /// The time step of flows (`None` without flows).
-    pub dt: Option<f64>,
-    /// Minimize or maximize.
-    pub sense: Sense,
-    /// The layout.
-    pub layout: Layout,
-    /// Per mode.
-    pub modes: Vec<ModeIr>,
-    /// All choices, grouped by mode.
-    pub choices: Vec<ChoiceIr>,
-    /// The steps of `hold` behaviors: flow steps under a feedback law, which the planner does
-    /// not choose on their own. Their choice ids follow the choices' (`choices.len() + i`).
-    pub behavior_steps: Vec<ChoiceIr>,
-    /// The behaviors the planner may use (empty under `use actions`).
-    pub behaviors: Vec<BehaviorIr>,
-    /// Whether the planner may use the primitive choices (not under `use behaviors`).
-    pub primitives: bool,
-    /// The checked model's state names, for printing expressions.
-    pub model: Model,
-}
-
-impl KernelIr {
-    /// The choice with id `id`: one of `choices`, or one of `behavior_steps` after them.
-    pub fn choice(&self, id: usize) -> Option<&ChoiceIr> {
-        self.choices
-            .get(id)
-            .or_else(|| self.behavior_steps.get(id - self.choices.len()))
-    }
-
-    /// The length of a row of the layout for the row sweep orders: the number of values of
-    /// the last state variable when there are two or more (1, no rows, otherwise: a 1-D
-    /// layout gains little from them and saves compiling a second Bellman function).
-    pub fn row_len(&self) -> usize {
-        match self.layout.axes.as_slice() {
-            [_, .., last] => last.count as usize,
-            _ => 1,
-        }
-    }
-
-    /// Choice ids in use: the choices and the behaviors' steps.
-    pub fn num_step_ids(&self) -> usize {
-        self.choices.len() + self.behavior_steps.len()
-    }
-}
-
-/// A behavior, lowered: `repeat ACTION until COND` or `hold CONTROL = LAW until COND`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct BehaviorIr {
-    /// Its name.
-    pub name: String,
-    /// Initiation set (bool).
-    pub guard: TExpr,
-    /// Per mode, the choice ids the behavior steps with: the repeated action, or the flow
-    /// steps of a feedback law (one per sequence of jumps at the step's end, their guards
-    /// mutually exclusive). At each state the first one allowed is taken; where none is,
-    /// the behavior cannot start or continue.
-    pub steps: Vec<Vec<usize>>,
-    /// The time one step takes, for the `time` condition term: 1 for `repeat`, `dt` for
-    /// `hold`.
-    pub step_time: f64,
-    /// Termination condition, evaluated after each step (may use condition terms).
-    pub until: TExpr,
-}
+use hybridc_ir::build::{add, and, boolean, compare, not, or, real, sub, to_real};
+use hybridc_ir::expr::{GExpr, GExprKind};
+pub use hybridc_ir::kernel::{
+    Axis, BehaviorIr, BranchIr, ChoiceIr, ChoiceKind, KernelIr, Layout, ModeIr, Names,
+};
 
 /// Why a model cannot be lowered by this version.
 #[derive(Clone, Debug, PartialEq)]
@@ -236,69 +30,6 @@ pub struct LowerError {
     pub message: String,
     /// Where in the source.
     pub span: Span,
-}
-
-fn boolean(v: bool) -> TExpr {
-    TExpr {
-        kind: TExprKind::Bool(v),
-        ty: Type::Bool,
-        span: Span::default(),
-    }
-}
-
-fn real(v: f64) -> TExpr {
-    TExpr {
-        kind: TExprKind::Real(v),
-        ty: Type::Real,
-        span: Span::default(),
-    }
-}
-
-fn and(a: TExpr, b: TExpr) -> TExpr {
-    match (&a.kind, &b.kind) {
-        (TExprKind::Bool(true), _) => b,
-        (_, TExprKind::Bool(true)) => a,
-        _ => TExpr {
-            span: a.span,
-            kind: TExprKind::Binary(BinOp::And, Box::new(a), Box::new(b)),
-            ty: Type::Bool,
-        },
-    }
-}
-
-fn or(a: TExpr, b: TExpr) -> TExpr {
-    match (&a.kind, &b.kind) {
-        (TExprKind::Bool(false), _) => b,
-        (_, TExprKind::Bool(false)) => a,
-        _ => TExpr {
-            span: a.span,
-            kind: TExprKind::Binary(BinOp::Or, Box::new(a), Box::new(b)),
-            ty: Type::Bool,
-        },
-    }
-}
-
-fn not(a: TExpr) -> TExpr {
-    match a.kind {
-        TExprKind::Bool(v) => boolean(!v),
-        _ => TExpr {
-            span: a.span,
-            kind: TExprKind::Unary(crate::ast::UnOp::Not, Box::new(a)),
-            ty: Type::Bool,
-        },
-    }
-}
-
-fn add(a: TExpr, b: TExpr) -> TExpr {
-    match (&a.kind, &b.kind) {
-        (TExprKind::Real(x), _) if *x == 0.0 => b,
-        (_, TExprKind::Real(y)) if *y == 0.0 => a,
-        _ => TExpr {
-            span: a.span,
-            kind: TExprKind::Binary(BinOp::Add, Box::new(a), Box::new(b)),
-            ty: Type::Real,
-        },
-    }
 }
 
 /// Lowers a checked model for planning with `use_` (this version plans over primitive
@@ -353,17 +84,15 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
     };
     let reals: Vec<Option<RealAxis>> = layout.axes.iter().map(|a| a.real).collect();
     // Expressions over state values become expressions over grid indices.
-    let rw = |e: &TExpr| flow::substitute(e, &|i| reals[i].map(|a| flow::coordinate(i, a)), &[]);
-    let values: Vec<TExpr> = (0..reals.len())
+    // Each variable's value over grid coordinates: its coordinate on an int axis, its grid
+    // point on a real one.
+    let values: Vec<GExpr> = (0..reals.len())
         .map(|i| match reals[i] {
             Some(a) => flow::coordinate(i, a),
-            None => TExpr {
-                kind: TExprKind::State(i),
-                ty: Type::Int,
-                span: Span::default(),
-            },
+            None => flow::index(i),
         })
         .collect();
+    let rw = |e: &TExpr| flow::at_point(e, &values, &[]);
     let dt = if model.has_flows() {
         Some(flow_dt(model, &reals)?)
     } else {
@@ -418,7 +147,10 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
                         updates: full_updates(model, b.updates.iter().map(|(v, u)| (*v, u)))?
                             .iter()
                             .enumerate()
-                            .map(|(i, u)| if reals[i].is_some() { u.clone() } else { rw(u) })
+                            .map(|(i, u)| match u {
+                                Some(u) => rw(u),
+                                None => flow::index(i),
+                            })
                             .collect(),
                     })
                 })
@@ -460,6 +192,7 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
             }
         }
         modes.push(ModeIr {
+            start: start_set(model, mi, &values, &reals),
             exists,
             target,
             terminal,
@@ -496,44 +229,116 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         behavior_steps,
         behaviors,
         primitives: use_ != Use::Behaviors,
-        model: model.clone(),
+        names: Names {
+            states: model.states.iter().map(|s| s.name.clone()).collect(),
+            controls: model.controls.iter().map(|c| c.name.clone()).collect(),
+            modes: model.modes.iter().map(|m| m.name.clone()).collect(),
+        },
     })
 }
 
 /// Rewrites `x ^ 2` and `x ^ 3` (constant exponents) as products, in the IR that both the
 /// compiled kernels and the interpreter evaluate: a multiplication instead of a call to `pow`
 /// in the inner loop (a flow's `v^2` drag made `pow` 60% of a solve).
-fn small_powers(e: &TExpr) -> TExpr {
-    let rec = |x: &TExpr| Box::new(small_powers(x));
+fn small_powers(e: &GExpr) -> GExpr {
+    let rec = |x: &GExpr| Box::new(small_powers(x));
     let kind = match &e.kind {
-        TExprKind::Binary(BinOp::Pow, a, b) if matches!(b.kind, TExprKind::Real(n) if n == 2.0 || n == 3.0) =>
+        GExprKind::Binary(BinOp::Pow, a, b) if matches!(b.kind, GExprKind::Real(n) if n == 2.0 || n == 3.0) =>
         {
             let base = small_powers(a);
             let square =
-                TExprKind::Binary(BinOp::Mul, Box::new(base.clone()), Box::new(base.clone()));
-            if matches!(b.kind, TExprKind::Real(n) if n == 2.0) {
+                GExprKind::Binary(BinOp::Mul, Box::new(base.clone()), Box::new(base.clone()));
+            if matches!(b.kind, GExprKind::Real(n) if n == 2.0) {
                 square
             } else {
-                let sq = TExpr {
+                let sq = GExpr {
                     kind: square,
                     ty: Type::Real,
                     span: e.span,
                 };
-                TExprKind::Binary(BinOp::Mul, Box::new(sq), Box::new(base))
+                GExprKind::Binary(BinOp::Mul, Box::new(sq), Box::new(base))
             }
         }
-        TExprKind::ToReal(a) => TExprKind::ToReal(rec(a)),
-        TExprKind::Unary(op, a) => TExprKind::Unary(*op, rec(a)),
-        TExprKind::Binary(op, a, b) => TExprKind::Binary(*op, rec(a), rec(b)),
-        TExprKind::If(c, a, b) => TExprKind::If(rec(c), rec(a), rec(b)),
-        TExprKind::Call(f, args) => TExprKind::Call(*f, args.iter().map(small_powers).collect()),
+        GExprKind::ToReal(a) => GExprKind::ToReal(rec(a)),
+        GExprKind::Unary(op, a) => GExprKind::Unary(*op, rec(a)),
+        GExprKind::Binary(op, a, b) => GExprKind::Binary(*op, rec(a), rec(b)),
+        GExprKind::If(c, a, b) => GExprKind::If(rec(c), rec(a), rec(b)),
+        GExprKind::Call(f, args) => GExprKind::Call(*f, args.iter().map(small_powers).collect()),
         other => other.clone(),
     };
-    TExpr {
+    GExpr {
         kind,
         ty: e.ty,
         span: e.span,
     }
+}
+
+/// Where mode `mi` starts: where one of the `start` lines that apply to it holds (every
+/// state when the model has none). A comparison that reads a real variable holds within a
+/// billionth of that axis's cell, so that `start x == 0.3` finds the grid point whose
+/// coordinate rounds to 0.30000000000000004.
+fn start_set(model: &Model, mi: usize, values: &[GExpr], reals: &[Option<RealAxis>]) -> GExpr {
+    if model.starts.is_empty() {
+        return boolean(true);
+    }
+    model
+        .starts
+        .iter()
+        .filter(|s| s.mode.is_none_or(|m| m == mi))
+        .map(|s| flow::at_point(&tolerant(&s.guard, reals), values, &[]))
+        .fold(boolean(false), or)
+}
+
+/// `e` with each comparison of reals that reads a real variable widened by a billionth of
+/// the finest cell among the real variables it reads.
+fn tolerant(e: &TExpr, reals: &[Option<RealAxis>]) -> TExpr {
+    e.rewrite(&mut |x| {
+        let TExprKind::Binary(op, a, b) = &x.kind else {
+            return None;
+        };
+        if !op.is_comparison() || a.ty != Type::Real || b.ty != Type::Real {
+            return None;
+        }
+        let mut cell = f64::INFINITY;
+        x.visit(&mut |y| {
+            if let TExprKind::State(i) = y.kind
+                && let Some(r) = reals[i]
+            {
+                cell = cell.min(r.step);
+            }
+        });
+        if !cell.is_finite() {
+            return None;
+        }
+        let (a, b) = (tolerant(a, reals), tolerant(b, reals));
+        let eps = real(cell * 1e-9);
+        let abs = |d: TExpr| {
+            TExpr::new(
+                TExprKind::Call(crate::model::Func::Abs, vec![d]),
+                Type::Real,
+            )
+        };
+        Some(match op {
+            BinOp::Eq => compare(BinOp::Le, abs(sub(a, b)), eps),
+            BinOp::Ne => compare(BinOp::Gt, abs(sub(a, b)), eps),
+            BinOp::Le | BinOp::Lt => {
+                let eps = if *op == BinOp::Le {
+                    eps
+                } else {
+                    real(-cell * 1e-9)
+                };
+                compare(*op, a, add(b, eps))
+            }
+            _ => {
+                let eps = if *op == BinOp::Ge {
+                    eps
+                } else {
+                    real(-cell * 1e-9)
+                };
+                compare(*op, add(a, eps), b)
+            }
+        })
+    })
 }
 
 /// Most choices one switch with destination sets may expand into.
@@ -543,8 +348,8 @@ pub const MAX_DESTINATIONS: usize = 4096;
 /// of a real axis chosen from `any in [A, B]` with its membership condition.
 #[derive(Clone)]
 enum Dest {
-    Value(TExpr),
-    GridPoint(u64, TExpr),
+    Value(GExpr),
+    GridPoint(u64, GExpr),
 }
 
 /// A controlled switch (or an urgent jump of a mode without a flow, `prefix` naming which):
@@ -557,8 +362,8 @@ fn lower_switch(
     sw: &crate::model::Jump,
     prefix: &str,
     reals: &[Option<RealAxis>],
-    values: &[TExpr],
-    rw: &dyn Fn(&TExpr) -> TExpr,
+    values: &[GExpr],
+    rw: &dyn Fn(&TExpr) -> GExpr,
     choices: &mut Vec<ChoiceIr>,
 ) -> Result<(), LowerError> {
     let n = reals.len();
@@ -580,8 +385,8 @@ fn lower_switch(
                     Some(ax) => (0..ax.points)
                         .map(|k| {
                             let c = real(ax.lo + ax.step * k as f64);
-                            let le = |x: TExpr, y: TExpr| TExpr {
-                                kind: TExprKind::Binary(BinOp::Le, Box::new(x), Box::new(y)),
+                            let le = |x: GExpr, y: GExpr| GExpr {
+                                kind: GExprKind::Binary(BinOp::Le, Box::new(x), Box::new(y)),
                                 ty: Type::Bool,
                                 span: Span::default(),
                             };
@@ -613,13 +418,13 @@ fn lower_switch(
                         }
                         (lo..=hi)
                             .map(|k| {
-                                let c = TExpr {
-                                    kind: TExprKind::Int(k),
+                                let c = GExpr {
+                                    kind: GExprKind::Int(k),
                                     ty: Type::Int,
                                     span: Span::default(),
                                 };
-                                let le = |x: TExpr, y: TExpr| TExpr {
-                                    kind: TExprKind::Binary(BinOp::Le, Box::new(x), Box::new(y)),
+                                let le = |x: GExpr, y: GExpr| GExpr {
+                                    kind: GExprKind::Binary(BinOp::Le, Box::new(x), Box::new(y)),
                                     ty: Type::Bool,
                                     span: Span::default(),
                                 };
@@ -645,7 +450,7 @@ fn lower_switch(
     let mut combo = vec![0usize; n];
     for _ in 0..total {
         let mut guard = rw(&sw.guard.clone().unwrap_or(boolean(true)));
-        let mut at: Vec<TExpr> = values.to_vec();
+        let mut at: Vec<GExpr> = values.to_vec();
         let mut exact: Vec<Option<u64>> = vec![None; n];
         let mut moved: Vec<(usize, RealAxis)> = Vec::new();
         let mut label = Vec::new();
@@ -676,10 +481,10 @@ fn lower_switch(
         let branches = flow::corners(&moved, &at)
             .into_iter()
             .map(|c| {
-                let mut updates: Vec<TExpr> = (0..n)
+                let mut updates: Vec<GExpr> = (0..n)
                     .map(|i| match (exact[i], reals[i]) {
-                        (Some(k), _) => TExpr {
-                            kind: TExprKind::Int(
+                        (Some(k), _) => GExpr {
+                            kind: GExprKind::Int(
                                 k as i64
                                     + if reals[i].is_some() {
                                         0
@@ -690,11 +495,7 @@ fn lower_switch(
                             ty: Type::Int,
                             span: Span::default(),
                         },
-                        (None, Some(_)) => TExpr {
-                            kind: TExprKind::State(i),
-                            ty: Type::Int,
-                            span: Span::default(),
-                        },
+                        (None, Some(_)) => flow::index(i),
                         (None, None) => at[i].clone(),
                     })
                     .collect();
@@ -736,26 +537,15 @@ fn lower_switch(
     Ok(())
 }
 
-fn to_real(e: TExpr) -> TExpr {
-    match e.ty {
-        Type::Int => TExpr {
-            span: e.span,
-            kind: TExprKind::ToReal(Box::new(e)),
-            ty: Type::Real,
-        },
-        _ => e,
-    }
-}
-
 /// `!(abs(x) < inf)`: true when `x` is NaN or infinite.
-fn not_finite(x: &TExpr) -> TExpr {
-    let abs = TExpr {
-        kind: TExprKind::Call(crate::model::Func::Abs, vec![x.clone()]),
+fn not_finite(x: &GExpr) -> GExpr {
+    let abs = GExpr {
+        kind: GExprKind::Call(crate::model::Func::Abs, vec![x.clone()]),
         ty: Type::Real,
         span: Span::default(),
     };
-    let lt = TExpr {
-        kind: TExprKind::Binary(BinOp::Lt, Box::new(abs), Box::new(real(f64::INFINITY))),
+    let lt = GExpr {
+        kind: GExprKind::Binary(BinOp::Lt, Box::new(abs), Box::new(real(f64::INFINITY))),
         ty: Type::Bool,
         span: Span::default(),
     };
@@ -763,15 +553,15 @@ fn not_finite(x: &TExpr) -> TExpr {
 }
 
 /// `lo <= x && x <= hi` of a real axis.
-fn in_interval(x: &TExpr, a: RealAxis) -> TExpr {
+fn in_interval(x: &GExpr, a: RealAxis) -> GExpr {
     let hi = a.lo + a.step * (a.points - 1) as f64;
-    let ge = TExpr {
-        kind: TExprKind::Binary(BinOp::Ge, Box::new(x.clone()), Box::new(real(a.lo))),
+    let ge = GExpr {
+        kind: GExprKind::Binary(BinOp::Ge, Box::new(x.clone()), Box::new(real(a.lo))),
         ty: Type::Bool,
         span: Span::default(),
     };
-    let le = TExpr {
-        kind: TExprKind::Binary(BinOp::Le, Box::new(x.clone()), Box::new(real(hi))),
+    let le = GExpr {
+        kind: GExprKind::Binary(BinOp::Le, Box::new(x.clone()), Box::new(real(hi))),
         ty: Type::Bool,
         span: Span::default(),
     };
@@ -828,15 +618,15 @@ struct JumpPath {
     /// `:jump:NAME...` for the choice's name (empty: no jump).
     suffix: String,
     /// When this sequence happens (bool, over the grid indices of the start state).
-    guard: TExpr,
+    guard: GExpr,
     /// The mode it lands in.
     mode: usize,
     /// The landing point: each variable's value.
-    point: Vec<TExpr>,
+    point: Vec<GExpr>,
     /// Which variables may be off the grid there (flowed or reset).
     moved: Vec<bool>,
     /// The jumps' costs.
-    cost: TExpr,
+    cost: GExpr,
 }
 
 /// Every sequence of jumps from `point` in mode `mi`: none (when no jump guard holds there) or
@@ -844,14 +634,14 @@ struct JumpPath {
 fn jump_paths(
     model: &Model,
     mi: usize,
-    point: Vec<TExpr>,
+    point: Vec<GExpr>,
     moved: Vec<bool>,
     depth: usize,
     first_only: bool,
 ) -> Vec<JumpPath> {
-    let at = |e: &TExpr, p: &[TExpr]| flow::substitute(e, &|i| Some(p[i].clone()), &[]);
+    let at = |e: &TExpr, p: &[GExpr]| flow::at_point(e, p, &[]);
     let mode = &model.modes[mi];
-    let holds: Vec<TExpr> = mode
+    let holds: Vec<GExpr> = mode
         .jumps
         .iter()
         .map(|j| at(j.guard.as_ref().unwrap_or(&boolean(true)), &point))
@@ -915,7 +705,7 @@ fn flow_choices(
     model: &Model,
     mi: usize,
     reals: &[Option<RealAxis>],
-    values: &[TExpr],
+    values: &[GExpr],
     dt: f64,
     choices: &mut Vec<ChoiceIr>,
 ) {
@@ -946,7 +736,7 @@ struct ControlSetting {
     /// The level of each control (`None`: not read, or set by the law).
     levels: Vec<Option<f64>>,
     /// `(control, law)`.
-    law: Option<(usize, TExpr)>,
+    law: Option<(usize, GExpr)>,
     /// The choices' name (before any `:jump:` suffix).
     name: String,
     /// Where several jumps hold at once, take the first declared (a behavior's fixed law)
@@ -960,23 +750,17 @@ fn flow_step(
     model: &Model,
     mi: usize,
     reals: &[Option<RealAxis>],
-    values: &[TExpr],
+    values: &[GExpr],
     dt: f64,
     setting: &ControlSetting,
 ) -> Vec<ChoiceIr> {
     let mode = &model.modes[mi];
     let ctl = &setting.levels;
-    let held = |e: TExpr| match &setting.law {
+    let held = |e: GExpr| match &setting.law {
         Some((j, law)) => flow::replace_control(&e, *j, law),
         None => e,
     };
-    let coords = |e: &TExpr| {
-        held(flow::substitute(
-            e,
-            &|i| reals[i].map(|a| flow::coordinate(i, a)),
-            ctl,
-        ))
-    };
+    let coords = |e: &TExpr| held(flow::at_point(e, values, ctl));
     let discount = match model.discount {
         Discount::None => 1.0,
         Discount::Factor(f) => f,
@@ -992,11 +776,11 @@ fn flow_step(
             mode.flow
                 .iter()
                 .find(|(w, _)| *w == v)
-                .map(|(_, e)| flow::substitute(e, &|_| None, ctl))
+                .map(|(_, e)| flow::with_controls(e, ctl))
         })
         .collect();
     // A held control keeps the law's value at the start over the whole step.
-    let end: Vec<TExpr> = flow::integrate(model.solve.scheme, values, &rhs, dt)
+    let end: Vec<GExpr> = flow::integrate(model.solve.scheme, values, &rhs, dt)
         .into_iter()
         .map(held)
         .collect();
@@ -1029,10 +813,7 @@ fn flow_step(
             }
         }
         if let Some(inv) = &model.modes[path.mode].invariant {
-            guard = and(
-                guard,
-                flow::substitute(inv, &|i| Some(path.point[i].clone()), &[]),
-            );
+            guard = and(guard, flow::at_point(inv, &path.point, &[]));
         }
         if path.suffix.is_empty() {
             guard = or(guard, broken.clone());
@@ -1045,13 +826,9 @@ fn flow_step(
         let branches = flow::corners(&axes, &path.point)
             .into_iter()
             .map(|c| {
-                let mut updates: Vec<TExpr> = (0..reals.len())
+                let mut updates: Vec<GExpr> = (0..reals.len())
                     .map(|i| match reals[i] {
-                        Some(_) => TExpr {
-                            kind: TExprKind::State(i),
-                            ty: Type::Int,
-                            span: Span::default(),
-                        },
+                        Some(_) => flow::index(i),
                         None => path.point[i].clone(),
                     })
                     .collect();
@@ -1083,9 +860,9 @@ fn flow_step(
 
 /// Where a feedback law's value is one of its control's values: inside `[lo, hi]` for a real
 /// control, equal to a member for a finite set (false where the law is not a finite number).
-fn law_allowed(domain: &crate::model::ControlDomain, law: &TExpr) -> TExpr {
-    let cmp = |op: BinOp, x: &TExpr, v: f64| TExpr {
-        kind: TExprKind::Binary(op, Box::new(x.clone()), Box::new(real(v))),
+fn law_allowed(domain: &crate::model::ControlDomain, law: &GExpr) -> GExpr {
+    let cmp = |op: BinOp, x: &GExpr, v: f64| GExpr {
+        kind: GExprKind::Binary(op, Box::new(x.clone()), Box::new(real(v))),
         ty: Type::Bool,
         span: Span::default(),
     };
@@ -1109,7 +886,7 @@ fn flow_speeds(model: &Model, reals: &[Option<RealAxis>]) -> Vec<f64> {
     for (mi, mode) in model.modes.iter().enumerate() {
         for ctl in combinations(&mode_controls(model, mi), model.controls.len()) {
             for (v, e) in &mode.flow {
-                let rate = crate::interval::eval(&flow::substitute(e, &|_| None, &ctl), &domain);
+                let rate = crate::interval::eval(&flow::with_controls(e, &ctl), &domain);
                 fastest[*v] = fastest[*v].max(rate.lo.abs().max(rate.hi.abs()));
             }
         }
@@ -1212,13 +989,13 @@ fn lower_behaviors(
     model: &Model,
     choices: &[ChoiceIr],
     reals: &[Option<RealAxis>],
-    values: &[TExpr],
+    values: &[GExpr],
     dt: Option<f64>,
 ) -> Result<(Vec<BehaviorIr>, Vec<ChoiceIr>), LowerError> {
     let mut steps_out: Vec<ChoiceIr> = Vec::new();
     let mut behaviors = Vec::new();
     // Guards and conditions over state values become expressions over grid indices.
-    let rw = |e: &TExpr| flow::substitute(e, &|i| Some(values[i].clone()), &[]);
+    let rw = |e: &TExpr| flow::at_point(e, values, &[]);
     for b in &model.behaviors {
         let guard = rw(&b.guard.clone().unwrap_or(boolean(true)));
         match &b.body {
@@ -1322,17 +1099,11 @@ fn set_error(span: Span) -> LowerError {
 fn full_updates<'a>(
     model: &Model,
     given: impl Iterator<Item = (usize, &'a Update)>,
-) -> Result<Vec<TExpr>, LowerError> {
-    let mut out: Vec<TExpr> = (0..model.states.len())
-        .map(|i| TExpr {
-            kind: TExprKind::State(i),
-            ty: Type::Int,
-            span: Span::default(),
-        })
-        .collect();
+) -> Result<Vec<Option<TExpr>>, LowerError> {
+    let mut out: Vec<Option<TExpr>> = vec![None; model.states.len()];
     for (v, u) in given {
         match u {
-            Update::Expr(e) => out[v] = e.clone(),
+            Update::Expr(e) => out[v] = Some(e.clone()),
             Update::Any(a, _) => return Err(set_error(a.span)),
             Update::OneOf(vs) => {
                 return Err(set_error(vs.first().map_or(Span::default(), |e| e.span)));
@@ -1340,133 +1111,4 @@ fn full_updates<'a>(
         }
     }
     Ok(out)
-}
-
-/// Prints the kernel IR (`hybridc emit kernel`).
-pub fn print_kernel(ir: &KernelIr) -> String {
-    let m = &ir.model;
-    let mut o = String::new();
-    let _ = writeln!(
-        o,
-        "kernel {} ({})",
-        ir.name,
-        if ir.sense == Sense::Minimize {
-            "minimize"
-        } else {
-            "maximize"
-        }
-    );
-    let l = &ir.layout;
-    let _ = writeln!(
-        o,
-        "layout: {} states = {} modes x {} per mode",
-        l.num_states,
-        l.modes.len(),
-        l.per_mode
-    );
-    for a in &l.axes {
-        let _ = writeln!(
-            o,
-            "  axis {}: {}..{} ({} values, stride {})",
-            a.name,
-            a.lo,
-            a.lo + a.count as i64 - 1,
-            a.count,
-            a.stride
-        );
-    }
-    for (mi, mode) in ir.modes.iter().enumerate() {
-        let _ = writeln!(
-            o,
-            "mode #{mi} {} (states {}..{})",
-            l.modes[mi],
-            mi as u64 * l.per_mode,
-            (mi as u64 + 1) * l.per_mode
-        );
-        let _ = writeln!(o, "  exists: {}", print_texpr(m, &mode.exists));
-        let _ = writeln!(o, "  target: {}", print_texpr(m, &mode.target));
-        let _ = writeln!(o, "  terminal: {}", print_texpr(m, &mode.terminal));
-        for ci in mode.choices.clone() {
-            print_choice(&mut o, ir, ci, &ir.choices[ci]);
-        }
-    }
-    for (i, c) in ir.behavior_steps.iter().enumerate() {
-        print_choice(&mut o, ir, ir.choices.len() + i, c);
-    }
-    for b in &ir.behaviors {
-        let steps: Vec<String> = b
-            .steps
-            .iter()
-            .enumerate()
-            .map(|(mi, ids)| {
-                let ids: Vec<String> = ids.iter().map(|c| format!("#{c}")).collect();
-                let ids = if ids.is_empty() {
-                    "-".to_string()
-                } else {
-                    ids.join(" ")
-                };
-                format!("{}: {ids}", l.modes[mi])
-            })
-            .collect();
-        let _ = writeln!(o, "behavior {} when {}", b.name, print_texpr(m, &b.guard));
-        let _ = writeln!(
-            o,
-            "  steps with [{}] (the first allowed), {} time per step",
-            steps.join(", "),
-            crate::ast::format_real(b.step_time)
-        );
-        let _ = writeln!(
-            o,
-            "  until {} (or a target is reached)",
-            print_texpr(m, &b.until)
-        );
-        o.push_str("  macro-step: accumulated discounted cost, discount of its duration, end distribution\n");
-    }
-    o
-}
-
-/// Prints one choice of `emit kernel`: its guard, cost, discount and branches.
-fn print_choice(o: &mut String, ir: &KernelIr, ci: usize, c: &ChoiceIr) {
-    let (m, l) = (&ir.model, &ir.layout);
-    let hidden = if ci >= ir.choices.len() {
-        format!(" (a step of a behavior, in mode {})", l.modes[c.mode])
-    } else {
-        String::new()
-    };
-    let _ = writeln!(
-        o,
-        "  choice #{ci} {}{hidden} when {}",
-        c.name,
-        print_texpr(m, &c.guard)
-    );
-    let _ = writeln!(
-        o,
-        "    cost {} discount {}",
-        print_texpr(m, &c.cost),
-        crate::ast::format_real(c.discount)
-    );
-    for b in &c.branches {
-        let ups: Vec<String> = b
-            .updates
-            .iter()
-            .enumerate()
-            .filter(|(i, e)| !matches!(e.kind, TExprKind::State(j) if j == *i))
-            .map(|(i, e)| format!("{} := {}", m.states[i].name, print_texpr(m, e)))
-            .collect();
-        let to = if b.to_mode == c.mode {
-            String::new()
-        } else {
-            format!(" -> {}", l.modes[b.to_mode])
-        };
-        let ups = if ups.is_empty() {
-            "stay".to_string()
-        } else {
-            ups.join("; ")
-        };
-        let _ = writeln!(
-            o,
-            "    | p = {}: {ups}{to} (blocked unless in range and existing)",
-            print_texpr(m, &b.probability)
-        );
-    }
 }

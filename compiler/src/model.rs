@@ -8,223 +8,10 @@
 //! real intervals have `lo < hi`; condition terms (`blocked`, `steps`, ...) appear only in
 //! behavior conditions.
 
-use crate::ast::{BinOp, UnOp, format_real};
+use crate::ast::format_real;
 use crate::span::Span;
+pub use hybridc_ir::expr::{Func, NameTable, TExpr, TExprKind, Type, Value};
 use std::fmt::Write;
-
-/// The value types of the language.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Type {
-    /// 64-bit signed integer.
-    Int,
-    /// 64-bit float.
-    Real,
-    /// Boolean.
-    Bool,
-}
-
-impl Type {
-    /// The type's name as written in the language.
-    pub fn name(self) -> &'static str {
-        match self {
-            Type::Int => "int",
-            Type::Real => "real",
-            Type::Bool => "bool",
-        }
-    }
-}
-
-/// The built-in functions.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Func {
-    /// `abs(x)`
-    Abs,
-    /// `min(a, b)`
-    Min,
-    /// `max(a, b)`
-    Max,
-    /// `sqrt(x)`
-    Sqrt,
-    /// `exp(x)`
-    Exp,
-    /// `ln(x)`
-    Ln,
-    /// `sin(x)`
-    Sin,
-    /// `cos(x)`
-    Cos,
-    /// `tan(x)`
-    Tan,
-    /// `atan2(y, x)`
-    Atan2,
-    /// `tanh(x)`
-    Tanh,
-    /// `floor(x)`: int
-    Floor,
-    /// `ceil(x)`: int
-    Ceil,
-    /// `round(x)`: int, halves away from zero
-    Round,
-    /// `clamp(x, lo, hi)`
-    Clamp,
-    /// `sign(x)`: -1, 0 or 1 of x's type
-    Sign,
-}
-
-impl Func {
-    /// Every function with its name and argument count.
-    pub const ALL: [(Func, &'static str, usize); 16] = [
-        (Func::Abs, "abs", 1),
-        (Func::Min, "min", 2),
-        (Func::Max, "max", 2),
-        (Func::Sqrt, "sqrt", 1),
-        (Func::Exp, "exp", 1),
-        (Func::Ln, "ln", 1),
-        (Func::Sin, "sin", 1),
-        (Func::Cos, "cos", 1),
-        (Func::Tan, "tan", 1),
-        (Func::Atan2, "atan2", 2),
-        (Func::Tanh, "tanh", 1),
-        (Func::Floor, "floor", 1),
-        (Func::Ceil, "ceil", 1),
-        (Func::Round, "round", 1),
-        (Func::Clamp, "clamp", 3),
-        (Func::Sign, "sign", 1),
-    ];
-
-    /// The function's name.
-    pub fn name(self) -> &'static str {
-        Func::ALL
-            .iter()
-            .find(|(f, _, _)| *f == self)
-            .map_or("?", |(_, n, _)| n)
-    }
-}
-
-/// A typed expression.
-#[derive(Clone, Debug, PartialEq)]
-pub struct TExpr {
-    /// What it computes.
-    pub kind: TExprKind,
-    /// Its type.
-    pub ty: Type,
-    /// The source text it came from (for a `let`, the use site).
-    pub span: Span,
-}
-
-/// Typed expression nodes.
-#[derive(Clone, Debug, PartialEq)]
-pub enum TExprKind {
-    /// Integer constant.
-    Int(i64),
-    /// Real constant.
-    Real(f64),
-    /// Boolean constant.
-    Bool(bool),
-    /// The value of state variable `i`.
-    State(usize),
-    /// The value of control `i`.
-    Control(usize),
-    /// An int converted to real.
-    ToReal(Box<TExpr>),
-    /// Unary operation (`-` keeps the operand's type, `!` is bool).
-    Unary(UnOp, Box<TExpr>),
-    /// Binary operation; arithmetic operands have the result's type, comparison operands
-    /// have one common numeric type.
-    Binary(BinOp, Box<TExpr>, Box<TExpr>),
-    /// `if c then a else b` (a and b of the result's type).
-    If(Box<TExpr>, Box<TExpr>, Box<TExpr>),
-    /// Built-in function call.
-    Call(Func, Vec<TExpr>),
-    /// `blocked`: the last step was blocked.
-    Blocked,
-    /// `jumped`: the last step made a jump.
-    Jumped,
-    /// `steps`: steps taken by the behavior so far (int).
-    Steps,
-    /// `time`: time elapsed in the behavior so far (real).
-    Time,
-    /// `in MODE`.
-    InMode(usize),
-}
-
-impl TExpr {
-    /// The constant value, if this is a literal.
-    pub fn constant(&self) -> Option<Value> {
-        match self.kind {
-            TExprKind::Int(v) => Some(Value::Int(v)),
-            TExprKind::Real(v) => Some(Value::Real(v)),
-            TExprKind::Bool(v) => Some(Value::Bool(v)),
-            _ => None,
-        }
-    }
-
-    /// Visits this expression and all sub-expressions, parents first.
-    pub fn visit(&self, f: &mut impl FnMut(&TExpr)) {
-        f(self);
-        match &self.kind {
-            TExprKind::ToReal(a) | TExprKind::Unary(_, a) => a.visit(f),
-            TExprKind::Binary(_, a, b) => {
-                a.visit(f);
-                b.visit(f);
-            }
-            TExprKind::If(c, a, b) => {
-                c.visit(f);
-                a.visit(f);
-                b.visit(f);
-            }
-            TExprKind::Call(_, args) => args.iter().for_each(|a| a.visit(f)),
-            _ => {}
-        }
-    }
-
-    /// True when the expression reads any control.
-    pub fn uses_control(&self) -> bool {
-        let mut found = false;
-        self.visit(&mut |e| found |= matches!(e.kind, TExprKind::Control(_)));
-        found
-    }
-}
-
-/// A constant value.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Value {
-    /// An int.
-    Int(i64),
-    /// A real.
-    Real(f64),
-    /// A bool.
-    Bool(bool),
-}
-
-impl Value {
-    /// As a real (ints converted; bools are 0 or 1).
-    pub fn as_f64(self) -> f64 {
-        match self {
-            Value::Int(v) => v as f64,
-            Value::Real(v) => v,
-            Value::Bool(b) => f64::from(u8::from(b)),
-        }
-    }
-
-    /// The value's type.
-    pub fn ty(self) -> Type {
-        match self {
-            Value::Int(_) => Type::Int,
-            Value::Real(_) => Type::Real,
-            Value::Bool(_) => Type::Bool,
-        }
-    }
-
-    /// Prints the value as the language would write it.
-    pub fn show(self) -> String {
-        match self {
-            Value::Int(v) => v.to_string(),
-            Value::Real(v) => format_real(v),
-            Value::Bool(v) => v.to_string(),
-        }
-    }
-}
 
 /// A state variable.
 #[derive(Clone, Debug, PartialEq)]
@@ -639,69 +426,21 @@ impl Model {
 // ---------------------------------------------------------------------------------------------
 // Printing (`hybridc emit model`).
 
-/// Prints a typed expression with names, conversions shown as `real(..)`.
-pub fn print_texpr(model: &Model, e: &TExpr) -> String {
-    let mut out = String::new();
-    write_texpr(&mut out, model, e);
-    out
+impl NameTable for Model {
+    fn state_name(&self, i: usize) -> &str {
+        &self.states[i].name
+    }
+    fn control_name(&self, i: usize) -> &str {
+        &self.controls[i].name
+    }
+    fn mode_name(&self, i: usize) -> &str {
+        &self.modes[i].name
+    }
 }
 
-fn write_texpr(out: &mut String, m: &Model, e: &TExpr) {
-    match &e.kind {
-        TExprKind::Int(v) => {
-            let _ = write!(out, "{v}");
-        }
-        TExprKind::Real(v) => out.push_str(&format_real(*v)),
-        TExprKind::Bool(v) => {
-            let _ = write!(out, "{v}");
-        }
-        TExprKind::State(i) => out.push_str(&m.states[*i].name),
-        TExprKind::Control(i) => out.push_str(&m.controls[*i].name),
-        TExprKind::ToReal(a) => {
-            out.push_str("real(");
-            write_texpr(out, m, a);
-            out.push(')');
-        }
-        TExprKind::Unary(op, a) => {
-            out.push_str(if *op == UnOp::Neg { "(-" } else { "(!" });
-            write_texpr(out, m, a);
-            out.push(')');
-        }
-        TExprKind::Binary(op, a, b) => {
-            out.push('(');
-            write_texpr(out, m, a);
-            let _ = write!(out, " {} ", op.symbol());
-            write_texpr(out, m, b);
-            out.push(')');
-        }
-        TExprKind::If(c, a, b) => {
-            out.push_str("(if ");
-            write_texpr(out, m, c);
-            out.push_str(" then ");
-            write_texpr(out, m, a);
-            out.push_str(" else ");
-            write_texpr(out, m, b);
-            out.push(')');
-        }
-        TExprKind::Call(f, args) => {
-            out.push_str(f.name());
-            out.push('(');
-            for (i, a) in args.iter().enumerate() {
-                if i > 0 {
-                    out.push_str(", ");
-                }
-                write_texpr(out, m, a);
-            }
-            out.push(')');
-        }
-        TExprKind::Blocked => out.push_str("blocked"),
-        TExprKind::Jumped => out.push_str("jumped"),
-        TExprKind::Steps => out.push_str("steps"),
-        TExprKind::Time => out.push_str("time"),
-        TExprKind::InMode(i) => {
-            let _ = write!(out, "(in {})", m.modes[*i].name);
-        }
-    }
+/// Prints a value-space expression with the model's names, conversions shown as `real(..)`.
+pub fn print_texpr(model: &Model, e: &TExpr) -> String {
+    hybridc_ir::expr::print_expr(model, e)
 }
 
 fn typed(m: &Model, e: &TExpr) -> String {

@@ -14,7 +14,7 @@
 
 use crate::ast::{BinOp, Sense, UnOp};
 use crate::lower::KernelIr;
-use crate::model::{Func, TExpr, TExprKind, Type};
+use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
 use std::fmt::Write;
 
 /// Most branches of one choice the export splits by blocked pattern (2^branches commands).
@@ -29,33 +29,33 @@ fn num(v: f64) -> String {
 }
 
 /// Prints an expression in PRISM syntax with the variables replaced by `vars`.
-fn expr(e: &TExpr, vars: &[String]) -> Result<String, String> {
+fn expr(e: &GExpr, vars: &[String]) -> Result<String, String> {
     Ok(match &e.kind {
-        TExprKind::Int(v) => {
+        GExprKind::Int(v) => {
             if *v < 0 {
                 format!("({v})")
             } else {
                 v.to_string()
             }
         }
-        TExprKind::Real(v) if !v.is_finite() => {
+        GExprKind::Real(v) if !v.is_finite() => {
             return Err(format!(
                 "PRISM has no `{v}` (the model uses an infinite constant)"
             ));
         }
-        TExprKind::Real(v) => {
+        GExprKind::Real(v) => {
             if *v < 0.0 {
                 format!("({})", num(*v))
             } else {
                 num(*v)
             }
         }
-        TExprKind::Bool(b) => b.to_string(),
-        TExprKind::State(i) => vars[*i].clone(),
-        TExprKind::ToReal(a) => expr(a, vars)?,
-        TExprKind::Unary(UnOp::Neg, a) => format!("(-{})", expr(a, vars)?),
-        TExprKind::Unary(UnOp::Not, a) => format!("(!{})", expr(a, vars)?),
-        TExprKind::Binary(op, a, b) => {
+        GExprKind::Bool(b) => b.to_string(),
+        GExprKind::State(Coord(i)) => vars[*i].clone(),
+        GExprKind::ToReal(a) => expr(a, vars)?,
+        GExprKind::Unary(UnOp::Neg, a) => format!("(-{})", expr(a, vars)?),
+        GExprKind::Unary(UnOp::Not, a) => format!("(!{})", expr(a, vars)?),
+        GExprKind::Binary(op, a, b) => {
             let (x, y) = (expr(a, vars)?, expr(b, vars)?);
             let sym = match op {
                 BinOp::Or => "|",
@@ -67,13 +67,13 @@ fn expr(e: &TExpr, vars: &[String]) -> Result<String, String> {
             };
             format!("({x} {sym} {y})")
         }
-        TExprKind::If(c, a, b) => format!(
+        GExprKind::If(c, a, b) => format!(
             "({} ? {} : {})",
             expr(c, vars)?,
             expr(a, vars)?,
             expr(b, vars)?
         ),
-        TExprKind::Call(f, args) => {
+        GExprKind::Call(f, args) => {
             let a: Vec<String> = args
                 .iter()
                 .map(|x| expr(x, vars))
@@ -112,17 +112,17 @@ fn label(ci: usize, name: &str) -> String {
 /// The guard with its run-time finiteness tests (`!(abs(x) < inf)`, which keep a flow step
 /// that yields NaN allowed so that the solver reports it) replaced by `false`: PRISM has no
 /// infinity, and a model whose flows are finite does not need them.
-fn finite_only(e: &TExpr) -> TExpr {
-    let rec = |x: &TExpr| Box::new(finite_only(x));
+fn finite_only(e: &GExpr) -> GExpr {
+    let rec = |x: &GExpr| Box::new(finite_only(x));
     let kind = match &e.kind {
-        TExprKind::Unary(UnOp::Not, a) if is_finiteness_test(a) => TExprKind::Bool(false),
-        TExprKind::Unary(op, a) => TExprKind::Unary(*op, rec(a)),
-        TExprKind::Binary(op @ (BinOp::And | BinOp::Or), a, b) => {
-            TExprKind::Binary(*op, rec(a), rec(b))
+        GExprKind::Unary(UnOp::Not, a) if is_finiteness_test(a) => GExprKind::Bool(false),
+        GExprKind::Unary(op, a) => GExprKind::Unary(*op, rec(a)),
+        GExprKind::Binary(op @ (BinOp::And | BinOp::Or), a, b) => {
+            GExprKind::Binary(*op, rec(a), rec(b))
         }
         other => other.clone(),
     };
-    TExpr {
+    GExpr {
         kind,
         ty: e.ty,
         span: e.span,
@@ -130,10 +130,10 @@ fn finite_only(e: &TExpr) -> TExpr {
 }
 
 /// `abs(x) < inf`.
-fn is_finiteness_test(e: &TExpr) -> bool {
-    matches!(&e.kind, TExprKind::Binary(BinOp::Lt, a, b)
-        if matches!(a.kind, TExprKind::Call(Func::Abs, _))
-            && matches!(b.kind, TExprKind::Real(v) if v == f64::INFINITY))
+fn is_finiteness_test(e: &GExpr) -> bool {
+    matches!(&e.kind, GExprKind::Binary(BinOp::Lt, a, b)
+        if matches!(a.kind, GExprKind::Call(Func::Abs, _))
+            && matches!(b.kind, GExprKind::Real(v) if v == f64::INFINITY))
 }
 
 /// The exported model and its properties.

@@ -2,10 +2,9 @@
 //! successors, the same Bellman updates (values, policy, change) and the same errors, on
 //! randomly generated models and expressions.
 
-use hybridc_compiler::{
-    behavior::Stepper, estimate, front_end, interp::Interpreter, jit::CompiledKernel, lower,
-    model::Use,
-};
+use hybridc_compiler::{behavior::Stepper, estimate, front_end, lower, model::Use};
+use hybridc_ir::interp::Interpreter;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::Model;
 use proptest::prelude::*;
 

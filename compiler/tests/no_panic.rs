@@ -2,7 +2,8 @@
 //! panic; every rejected input gets at least one diagnostic. Mutated hybrid models that still
 //! check are also lowered, compiled and stepped without a panic.
 
-use hybridc_compiler::{behavior, estimate, front_end, jit::CompiledKernel, lower, model::Use};
+use hybridc_compiler::{behavior, estimate, front_end, lower, model::Use};
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::Model;
 use proptest::prelude::*;
 

@@ -337,7 +337,7 @@ fn has_safe_pair(ctx: &Ctx<'_>, buf: &mut Vec<(usize, f64)>, s: usize, u: &[bool
 /// must leave the domain sooner or later) cost one pass, not one round each.
 fn keep_safe(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool], u: &mut [bool]) {
     let n = is_target.len();
-    let unsafe_now: Vec<bool> = (0..n)
+    let must_leave_now: Vec<bool> = (0..n)
         .into_par_iter()
         .map_init(Vec::new, |buf, s| {
             u[s] && !is_target[s] && !has_safe_pair(ctx, buf, s, u)
@@ -345,12 +345,12 @@ fn keep_safe(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool], u: &mut [bool]) {
         .collect();
     let mut work: Vec<u32> = Vec::new();
     for s in 0..n {
-        if unsafe_now[s] {
+        if must_leave_now[s] {
             u[s] = false;
             work.push(s as u32);
         }
     }
-    drop(unsafe_now);
+    drop(must_leave_now);
     let mut buf = Vec::new();
     while let Some(t) = work.pop() {
         let t = t as usize;

@@ -7,8 +7,8 @@
 //! non-finite reals are errors; under [`Arith::Wrapping`] (run time) integer arithmetic wraps,
 //! exactly as the compiled kernels do, and reals follow IEEE 754.
 
-use crate::ast::{BinOp, UnOp};
-use crate::model::{Func, Value};
+use crate::expr::{Func, Value};
+use crate::ops::{BinOp, UnOp};
 
 /// How integer overflow and non-finite results are treated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

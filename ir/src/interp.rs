@@ -9,8 +9,8 @@
 //! those documented on the runtime's `Model::update_block`.
 
 use crate::eval::{self, Arith};
-use crate::lower::KernelIr;
-use crate::model::{TExpr, TExprKind, Value, print_texpr};
+use crate::expr::{Coord, GExpr, GExprKind, Value, print_expr};
+use crate::kernel::{ChoiceKind, KernelIr, Names};
 use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step, relative_change};
 
 /// Evaluates the kernel IR directly.
@@ -34,64 +34,64 @@ pub struct Conditions {
 }
 
 /// Evaluates an expression with the given state variable values.
-pub fn eval_expr(e: &TExpr, vars: &[i64]) -> Result<Value, String> {
+pub fn eval_expr(e: &GExpr, vars: &[i64]) -> Result<Value, String> {
     eval_in(e, vars, None)
 }
 
 /// Evaluates an expression with the given state variable values and, for behavior
 /// conditions, the condition terms.
-pub fn eval_in(e: &TExpr, vars: &[i64], cond: Option<&Conditions>) -> Result<Value, String> {
-    let rec = |x: &TExpr| eval_in(x, vars, cond);
+pub fn eval_in(e: &GExpr, vars: &[i64], cond: Option<&Conditions>) -> Result<Value, String> {
+    let rec = |x: &GExpr| eval_in(x, vars, cond);
     Ok(match &e.kind {
-        TExprKind::Int(v) => Value::Int(*v),
-        TExprKind::Real(v) => Value::Real(*v),
-        TExprKind::Bool(v) => Value::Bool(*v),
-        TExprKind::State(i) => Value::Int(vars[*i]),
-        TExprKind::ToReal(a) => Value::Real(rec(a)?.as_f64()),
-        TExprKind::Unary(op, a) => eval::unary(*op, rec(a)?, Arith::Wrapping).map_err(|e| e.0)?,
-        TExprKind::Binary(op, a, b) => {
+        GExprKind::Int(v) => Value::Int(*v),
+        GExprKind::Real(v) => Value::Real(*v),
+        GExprKind::Bool(v) => Value::Bool(*v),
+        GExprKind::State(Coord(i)) => Value::Int(vars[*i]),
+        GExprKind::ToReal(a) => Value::Real(rec(a)?.as_f64()),
+        GExprKind::Unary(op, a) => eval::unary(*op, rec(a)?, Arith::Wrapping).map_err(|e| e.0)?,
+        GExprKind::Binary(op, a, b) => {
             let x = rec(a)?;
             let y = rec(b)?;
             eval::binary(*op, x, y, Arith::Wrapping).map_err(|e| e.0)?
         }
-        TExprKind::If(c, a, b) => match rec(c)? {
+        GExprKind::If(c, a, b) => match rec(c)? {
             Value::Bool(true) => rec(a)?,
             _ => rec(b)?,
         },
-        TExprKind::Call(f, args) => {
+        GExprKind::Call(f, args) => {
             let vals = args.iter().map(rec).collect::<Result<Vec<_>, _>>()?;
             eval::call(*f, &vals, Arith::Wrapping).map_err(|e| e.0)?
         }
-        TExprKind::Blocked
-        | TExprKind::Jumped
-        | TExprKind::Steps
-        | TExprKind::Time
-        | TExprKind::InMode(_) => {
+        GExprKind::Blocked
+        | GExprKind::Jumped
+        | GExprKind::Steps
+        | GExprKind::Time
+        | GExprKind::InMode(_) => {
             let Some(c) = cond else {
                 return Err("a behavior condition term outside a behavior".into());
             };
             match &e.kind {
-                TExprKind::Blocked => Value::Bool(c.blocked),
-                TExprKind::Jumped => Value::Bool(c.jumped),
-                TExprKind::Steps => Value::Int(c.steps),
-                TExprKind::Time => Value::Real(c.time),
-                TExprKind::InMode(m) => Value::Bool(c.mode == *m),
+                GExprKind::Blocked => Value::Bool(c.blocked),
+                GExprKind::Jumped => Value::Bool(c.jumped),
+                GExprKind::Steps => Value::Int(c.steps),
+                GExprKind::Time => Value::Real(c.time),
+                GExprKind::InMode(m) => Value::Bool(c.mode == *m),
                 _ => Value::Bool(false),
             }
         }
-        TExprKind::Control(_) => return Err("a control outside a flow".into()),
+        GExprKind::Control(_) => return Err("a control outside a flow".into()),
     })
 }
 
-fn truth(e: &TExpr, vars: &[i64]) -> Result<bool, String> {
+fn truth(e: &GExpr, vars: &[i64]) -> Result<bool, String> {
     Ok(matches!(eval_expr(e, vars)?, Value::Bool(true)))
 }
 
-fn number(e: &TExpr, vars: &[i64]) -> Result<f64, String> {
+fn number(e: &GExpr, vars: &[i64]) -> Result<f64, String> {
     Ok(eval_expr(e, vars)?.as_f64())
 }
 
-fn int(e: &TExpr, vars: &[i64]) -> Result<i64, String> {
+fn int(e: &GExpr, vars: &[i64]) -> Result<i64, String> {
     match eval_expr(e, vars)? {
         Value::Int(v) => Ok(v),
         v => Ok(v.as_f64() as i64),
@@ -142,6 +142,29 @@ impl Interpreter {
                 Ok(Some(Step { cost, discount }))
             }
         }
+    }
+
+    /// Whether the state is a start state: it exists and its mode's start set holds there.
+    pub fn is_start(&self, state: usize) -> Result<bool, ModelError> {
+        let (mode, vars) = self.ir.layout.decode(state as u64);
+        Ok(self.state_exists(state)?
+            && truth(&self.ir.modes[mode].start, &vars).map_err(|m| self.err(state, None, m))?)
+    }
+
+    /// The states that exist (not forbidden, inside their mode's invariant), in order.
+    pub fn existing_states(&self) -> Vec<usize> {
+        (0..self.ir.layout.num_states as usize)
+            .filter(|s| self.state_exists(*s).unwrap_or(false))
+            .collect()
+    }
+
+    /// The start states among `existing`, in order (all of them without a `start` line).
+    pub fn start_states(&self, existing: &[usize]) -> Vec<usize> {
+        existing
+            .iter()
+            .copied()
+            .filter(|s| self.is_start(*s).unwrap_or(false))
+            .collect()
     }
 
     /// Whether the state exists (not forbidden, inside its mode's invariant).
@@ -215,27 +238,27 @@ impl Interpreter {
         let ir = &self.ir;
         let (mode, vars) = ir.layout.decode(state as u64);
         let at = ir.layout.state_name(state as u64);
-        let m = &ir.model;
+        let m = &ir.names;
         // The innermost sub-expression that is not a finite number (its operands are): the
         // one that produced it, such as `sqrt((x - 0.5))`.
-        fn origin(m: &crate::model::Model, e: &TExpr, vars: &[i64]) -> Option<String> {
-            let mut children: Vec<&TExpr> = Vec::new();
+        fn origin(m: &Names, e: &GExpr, vars: &[i64]) -> Option<String> {
+            let mut children: Vec<&GExpr> = Vec::new();
             match &e.kind {
-                TExprKind::ToReal(a) | TExprKind::Unary(_, a) => children.push(a),
-                TExprKind::Binary(_, a, b) => children.extend([a.as_ref(), b.as_ref()]),
-                TExprKind::If(c, a, b) => children.extend([c.as_ref(), a.as_ref(), b.as_ref()]),
-                TExprKind::Call(_, args) => children.extend(args.iter()),
+                GExprKind::ToReal(a) | GExprKind::Unary(_, a) => children.push(a),
+                GExprKind::Binary(_, a, b) => children.extend([a.as_ref(), b.as_ref()]),
+                GExprKind::If(c, a, b) => children.extend([c.as_ref(), a.as_ref(), b.as_ref()]),
+                GExprKind::Call(_, args) => children.extend(args.iter()),
                 _ => {}
             }
             if let Some(found) = children.iter().find_map(|c| origin(m, c, vars)) {
                 return Some(found);
             }
             match eval_expr(e, vars) {
-                Ok(Value::Real(v)) if !v.is_finite() => Some(print_texpr(m, e)),
+                Ok(Value::Real(v)) if !v.is_finite() => Some(print_expr(m, e)),
                 _ => None,
             }
         }
-        let bad = |e: &TExpr| origin(m, e, &vars);
+        let bad = |e: &GExpr| origin(m, e, &vars);
         let mode_ir = &ir.modes[mode];
         if let Some(e) = bad(&mode_ir.terminal) {
             return self.err(
@@ -261,7 +284,7 @@ impl Interpreter {
                     return self.err(
                         state,
                         choice,
-                        if ch.kind == crate::lower::ChoiceKind::Flow {
+                        if ch.kind == ChoiceKind::Flow {
                             format!(
                                 "the flow step `{}` is not a finite number at {at}: `{e}` (a real variable appears there as `lo + step * real(its grid index)`)",
                                 ch.name
@@ -278,7 +301,7 @@ impl Interpreter {
                         choice,
                         format!(
                             "the probability `{}` of `{}` is {p} at {at}",
-                            print_texpr(m, &b.probability),
+                            print_expr(m, &b.probability),
                             ch.name
                         ),
                     );
@@ -315,8 +338,8 @@ impl Model for Interpreter {
 
     fn objective(&self) -> Objective {
         match self.ir.sense {
-            crate::ast::Sense::Minimize => Objective::Minimize,
-            crate::ast::Sense::Maximize => Objective::Maximize,
+            crate::ops::Sense::Minimize => Objective::Minimize,
+            crate::ops::Sense::Maximize => Objective::Maximize,
         }
     }
 

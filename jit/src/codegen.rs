@@ -1,46 +1,26 @@
-//! Code generation with cranelift: the kernel IR compiled to native Bellman-update and
-//! successor-enumeration functions, behind a safe wrapper that implements the runtime's
-//! [`Model`] trait.
+//! CLIF generation: the kernel IR's expressions and choices as cranelift functions.
 //!
-//! Input: a [`KernelIr`]. Output: a [`CompiledKernel`] owning the JIT module (its code is freed
-//! when the kernel drops) and the CLIF text of both functions (`hybridc emit clif`).
-//! Invariants: this is the only module with `unsafe` code; every compiled function has one
-//! uniform `extern "C"` signature of pointers and lengths, and the safe wrappers check every
-//! length before the call; the generated code follows the same semantics as `interp.rs` (the
-//! oracle): same choice order, lowest-index tie-breaking, blocked moves staying put,
-//! zero-probability branches skipped, and on a non-finite cost, probability, terminal value or
-//! Q-value it stops and reports the state, which the interpreter then explains.
+//! Input: a [`KernelIr`]. Output: the finalized functions (as [`abi::Kernels`]) and their CLIF
+//! text. Safe code only: what the generated code may touch is fixed by the signatures in
+//! [`abi`] and checked by cranelift's verifier; what it computes follows the interpreter's
+//! semantics.
+//! Invariants: successor indices are computed only by [`Gen::successor_checked`], which keeps
+//! a blocked branch at its state, so every index is a state of the layout (debug builds trap
+//! otherwise).
 
-use crate::ast::{BinOp, Sense, UnOp};
-use crate::interp::Interpreter;
-use crate::lower::KernelIr;
-use crate::model::{Func, TExpr, TExprKind, Type};
+use crate::abi;
 use cranelift_codegen::Context;
 use cranelift_codegen::ir::condcodes::{FloatCC, IntCC};
-use cranelift_codegen::ir::{
-    AbiParam, Block, FuncRef, InstBuilder, MemFlagsData, Signature, Value, types,
-};
+use cranelift_codegen::ir::{Block, FuncRef, InstBuilder, MemFlagsData, TrapCode, Value, types};
 use cranelift_codegen::settings::{self, Configurable};
 use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext, Variable};
 use cranelift_jit::{JITBuilder, JITModule};
 use cranelift_module::{FuncId, Linkage, Module};
-use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step};
+use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
+use hybridc_ir::kernel::{BranchIr, KernelIr, Names};
+use hybridc_ir::ops::{BinOp, Sense, UnOp};
+use hybridc_runtime::NO_CHOICE;
 use std::collections::{BTreeMap, HashMap};
-
-/// `bellman(read, values, policy, first, len, flags, err) -> max relative change` where
-/// `flags` bit 0 = in place (Gauss-Seidel), bit 1 = forward; on failure it writes the state and
-/// choice to `err[0..2]` and returns NaN.
-type BellmanFn =
-    unsafe extern "C" fn(*const f64, *mut f64, *mut u32, u64, u64, u64, *mut u64) -> f64;
-/// `successors(state, choice, out_idx, out_prob, out_step, out_blocked) -> count` (-1: not
-/// allowed, -2: failure); `out_step` receives cost and discount, `out_blocked` one byte per
-/// branch (1 when blocked); the output arrays hold `max_branches`.
-type SuccessorsFn = unsafe extern "C" fn(u64, u64, *mut u64, *mut f64, *mut f64, *mut u8) -> i64;
-/// `sample(state, choice, u, out) -> status` (0, or -1: not allowed, -2: failure); `out`
-/// receives `[successor, cost, discount, blocked]` (8 bytes each) for the branch of `u`.
-type SampleFn = unsafe extern "C" fn(u64, u64, f64, *mut u64) -> i64;
-/// `until(behavior, state, blocked, steps) -> 1 or 0`: a behavior's termination condition.
-type UntilFn = unsafe extern "C" fn(u64, u64, u64, u64, u64, f64) -> i64;
 
 /// Why compilation failed (a cranelift error: a bug, reported rather than hidden).
 #[derive(Debug)]
@@ -71,7 +51,7 @@ extern "C" fn hyb_tanh(x: f64) -> f64 {
     x.tanh()
 }
 extern "C" fn hyb_round(x: f64) -> f64 {
-    crate::eval::round_half_away(x)
+    hybridc_ir::eval::round_half_away(x)
 }
 extern "C" fn hyb_pow(x: f64, y: f64) -> f64 {
     x.powf(y)
@@ -102,327 +82,108 @@ const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] = [
     ("hyb_fmax", hyb_fmax),
 ];
 
-/// The compiled kernels of one model.
-pub struct CompiledKernel {
-    module: std::sync::Mutex<Option<JITModule>>,
-    bellman: BellmanFn,
-    /// The same update in the row orders (compiled where the layout has rows).
-    bellman_rows: Option<BellmanFn>,
-    successors: SuccessorsFn,
-    sampler: SampleFn,
-    until: UntilFn,
-    max_branches: usize,
-    interp: Interpreter,
-    clif: String,
+/// Compiles the IR: the finalized functions and their CLIF text.
+pub(crate) fn compile(ir: &KernelIr) -> Result<(abi::Kernels, String), CodegenError> {
+    let mut module = jit_module()?;
+    let libcalls = declare_libcalls(&mut module)?;
+    let max_branches = ir
+        .choices
+        .iter()
+        .chain(&ir.behavior_steps)
+        .map(|c| c.branches.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    // The row orders only where the layout has rows (two state variables or more).
+    let ids = abi::declare(&mut module, ir.row_len() > 1).map_err(|x| err(&x))?;
+    let [bellman_sig, successors_sig, sample_sig, until_sig] = abi::signatures(&module);
+    let frontend = module.isa().frontend_config();
+    let mut fctx = FunctionBuilderContext::new();
+    let mut ctx = module.make_context();
+    let mut clif = String::new();
+    let mut functions: Vec<(FuncId, cranelift_codegen::ir::Signature, Body)> =
+        vec![(ids.bellman, bellman_sig.clone(), Body::Bellman(false))];
+    if let Some(id) = ids.bellman_rows {
+        functions.push((id, bellman_sig, Body::Bellman(true)));
+    }
+    functions.push((ids.successors, successors_sig, Body::Successors(false)));
+    functions.push((ids.sample, sample_sig, Body::Successors(true)));
+    functions.push((ids.until, until_sig, Body::Until));
+    for (id, signature, body) in functions {
+        ctx.func.signature = signature;
+        {
+            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, ir);
+            match body {
+                Body::Bellman(rows) => g.bellman(rows),
+                Body::Successors(sample) => g.successors(sample),
+                Body::Until => g.until(),
+            }
+            g.b.finalize(frontend);
+        }
+        define(&mut module, &mut ctx, id, &mut clif)?;
+    }
+    let shape = abi::Shape {
+        num_states: ir.layout.num_states as usize,
+        num_step_ids: ir.num_step_ids(),
+        max_branches,
+    };
+    let kernels = abi::finalize(module, &ids, shape).map_err(|x| err(&x))?;
+    Ok((kernels, clif))
 }
 
-impl Drop for CompiledKernel {
-    fn drop(&mut self) {
-        let module = match self.module.get_mut() {
-            Ok(m) => m.take(),
-            Err(poisoned) => poisoned.into_inner().take(),
-        };
-        if let Some(module) = module {
-            // SAFETY: the function pointers into this module's code live in `self` only and
-            // are never used after this point; no other copy of them escapes `CompiledKernel`.
-            #[allow(unsafe_code)]
-            unsafe {
-                module.free_memory();
-            }
-        }
-    }
+/// Which function body to generate.
+#[derive(Clone, Copy)]
+enum Body {
+    /// The Bellman update (in the row orders when true).
+    Bellman(bool),
+    /// The successor enumeration (the sampler when true).
+    Successors(bool),
+    /// The behaviors' termination conditions.
+    Until,
 }
 
-fn sig(module: &JITModule, params: &[types::Type], ret: &[types::Type]) -> Signature {
-    let mut s = module.make_signature();
-    s.params.extend(params.iter().map(|t| AbiParam::new(*t)));
-    s.returns.extend(ret.iter().map(|t| AbiParam::new(*t)));
-    s
+fn err(x: &dyn std::fmt::Display) -> CodegenError {
+    CodegenError(x.to_string())
 }
 
-impl CompiledKernel {
-    /// Compiles the IR.
-    pub fn compile(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
-        let e = |x: &dyn std::fmt::Display| CodegenError(x.to_string());
-        let mut flags = settings::builder();
-        flags.set("opt_level", "speed").map_err(|x| e(&x))?;
-        flags
-            .set("use_colocated_libcalls", "false")
-            .map_err(|x| e(&x))?;
-        flags.set("is_pic", "false").map_err(|x| e(&x))?;
-        let isa = cranelift_native::builder()
-            .map_err(|x| e(&x))?
-            .finish(settings::Flags::new(flags))
-            .map_err(|x| e(&x))?;
-        let mut jb = JITBuilder::with_isa(isa, cranelift_module::default_libcall_names());
-        for (name, f) in UNARY_LIBCALLS {
-            jb.symbol(name, f as *const u8);
-        }
-        for (name, f) in BINARY_LIBCALLS {
-            jb.symbol(name, f as *const u8);
-        }
-        let mut module = JITModule::new(jb);
-        let mut libcalls = BTreeMap::new();
-        for (name, _) in UNARY_LIBCALLS {
-            let s = sig(&module, &[types::F64], &[types::F64]);
-            libcalls.insert(
-                name,
-                module
-                    .declare_function(name, Linkage::Import, &s)
-                    .map_err(|x| e(&x))?,
-            );
-        }
-        for (name, _) in BINARY_LIBCALLS {
-            let s = sig(&module, &[types::F64, types::F64], &[types::F64]);
-            libcalls.insert(
-                name,
-                module
-                    .declare_function(name, Linkage::Import, &s)
-                    .map_err(|x| e(&x))?,
-            );
-        }
-        let max_branches = ir
-            .choices
-            .iter()
-            .chain(&ir.behavior_steps)
-            .map(|c| c.branches.len())
-            .max()
-            .unwrap_or(0)
-            .max(1);
-        let frontend = module.isa().frontend_config();
-        let mut fctx = FunctionBuilderContext::new();
-        let mut ctx = module.make_context();
-        let mut clif = String::new();
-
-        let p = types::I64;
-        ctx.func.signature = sig(&module, &[p, p, p, p, p, p, p], &[types::F64]);
-        let bellman_id = module
-            .declare_function("bellman", Linkage::Local, &ctx.func.signature)
-            .map_err(|x| e(&x))?;
-        {
-            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-            g.bellman(false);
-            g.b.finalize(frontend);
-        }
-        define(&mut module, &mut ctx, bellman_id, &mut clif)?;
-        // The row orders only where the layout has rows (two state variables or more).
-        let bellman_rows_id = if ir.row_len() > 1 {
-            ctx.func.signature = sig(&module, &[p, p, p, p, p, p, p], &[types::F64]);
-            let id = module
-                .declare_function("bellman_rows", Linkage::Local, &ctx.func.signature)
-                .map_err(|x| e(&x))?;
-            {
-                let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-                g.bellman(true);
-                g.b.finalize(frontend);
-            }
-            define(&mut module, &mut ctx, id, &mut clif)?;
-            Some(id)
-        } else {
-            None
-        };
-
-        ctx.func.signature = sig(&module, &[p, p, p, p, p, p], &[types::I64]);
-        let succ_id = module
-            .declare_function("successors", Linkage::Local, &ctx.func.signature)
-            .map_err(|x| e(&x))?;
-        {
-            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-            g.successors(false);
-            g.b.finalize(frontend);
-        }
-        define(&mut module, &mut ctx, succ_id, &mut clif)?;
-
-        ctx.func.signature = sig(&module, &[p, p, types::F64, p], &[types::I64]);
-        let sample_id = module
-            .declare_function("sample", Linkage::Local, &ctx.func.signature)
-            .map_err(|x| e(&x))?;
-        {
-            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-            g.successors(true);
-            g.b.finalize(frontend);
-        }
-        define(&mut module, &mut ctx, sample_id, &mut clif)?;
-
-        ctx.func.signature = sig(&module, &[p, p, p, p, p, types::F64], &[types::I64]);
-        let until_id = module
-            .declare_function("until", Linkage::Local, &ctx.func.signature)
-            .map_err(|x| e(&x))?;
-        {
-            let mut g = Gen::new(&mut module, &mut ctx, &mut fctx, &libcalls, &ir);
-            g.until();
-            g.b.finalize(frontend);
-        }
-        define(&mut module, &mut ctx, until_id, &mut clif)?;
-
-        module.finalize_definitions().map_err(|x| e(&x))?;
-        let bellman_ptr = module.get_finalized_function(bellman_id);
-        let bellman_rows_ptr = bellman_rows_id.map(|id| module.get_finalized_function(id));
-        let succ_ptr = module.get_finalized_function(succ_id);
-        let sample_ptr = module.get_finalized_function(sample_id);
-        let until_ptr = module.get_finalized_function(until_id);
-        // SAFETY: the pointers are functions just compiled by cranelift with exactly the
-        // signatures of `BellmanFn` (one or two), `SuccessorsFn`, `SampleFn` and `UntilFn` (their
-        // parameters and results, in the platform's C calling convention), and the module
-        // owning them lives in `self` until drop.
-        #[allow(unsafe_code)]
-        let (bellman, bellman_rows, successors, sampler, until) = unsafe {
-            (
-                std::mem::transmute::<*const u8, BellmanFn>(bellman_ptr),
-                bellman_rows_ptr.map(|p| std::mem::transmute::<*const u8, BellmanFn>(p)),
-                std::mem::transmute::<*const u8, SuccessorsFn>(succ_ptr),
-                std::mem::transmute::<*const u8, SampleFn>(sample_ptr),
-                std::mem::transmute::<*const u8, UntilFn>(until_ptr),
-            )
-        };
-        Ok(CompiledKernel {
-            module: std::sync::Mutex::new(Some(module)),
-            bellman,
-            bellman_rows,
-            successors,
-            sampler,
-            until,
-            max_branches,
-            interp: Interpreter::new(ir),
-            clif,
-        })
+/// A JIT module for the host, with the math functions the generated code calls.
+fn jit_module() -> Result<JITModule, CodegenError> {
+    let mut flags = settings::builder();
+    flags.set("opt_level", "speed").map_err(|x| err(&x))?;
+    flags
+        .set("use_colocated_libcalls", "false")
+        .map_err(|x| err(&x))?;
+    flags.set("is_pic", "false").map_err(|x| err(&x))?;
+    let isa = cranelift_native::builder()
+        .map_err(|x| err(&x))?
+        .finish(settings::Flags::new(flags))
+        .map_err(|x| err(&x))?;
+    let mut jb = JITBuilder::with_isa(isa, cranelift_module::default_libcall_names());
+    for (name, f) in UNARY_LIBCALLS {
+        jb.symbol(name, f as *const u8);
     }
-
-    /// Successors of `(state, choice)` with, for each branch, whether it was blocked:
-    /// `out` receives `(successor, probability, blocked)`.
-    pub fn successors_blocked(
-        &self,
-        state: usize,
-        choice: u32,
-        out: &mut Vec<(usize, f64, bool)>,
-    ) -> Result<Option<Step>, ModelError> {
-        out.clear();
-        self.enumerate(state, choice, |t, p, b| out.push((t, p, b)))
+    for (name, f) in BINARY_LIBCALLS {
+        jb.symbol(name, f as *const u8);
     }
+    Ok(JITModule::new(jb))
+}
 
-    /// Samples one step of `(state, choice)` with the uniform number `u` in [0, 1), without
-    /// allocating: `(successor, cost, discount, blocked)`.
-    pub fn sample(
-        &self,
-        state: usize,
-        choice: u32,
-        u: f64,
-    ) -> Result<Option<crate::behavior::Sample>, ModelError> {
-        if state >= self.interp.num_states() || choice as usize >= self.interp.ir().num_step_ids() {
-            return Ok(None);
-        }
-        let mut out = [0u64; 4];
-        // SAFETY: `state` and `choice` are in range (checked above); `out` holds the four
-        // 8-byte words the sampler writes.
-        #[allow(unsafe_code)]
-        let status =
-            unsafe { (self.sampler)(state as u64, u64::from(choice), u, out.as_mut_ptr()) };
-        match status {
-            -1 => Ok(None),
-            0 => Ok(Some((
-                out[0] as usize,
-                f64::from_bits(out[1]),
-                f64::from_bits(out[2]),
-                out[3] != 0,
-            ))),
-            _ => Err(self.interp.explain(state, Some(choice))),
-        }
+/// Declares the math functions as imports.
+fn declare_libcalls(
+    module: &mut JITModule,
+) -> Result<BTreeMap<&'static str, FuncId>, CodegenError> {
+    let mut libcalls = BTreeMap::new();
+    let f = types::F64;
+    let unary = UNARY_LIBCALLS.iter().map(|(n, _)| (*n, vec![f]));
+    let binary = BINARY_LIBCALLS.iter().map(|(n, _)| (*n, vec![f, f]));
+    for (name, params) in unary.chain(binary) {
+        let s = abi::signature(module, &params, &[f]);
+        let id = module
+            .declare_function(name, Linkage::Import, &s)
+            .map_err(|x| err(&x))?;
+        libcalls.insert(name, id);
     }
-
-    /// Whether behavior `behavior`'s condition holds at `state` after the step `last`,
-    /// `steps` steps and `time` time into the behavior; false for a behavior index out of
-    /// range.
-    pub fn until(
-        &self,
-        behavior: usize,
-        state: usize,
-        last: crate::behavior::LastStep,
-        steps: u64,
-        time: f64,
-    ) -> bool {
-        if state >= self.interp.num_states() {
-            return false;
-        }
-        // SAFETY: `state` is in range (checked above); the function reads nothing but its
-        // six arguments, and answers 0 for a behavior index it does not know.
-        #[allow(unsafe_code)]
-        let r = unsafe {
-            (self.until)(
-                behavior as u64,
-                state as u64,
-                u64::from(last.blocked),
-                u64::from(last.jumped),
-                steps,
-                time,
-            )
-        };
-        r != 0
-    }
-
-    /// Calls the compiled successor function and hands each branch to `each`.
-    fn enumerate(
-        &self,
-        state: usize,
-        choice: u32,
-        mut each: impl FnMut(usize, f64, bool),
-    ) -> Result<Option<Step>, ModelError> {
-        if state >= self.interp.num_states() || choice as usize >= self.interp.ir().num_step_ids() {
-            return Ok(None);
-        }
-        let mut idx_stack = [0u64; 8];
-        let mut prob_stack = [0f64; 8];
-        let mut blocked_stack = [0u8; 8];
-        let mut idx_heap = Vec::new();
-        let mut prob_heap = Vec::new();
-        let mut blocked_heap = Vec::new();
-        let (idx, prob, blocked): (&mut [u64], &mut [f64], &mut [u8]) = if self.max_branches <= 8 {
-            (&mut idx_stack, &mut prob_stack, &mut blocked_stack)
-        } else {
-            idx_heap.resize(self.max_branches, 0);
-            prob_heap.resize(self.max_branches, 0.0);
-            blocked_heap.resize(self.max_branches, 0);
-            (&mut idx_heap, &mut prob_heap, &mut blocked_heap)
-        };
-        let mut step = [0f64; 2];
-        // SAFETY: `state` and `choice` are in range (checked above); `idx`, `prob` and
-        // `blocked` hold at least `max_branches` elements, the most branches any choice has,
-        // which is all the code writes; `step` holds the two values written.
-        #[allow(unsafe_code)]
-        let n = unsafe {
-            (self.successors)(
-                state as u64,
-                u64::from(choice),
-                idx.as_mut_ptr(),
-                prob.as_mut_ptr(),
-                step.as_mut_ptr(),
-                blocked.as_mut_ptr(),
-            )
-        };
-        match n {
-            -1 => Ok(None),
-            n if n < 0 => Err(self.interp.explain(state, Some(choice))),
-            n => {
-                let n = n as usize;
-                for i in 0..n {
-                    each(idx[i] as usize, prob[i], blocked[i] != 0);
-                }
-                Ok(Some(Step {
-                    cost: step[0],
-                    discount: step[1],
-                }))
-            }
-        }
-    }
-
-    /// The CLIF text of both functions, after cranelift's verifier accepted them.
-    pub fn clif(&self) -> &str {
-        &self.clif
-    }
-
-    /// The interpreter of the same IR (names, explanations).
-    pub fn interpreter(&self) -> &Interpreter {
-        &self.interp
-    }
+    Ok(libcalls)
 }
 
 fn define(
@@ -511,17 +272,17 @@ impl<'a> Gen<'a> {
     }
 
     /// Compiles an expression over the variable values `vars` (i64 each). Bools are i8 0/1.
-    fn expr(&mut self, e: &TExpr, vars: &[Value]) -> Value {
+    fn expr(&mut self, e: &GExpr, vars: &[Value]) -> Value {
         match &e.kind {
-            TExprKind::Int(v) => self.iconst(*v),
-            TExprKind::Real(v) => self.fconst(*v),
-            TExprKind::Bool(v) => self.b.ins().iconst(types::I8, i64::from(*v)),
-            TExprKind::State(i) => vars[*i],
-            TExprKind::ToReal(a) => {
+            GExprKind::Int(v) => self.iconst(*v),
+            GExprKind::Real(v) => self.fconst(*v),
+            GExprKind::Bool(v) => self.b.ins().iconst(types::I8, i64::from(*v)),
+            GExprKind::State(Coord(i)) => vars[*i],
+            GExprKind::ToReal(a) => {
                 let x = self.expr(a, vars);
                 self.b.ins().fcvt_from_sint(types::F64, x)
             }
-            TExprKind::Unary(UnOp::Neg, a) => {
+            GExprKind::Unary(UnOp::Neg, a) => {
                 let x = self.expr(a, vars);
                 if a.ty == Type::Int {
                     self.b.ins().ineg(x)
@@ -529,22 +290,22 @@ impl<'a> Gen<'a> {
                     self.b.ins().fneg(x)
                 }
             }
-            TExprKind::Unary(UnOp::Not, a) => {
+            GExprKind::Unary(UnOp::Not, a) => {
                 let x = self.expr(a, vars);
                 self.b.ins().bxor_imm_u(x, 1)
             }
-            TExprKind::Binary(op, a, c) => {
+            GExprKind::Binary(op, a, c) => {
                 let x = self.expr(a, vars);
                 let y = self.expr(c, vars);
                 self.binary(*op, a.ty, x, y)
             }
-            TExprKind::If(c, a, d) => {
+            GExprKind::If(c, a, d) => {
                 let cond = self.expr(c, vars);
                 let x = self.expr(a, vars);
                 let y = self.expr(d, vars);
                 self.b.ins().select(cond, x, y)
             }
-            TExprKind::Call(f, args) => {
+            GExprKind::Call(f, args) => {
                 let vals: Vec<Value> = args.iter().map(|a| self.expr(a, vars)).collect();
                 let int = args.first().is_some_and(|a| a.ty == Type::Int);
                 self.func(*f, int, &vals)
@@ -552,24 +313,24 @@ impl<'a> Gen<'a> {
             // Condition terms appear only in behavior conditions (the checker sees to it),
             // compiled with `cond` set; controls only under flows, which are not lowered yet.
             // Constants keep any other code well formed.
-            TExprKind::Control(_) => self.fconst(0.0),
-            TExprKind::Blocked => match self.cond {
+            GExprKind::Control(_) => self.fconst(0.0),
+            GExprKind::Blocked => match self.cond {
                 Some(c) => c.blocked,
                 None => self.b.ins().iconst(types::I8, 0),
             },
-            TExprKind::Jumped => match self.cond {
+            GExprKind::Jumped => match self.cond {
                 Some(c) => c.jumped,
                 None => self.b.ins().iconst(types::I8, 0),
             },
-            TExprKind::InMode(m) => match self.cond {
+            GExprKind::InMode(m) => match self.cond {
                 Some(c) => self.b.ins().icmp_imm_s(IntCC::Equal, c.mode, *m as i64),
                 None => self.b.ins().iconst(types::I8, 0),
             },
-            TExprKind::Steps => match self.cond {
+            GExprKind::Steps => match self.cond {
                 Some(c) => c.steps,
                 None => self.iconst(0),
             },
-            TExprKind::Time => match self.cond {
+            GExprKind::Time => match self.cond {
                 Some(c) => c.time,
                 None => self.fconst(0.0),
             },
@@ -742,7 +503,7 @@ impl<'a> Gen<'a> {
         from_mode: usize,
         to_mode: usize,
         vars: &[Value],
-        updates: &[TExpr],
+        updates: &[GExpr],
         new: &[Value],
     ) -> Value {
         self.successor_checked(s, from_mode, to_mode, vars, updates, new)
@@ -758,7 +519,7 @@ impl<'a> Gen<'a> {
         from_mode: usize,
         to_mode: usize,
         vars: &[Value],
-        updates: &[TExpr],
+        updates: &[GExpr],
         new: &[Value],
     ) -> (Value, Option<Value>) {
         let l = self.ir.layout.clone();
@@ -766,7 +527,9 @@ impl<'a> Gen<'a> {
         let mut shift = (to_mode as i64 - from_mode as i64) * l.per_mode as i64;
         let mut idx = s;
         for (i, a) in l.axes.iter().enumerate() {
-            if matches!(updates[i].kind, TExprKind::State(j) if j == i) && to_mode == from_mode {
+            if matches!(updates[i].kind, GExprKind::State(Coord(j)) if j == i)
+                && to_mode == from_mode
+            {
                 continue;
             }
             let off = self.b.ins().iadd_imm_s(new[i], -a.lo);
@@ -791,17 +554,27 @@ impl<'a> Gen<'a> {
             idx = self.b.ins().iadd_imm_s(idx, shift);
         }
         let exists = self.ir.modes[to_mode].exists.clone();
-        if exists.kind != TExprKind::Bool(true) {
+        if exists.kind != GExprKind::Bool(true) {
             let ex = self.expr(&exists, new);
             ok = Some(match ok {
                 Some(o) => self.b.ins().band(o, ex),
                 None => ex,
             });
         }
-        match ok {
+        let (idx, ok) = match ok {
             Some(o) => (self.b.ins().select(o, idx, s), Some(o)),
             None => (idx, None),
+        };
+        if cfg!(debug_assertions) {
+            // Debug builds check what release builds trust: every successor is a state.
+            let n = self.ir.layout.num_states as i64;
+            let out = self
+                .b
+                .ins()
+                .icmp_imm_s(IntCC::UnsignedGreaterThanOrEqual, idx, n);
+            self.b.ins().trapnz(out, TrapCode::HEAP_OUT_OF_BOUNDS);
         }
+        (idx, ok)
     }
 
     /// Like [`Gen::successor`], also giving an i8 that is 1 when the branch is blocked.
@@ -812,7 +585,7 @@ impl<'a> Gen<'a> {
         from_mode: usize,
         to_mode: usize,
         vars: &[Value],
-        updates: &[TExpr],
+        updates: &[GExpr],
         new: &[Value],
     ) -> (Value, Value) {
         match self.successor_checked(s, from_mode, to_mode, vars, updates, new) {
@@ -1030,7 +803,7 @@ impl<'a> Gen<'a> {
                 let c = &ir.choices[ci];
                 // A choice allowed everywhere gets no branch, so that the successors and
                 // value loads it shares with other choices are computed once.
-                let guarded = c.guard.kind != TExprKind::Bool(true);
+                let guarded = c.guard.kind != GExprKind::Bool(true);
                 let cnext = self.b.create_block();
                 if guarded {
                     let g = self.expr(&c.guard, &vars);
@@ -1061,7 +834,7 @@ impl<'a> Gen<'a> {
                     // (nothing is stored while a state's choices are evaluated). A value made
                     // inside a guarded choice is reused only within that choice, where its
                     // block dominates the use.
-                    let key = successor_key(&ir.model, br);
+                    let key = successor_key(&ir.names, br);
                     let cached = local_memo.get(&key).or(shared_memo.get(&key)).copied();
                     let v = match cached {
                         Some(v) => v,
@@ -1379,175 +1152,31 @@ impl<'a> Gen<'a> {
 }
 
 /// A key naming a branch's successor: its mode and the printed new values.
-fn successor_key(model: &crate::model::Model, br: &crate::lower::BranchIr) -> String {
+fn successor_key(names: &Names, br: &BranchIr) -> String {
     let ups: Vec<String> = br
         .updates
         .iter()
-        .map(|u| crate::model::print_texpr(model, u))
+        .map(|u| hybridc_ir::expr::print_expr(names, u))
         .collect();
     format!("{}:{}", br.to_mode, ups.join(";"))
 }
 
 /// The constant `c` when `update` is `x + c` or `x - c` of variable `var` itself.
-fn constant_step(update: &TExpr, var: usize) -> Option<i64> {
+fn constant_step(update: &GExpr, var: usize) -> Option<i64> {
     match &update.kind {
-        TExprKind::Binary(op @ (BinOp::Add | BinOp::Sub), a, b) => match (&a.kind, &b.kind) {
-            (TExprKind::State(i), TExprKind::Int(c)) if *i == var => Some(if *op == BinOp::Add {
-                *c
-            } else {
-                c.checked_neg()?
-            }),
-            (TExprKind::Int(c), TExprKind::State(i)) if *i == var && *op == BinOp::Add => Some(*c),
+        GExprKind::Binary(op @ (BinOp::Add | BinOp::Sub), a, b) => match (&a.kind, &b.kind) {
+            (GExprKind::State(Coord(i)), GExprKind::Int(c)) if *i == var => {
+                Some(if *op == BinOp::Add {
+                    *c
+                } else {
+                    c.checked_neg()?
+                })
+            }
+            (GExprKind::Int(c), GExprKind::State(Coord(i))) if *i == var && *op == BinOp::Add => {
+                Some(*c)
+            }
             _ => None,
         },
         _ => None,
-    }
-}
-
-impl Model for CompiledKernel {
-    fn num_states(&self) -> usize {
-        self.interp.num_states()
-    }
-
-    fn num_choices(&self) -> usize {
-        self.interp.num_choices()
-    }
-
-    fn objective(&self) -> Objective {
-        self.interp.objective()
-    }
-
-    fn terminal(&self, state: usize) -> Option<f64> {
-        self.interp.terminal(state)
-    }
-
-    fn successors(
-        &self,
-        state: usize,
-        choice: u32,
-        out: &mut Vec<(usize, f64)>,
-    ) -> Result<Option<Step>, ModelError> {
-        out.clear();
-        // The steps of `hold` behaviors are not choices of their own.
-        if choice as usize >= self.num_choices() {
-            return Ok(None);
-        }
-        self.enumerate(state, choice, |t, p, _| out.push((t, p)))
-    }
-
-    fn update_block(
-        &self,
-        first: usize,
-        read: &[f64],
-        values: &mut [f64],
-        policy: &mut [u32],
-        in_place: bool,
-        forward: bool,
-    ) -> Result<f64, ModelError> {
-        self.sweep_block(first, read, values, policy, in_place, forward, false)
-    }
-
-    fn row_len(&self) -> usize {
-        self.interp.row_len()
-    }
-
-    fn update_block_rows(
-        &self,
-        first: usize,
-        read: &[f64],
-        values: &mut [f64],
-        policy: &mut [u32],
-        in_place: bool,
-        rows_forward: bool,
-    ) -> Result<f64, ModelError> {
-        let row = self.row_len();
-        let whole_rows = first.is_multiple_of(row) && values.len().is_multiple_of(row);
-        self.sweep_block(
-            first,
-            read,
-            values,
-            policy,
-            in_place,
-            rows_forward,
-            whole_rows,
-        )
-    }
-
-    fn choice_name(&self, choice: u32) -> String {
-        self.interp.choice_name(choice)
-    }
-
-    fn state_name(&self, state: usize) -> String {
-        self.interp.state_name(state)
-    }
-}
-
-impl CompiledKernel {
-    /// Runs the compiled Bellman update over one block, in the plain order of `forward` or
-    /// (with `rows`, for blocks of whole rows) in a row order.
-    #[allow(clippy::too_many_arguments)]
-    fn sweep_block(
-        &self,
-        first: usize,
-        read: &[f64],
-        values: &mut [f64],
-        policy: &mut [u32],
-        in_place: bool,
-        forward: bool,
-        rows: bool,
-    ) -> Result<f64, ModelError> {
-        let n = self.num_states();
-        assert!(read.len() == n, "read must hold every state's value");
-        assert!(
-            values.len() == policy.len() && first + values.len() <= n,
-            "block out of range"
-        );
-        if values.is_empty() {
-            return Ok(0.0);
-        }
-        let mut err = [0u64; 2];
-        let flags = u64::from(in_place) | (u64::from(forward) << 1);
-        let kernel = match self.bellman_rows {
-            Some(k) if rows => k,
-            _ => self.bellman,
-        };
-        // SAFETY: `read` holds every state (checked above), so every successor index the code
-        // computes (always < num_states by the layout's encoding) is in bounds; `values` and
-        // `policy` hold exactly `len` elements for the states `first..first+len`, which is all
-        // the code reads and writes there (the row kernel is called only for blocks of whole
-        // rows, whose row order visits exactly those states); `err` holds the two words
-        // written on failure.
-        #[allow(unsafe_code)]
-        let change = unsafe {
-            kernel(
-                read.as_ptr(),
-                values.as_mut_ptr(),
-                policy.as_mut_ptr(),
-                first as u64,
-                values.len() as u64,
-                flags,
-                err.as_mut_ptr(),
-            )
-        };
-        if change.is_nan() {
-            let state = err[0] as usize;
-            if err[1] != u64::from(NO_CHOICE) {
-                return Err(self.interp.explain(state, Some(err[1] as u32)));
-            }
-            // The kernel knows the state but not which choice failed: the interpreter, which
-            // evaluates the choices in the same order, finds it and says why.
-            let mut v = [0.0];
-            let mut p = [NO_CHOICE];
-            return Err(
-                match self
-                    .interp
-                    .update_block(state, read, &mut v, &mut p, false, true)
-                {
-                    Err(e) => e,
-                    Ok(_) => self.interp.explain(state, None),
-                },
-            );
-        }
-        Ok(change)
     }
 }
