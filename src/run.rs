@@ -168,8 +168,14 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> i32 {
         None => kernel.as_ref(),
     };
     let compile_s = t1.elapsed().as_secs_f64();
-    for w in lower::warnings(&model, &ir) {
-        eprintln!("warning: {w}");
+    if use_ != model.solve.use_ {
+        // The front end reported the warnings of the model's own `use`; these are of `--use`.
+        let warnings = lower::warnings(&model, &ir);
+        let tty = std::io::stderr().is_terminal();
+        eprint!(
+            "{}",
+            render::render(&warnings, &loaded.name, &loaded.text, tty)
+        );
     }
 
     let bar = progress_bar();

@@ -175,9 +175,9 @@ fn a_law_outside_its_control_range_gives_no_step_and_a_warning() {
     let ir = lower::lower(&model, Use::Behaviors).expect("lowers");
     let warnings = lower::warnings(&model, &ir);
     assert!(
-        warnings
-            .iter()
-            .any(|w| w.contains("`half`") && w.contains("outside [0, 1]")),
+        warnings.iter().any(|w| w.code == "W0005"
+            && w.message.contains("`half`")
+            && w.message.contains("outside [0, 1]")),
         "{warnings:?}"
     );
     let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
@@ -219,10 +219,17 @@ fn hold_behaviors_that_cannot_run_are_refused_with_the_reason() {
         ),
     ];
     for (source, reason) in cases {
+        // `check` already refuses them (H0039), as `run` would.
         let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
-        let model = front.model.expect("checks");
-        let err = lower::lower(&model, Use::Behaviors).expect_err("refused");
-        assert!(err.message.contains(reason), "{}", err.message);
+        assert!(front.model.is_none(), "{reason}");
+        assert!(
+            front
+                .diagnostics
+                .iter()
+                .any(|d| d.code == "H0039" && d.message.contains(reason)),
+            "{:?}",
+            front.diagnostics
+        );
     }
 }
 

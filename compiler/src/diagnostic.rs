@@ -164,4 +164,10 @@ pub mod codes {
     pub const UNREACHABLE_MODE: &str = "W0001";
     /// A model with neither discount nor target: values may diverge.
     pub const MAY_DIVERGE: &str = "W0002";
+    /// A `dt` whose fastest flow moves less than a cell per step.
+    pub const SMALL_STEP: &str = "W0003";
+    /// A flow step that can leap over the guard set of an autonomous jump.
+    pub const JUMP_LEAP: &str = "W0004";
+    /// A `hold` law that may leave its control's values.
+    pub const LAW_RANGE: &str = "W0005";
 }

@@ -35,13 +35,17 @@ pub struct Front {
     pub ast: Option<ast::File>,
     /// The checked model, unless there is an error.
     pub model: Option<model::Model>,
+    /// The model lowered for its own `use` setting (so that `check` reports what `run` would
+    /// refuse, H0039, and the lowering warnings), unless there is an error.
+    pub ir: Option<lower::KernelIr>,
     /// All diagnostics, errors and warnings.
     pub diagnostics: Vec<Diagnostic>,
     /// Seconds spent parsing and checking (graph and size estimate included).
     pub seconds: (f64, f64),
 }
 
-/// Runs the front end: parse, check, mode graph, size estimate.
+/// Runs the front end: parse, check, mode graph, size estimate, and lowering for the model's
+/// own `use` setting.
 pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u128) -> Front {
     let start = std::time::Instant::now();
     let (ast, mut diagnostics) = parser::parse(source);
@@ -50,6 +54,7 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
         return Front {
             ast: None,
             model: None,
+            ir: None,
             diagnostics,
             seconds: (parsed, 0.0),
         };
@@ -63,9 +68,26 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
         }
         None => Some(m),
     });
+    let ir = model
+        .as_ref()
+        .and_then(|m| match lower::lower(m, m.solve.use_) {
+            Ok(ir) => {
+                diagnostics.extend(lower::warnings(m, &ir));
+                Some(ir)
+            }
+            Err(e) => {
+                diagnostics.push(
+                    Diagnostic::error(diagnostic::codes::UNSUPPORTED, e.message, e.span)
+                        .with_label("not supported yet"),
+                );
+                None
+            }
+        });
+    let model = model.filter(|_| ir.is_some());
     Front {
         ast: Some(file),
         model,
+        ir,
         diagnostics,
         seconds: (parsed, start.elapsed().as_secs_f64() - parsed),
     }

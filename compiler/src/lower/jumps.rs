@@ -1,0 +1,119 @@
+//! Autonomous jumps: the sequences of jumps that can follow a flow step (each its own
+//! choice, at most [`MAX_JUMP_CHAIN`] deep) and, in a mode without a flow, urgent jumps.
+
+use super::*;
+
+/// Most jumps one instant may chain (the Zeno check rules out cycles at no cost; this bounds
+/// the rest).
+pub const MAX_JUMP_CHAIN: usize = 4;
+
+/// A sequence of autonomous jumps from the end of a flow step.
+pub(super) struct JumpPath {
+    /// `:jump:NAME...` for the choice's name (empty: no jump).
+    pub(super) suffix: String,
+    /// When this sequence happens (bool, over the grid indices of the start state).
+    pub(super) guard: GExpr,
+    /// The mode it lands in.
+    pub(super) mode: usize,
+    /// The landing point: each variable's value.
+    pub(super) point: Vec<GExpr>,
+    /// Which variables may be off the grid there (flowed or reset).
+    pub(super) moved: Vec<bool>,
+    /// The jumps' costs.
+    pub(super) cost: GExpr,
+}
+
+/// Every sequence of jumps from `point` in mode `mi`: none (when no jump guard holds there) or
+/// a jump whose guard holds followed by the sequences from its landing point.
+pub(super) fn jump_paths(
+    model: &Model,
+    mi: usize,
+    point: Vec<GExpr>,
+    moved: Vec<bool>,
+    depth: usize,
+    first_only: bool,
+) -> Vec<JumpPath> {
+    let at = |e: &TExpr, p: &[GExpr]| flow::at_point(e, p, &[]);
+    let mode = &model.modes[mi];
+    let holds: Vec<GExpr> = mode
+        .jumps
+        .iter()
+        .map(|j| at(j.guard.as_ref().unwrap_or(&boolean(true)), &point))
+        .collect();
+    let none = holds
+        .iter()
+        .cloned()
+        .fold(boolean(true), |acc, h| and(acc, not(h)));
+    let mut out = vec![JumpPath {
+        suffix: String::new(),
+        guard: none,
+        mode: mi,
+        point: point.clone(),
+        moved: moved.clone(),
+        cost: real(0.0),
+    }];
+    if depth >= MAX_JUMP_CHAIN {
+        return out;
+    }
+    // Under `first_only`, a jump happens only where no jump declared before it holds.
+    let mut earlier_hold = boolean(false);
+    for (j, h) in mode.jumps.iter().zip(holds) {
+        let first = if first_only {
+            and(not(earlier_hold.clone()), h.clone())
+        } else {
+            h.clone()
+        };
+        earlier_hold = or(earlier_hold, h.clone());
+        let mut landing = point.clone();
+        let mut landed_moved = moved.clone();
+        for (v, u) in &j.resets {
+            if let Update::Expr(e) = u {
+                landing[*v] = at(e, &point);
+                landed_moved[*v] = true;
+            }
+        }
+        let cost = j.cost.as_ref().map_or(real(0.0), |c| at(c, &point));
+        for sub in jump_paths(
+            model,
+            j.target,
+            landing,
+            landed_moved,
+            depth + 1,
+            first_only,
+        ) {
+            out.push(JumpPath {
+                suffix: format!(":jump:{}{}", j.name, sub.suffix),
+                guard: and(first.clone(), sub.guard),
+                mode: sub.mode,
+                point: sub.point,
+                moved: sub.moved,
+                cost: add(cost.clone(), sub.cost),
+            });
+        }
+    }
+    out
+}
+
+/// The urgent jumps of mode `mi` (which has no flow): where one's guard holds it must be taken
+/// at once, so there the enabled jumps are the only choices (the mode's other choices, from
+/// `first` on, are disallowed there).
+pub(super) fn urgent_jumps(
+    g: &Grid,
+    mi: usize,
+    first: usize,
+    choices: &mut Vec<ChoiceIr>,
+) -> Result<(), LowerError> {
+    let mode = &g.model.modes[mi];
+    let urgent = mode
+        .jumps
+        .iter()
+        .map(|j| g.rw(&j.guard.clone().unwrap_or(boolean(true))))
+        .fold(boolean(false), or);
+    for c in &mut choices[first..] {
+        c.guard = and(c.guard.clone(), not(urgent.clone()));
+    }
+    for j in &mode.jumps {
+        super::switches::lower_switch(g, mi, j, "jump", choices)?;
+    }
+    Ok(())
+}

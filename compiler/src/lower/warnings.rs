@@ -1,0 +1,94 @@
+//! Warnings about a lowered model, as diagnostics: W0003 (a `dt` under a cell), W0004 (a
+//! flow step that leaps over a jump set), W0005 (a feedback law that may leave its control's
+//! values).
+
+use super::flows::flow_speeds;
+use super::*;
+use crate::diagnostic::{Diagnostic, codes};
+
+/// The warnings about a lowered model: a `dt` that moves less than a cell (at the model's
+/// name: the setting has no span of its own), a flow step that leaps over a jump set (at the
+/// jump), a feedback law that may leave its control's values (at the behavior).
+pub fn warnings(model: &Model, ir: &KernelIr) -> Vec<Diagnostic> {
+    let mut out: Vec<Diagnostic> = dt_warnings(model, ir)
+        .into_iter()
+        .map(|m| {
+            Diagnostic::warning(codes::SMALL_STEP, m, Span::default())
+                .with_help("leave `dt` out of the solve block, or make it larger")
+        })
+        .collect();
+    for m in crate::simulate::leap_warnings(model, ir) {
+        let jump = model
+            .modes
+            .iter()
+            .flat_map(|md| &md.jumps)
+            .find(|j| m.contains(&format!("`{}`", j.name)));
+        let span = jump.map_or(Span::default(), |j| j.span);
+        out.push(
+            Diagnostic::warning(codes::JUMP_LEAP, m, span).with_label("this jump can be missed"),
+        );
+    }
+    for (m, span) in law_warnings(model, ir) {
+        out.push(Diagnostic::warning(codes::LAW_RANGE, m, span).with_label("this law"));
+    }
+    out
+}
+
+/// Warnings about a `hold` behavior whose law may leave its control's range over the state
+/// box (by interval arithmetic, so possibly where it does not): where it does, the behavior
+/// takes no step.
+fn law_warnings(model: &Model, ir: &KernelIr) -> Vec<(String, Span)> {
+    if ir.behaviors.is_empty() {
+        return Vec::new();
+    }
+    let domain = crate::interval::domain_box(model);
+    model
+        .behaviors
+        .iter()
+        .filter_map(|b| {
+            let BehaviorBody::Hold { control, law, .. } = &b.body else {
+                return None;
+            };
+            let c = &model.controls[*control];
+            let range = crate::interval::eval(law, &domain);
+            let (lo, hi) = match &c.domain {
+                crate::model::ControlDomain::Real { lo, hi, .. } => (*lo, *hi),
+                crate::model::ControlDomain::Set(vs) => (
+                    vs.iter().copied().fold(f64::INFINITY, f64::min),
+                    vs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                ),
+            };
+            (range.lo < lo || range.hi > hi).then(|| {
+                let m = format!(
+                    "the law of behavior `{}` may set `{}` outside [{lo}, {hi}] (it ranges over [{}, {}] on the state box); where it does, the behavior takes no step: clamp the law, as in `clamp(..., {lo}, {hi})`",
+                    b.name, c.name, range.lo, range.hi
+                );
+                (m, law.span)
+            })
+        })
+        .collect()
+}
+
+/// Warnings about a `dt` setting whose fastest step moves less than one cell along an axis
+/// (interpolation then smears the value: on minimum-time problems a one-cell step can cost
+/// over 10% of accuracy).
+fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
+    let (Some(dt), Some(_)) = (ir.dt, model.solve.dt) else {
+        return Vec::new();
+    };
+    let reals: Vec<Option<RealAxis>> = ir.layout.axes.iter().map(|a| a.real).collect();
+    flow_speeds(model, &reals)
+        .iter()
+        .zip(&ir.layout.axes)
+        .filter_map(|(speed, a)| {
+            let r = a.real?;
+            let cells = dt * speed / r.step;
+            (speed.is_finite() && *speed > 0.0 && cells < 1.0).then(|| {
+                format!(
+                    "dt {dt} moves the fastest flow of `{}` only {cells:.2} cells per step; a step of under a cell smears the value by interpolation (without `dt` the step crosses two cells)",
+                    a.name
+                )
+            })
+        })
+        .collect()
+}
