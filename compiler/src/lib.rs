@@ -72,7 +72,16 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
         .as_ref()
         .and_then(|m| match lower::lower(m, m.solve.use_) {
             Ok(ir) => {
-                diagnostics.extend(lower::warnings(m, &ir));
+                let dt_line = solve_setting_span(&file, "dt");
+                diagnostics.extend(lower::warnings(m, &ir).into_iter().map(|mut d| {
+                    if d.code == diagnostic::codes::SMALL_STEP
+                        && let Some(span) = dt_line
+                    {
+                        d.span = span;
+                        d.label = "this time step".into();
+                    }
+                    d
+                }));
                 Some(ir)
             }
             Err(e) => {
@@ -91,6 +100,17 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
         diagnostics,
         seconds: (parsed, start.elapsed().as_secs_f64() - parsed),
     }
+}
+
+/// The line of setting `name` in the file's `solve` block, if it has one.
+fn solve_setting_span(file: &ast::File, name: &str) -> Option<span::Span> {
+    file.items.iter().find_map(|item| match &item.kind {
+        ast::ItemKind::Solve(settings) => settings
+            .iter()
+            .find(|s| s.name.name == name)
+            .map(|s| s.span),
+        _ => None,
+    })
 }
 
 /// Decodes a file's bytes as source text, or says where it is not text.
