@@ -1,6 +1,6 @@
 //! The abstract syntax tree: what the user wrote, with byte spans, before any checking.
 //!
-//! Input: produced by `parser.rs`. Output: consumed by `check.rs` and printed by
+//! Input: produced by `parser.rs`. Output: consumed by `check/` and printed by
 //! [`print_file`] (`hybridc emit ast`). Invariants: every node has the span of the text it
 //! came from; nothing is resolved, folded or reordered; no pest type appears here.
 

@@ -1,6 +1,6 @@
 //! The checked model: names resolved to indices, expressions typed, constants folded.
 //!
-//! Input: produced by `check.rs` from an AST without errors. Output: consumed by the mode
+//! Input: produced by `check/` from an AST without errors. Output: consumed by the mode
 //! graph, the size estimate, lowering and `hybridc emit model` ([`print_model`]).
 //! Invariants: every [`TExpr`] is well typed (its `ty` is what it evaluates to; int operands
 //! of real operations are wrapped in [`TExprKind::ToReal`]); no constant or `let` name remains;
