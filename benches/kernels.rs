@@ -107,10 +107,7 @@ fn main() {
         .skip(1)
         .find_map(|a| a.parse().ok())
         .unwrap_or(300);
-    let set = [Override {
-        name: "N".into(),
-        value: n.to_string(),
-    }];
+    let set = [Override::constant("N", n.to_string())];
     let (jit, interp) = compiled("examples/slip_grid.hyb", &set);
     compare(
         &format!("slip grid {n}x{n}"),
@@ -122,14 +119,8 @@ fn main() {
     let m = n + 1;
     let dt = 4.0 / (m - 1) as f64;
     let set = [
-        Override {
-            name: "N".into(),
-            value: m.to_string(),
-        },
-        Override {
-            name: "DT".into(),
-            value: format!("{dt}"),
-        },
+        Override::constant("N", m.to_string()),
+        Override::constant("DT", format!("{dt}")),
     ];
     let (jit, interp) = compiled("bench/double_integrator.hyb", &set);
     compare(

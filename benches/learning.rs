@@ -66,10 +66,7 @@ fn main() {
         .find(|a| !a.starts_with('-'))
         .unwrap_or_default();
     println!("learning on one core, errors not recorded (the simulator and the updates alone):");
-    let n30 = [Override {
-        name: "N".into(),
-        value: "30".into(),
-    }];
+    let n30 = [Override::constant("N", "30")];
     let runs: [Run; 3] = [
         (
             "peg_in_hole.hyb",

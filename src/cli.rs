@@ -23,6 +23,29 @@ pub struct ModelArgs {
     /// Override a constant: `--set N=30` (repeatable).
     #[arg(long = "set", value_name = "NAME=VALUE")]
     set: Vec<String>,
+    /// Override the grid points of a real state variable, `grid VAR: N` of the `solve` block:
+    /// `--grid x=101` (repeatable).
+    #[arg(long = "grid", value_name = "VAR=N")]
+    grid: Vec<String>,
+    /// Override the levels of a real control, `control U: N` of the `solve` block:
+    /// `--control u=5` (repeatable).
+    #[arg(long = "control", value_name = "U=N")]
+    control: Vec<String>,
+    /// Override the `solve` block's flow time step `dt` (not `simulate --dt`, the decision
+    /// interval of a simulation).
+    #[arg(long = "solve-dt", value_name = "H", allow_negative_numbers = true)]
+    solve_dt: Option<String>,
+    /// Override the `solve` block's integrator of one flow step: euler, rk2 or rk4.
+    #[arg(long = "scheme", value_name = "S")]
+    scheme: Option<String>,
+    /// Override the `solve` block's `max_steps`, the most steps of one behavior (not
+    /// `learn --max-steps`, the most steps of one episode).
+    #[arg(
+        long = "solve-max-steps",
+        value_name = "N",
+        allow_negative_numbers = true
+    )]
+    solve_max_steps: Option<String>,
     /// Memory budget for the discretized model, in MiB.
     #[arg(long, default_value_t = 8192, value_name = "MIB")]
     memory_limit: u64,
@@ -129,17 +152,39 @@ pub struct Loaded {
     pub text: String,
 }
 
+/// The overrides of the model's values the command line gives, checked by the checker as the
+/// values they replace.
 fn overrides(args: &ModelArgs) -> Result<Vec<Override>, String> {
-    args.set
-        .iter()
-        .map(|s| match s.split_once('=') {
-            Some((n, v)) if !n.trim().is_empty() => Ok(Override {
-                name: n.trim().to_string(),
-                value: v.to_string(),
-            }),
-            _ => Err(format!("--set expects NAME=VALUE, got `{s}`")),
-        })
-        .collect()
+    use hybridc_compiler::check::OverrideTarget;
+    let mut out = Vec::new();
+    let pairs = [
+        ("--set", "NAME=VALUE", &args.set, OverrideTarget::Const),
+        ("--grid", "VAR=N", &args.grid, OverrideTarget::Grid),
+        ("--control", "U=N", &args.control, OverrideTarget::Control),
+    ];
+    for (flag, form, list, target) in pairs {
+        for s in list {
+            match s.split_once('=') {
+                Some((n, v)) if !n.trim().is_empty() => out.push(Override {
+                    target,
+                    name: n.trim().to_string(),
+                    value: v.to_string(),
+                }),
+                _ => return Err(format!("{flag} expects {form}, got `{s}`")),
+            }
+        }
+    }
+    let scalars = [
+        ("dt", &args.solve_dt),
+        ("scheme", &args.scheme),
+        ("max_steps", &args.solve_max_steps),
+    ];
+    for (setting, value) in scalars {
+        if let Some(v) = value {
+            out.push(Override::solve(setting, v.as_str()));
+        }
+    }
+    Ok(out)
 }
 
 /// Reads the file and runs the front end, printing diagnostics to stderr. Returns the exit

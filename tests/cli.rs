@@ -323,3 +323,163 @@ fn a_flow_step_that_leaps_over_a_jump_set_is_warned_about() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(!stderr(&o).contains("leaves it"), "{}", stderr(&o));
 }
+
+/// A flow model with a real and an int state variable, a real control and a finite control
+/// set, and a `solve` block: the subject of the command-line overrides below.
+const OVERRIDDEN: &[u8] = b"system s\nstate x: real in [0, 1]\nstate n: int in 0..3\n\
+control u: real in [0, 1]\ncontrol k in {0, 1}\ndiscount rate 1\nflow { x' = u - 0.5 }\n\
+cost x\nsolve { grid x: 11; dt 0.1 }\n";
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn grid_and_control_overrides_change_the_discretization() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(dir.path(), "overridden.hyb", OVERRIDDEN);
+    // The file's 11 points of x times the 4 values of n; 5 levels of u (the default).
+    let o = hybridc(&["run", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("states     44 "), "{}", stdout(&o));
+    assert!(stdout(&o).contains("choices    204 "), "{}", stdout(&o));
+    // `--grid` replaces the file's `grid x: 11`.
+    let o = hybridc(&["run", &p, "--grid", "x=21"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("states     84 "), "{}", stdout(&o));
+    assert!(stdout(&o).contains("choices    404 "), "{}", stdout(&o));
+    // `--control` supplies the levels the file leaves at their default.
+    let o = hybridc(&["run", &p, "--grid", "x=21", "--control", "u=3"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("states     84 "), "{}", stdout(&o));
+    assert!(stdout(&o).contains("choices    244 "), "{}", stdout(&o));
+    let model = stdout(&hybridc(&["emit", "model", &p, "--control", "u=3"]));
+    assert!(model.contains("levels 3"), "{model}");
+}
+
+#[test]
+fn solve_dt_scheme_and_max_steps_overrides_replace_the_files_values() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(dir.path(), "overridden.hyb", OVERRIDDEN);
+    let o = hybridc(&["run", &p]);
+    assert!(stdout(&o).contains("dt         0.1\n"), "{}", stdout(&o));
+    let o = hybridc(&["run", &p, "--solve-dt", "0.05"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("dt         0.05\n"), "{}", stdout(&o));
+    assert!(stderr(&o).contains("dt 0.05 moves"), "{}", stderr(&o));
+    let solve_line = |args: &[&str]| {
+        let mut all = vec!["emit", "model", &p];
+        all.extend_from_slice(args);
+        let o = hybridc(&all);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let text = stdout(&o);
+        let line = text.lines().find(|l| l.starts_with("solve "));
+        line.expect("a solve line").to_string()
+    };
+    let file = solve_line(&[]);
+    assert!(file.contains("dt 0.1 scheme rk2 max_steps 10000"), "{file}");
+    let set = solve_line(&["--scheme", "rk4", "--solve-max-steps", "7"]);
+    assert!(set.contains("dt 0.1 scheme rk4 max_steps 7"), "{set}");
+}
+
+#[test]
+fn a_model_without_a_solve_block_accepts_grid_and_dt_overrides() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(
+        dir.path(),
+        "bare.hyb",
+        b"system s\nstate x: real in [0, 1]\ncontrol u: real in [0, 1]\ndiscount rate 1\nflow { x' = u - 0.5 }\ncost x\n",
+    );
+    let o = hybridc(&["run", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("states     51 "), "{}", stdout(&o));
+    assert!(stdout(&o).contains("(chosen:"), "{}", stdout(&o));
+    let o = hybridc(&["run", &p, "--grid", "x=7", "--solve-dt", "0.25"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("states     7 "), "{}", stdout(&o));
+    assert!(stdout(&o).contains("dt         0.25\n"), "{}", stdout(&o));
+}
+
+#[test]
+fn a_bad_override_gets_the_diagnostic_of_the_setting_it_stands_for() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(dir.path(), "overridden.hyb", OVERRIDDEN);
+    let cases: [(&[&str], &str, &str); 9] = [
+        (
+            &["--grid", "xs=21"],
+            "H0032",
+            "`--grid xs=21`: there is no real state variable `xs`",
+        ),
+        (&["--grid", "xs=21"], "H0032", "did you mean `x`?"),
+        (
+            &["--grid", "n=21"],
+            "H0032",
+            "`--grid n=21`: `n` is an int state variable",
+        ),
+        (
+            &["--grid", "x=1"],
+            "H0021",
+            "`--grid x=1`: at least 2 points are needed",
+        ),
+        (
+            &["--grid", "x=abc"],
+            "H0038",
+            "`--grid x=abc`: `abc` is not a number",
+        ),
+        (
+            &["--control", "k=3"],
+            "H0032",
+            "`--control k=3`: `k` is a finite control set",
+        ),
+        (
+            &["--solve-dt", "-1"],
+            "H0028",
+            "`--solve-dt -1`: `dt` must be positive, not -1",
+        ),
+        (
+            &["--scheme", "rk9"],
+            "H0032",
+            "`--scheme rk9`: unknown scheme `rk9`",
+        ),
+        (
+            &["--solve-max-steps", "0"],
+            "H0028",
+            "`--solve-max-steps 0`: `max_steps` must be at least 1, not 0",
+        ),
+    ];
+    for (args, code, text) in cases {
+        let mut all = vec!["check", &p];
+        all.extend_from_slice(args);
+        let o = hybridc(&all);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(&format!("[{code}]")), "{args:?}: {err}");
+        assert!(err.contains(text), "{args:?}: expected `{text}` in\n{err}");
+        // No span of its own: it points at the system name, as `--set` does.
+        assert!(
+            err.contains("system s") && err.contains("in this model"),
+            "{err}"
+        );
+    }
+    let o = hybridc(&["check", &p, "--grid", "x"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("--grid expects VAR=N, got `x`"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn the_solve_overrides_leave_simulate_dt_and_learn_max_steps_alone() {
+    // `simulate --dt` (the decision interval) and `learn --max-steps` (the episode length)
+    // already exist, so the `solve` block's `dt` and `max_steps` are `--solve-dt` and
+    // `--solve-max-steps`; a second `--dt` would make clap refuse the command.
+    let o = hybridc(&["simulate", "--help"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("--dt <DT>") && stdout(&o).contains("--solve-dt <H>"));
+    let o = hybridc(&["learn", "--help"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("--max-steps <MAX_STEPS>"));
+    assert!(stdout(&o).contains("--solve-max-steps <N>"));
+}

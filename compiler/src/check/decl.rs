@@ -10,6 +10,7 @@
 
 use super::expr::{lift, lit};
 use super::names::{DYNAMIC, GUARD, Name};
+use super::overrides::{OverrideTarget, parse_literal};
 use super::settings::Settings;
 use super::{Checker, DEFAULT_GRID, DEFAULT_LEVELS};
 use crate::ast::{self, Ident, ItemKind};
@@ -213,30 +214,6 @@ impl Checker<'_> {
         }
     }
 
-    /// Reports the `--set` overrides that named no constant.
-    pub(super) fn unused_overrides(&mut self, file: &ast::File, consts: &[(String, Value)]) {
-        for (i, o) in self.overrides.iter().enumerate() {
-            if !self.used_overrides[i] {
-                let known: Vec<&str> = consts.iter().map(|(n, _)| n.as_str()).collect();
-                let mut d = Diagnostic::error(
-                    codes::BAD_OVERRIDE,
-                    format!(
-                        "`--set {}={}` names no constant of this model",
-                        o.name, o.value
-                    ),
-                    file.system.span,
-                )
-                .with_label("in this model");
-                d = if known.is_empty() {
-                    d.with_note("the model declares no `const`")
-                } else {
-                    d.with_note(format!("its constants are: {}", known.join(", ")))
-                };
-                self.err(d);
-            }
-        }
-    }
-
     /// The discount, targets, starts and forbids, in declaration order.
     pub(super) fn globals(&mut self, file: &ast::File) -> Globals {
         let mut out = Globals {
@@ -361,19 +338,14 @@ impl Checker<'_> {
     /// A constant's value: its `--set` override, if any (the declared expression is still
     /// checked), else its expression.
     fn const_value(&mut self, n: &Ident, e: &ast::Expr) -> Option<Value> {
-        if let Some(i) = self.overrides.iter().position(|o| o.name == n.name) {
+        let position = self
+            .overrides
+            .iter()
+            .position(|o| o.target == OverrideTarget::Const && o.name == n.name);
+        if let Some(i) = position {
             self.used_overrides[i] = true;
             let text = self.overrides[i].value.trim().to_string();
-            let parsed = if text.contains(['.', 'e', 'E']) || text.contains("inf") {
-                text.parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .map(Value::Real)
-            } else if text == "true" || text == "false" {
-                Some(Value::Bool(text == "true"))
-            } else {
-                text.parse::<i64>().ok().map(Value::Int)
-            };
+            let parsed = parse_literal(&text);
             // The declared expression is still checked, so its errors are not hidden.
             let declared = self.constant(e);
             return match (parsed, declared) {

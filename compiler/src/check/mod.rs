@@ -1,6 +1,7 @@
 //! The checker: AST to checked model, with every diagnostic it can find.
 //!
-//! Input: an [`ast::File`] and the `--set NAME=VALUE` overrides of constants. Output: the
+//! Input: an [`ast::File`] and the command-line [`Override`]s (constants, grid sizes, control
+//! levels, scalar `solve` settings). Output: the
 //! [`Model`] when there is no error, and all diagnostics (errors and warnings) in source order.
 //! Invariants: the checker never stops at the first error; a declaration with an error is
 //! left out of the model but its names stay declared, so one mistake does not cascade into
@@ -11,9 +12,11 @@
 //! 1. `decl`: the objective, whose cost/reward word applies to every term;
 //! 2. `modes`: every mode name, so that jumps may point forward;
 //! 3. `decl`: the constants (each may use the ones before it);
-//! 4. `settings`: the `solve` and `learn` blocks, which may use any constant;
-//! 5. `decl`: lets, state variables and controls (real axes sized by the settings), the
-//!    overrides that named no constant, then the discount, targets, starts and forbids;
+//! 4. `settings`: the `solve` and `learn` blocks, which may use any constant, then the
+//!    `overrides` of settings (checked as the settings they stand for);
+//! 5. `decl`: lets, state variables and controls (real axes sized by the settings); then
+//!    `overrides`: the `--set`s that named no constant; then `decl`: the discount, targets,
+//!    starts and forbids;
 //! 6. `modes`: each mode's invariant, flow, running cost, actions, jumps and switches;
 //! 7. `behaviors`: `repeat` and `hold` behaviors over the checked modes;
 //! 8. `decl`: the warning for a model with neither discount nor target; then, only when
@@ -28,7 +31,10 @@ mod decl;
 mod expr;
 mod modes;
 mod names;
+mod overrides;
 mod settings;
+
+pub use overrides::{Override, OverrideTarget};
 
 pub(crate) use names::closest;
 
@@ -43,15 +49,6 @@ use std::collections::HashMap;
 pub const DEFAULT_GRID: u64 = 51;
 /// Default levels of a real control without a `control` setting.
 pub const DEFAULT_LEVELS: u64 = 5;
-
-/// A `--set NAME=VALUE` override of a constant.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Override {
-    /// The constant's name.
-    pub name: String,
-    /// The value as written on the command line.
-    pub value: String,
-}
 
 /// Checks a parsed file.
 pub fn check(file: &ast::File, overrides: &[Override]) -> (Option<Model>, Vec<Diagnostic>) {
@@ -76,6 +73,9 @@ struct Checker<'o> {
     /// Names of lets, states and controls, known before they are declared, so that a
     /// constant using one gets the right message.
     later: HashMap<String, &'static str>,
+    /// The flag of the override whose setting is being checked, quoted by messages in place
+    /// of the file's setting.
+    setting_flag: Option<String>,
 }
 
 impl<'o> Checker<'o> {
@@ -90,6 +90,7 @@ impl<'o> Checker<'o> {
             sense_span: None,
             state_types: Vec::new(),
             later: HashMap::new(),
+            setting_flag: None,
         }
     }
 

@@ -1,11 +1,13 @@
 //! Settings: the `solve` and `learn` blocks, their defaults, and the values they set.
 //!
-//! Input: the file's `solve`/`learn` blocks and its state and control names (settings may use
-//! any constant, so constants are declared first). Output: [`Settings`]: the grid points and
-//! control levels of real axes by index, and the model's [`SolveSettings`] and
-//! [`LearnSettings`] with defaults filled in. Invariants: one block of each kind and each
-//! setting at most once (later ones are reported and ignored); a value with an error leaves
-//! the default in place; every value is a constant checked against its range.
+//! Input: the file's `solve`/`learn` blocks, its state and control names (settings may use
+//! any constant, so constants are declared first) and the command-line overrides of settings.
+//! Output: [`Settings`]: the grid points and control levels of real axes by index, and the
+//! model's [`SolveSettings`] and [`LearnSettings`] with defaults filled in. Invariants: one
+//! block of each kind and each setting at most once (later ones are reported and ignored);
+//! overrides are checked after the blocks, by the same code, so they win; a value with an
+//! error leaves the previous value in place; every value is a constant checked against its
+//! range.
 
 use super::Checker;
 use super::names::closest;
@@ -52,7 +54,7 @@ impl Settings {
     }
 }
 
-const SOLVE_SETTINGS: [&str; 9] = [
+pub(super) const SOLVE_SETTINGS: [&str; 9] = [
     "grid",
     "control",
     "dt",
@@ -63,6 +65,8 @@ const SOLVE_SETTINGS: [&str; 9] = [
     "use",
     "max_steps",
 ];
+/// The `solve` settings whose value is a word.
+pub(super) const WORD_SETTINGS: [&str; 3] = ["scheme", "method", "use"];
 const LEARN_SETTINGS: [&str; 6] = [
     "algorithm",
     "episodes",
@@ -120,6 +124,7 @@ impl Checker<'_> {
             block_seen.insert(block, item.span);
             self.block(settings, block, allowed, &mut s, &state_axes, &control_axes);
         }
+        self.setting_overrides(file.system.span, &mut s, &state_axes, &control_axes);
         s
     }
 
@@ -294,7 +299,7 @@ impl Checker<'_> {
     }
 
     /// One setting of `block`, known to be allowed there.
-    fn setting(
+    pub(super) fn setting(
         &mut self,
         st: &ast::Setting,
         block: &str,
@@ -311,6 +316,12 @@ impl Checker<'_> {
             ("learn", _) => self.learn_setting(st, name, &mut s.learn),
             _ => {}
         }
+    }
+
+    /// How a message quotes the setting being checked: the override's flag when it comes from
+    /// the command line, else the file's form.
+    fn written(&self, file_form: impl FnOnce() -> String) -> String {
+        self.setting_flag.clone().unwrap_or_else(file_form)
     }
 
     /// `grid X: N` / `control U: N`: a real axis and a count of at least 2.
@@ -339,9 +350,10 @@ impl Checker<'_> {
             (controls, "real control")
         };
         let Some(index) = list.iter().position(|(n, _)| *n == axis.name) else {
+            let written = self.written(|| format!("{name} {}", axis.name));
             let mut d = Diagnostic::error(
                 codes::BAD_SETTING,
-                format!("`{name} {}`: there is no {kind} `{}`", axis.name, axis.name),
+                format!("`{written}`: there is no {kind} `{}`", axis.name),
                 axis.span,
             )
             .with_label("unknown axis");
@@ -377,10 +389,11 @@ impl Checker<'_> {
                 map.insert(index, n as u64);
             }
             Some(n) => {
+                let written = self.written(|| format!("{name} {}: {n}", axis.name));
                 self.err(
                     Diagnostic::error(
                         codes::GRID_COUNT,
-                        format!("`{name} {}: {n}`: at least 2 points are needed", axis.name),
+                        format!("`{written}`: at least 2 points are needed"),
                         count.span,
                     )
                     .with_label("too few")
