@@ -483,3 +483,38 @@ fn the_solve_overrides_leave_simulate_dt_and_learn_max_steps_alone() {
     assert!(stdout(&o).contains("--max-steps <MAX_STEPS>"));
     assert!(stdout(&o).contains("--solve-max-steps <N>"));
 }
+
+#[test]
+fn check_refuses_the_methods_run_cannot_do() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for method in ["linear_program", "fast_marching"] {
+        let model = format!(
+            "system s\nstate x: int in 0..3\ntarget x == 3\naction up {{ x := x + 1 }} cost 1\nsolve {{ method {method} }}\n"
+        );
+        let p = write(dir.path(), "method.hyb", model.as_bytes());
+        let o = hybridc(&["check", &p]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains("[H0039]"), "{err}");
+        assert!(
+            err.contains(&format!("the method `{method}` is not implemented yet")),
+            "{err}"
+        );
+        assert!(
+            err.contains("use value_iteration, policy_iteration or interval_iteration"),
+            "{err}"
+        );
+    }
+    let p = write(
+        dir.path(),
+        "method.hyb",
+        b"system s\nstate x: int in 0..3\ntarget x == 3\naction up { x := x + 1 } cost 1\nsolve { method interval_iteration }\n",
+    );
+    let o = hybridc(&["run", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("method     interval iteration"),
+        "{}",
+        stdout(&o)
+    );
+}

@@ -82,12 +82,12 @@ fn corpus_snapshots_and_codes() {
         });
     }
     // Every code the compiler can emit from a file is exercised (H0038 only comes from
-    // `--set`, tested in cli.rs; H0039 from `run`).
+    // `--set` and the other command-line overrides, tested in cli.rs).
     for code in [
         "H0001", "H0002", "H0003", "H0004", "H0005", "H0010", "H0011", "H0012", "H0013", "H0014",
         "H0015", "H0016", "H0017", "H0020", "H0021", "H0022", "H0023", "H0024", "H0025", "H0026",
         "H0027", "H0028", "H0030", "H0031", "H0032", "H0033", "H0034", "H0035", "H0036", "H0037",
-        "W0001", "W0002",
+        "H0039", "W0001", "W0002",
     ] {
         assert!(all_codes.contains(code), "no corpus file produces {code}");
     }

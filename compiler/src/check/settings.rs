@@ -433,6 +433,9 @@ impl Checker<'_> {
                         Method::IntervalIteration,
                         Method::FastMarching,
                     ][i];
+                    if matches!(solve.method, Method::LinearProgram | Method::FastMarching) {
+                        self.unsupported_method(st, names[i]);
+                    }
                 }
             }
             "tolerance" => {
@@ -457,6 +460,24 @@ impl Checker<'_> {
             }
             _ => {}
         }
+    }
+
+    /// A method the language names but the solver does not implement yet (`hybridc run`
+    /// would refuse it): H0039 at the method's word.
+    fn unsupported_method(&mut self, st: &ast::Setting, method: &str) {
+        let span = match &st.value {
+            ast::SettingValue::Word(w) => w.span,
+            _ => st.span,
+        };
+        self.err(
+            Diagnostic::error(
+                codes::UNSUPPORTED,
+                format!("the method `{method}` is not implemented yet"),
+                span,
+            )
+            .with_label("not supported yet")
+            .with_help("use value_iteration, policy_iteration or interval_iteration"),
+        );
     }
 
     /// A `learn` setting.
