@@ -7,7 +7,7 @@
 //! - [`kernel`]: the discretized model ([`kernel::KernelIr`]) that lowering builds;
 //! - [`interp`]: its reference interpreter (the oracle of the JIT, the explainer of failures);
 //! - [`stepper`]: the one-step interface behaviors and learning drive;
-//! - [`print`]: its text form.
+//! - [`print`](mod@print): its text form.
 //!
 //! Depends on `hybridc-runtime` only for the `Model` trait the interpreter implements; knows
 //! nothing of parsing, checking or cranelift.
