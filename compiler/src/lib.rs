@@ -20,6 +20,7 @@ pub mod graph;
 pub mod interval;
 pub mod model;
 pub mod parser;
+pub mod pipeline;
 pub mod prism;
 pub mod render;
 pub mod simulate;
