@@ -1,20 +1,20 @@
-//! Subcommands of `hybridc`.
+//! The arguments every command takes (the model file, `--set`, `--memory-limit`; `--use` of
+//! `run` and `learn`) and opening the model they name: the file read and taken through the
+//! compiler's pipeline, each stage's diagnostics written to stderr as the stage ends.
+//!
+//! Input: [`ModelArgs`]. Output: a [`Session`] (the pipeline, reporting as it goes) and the
+//! front end's [`Checked`] product, or the [`Failure`] that stops the command. Invariant: every
+//! diagnostic of the pipeline is rendered to stderr once, right after the stage that found it.
 
-use clap::{Parser, Subcommand, ValueEnum};
-use hybridc_compiler::{self as compiler, check::Override, diagnostic::has_errors, render};
-use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
-
-#[derive(Parser)]
-#[command(
-    name = "hybridc",
-    version,
-    about = "Compiler and solver for optimal control of hybrid systems"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
+use crate::failure::Failure;
+use crate::output;
+use clap::ValueEnum;
+use hybridc_compiler::check::Override;
+use hybridc_compiler::lower::KernelIr;
+use hybridc_compiler::model::{Model, Use};
+use hybridc_compiler::pipeline::{Checked, Halt, Pipeline, Seconds};
+use hybridc_jit::CompiledKernel;
+use std::path::PathBuf;
 
 #[derive(clap::Args, Clone)]
 pub struct ModelArgs {
@@ -26,107 +26,6 @@ pub struct ModelArgs {
     /// Memory budget for the discretized model, in MiB.
     #[arg(long, default_value_t = 8192, value_name = "MIB")]
     memory_limit: u64,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Check a model: print its diagnostics (exit 0 when clean or warnings only, 1 on errors).
-    Check {
-        #[command(flatten)]
-        model: ModelArgs,
-    },
-    /// Compile and solve a model; print a summary.
-    Run {
-        #[command(flatten)]
-        model: ModelArgs,
-        #[command(flatten)]
-        solve: crate::run::SolveArgs,
-    },
-    /// Learn values and a policy from simulated experience on the compiled model.
-    Learn {
-        #[command(flatten)]
-        model: ModelArgs,
-        #[command(flatten)]
-        learn: crate::learn::LearnArgs,
-    },
-    /// Roll the computed policy through the true continuous dynamics from a point.
-    Simulate {
-        #[command(flatten)]
-        model: ModelArgs,
-        #[command(flatten)]
-        simulate: crate::simulate::SimulateArgs,
-    },
-    /// Export the discretized model (PRISM language) for a model checker.
-    Export {
-        /// The format (`prism`).
-        format: ExportFormat,
-        #[command(flatten)]
-        model: ModelArgs,
-        /// Output file; the properties go beside it with the extension `.props`.
-        #[arg(short = 'o', long = "output")]
-        output: Option<PathBuf>,
-    },
-    /// Print one stage's output as stable text.
-    Emit {
-        /// The stage.
-        stage: Stage,
-        #[command(flatten)]
-        model: ModelArgs,
-    },
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-#[value(rename_all = "snake_case")]
-enum ExportFormat {
-    /// The PRISM language (Storm, PRISM).
-    Prism,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-#[value(rename_all = "snake_case")]
-enum Stage {
-    /// The syntax tree.
-    Ast,
-    /// The checked model.
-    Model,
-    /// The mode graph as DOT.
-    Graph,
-    /// The kernel IR.
-    Kernel,
-    /// The CLIF of the compiled kernels (checked by cranelift's verifier).
-    Clif,
-}
-
-/// Runs the command line; returns the exit code.
-pub fn main() -> i32 {
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
-            let _ = e.print();
-            return code;
-        }
-    };
-    match cli.command {
-        Command::Check { model } => check(&model),
-        Command::Emit { stage, model } => emit(stage, &model),
-        Command::Run { model, solve } => crate::run::run(&model, &solve),
-        Command::Learn { model, learn } => crate::learn::learn(&model, &learn),
-        Command::Simulate { model, simulate } => crate::simulate::run(&model, &simulate),
-        Command::Export {
-            format: ExportFormat::Prism,
-            model,
-            output,
-        } => export_prism(&model, output),
-    }
-}
-
-/// A loaded source file.
-pub struct Loaded {
-    /// The path as given.
-    pub name: String,
-    /// The text (lossy when the file is not UTF-8, only for rendering).
-    pub text: String,
 }
 
 fn overrides(args: &ModelArgs) -> Result<Vec<Override>, String> {
@@ -142,143 +41,82 @@ fn overrides(args: &ModelArgs) -> Result<Vec<Override>, String> {
         .collect()
 }
 
-/// Reads the file and runs the front end, printing diagnostics to stderr. Returns the exit
-/// code on failure.
-pub fn front(args: &ModelArgs) -> Result<(Loaded, compiler::Front), i32> {
-    let sets = overrides(args).map_err(|e| {
-        eprintln!("error: {e}");
-        2
-    })?;
-    let bytes = match std::fs::read(&args.file) {
-        Ok(b) => b,
-        Err(e) => {
-            eprintln!("error: cannot read {}: {e}", args.file.display());
-            return Err(2);
+/// What the planner (or the learner) may choose from: `--use` of `run` and `learn`.
+#[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
+pub enum UseArg {
+    Actions,
+    Behaviors,
+    All,
+}
+
+impl UseArg {
+    /// The choice set asked for, or the model's `use` setting when none is.
+    pub fn or_model(arg: Option<UseArg>, model: &Model) -> Use {
+        match arg {
+            Some(UseArg::Actions) => Use::Actions,
+            Some(UseArg::Behaviors) => Use::Behaviors,
+            Some(UseArg::All) => Use::All,
+            None => model.solve.use_,
         }
-    };
-    let name = display_name(&args.file);
-    let color = std::io::stderr().is_terminal();
-    let text = match compiler::decode(&bytes) {
-        Ok(t) => t.to_string(),
-        Err(d) => {
-            let lossy = String::from_utf8_lossy(&bytes).into_owned();
-            eprint!("{}", render::render(&[d], &name, &lossy, color));
-            return Err(1);
-        }
+    }
+}
+
+/// The pipeline of one command, writing each stage's new diagnostics to stderr.
+pub struct Session {
+    pipeline: Pipeline,
+    color: bool,
+}
+
+impl Session {
+    /// The model file's name as given on the command line.
+    pub fn name(&self) -> &str {
+        self.pipeline.name()
+    }
+
+    /// How many warnings the stages so far found.
+    pub fn warnings(&self) -> usize {
+        self.pipeline.warnings()
+    }
+
+    /// Seconds spent in each stage so far.
+    pub fn seconds(&self) -> Seconds {
+        self.pipeline.seconds()
+    }
+
+    /// Lowers the model for planning with `use_` (H0039 when this version cannot).
+    pub fn lower(&mut self, model: &Model, use_: Use) -> Result<KernelIr, Failure> {
+        let lowered = self.pipeline.lower(model, use_);
+        self.reported(lowered)
+    }
+
+    /// Compiles the IR into native kernels.
+    pub fn compile(&mut self, ir: KernelIr) -> Result<CompiledKernel, Failure> {
+        let compiled = self.pipeline.compile(ir);
+        self.reported(compiled)
+    }
+
+    /// Writes the diagnostics found since the last stage and maps a halt to its failure.
+    fn reported<T>(&mut self, result: Result<T, Halt>) -> Result<T, Failure> {
+        output::stderr(&self.pipeline.render_new(self.color));
+        result.map_err(|halt| match halt {
+            Halt::Diagnosed => Failure::Diagnosed,
+            Halt::Codegen(e) => Failure::Model(e.to_string()),
+        })
+    }
+}
+
+/// Reads the model file and runs the front end (parse, check, mode graph, size estimate).
+pub fn open(args: &ModelArgs) -> Result<(Session, Checked), Failure> {
+    let sets = overrides(args).map_err(Failure::Usage)?;
+    let bytes = std::fs::read(&args.file)
+        .map_err(|e| Failure::Io(format!("cannot read {}: {e}", args.file.display())))?;
+    let mut session = Session {
+        pipeline: Pipeline::new(args.file.display().to_string(), &bytes),
+        color: output::stderr_is_terminal(),
     };
     let budget = u128::from(args.memory_limit) << 20;
-    let front = compiler::front_end(&text, &sets, budget);
-    if !front.diagnostics.is_empty() {
-        eprint!(
-            "{}",
-            render::render(&front.diagnostics, &name, &text, color)
-        );
-    }
-    if has_errors(&front.diagnostics) {
-        return Err(1);
-    }
-    Ok((Loaded { name, text }, front))
-}
-
-fn display_name(p: &Path) -> String {
-    p.display().to_string()
-}
-
-fn check(args: &ModelArgs) -> i32 {
-    match front(args) {
-        Ok((loaded, f)) => {
-            let warnings = f.diagnostics.len();
-            if warnings == 0 {
-                println!("{}: ok", loaded.name);
-            } else {
-                println!(
-                    "{}: ok, {warnings} warning{}",
-                    loaded.name,
-                    if warnings == 1 { "" } else { "s" }
-                );
-            }
-            0
-        }
-        Err(code) => code,
-    }
-}
-
-fn emit(stage: Stage, args: &ModelArgs) -> i32 {
-    let (loaded, f) = match front(args) {
-        Ok(x) => x,
-        Err(code) => return code,
-    };
-    let (Some(ast), Some(model)) = (&f.ast, &f.model) else {
-        return 1;
-    };
-    let text = match stage {
-        Stage::Ast => compiler::ast::print_file(ast),
-        Stage::Model => compiler::model::print_model(model),
-        Stage::Graph => compiler::graph::ModeGraph::new(model).to_dot(model),
-        Stage::Kernel | Stage::Clif => {
-            let ir = match crate::run::lower(model, model.solve.use_, &loaded) {
-                Ok(ir) => ir,
-                Err(code) => return code,
-            };
-            if matches!(stage, Stage::Kernel) {
-                hybridc_ir::print::print_kernel(&ir)
-            } else {
-                match hybridc_jit::CompiledKernel::compile(ir) {
-                    Ok(k) => k.clif().to_string(),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return 1;
-                    }
-                }
-            }
-        }
-    };
-    print!("{text}");
-    0
-}
-
-fn export_prism(args: &ModelArgs, output: Option<PathBuf>) -> i32 {
-    let (loaded, f) = match front(args) {
-        Ok(x) => x,
-        Err(code) => return code,
-    };
-    let Some(model) = &f.model else { return 1 };
-    let use_ = if model.behaviors.is_empty() {
-        model.solve.use_
-    } else {
-        compiler::model::Use::Actions
-    };
-    let ir = match crate::run::lower(model, use_, &loaded) {
-        Ok(ir) => ir,
-        Err(code) => return code,
-    };
-    let export = match compiler::prism::export(&ir) {
-        Ok(e) => e,
-        Err(e) => {
-            eprintln!("error: cannot export {} to PRISM: {e}", loaded.name);
-            return 1;
-        }
-    };
-    match output {
-        None => {
-            print!("{}", export.model);
-            print!("// properties\n// {}", export.properties);
-            0
-        }
-        Some(path) => {
-            let props = path.with_extension("props");
-            let written = std::fs::write(&path, &export.model)
-                .and_then(|()| std::fs::write(&props, &export.properties));
-            match written {
-                Ok(()) => {
-                    println!("wrote {} and {}", path.display(), props.display());
-                    0
-                }
-                Err(e) => {
-                    eprintln!("error: cannot write {}: {e}", path.display());
-                    2
-                }
-            }
-        }
-    }
+    let checked = session.pipeline.front_end(&sets, budget);
+    let checked = session.reported(checked)?;
+    Ok((session, checked))
 }

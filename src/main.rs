@@ -1,13 +1,20 @@
 //! The `hybridc` command line: reads files, runs the compiler and runtime, writes results.
 //!
 //! Input: command-line arguments. Output: text on stdout/stderr, files under `--out`, and the
-//! exit code: 0 success (warnings allowed), 1 the model is wrong (diagnostics printed), 2 usage
-//! or I/O error. All IO of the project happens here; the compiler and runtime crates do none.
+//! exit code: 0 success (warnings allowed; also when the reader of stdout closes it early), 1
+//! the model is wrong (diagnostics printed), 2 usage or I/O error. All IO of the project
+//! happens here; the compiler and runtime crates do none.
+//!
+//! Modules: `commands` (the command line and one module per command) uses the shared
+//! modules `cli` (model arguments, opening a model through the compiler's pipeline),
+//! `results` (state sets, `values.csv`), `output` (stdout and stderr) and `failure` (the one
+//! mapping from failures to exit codes).
 
 mod cli;
-mod learn;
-mod run;
-mod simulate;
+mod commands;
+mod failure;
+mod output;
+mod results;
 
 fn main() {
     // The front end recurses over expressions; a large stack keeps deep (but bounded) input
@@ -15,13 +22,12 @@ fn main() {
     let worker = std::thread::Builder::new()
         .name("hybridc".into())
         .stack_size(512 << 20)
-        .spawn(cli::main);
+        .spawn(|| failure::exit_code(commands::main()));
     let code = match worker {
         Ok(handle) => handle.join().unwrap_or(101),
-        Err(e) => {
-            eprintln!("error: cannot start the compiler thread: {e}");
-            2
-        }
+        Err(e) => failure::exit_code(Err(failure::Failure::Io(format!(
+            "cannot start the compiler thread: {e}"
+        )))),
     };
     std::process::exit(code);
 }

@@ -323,3 +323,204 @@ fn a_flow_step_that_leaps_over_a_jump_set_is_warned_about() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(!stderr(&o).contains("leaves it"), "{}", stderr(&o));
 }
+
+/// `/dev/full` opened for writing (every write fails with "no space left"), where the
+/// platform has it.
+fn dev_full() -> Option<std::fs::File> {
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .ok()
+}
+
+fn hybridc_to(args: &[&str], stdout: std::fs::File) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hybridc"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(stdout)
+        .output()
+        .expect("runs")
+}
+
+/// `hybridc emit kernel examples/gearbox.hyb | head -1`: the reader takes one line and closes
+/// the pipe while hybridc still has most of its 250 kB to write (more than a pipe holds); the
+/// command ends quietly with exit 0.
+#[test]
+fn a_reader_that_closes_stdout_early_ends_the_command_quietly() {
+    use std::io::{BufRead, BufReader};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hybridc"))
+        .args(["emit", "kernel", "examples/gearbox.hyb"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("runs");
+    let mut first = String::new();
+    {
+        let mut reader = BufReader::new(child.stdout.take().expect("stdout"));
+        reader.read_line(&mut first).expect("reads a line");
+    } // The reader, and with it the read end of the pipe, is closed here.
+    let o = child.wait_with_output().expect("ends");
+    assert_eq!(first, "kernel gearbox (minimize)\n");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(o.stderr.is_empty(), "{}", stderr(&o));
+}
+
+#[test]
+fn a_full_stdout_is_an_io_error_with_exit_2_not_a_panic() {
+    if dev_full().is_none() {
+        return;
+    }
+    let cases: [&[&str]; 4] = [
+        &["run", "examples/peg_in_hole.hyb"],
+        &["emit", "ast", "examples/peg_in_hole.hyb"],
+        &["check", "examples/peg_in_hole.hyb"],
+        &["export", "prism", "examples/peg_in_hole.hyb"],
+    ];
+    for args in cases {
+        let o = hybridc_to(args, dev_full().expect("/dev/full"));
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("error: cannot write to standard output"),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+/// With stderr full, diagnostics and warnings are lost but the exit code still says what
+/// happened, and stdout is still written.
+#[test]
+fn a_full_stderr_does_not_panic() {
+    if dev_full().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bad = write(
+        dir.path(),
+        "bad.hyb",
+        b"system s\nstate x: int in 0..3\ntarget y == 3\n",
+    );
+    let warns = write(dir.path(), "warns.hyb", b"system s\nstate x: int in 0..3\n");
+    let cases: [(&[&str], i32); 4] = [
+        (&["check", &bad], 1),
+        (&["check", &warns], 0),
+        (&["run", "examples/slip_grid.hyb", "--tolerance", "2"], 2),
+        (&["check", "no/such/file.hyb"], 2),
+    ];
+    for (args, code) in cases {
+        let o = Command::new(env!("CARGO_BIN_EXE_hybridc"))
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stderr(dev_full().expect("/dev/full"))
+            .output()
+            .expect("runs");
+        assert_eq!(o.status.code(), Some(code), "{args:?}");
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_hybridc"))
+        .args(["check", &warns])
+        .stderr(dev_full().expect("/dev/full"))
+        .output()
+        .expect("runs");
+    assert!(
+        String::from_utf8_lossy(&o.stdout).ends_with(": ok, 1 warning\n"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
+/// `export prism --out DIR` writes DIR/SYSTEM.prism and DIR/SYSTEM.props, the same text as
+/// `-o FILE` (which still names the model file) and as the export on stdout.
+#[test]
+fn export_out_dir_writes_the_model_and_its_properties() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("prism");
+    let out_s = out.display().to_string();
+    let o = hybridc(&[
+        "export",
+        "prism",
+        "examples/peg_in_hole.hyb",
+        "--out",
+        &out_s,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("wrote "));
+    let model = std::fs::read_to_string(out.join("peg_in_hole.prism")).expect("the model");
+    let props = std::fs::read_to_string(out.join("peg_in_hole.props")).expect("the properties");
+    assert!(model.contains("mdp"), "{model}");
+    assert!(!props.is_empty());
+
+    let file = dir.path().join("x.prism");
+    let file_s = file.display().to_string();
+    let o = hybridc(&["export", "prism", "examples/peg_in_hole.hyb", "-o", &file_s]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&file).expect("-o FILE"), model);
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("x.props")).expect("x.props"),
+        props
+    );
+
+    let o = hybridc(&["export", "prism", "examples/peg_in_hole.hyb"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout),
+        format!("{model}// properties\n// {props}")
+    );
+
+    let o = hybridc(&[
+        "export",
+        "prism",
+        "examples/peg_in_hole.hyb",
+        "-o",
+        &file_s,
+        "--out",
+        &out_s,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "-o and --out together");
+}
+
+/// Every command that writes files takes `--out DIR` and says so in its help.
+#[test]
+fn every_command_that_writes_files_takes_out_dir() {
+    for command in ["run", "learn", "simulate", "export"] {
+        let o = hybridc(&[command, "--help"]);
+        assert_eq!(o.status.code(), Some(0), "{command}: {}", stderr(&o));
+        let help = String::from_utf8_lossy(&o.stdout);
+        assert!(help.contains("--out <"), "{command}: {help}");
+    }
+    let o = hybridc(&["--help"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: hybridc"));
+}
+
+/// A construct this version cannot lower is the same H0039 diagnostic, once, from every
+/// command that lowers; `check` (which does not lower) passes.
+#[test]
+fn a_model_that_cannot_be_lowered_is_h0039_from_every_command() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(
+        dir.path(),
+        "nobehaviors.hyb",
+        b"system s\nstate x: int in 0..3\ntarget x == 3\naction up { x := x + 1 } cost 1\nsolve { use behaviors }\n",
+    );
+    let cases: [&[&str]; 5] = [
+        &["run", &p],
+        &["learn", &p],
+        &["emit", "kernel", &p],
+        &["emit", "clif", &p],
+        &["export", "prism", &p],
+    ];
+    for args in cases {
+        let o = hybridc(args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(err.matches("[H0039]").count(), 1, "{args:?}: {err}");
+        assert!(
+            err.contains("not supported yet") && err.contains("nobehaviors.hyb"),
+            "{args:?}: {err}"
+        );
+    }
+    let o = hybridc(&["check", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}

@@ -1,0 +1,70 @@
+//! `hybridc export prism`: the discretized model in the PRISM language, with its properties,
+//! for Storm or PRISM.
+
+use crate::cli::{self, ModelArgs};
+use crate::failure::Failure;
+use crate::output::{Out, outln};
+use clap::ValueEnum;
+use hybridc_compiler::model::Use;
+use hybridc_compiler::prism::{self, PrismExport};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
+pub enum ExportFormat {
+    /// The PRISM language (Storm, PRISM).
+    Prism,
+}
+
+/// Where `hybridc export` writes (stdout when neither is given).
+#[derive(clap::Args, Clone)]
+pub struct ExportArgs {
+    /// Output file; the properties go beside it with the extension `.props`.
+    #[arg(short = 'o', long = "output", conflicts_with = "out")]
+    output: Option<PathBuf>,
+    /// Write SYSTEM.prism and SYSTEM.props here (SYSTEM: the model's `system` name).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// Runs `hybridc export FORMAT`.
+pub fn export(format: ExportFormat, args: &ModelArgs, to: &ExportArgs) -> Result<(), Failure> {
+    let ExportFormat::Prism = format;
+    let (mut session, checked) = cli::open(args)?;
+    let model = &checked.model;
+    // The export covers primitive choices only: with behaviors it plans over actions.
+    let use_ = if model.behaviors.is_empty() {
+        model.solve.use_
+    } else {
+        Use::Actions
+    };
+    let ir = session.lower(model, use_)?;
+    let export = prism::export(&ir)
+        .map_err(|e| Failure::Model(format!("cannot export {} to PRISM: {e}", session.name())))?;
+    let model_path = match (&to.output, &to.out) {
+        (Some(file), _) => file.clone(),
+        (None, Some(dir)) => {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
+            dir.join(format!("{}.prism", model.name))
+        }
+        (None, None) => {
+            let mut out = Out::new();
+            out.text(&export.model);
+            out.text(&format!("// properties\n// {}", export.properties));
+            return out.print();
+        }
+    };
+    write_files(&model_path, &export)
+}
+
+/// Writes the model to `path` and the properties beside it (`.props`).
+fn write_files(path: &Path, export: &PrismExport) -> Result<(), Failure> {
+    let props = path.with_extension("props");
+    std::fs::write(path, &export.model)
+        .and_then(|()| std::fs::write(&props, &export.properties))
+        .map_err(|e| Failure::Io(format!("cannot write {}: {e}", path.display())))?;
+    let mut out = Out::new();
+    outln!(out, "wrote {} and {}", path.display(), props.display());
+    out.print()
+}

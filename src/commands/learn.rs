@@ -1,0 +1,234 @@
+//! `hybridc learn`: reinforcement learning on the compiled model, with its learning curve
+//! measured against the planner's values for the same choice set.
+
+use crate::cli::{self, ModelArgs, UseArg};
+use crate::failure::Failure;
+use crate::output::{self, Out, outln};
+use crate::results::{self, ValueTable, fmt_value};
+use clap::ValueEnum;
+use hybridc_compiler::learn::{self, LearnOptions, Learned};
+use hybridc_compiler::lower::KernelIr;
+use hybridc_compiler::model::{self, Algorithm, Use};
+use hybridc_runtime::{self as runtime, Model, Solution, SolveOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Options of `hybridc learn` (each overrides the model's `learn` block).
+#[derive(clap::Args, Clone)]
+pub struct LearnArgs {
+    /// The algorithm.
+    #[arg(long, value_enum)]
+    algorithm: Option<AlgorithmArg>,
+    /// What the learner may choose from.
+    #[arg(long = "use", value_enum)]
+    use_: Option<UseArg>,
+    /// Episodes.
+    #[arg(long)]
+    episodes: Option<u64>,
+    /// Learning rate (the step size of each update).
+    #[arg(long)]
+    alpha: Option<f64>,
+    /// Decaying step size: alpha / (1 + D * visits of the state-choice pair); 0 is constant.
+    #[arg(long, default_value_t = 0.0, value_name = "D")]
+    alpha_decay: f64,
+    /// Exploration rate of the epsilon-greedy choice.
+    #[arg(long)]
+    epsilon: Option<f64>,
+    /// Decaying exploration: epsilon / (1 + D * episode); 0 is constant.
+    #[arg(long, default_value_t = 0.0, value_name = "D")]
+    epsilon_decay: f64,
+    /// Seed of the sampler.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Most primitive steps of one episode.
+    #[arg(long)]
+    max_steps: Option<u64>,
+    /// Write curve.csv and values.csv here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
+enum AlgorithmArg {
+    Td0,
+    QLearning,
+    Sarsa,
+    SmdpQ,
+    IntraOption,
+}
+
+/// Runs `hybridc learn`: the summary on stdout, `curve.csv` and `values.csv` under `--out`.
+pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
+    let (mut session, checked) = cli::open(args)?;
+    let model = &checked.model;
+    let use_ = UseArg::or_model(opts.use_, model);
+    let ir = session.lower(model, use_)?;
+    let kernel = session.compile(ir.clone())?;
+    // The yardstick: the planner's values and policy for the same choice set.
+    let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
+    let planner: &dyn Model = match &planning {
+        Some(m) => m,
+        None => &kernel,
+    };
+    let reference = reference_values(planner)?;
+    let existing = results::existing_states(&ir);
+    let starts = results::start_states(&ir, &existing);
+    let options = learn_options(opts, model);
+    if options.alpha > 1.0 {
+        output::warn(format!(
+            "alpha {} is above 1: each update overshoots its target, and above 2 the values diverge",
+            options.alpha
+        ));
+    }
+    let t = Instant::now();
+    let learned = learn::learn(
+        &kernel,
+        &ir,
+        &starts,
+        &reference.values,
+        &reference.policy,
+        &options,
+    )
+    .map_err(|e| Failure::Model(e.to_string()))?;
+    let seconds = t.elapsed().as_secs_f64();
+    let report = Report {
+        model,
+        ir: &ir,
+        use_,
+        options: &options,
+        learned: &learned,
+        reference: &reference,
+    };
+    // The files are written even when the reader of stdout has gone.
+    let printed = report.summary(session.name(), &starts, seconds).print();
+    if let Some(dir) = &opts.out {
+        report
+            .write(dir, planner, &existing)
+            .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
+    }
+    printed
+}
+
+/// The planner's values for the learner's choice set, solved tightly.
+fn reference_values(planner: &dyn Model) -> Result<Solution, Failure> {
+    let options = SolveOptions {
+        tolerance: 1e-10,
+        ..SolveOptions::default()
+    };
+    runtime::solve(planner, &options)
+        .map_err(|e| Failure::Model(format!("planning the reference values failed: {e}")))
+}
+
+/// The learner's options: the command line's, else the model's `learn` block.
+fn learn_options(opts: &LearnArgs, model: &model::Model) -> LearnOptions {
+    let algorithm = match opts.algorithm {
+        Some(AlgorithmArg::Td0) => Algorithm::Td0,
+        Some(AlgorithmArg::QLearning) => Algorithm::QLearning,
+        Some(AlgorithmArg::Sarsa) => Algorithm::Sarsa,
+        Some(AlgorithmArg::SmdpQ) => Algorithm::SmdpQ,
+        Some(AlgorithmArg::IntraOption) => Algorithm::IntraOption,
+        None => model.learn.algorithm,
+    };
+    LearnOptions {
+        algorithm,
+        episodes: opts.episodes.unwrap_or(model.learn.episodes),
+        alpha: opts.alpha.unwrap_or(model.learn.alpha),
+        alpha_decay: opts.alpha_decay,
+        epsilon: opts.epsilon.unwrap_or(model.learn.epsilon),
+        epsilon_decay: opts.epsilon_decay,
+        seed: opts.seed.unwrap_or(model.learn.seed),
+        max_steps: opts.max_steps.unwrap_or(model.learn.max_steps),
+        behavior_max_steps: model.solve.max_steps,
+        record_errors: true,
+    }
+}
+
+/// What was learned, beside the planner's values.
+struct Report<'a> {
+    model: &'a model::Model,
+    ir: &'a KernelIr,
+    use_: Use,
+    options: &'a LearnOptions,
+    learned: &'a Learned,
+    reference: &'a Solution,
+}
+
+impl Report<'_> {
+    /// The summary printed on stdout.
+    fn summary(&self, file: &str, starts: &[usize], seconds: f64) -> Out {
+        let (learned, options) = (self.learned, self.options);
+        let mut out = Out::new();
+        outln!(out, "model      {} ({})", self.model.name, file);
+        outln!(
+            out,
+            "algorithm  {} over {}",
+            options.algorithm.name(),
+            self.use_.name()
+        );
+        outln!(
+            out,
+            "episodes   {} ({} primitive steps, {:.3} s, {:.2e} steps/s)",
+            options.episodes,
+            learned.steps,
+            seconds,
+            learned.steps as f64 / seconds.max(1e-9)
+        );
+        if let Some(r) = learned.curve.last() {
+            outln!(
+                out,
+                "error      rms {:.3e}, max {:.3e} (relative to the planner's values)",
+                r.rms_error,
+                r.max_error
+            );
+            match learned.curve.iter().find(|r| r.rms_error <= 0.01) {
+                Some(first) => outln!(
+                    out,
+                    "1% rms     first reached after episode {}",
+                    first.episode
+                ),
+                None => outln!(out, "1% rms     not reached"),
+            }
+        }
+        for s in starts.iter().take(10) {
+            outln!(
+                out,
+                "  {} learned {} planned {}",
+                self.ir.layout.state_name(*s as u64),
+                fmt_value(learned.values[*s]),
+                fmt_value(self.reference.values[*s])
+            );
+        }
+        out
+    }
+
+    /// Writes `curve.csv` and `values.csv` (learned values, greedy choices) into `dir`.
+    fn write(&self, dir: &Path, planner: &dyn Model, existing: &[usize]) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        write_curve(&dir.join("curve.csv"), &self.learned.curve)?;
+        let table = ValueTable {
+            model: self.model,
+            ir: self.ir,
+            names_from: planner,
+            values: &self.learned.values,
+            policy: &self.learned.policy,
+            existing,
+            bounds: None,
+        };
+        table.write(&dir.join("values.csv"))
+    }
+}
+
+fn write_curve(path: &Path, curve: &[learn::EpisodeRecord]) -> std::io::Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "episode,rms_error,max_error,return,steps")?;
+    for r in curve {
+        writeln!(
+            w,
+            "{},{},{},{},{}",
+            r.episode, r.rms_error, r.max_error, r.ret, r.steps
+        )?;
+    }
+    w.flush()
+}

@@ -1,0 +1,91 @@
+//! The subcommands of `hybridc`: the command line as clap parses it, and the dispatch to the
+//! one module of each command.
+//!
+//! Input: the process arguments. Output: the command's result, which `failure::exit_code`
+//! turns into the exit code. Invariant: the command modules import only the shared modules
+//! (`cli`, `output`, `results`, `failure`), never one another.
+
+mod check;
+mod emit;
+mod export;
+mod learn;
+mod run;
+mod simulate;
+
+use crate::cli::ModelArgs;
+use crate::failure::Failure;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "hybridc",
+    version,
+    about = "Compiler and solver for optimal control of hybrid systems"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a model: print its diagnostics (exit 0 when clean or warnings only, 1 on errors).
+    Check {
+        #[command(flatten)]
+        model: ModelArgs,
+    },
+    /// Compile and solve a model; print a summary.
+    Run {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        solve: run::SolveArgs,
+    },
+    /// Learn values and a policy from simulated experience on the compiled model.
+    Learn {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        learn: learn::LearnArgs,
+    },
+    /// Roll the computed policy through the true continuous dynamics from a point.
+    Simulate {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        simulate: simulate::SimulateArgs,
+    },
+    /// Export the discretized model (PRISM language) for a model checker.
+    Export {
+        /// The format (`prism`).
+        format: export::ExportFormat,
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        output: export::ExportArgs,
+    },
+    /// Print one stage's output as stable text.
+    Emit {
+        /// The stage.
+        stage: emit::Stage,
+        #[command(flatten)]
+        model: ModelArgs,
+    },
+}
+
+/// Parses the command line and runs the command.
+pub fn main() -> Result<(), Failure> {
+    let cli = Cli::try_parse().map_err(Failure::Args)?;
+    match cli.command {
+        Command::Check { model } => check::check(&model),
+        Command::Emit { stage, model } => emit::emit(stage, &model),
+        Command::Run { model, solve } => run::run(&model, &solve),
+        Command::Learn { model, learn } => learn::learn(&model, &learn),
+        Command::Simulate { model, simulate } => simulate::simulate(&model, &simulate),
+        Command::Export {
+            format,
+            model,
+            output,
+        } => export::export(format, &model, &output),
+    }
+}

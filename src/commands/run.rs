@@ -1,0 +1,376 @@
+//! `hybridc run`: lower, compile, solve, report.
+
+use crate::cli::{self, ModelArgs, Session, UseArg};
+use crate::failure::Failure;
+use crate::output::{self, Out, outln};
+use crate::results::{self, ValueTable, fmt_value, json_number};
+use clap::ValueEnum;
+use hybridc_compiler::behavior::Stepper;
+use hybridc_compiler::lower::{self, KernelIr};
+use hybridc_compiler::model::{self, Method as ModelMethod};
+use hybridc_runtime::{self as runtime, Model, Progress, Solution, SolveOptions};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Solver options of `hybridc run` (each overrides the model's `solve` block).
+#[derive(clap::Args, Clone)]
+pub struct SolveArgs {
+    /// Solver method.
+    #[arg(long, value_enum)]
+    method: Option<MethodArg>,
+    /// Value-iteration sweep: gauss_seidel (default) or jacobi.
+    #[arg(long, value_enum, default_value = "gauss_seidel")]
+    sweep: SweepArg,
+    /// Stop when the largest relative change of a sweep is at most this.
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Most sweeps (or policy improvements).
+    #[arg(long)]
+    max_iterations: Option<u64>,
+    /// Worker threads (0: all cores). Results are identical for any count.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// What the planner may choose from.
+    #[arg(long = "use", value_enum)]
+    use_: Option<UseArg>,
+    /// Write values.csv and summary.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Evaluate with the reference interpreter instead of the compiled kernel (slow; for
+    /// explaining and cross-checking).
+    #[arg(long)]
+    interpret: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
+enum MethodArg {
+    ValueIteration,
+    PolicyIteration,
+    LinearProgram,
+    IntervalIteration,
+    FastMarching,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+#[value(rename_all = "snake_case")]
+enum SweepArg {
+    GaussSeidel,
+    Jacobi,
+}
+
+/// Most start states `summary.json` lists by name (`start_states` counts them all).
+const SUMMARY_STARTS: usize = 1000;
+
+struct Timings {
+    parse: f64,
+    check: f64,
+    compile: f64,
+    solve: f64,
+}
+
+/// Runs `hybridc run`: the summary on stdout, `values.csv` and `summary.json` under `--out`.
+pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
+    let (mut session, checked) = cli::open(args)?;
+    let model = &checked.model;
+    let use_ = UseArg::or_model(opts.use_, model);
+    let options = solve_options(opts, model)?;
+    let t1 = Instant::now();
+    let ir = session.lower(model, use_)?;
+    let kernel = stepper(&mut session, &ir, opts.interpret)?;
+    let planning = results::planning_model(kernel.as_ref(), &ir, model.solve.max_steps)?;
+    let planner: &dyn Model = match &planning {
+        Some(m) => m,
+        None => kernel.as_ref(),
+    };
+    let compile = t1.elapsed().as_secs_f64();
+    for w in lower::warnings(model, &ir) {
+        output::warn(w);
+    }
+    let (solution, solve_s) = solve(planner, options)?;
+    let seconds = session.seconds();
+    let timings = Timings {
+        parse: seconds.parse,
+        check: seconds.check,
+        compile,
+        solve: solve_s,
+    };
+    let solved = Solved::new(model, &ir, planner, &solution, timings)?;
+    // The files are written even when the reader of stdout has gone.
+    let printed = solved.summary(session.name(), opts.interpret).print();
+    if let Some(dir) = &opts.out {
+        solved
+            .write(dir)
+            .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
+    }
+    printed
+}
+
+/// The solver's options: the command line's, else the model's `solve` block.
+fn solve_options(opts: &SolveArgs, model: &model::Model) -> Result<SolveOptions, Failure> {
+    let method = match opts.method {
+        Some(MethodArg::ValueIteration) => ModelMethod::ValueIteration,
+        Some(MethodArg::PolicyIteration) => ModelMethod::PolicyIteration,
+        Some(MethodArg::LinearProgram) => ModelMethod::LinearProgram,
+        Some(MethodArg::IntervalIteration) => ModelMethod::IntervalIteration,
+        Some(MethodArg::FastMarching) => ModelMethod::FastMarching,
+        None => model.solve.method,
+    };
+    let method = match method {
+        ModelMethod::ValueIteration => runtime::Method::ValueIteration,
+        ModelMethod::PolicyIteration => runtime::Method::PolicyIteration,
+        ModelMethod::IntervalIteration => runtime::Method::IntervalIteration,
+        other => {
+            return Err(Failure::Usage(format!(
+                "the method `{}` is not implemented yet; use value_iteration, policy_iteration or interval_iteration",
+                other.name()
+            )));
+        }
+    };
+    let tolerance = opts.tolerance.unwrap_or(model.solve.tolerance);
+    if !(tolerance > 0.0 && tolerance <= 1.0) {
+        return Err(Failure::Usage(format!(
+            "--tolerance must be in (0, 1], got {tolerance}"
+        )));
+    }
+    Ok(SolveOptions {
+        method,
+        sweep: match opts.sweep {
+            SweepArg::GaussSeidel => runtime::Sweep::GaussSeidel,
+            SweepArg::Jacobi => runtime::Sweep::Jacobi,
+        },
+        tolerance,
+        max_iterations: opts.max_iterations.unwrap_or(model.solve.max_iterations),
+        threads: opts.threads,
+        ..SolveOptions::default()
+    })
+}
+
+/// The kernel that evaluates the IR: compiled, or the reference interpreter.
+fn stepper(
+    session: &mut Session,
+    ir: &KernelIr,
+    interpret: bool,
+) -> Result<Box<dyn Stepper>, Failure> {
+    if interpret {
+        Ok(Box::new(hybridc_ir::interp::Interpreter::new(ir.clone())))
+    } else {
+        Ok(Box::new(session.compile(ir.clone())?))
+    }
+}
+
+/// Solves the planner's model (with a progress bar on a terminal); the solution and the
+/// seconds it took.
+fn solve(planner: &dyn Model, mut options: SolveOptions) -> Result<(Solution, f64), Failure> {
+    let bar = progress_bar();
+    if let Some(bar) = &bar {
+        let bar = bar.clone();
+        options.progress = Some(Arc::new(move |p: &Progress| {
+            bar.set_message(format!(
+                "{:?} iteration {} residual {:.3e}",
+                p.phase, p.iteration, p.residual
+            ));
+            bar.tick();
+        }));
+    }
+    let start = Instant::now();
+    let result = runtime::solve(planner, &options);
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    result
+        .map(|s| (s, seconds))
+        .map_err(|e| Failure::Model(e.to_string()))
+}
+
+fn progress_bar() -> Option<indicatif::ProgressBar> {
+    if !output::stderr_is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new_spinner();
+    // Shown only when the solve lasts long enough to be worth a bar.
+    bar.enable_steady_tick(std::time::Duration::from_millis(1000));
+    Some(bar)
+}
+
+/// A solved model with what its report says about it.
+struct Solved<'a> {
+    model: &'a model::Model,
+    ir: &'a KernelIr,
+    planner: &'a dyn Model,
+    sol: &'a Solution,
+    existing: Vec<usize>,
+    starts: Vec<usize>,
+    start_mean: f64,
+    /// Allowed state-choice pairs.
+    choices: usize,
+    timings: Timings,
+}
+
+impl<'a> Solved<'a> {
+    /// Counts the allowed choices (none at all, outside targets, is an error) and the start
+    /// states (one that cannot reach a target is warned about).
+    fn new(
+        model: &'a model::Model,
+        ir: &'a KernelIr,
+        planner: &'a dyn Model,
+        sol: &'a Solution,
+        timings: Timings,
+    ) -> Result<Solved<'a>, Failure> {
+        let existing = results::existing_states(ir);
+        let choices = count_choices(planner, &existing);
+        if choices == 0
+            && let Some(&s) = existing.iter().find(|s| planner.terminal(**s).is_none())
+        {
+            return Err(Failure::Model(format!(
+                "no choice is allowed at any state that is not a target (for example at {}): every guard is false; check the `when` conditions of the actions and switches",
+                planner.state_name(s)
+            )));
+        }
+        let starts = results::start_states(ir, &existing);
+        if let Some(&s) = starts.iter().find(|s| sol.values[**s].is_infinite()) {
+            output::warn(format!(
+                "the start state {} cannot reach a target with probability 1 under any policy: its value is {}",
+                planner.state_name(s),
+                fmt_value(sol.values[s])
+            ));
+        }
+        let start_mean = if starts.is_empty() {
+            f64::NAN
+        } else {
+            starts.iter().map(|s| sol.values[*s]).sum::<f64>() / starts.len() as f64
+        };
+        Ok(Solved {
+            model,
+            ir,
+            planner,
+            sol,
+            existing,
+            starts,
+            start_mean,
+            choices,
+            timings,
+        })
+    }
+
+    /// The summary printed on stdout.
+    fn summary(&self, file: &str, interpret: bool) -> Out {
+        let (model, ir, sol, t) = (self.model, self.ir, self.sol, &self.timings);
+        let mut out = Out::new();
+        outln!(out, "model      {} ({})", model.name, file);
+        outln!(
+            out,
+            "states     {} ({} modes; {} in the index space)",
+            self.existing.len(),
+            ir.layout.modes.len(),
+            self.planner.num_states()
+        );
+        outln!(
+            out,
+            "choices    {} (allowed state-choice pairs)",
+            self.choices
+        );
+        let how = if interpret {
+            " (interpreted)"
+        } else {
+            " (compiled kernel)"
+        };
+        outln!(out, "method     {}{how}", sol.method);
+        if let Some(dt) = ir.dt {
+            let chosen = if model.solve.dt.is_some() {
+                ""
+            } else {
+                " (chosen: the fastest flow crosses two cells per step)"
+            };
+            outln!(out, "dt         {dt}{chosen}");
+        }
+        outln!(out, "iterations {} ({} sweeps)", sol.iterations, sol.sweeps);
+        outln!(out, "residual   {:.3e}", sol.residual);
+        outln!(
+            out,
+            "seconds    parse {:.3}, check {:.3}, compile {:.3}, solve {:.3}",
+            t.parse,
+            t.check,
+            t.compile,
+            t.solve
+        );
+        outln!(
+            out,
+            "start      {} state{}, expected value {}",
+            self.starts.len(),
+            if self.starts.len() == 1 { "" } else { "s" },
+            fmt_value(self.start_mean)
+        );
+        for s in self.starts.iter().take(10) {
+            let name = self.planner.state_name(*s);
+            outln!(out, "  {name} = {}", fmt_value(sol.values[*s]));
+        }
+        out
+    }
+
+    /// Writes `values.csv` and `summary.json` into `dir`.
+    fn write(&self, dir: &Path) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        let bounds = match (&self.sol.lower, &self.sol.upper) {
+            (Some(lo), Some(hi)) => Some((lo.as_slice(), hi.as_slice())),
+            _ => None,
+        };
+        let table = ValueTable {
+            model: self.model,
+            ir: self.ir,
+            names_from: self.planner,
+            values: &self.sol.values,
+            policy: &self.sol.policy,
+            existing: &self.existing,
+            bounds,
+        };
+        table.write(&dir.join("values.csv"))?;
+        std::fs::write(
+            dir.join("summary.json"),
+            serde_json::to_string_pretty(&self.summary_json())? + "\n",
+        )
+    }
+
+    fn summary_json(&self) -> serde_json::Value {
+        let (sol, t) = (self.sol, &self.timings);
+        // The start states listed by name, up to a bound (a model without a `start` line
+        // starts everywhere: a million entries would take more memory than the solve).
+        let start_values: Vec<serde_json::Value> = self
+            .starts
+            .iter()
+            .take(SUMMARY_STARTS)
+            .map(|s| serde_json::json!({ "state": self.planner.state_name(*s), "value": json_number(sol.values[*s]) }))
+            .collect();
+        serde_json::json!({
+            "model": self.model.name,
+            "states": self.existing.len(),
+            "choices": self.choices,
+            "method": sol.method.to_string(),
+            "iterations": sol.iterations,
+            "dt": self.ir.dt,
+            "sweeps": sol.sweeps,
+            "residual": sol.residual,
+            "converged": sol.converged,
+            "seconds": { "parse": t.parse, "check": t.check, "compile": t.compile, "solve": t.solve },
+            "start_states": self.starts.len(),
+            "start_mean": json_number(self.start_mean),
+            "start": start_values,
+        })
+    }
+}
+
+/// The allowed state-choice pairs among the existing states.
+fn count_choices(planner: &dyn Model, existing: &[usize]) -> usize {
+    let mut buf = Vec::new();
+    let mut choices = 0usize;
+    for s in existing {
+        for c in 0..planner.num_choices() as u32 {
+            if let Ok(Some(_)) = planner.successors(*s, c, &mut buf) {
+                choices += 1;
+            }
+        }
+    }
+    choices
+}

@@ -1,0 +1,167 @@
+//! `hybridc simulate`: the computed policy rolled through the true continuous dynamics.
+
+use crate::cli::{self, ModelArgs};
+use crate::failure::Failure;
+use crate::output::{Out, outln};
+use crate::results::fmt_value;
+use hybridc_compiler::model::{self, Use};
+use hybridc_compiler::simulate::{Trajectory, simulate as roll};
+use hybridc_runtime::{self as runtime, SolveOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Options of `hybridc simulate`.
+#[derive(clap::Args, Clone)]
+pub struct SimulateArgs {
+    /// The start point: `x=1.5,v=0[,mode=NAME]` (every state variable; the mode may be left
+    /// out when there is one).
+    #[arg(long)]
+    from: String,
+    /// Most decisions (each of the discretization's time step).
+    #[arg(long, default_value_t = 10_000)]
+    steps: u64,
+    /// Decision interval (default: the discretization's time step).
+    #[arg(long)]
+    dt: Option<f64>,
+    /// Fine integration steps per decision.
+    #[arg(long, default_value_t = 20)]
+    fine: u32,
+    /// Write trajectory.csv here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// Runs `hybridc simulate`: the summary on stdout, `trajectory.csv` under `--out`.
+pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
+    let (mut session, checked) = cli::open(args)?;
+    let model = &checked.model;
+    let (mode, x) = start_point(model, &opts.from)?;
+    let ir = session.lower(model, Use::Actions)?;
+    let kernel = session.compile(ir.clone())?;
+    let options = SolveOptions {
+        tolerance: model.solve.tolerance,
+        max_iterations: model.solve.max_iterations,
+        ..SolveOptions::default()
+    };
+    let solution = runtime::solve(&kernel, &options).map_err(|e| Failure::Model(e.to_string()))?;
+    let traj = roll(
+        model,
+        &ir,
+        &solution.values,
+        mode,
+        x,
+        opts.steps,
+        opts.dt,
+        opts.fine,
+    )
+    .map_err(|e| Failure::Model(format!("simulation failed: {e}")))?;
+    let last = traj.rows.last().map(|r| r.event.as_str()).unwrap_or("end");
+    let mut out = Out::new();
+    outln!(out, "model        {} ({})", model.name, session.name());
+    outln!(out, "rows         {} (ended by `{last}`)", traj.rows.len());
+    outln!(
+        out,
+        "total cost   {} (simulated through the continuous dynamics)",
+        fmt_value(traj.total)
+    );
+    outln!(
+        out,
+        "value        {} (the value function interpolated at the start)",
+        fmt_value(traj.value_at_start)
+    );
+    // The file is written even when the reader of stdout has gone.
+    let printed = out.print();
+    if let Some(dir) = &opts.out {
+        write_trajectory(dir, model, &traj)
+            .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
+    }
+    printed
+}
+
+/// The mode and the point `--from` names: every state variable, and the mode unless there is
+/// only one.
+fn start_point(model: &model::Model, from: &str) -> Result<(usize, Vec<f64>), Failure> {
+    let mut x = vec![f64::NAN; model.states.len()];
+    let mut mode = if model.modes.len() == 1 {
+        Some(0)
+    } else {
+        None
+    };
+    for part in from.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let Some((name, value)) = part.split_once('=') else {
+            return Err(Failure::Usage(format!(
+                "--from expects NAME=VALUE pairs, got `{part}`"
+            )));
+        };
+        let (name, value) = (name.trim(), value.trim());
+        if name == "mode" {
+            mode = Some(mode_index(model, value)?);
+            continue;
+        }
+        let Some(i) = model.states.iter().position(|s| s.name == name) else {
+            return Err(Failure::Usage(format!(
+                "`{name}` is not a state variable of {}",
+                model.name
+            )));
+        };
+        match value.parse::<f64>() {
+            Ok(v) if v.is_finite() => x[i] = v,
+            _ => {
+                return Err(Failure::Usage(format!(
+                    "`{value}` is not a number (in `{part}`)"
+                )));
+            }
+        }
+    }
+    let missing: Vec<&str> = model
+        .states
+        .iter()
+        .zip(&x)
+        .filter(|(_, v)| v.is_nan())
+        .map(|(s, _)| s.name.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(Failure::Usage(format!(
+            "--from must give every state variable; missing: {}",
+            missing.join(", ")
+        )));
+    }
+    let Some(mode) = mode else {
+        return Err(Failure::Usage(
+            "the model has several modes: add `mode=NAME` to --from".into(),
+        ));
+    };
+    Ok((mode, x))
+}
+
+fn mode_index(model: &model::Model, name: &str) -> Result<usize, Failure> {
+    model.mode_index(name).ok_or_else(|| {
+        let names: Vec<&str> = model.modes.iter().map(|m| m.name.as_str()).collect();
+        Failure::Usage(format!(
+            "no mode `{name}`; the modes are {}",
+            names.join(", ")
+        ))
+    })
+}
+
+/// Writes `trajectory.csv` (`t,mode,<state>,<controls>,event,cost`) into `dir`.
+fn write_trajectory(dir: &Path, model: &model::Model, traj: &Trajectory) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let mut w = std::io::BufWriter::new(std::fs::File::create(dir.join("trajectory.csv"))?);
+    let states: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
+    let controls: Vec<&str> = model.controls.iter().map(|c| c.name.as_str()).collect();
+    let mut header = vec!["t", "mode"];
+    header.extend(&states);
+    header.extend(&controls);
+    header.extend(["event", "cost"]);
+    writeln!(w, "{}", header.join(","))?;
+    for r in &traj.rows {
+        let mut cells = vec![format!("{}", r.t), model.modes[r.mode].name.clone()];
+        cells.extend(r.x.iter().map(|v| format!("{v}")));
+        cells.extend(r.u.iter().map(|v| format!("{v}")));
+        cells.push(r.event.clone());
+        cells.push(format!("{}", r.cost));
+        writeln!(w, "{}", cells.join(","))?;
+    }
+    w.flush()
+}
