@@ -9,9 +9,11 @@
 //! refined: first order, as a semi-Lagrangian scheme with linear interpolation and a time
 //! step proportional to the cell is expected to be.
 
-use hybridc_compiler::{estimate, front_end, lower, model::Use};
-use hybridc_jit::CompiledKernel;
-use hybridc_runtime::{SolveOptions, solve};
+mod common;
+
+use common::{compiled, lowered, solved_to};
+use hybridc_compiler::model::Use;
+use hybridc_runtime::Method;
 
 fn riccati(a: f64, b: f64, q: f64, r: f64, lambda: f64) -> f64 {
     let k = b * b / r;
@@ -26,20 +28,9 @@ fn max_error(points: u64, p: f64) -> f64 {
          flow {{ x' = A * x + B * u }}\ncost Q * x^2 + R * u^2\n\
          solve {{ grid x: {points}; control u: 81; scheme rk2 }}\n"
     );
-    let model = front_end(&source, &[], estimate::DEFAULT_BUDGET)
-        .model
-        .expect("checks");
-    let ir = lower::lower(&model, Use::Actions).expect("lowers");
+    let ir = lowered(&source, Use::Actions);
     let axis = ir.layout.axes[0].real.expect("real axis");
-    let kernel = CompiledKernel::compile(ir).expect("compiles");
-    let sol = solve(
-        &kernel,
-        &SolveOptions {
-            tolerance: 1e-10,
-            ..SolveOptions::default()
-        },
-    )
-    .expect("solves");
+    let sol = solved_to(&compiled(&ir), Method::ValueIteration, 1e-10);
     (0..points as usize)
         .map(|i| (axis.lo + axis.step * i as f64, sol.values[i]))
         .filter(|(x, _)| x.abs() <= 1.0 + 1e-12)

@@ -2,15 +2,14 @@
 //! source and its rendered diagnostics, and the codes it produces must be exactly those its
 //! `// expect:` header names.
 
-use hybridc_compiler::{self as compiler, estimate, render};
+mod common;
+
+use hybridc_compiler::{self as compiler, render};
 use std::collections::BTreeSet;
 
 fn rendered(name: &str, bytes: &[u8]) -> (String, BTreeSet<String>) {
     let (diags, text) = match compiler::decode(bytes) {
-        Ok(text) => (
-            compiler::front_end(text, &[], estimate::DEFAULT_BUDGET).diagnostics,
-            text.to_string(),
-        ),
+        Ok(text) => (common::front(text).diagnostics, text.to_string()),
         Err(d) => (vec![d], String::from_utf8_lossy(bytes).into_owned()),
     };
     let codes = diags.iter().map(|d| d.code.to_string()).collect();

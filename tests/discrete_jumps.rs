@@ -6,10 +6,12 @@
 //! V(high, x) = 4 - x; V(low, 3) = 5 + V(high, 0) = 9 (`inc` is not allowed there);
 //! V(low, x) = (3 - x) + 9 for x < 3: 12, 11, 10.
 
-use hybridc_compiler::{self as compiler, estimate, lower, model::Use};
+mod common;
+
+use common::{METHODS, chosen, compiled, lowered, solved_exactly};
+use hybridc_compiler::model::Use;
 use hybridc_ir::interp::Interpreter;
-use hybridc_jit::CompiledKernel;
-use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
+use hybridc_runtime::{Method, Model};
 
 const URGENT: &str = "system urgent
 state x: int in 0..4
@@ -25,10 +27,8 @@ mode high {
 
 #[test]
 fn a_jump_in_a_mode_without_a_flow_is_taken_where_its_guard_holds() {
-    let front = compiler::front_end(URGENT, &[], estimate::DEFAULT_BUDGET);
-    let model = front.model.expect("checks");
-    let ir = lower::lower(&model, Use::All).expect("lowers");
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let ir = lowered(URGENT, Use::All);
+    let jit = compiled(&ir);
     let interp = Interpreter::new(ir.clone());
     let table = [
         (0, 0, 12.0, "inc"),
@@ -41,17 +41,8 @@ fn a_jump_in_a_mode_without_a_flow_is_taken_where_its_guard_holds() {
         (1, 4, 0.0, ""),
     ];
     for (name, m) in [("compiled", &jit as &dyn Model), ("interpreted", &interp)] {
-        for method in [
-            Method::ValueIteration,
-            Method::PolicyIteration,
-            Method::IntervalIteration,
-        ] {
-            let options = SolveOptions {
-                method,
-                tolerance: 1e-12,
-                ..SolveOptions::default()
-            };
-            let sol = runtime::solve(m, &options).expect("solves");
+        for method in METHODS {
+            let sol = solved_exactly(m, method);
             for (mode, x, value, action) in table {
                 let s = ir.layout.encode(mode, &[x]).expect("in range") as usize;
                 assert!(
@@ -59,11 +50,11 @@ fn a_jump_in_a_mode_without_a_flow_is_taken_where_its_guard_holds() {
                     "{name} {method}: V({mode}, {x}) = {}",
                     sol.values[s]
                 );
-                let chosen = match sol.policy[s] {
-                    NO_CHOICE => String::new(),
-                    c => m.choice_name(c),
-                };
-                assert_eq!(chosen, action, "{name} {method}: policy at ({mode}, {x})");
+                assert_eq!(
+                    chosen(m, &sol, s),
+                    action,
+                    "{name} {method}: policy at ({mode}, {x})"
+                );
             }
         }
     }
@@ -77,19 +68,9 @@ fn a_jump_in_a_mode_without_a_flow_is_taken_where_its_guard_holds() {
 fn an_action_beside_a_real_variable_keeps_its_grid_index() {
     let source = "system mixed\nstate x: real in [0, 2]\nstate k: int in 0..3\ndiscount rate 0.5\n\
                   action tick { k := k - 1 } cost 1\nsolve { grid x: 11 }\n";
-    let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
-    let model = front.model.expect("checks");
-    let ir = lower::lower(&model, Use::All).expect("lowers");
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let jit = compiled(&lowered(source, Use::All));
     let want = 1.0 / (1.0 - (-0.5f64).exp());
-    let sol = runtime::solve(
-        &jit,
-        &SolveOptions {
-            tolerance: 1e-12,
-            ..SolveOptions::default()
-        },
-    )
-    .expect("solves");
+    let sol = solved_exactly(&jit, Method::ValueIteration);
     for (s, v) in sol.values.iter().enumerate() {
         assert!((v - want).abs() < 1e-9, "state {s}: {v} (want {want})");
     }

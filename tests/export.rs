@@ -3,13 +3,12 @@
 //! labels PRISM identifiers. The values of the exports of every example but the thermostat
 //! are checked against Storm by `tests/storm/check.sh` (run by `.ci/run`).
 
-use hybridc_compiler::{self as compiler, estimate, lower, model::Use, prism};
+mod common;
+
+use hybridc_compiler::{model::Use, prism};
 
 fn export(source: &str) -> Result<prism::PrismExport, String> {
-    let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
-    let model = front.model.expect("checks");
-    let ir = lower::lower(&model, Use::All).expect("lowers");
-    prism::export(&ir)
+    prism::export(&common::lowered(source, Use::All))
 }
 
 const FALL: &str = "system fall
@@ -62,11 +61,8 @@ fn a_gridded_model_exports_with_grid_indices_and_identifier_labels() {
 
 #[test]
 fn discounted_flows_beside_undiscounted_switches_are_refused_with_the_reason() {
-    let source = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/thermostat.hyb"
-    ))
-    .expect("example");
-    let err = export(&source).err().expect("refused");
+    let err = export(&common::example("thermostat"))
+        .err()
+        .expect("refused");
     assert!(err.contains("different discounts"), "{err}");
 }

@@ -15,10 +15,11 @@
 //! Planning with behaviors only: V(a, x_i) = 0.1 (10 - i) + V(b, 1.0) = 0.1 (10 - i) + 1.0,
 //! V(a, 1.0) = V(a, 1.1) = 0.1 + 1.0, and V(b, x_i) = 0.2 (15 - i) below the target.
 
-use hybridc_compiler::{self as compiler, behavior, estimate, lower, model::Use};
+mod common;
+
+use common::{METHODS, assert_success, chosen, compiled, lowered, solved_exactly};
+use hybridc_compiler::{behavior, lower, model::Use};
 use hybridc_ir::interp::Interpreter;
-use hybridc_jit::CompiledKernel;
-use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
 
 const LINE: &str = "system hold_line
 state x: real in [0, 2]
@@ -39,12 +40,6 @@ behavior half = hold u = 0.5 until time >= 0.4
 solve { grid x: 21; control u: 3; dt 0.1; use behaviors }
 ";
 
-fn lowered(source: &str, use_: Use) -> lower::KernelIr {
-    let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
-    let model = front.model.expect("checks");
-    lower::lower(&model, use_).expect("lowers")
-}
-
 fn state(ir: &lower::KernelIr, mode: usize, i: i64) -> usize {
     ir.layout.encode(mode, &[i]).expect("in range") as usize
 }
@@ -52,7 +47,7 @@ fn state(ir: &lower::KernelIr, mode: usize, i: i64) -> usize {
 #[test]
 fn hold_behaviors_plan_to_the_hand_computed_values_for_every_method_and_both_evaluators() {
     let ir = lowered(LINE, Use::Behaviors);
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let jit = compiled(&ir);
     let interp = Interpreter::new(ir.clone());
     let mut expected: Vec<(usize, f64, &str)> = Vec::new();
     for i in 0..=9 {
@@ -72,17 +67,8 @@ fn hold_behaviors_plan_to_the_hand_computed_values_for_every_method_and_both_eva
         ("interpreted", &interp),
     ] {
         let planning = behavior::planning_model(sim, &ir, 10_000).expect("behavior models");
-        for method in [
-            Method::ValueIteration,
-            Method::PolicyIteration,
-            Method::IntervalIteration,
-        ] {
-            let options = SolveOptions {
-                method,
-                tolerance: 1e-12,
-                ..SolveOptions::default()
-            };
-            let sol = runtime::solve(&planning, &options).expect("solves");
+        for method in METHODS {
+            let sol = solved_exactly(&planning, method);
             for &(s, value, action) in &expected {
                 assert!(
                     (sol.values[s] - value).abs() < 1e-9,
@@ -90,11 +76,11 @@ fn hold_behaviors_plan_to_the_hand_computed_values_for_every_method_and_both_eva
                     ir.layout.state_name(s as u64),
                     sol.values[s]
                 );
-                let chosen = match sol.policy[s] {
-                    NO_CHOICE => String::new(),
-                    c => planning.choice_name(c),
-                };
-                assert_eq!(chosen, action, "{name} {method}: policy at {s}");
+                assert_eq!(
+                    chosen(&planning, &sol, s),
+                    action,
+                    "{name} {method}: policy at {s}"
+                );
             }
         }
     }
@@ -103,7 +89,7 @@ fn hold_behaviors_plan_to_the_hand_computed_values_for_every_method_and_both_eva
 #[test]
 fn a_held_law_steps_through_interpolation_and_ends_on_time_or_on_a_jump() {
     let ir = lowered(LINE, Use::Behaviors);
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let jit = compiled(&ir);
     let interp = Interpreter::new(ir.clone());
     let half = ir.behaviors.iter().position(|b| b.name == "half").unwrap();
     let run_a = ir.behaviors.iter().position(|b| b.name == "run_a").unwrap();
@@ -143,35 +129,16 @@ fn compiled_termination_conditions_with_time_and_jumped_equal_the_interpreted_on
         ),
         Use::Behaviors,
     );
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
-    let interp = Interpreter::new(ir.clone());
-    let mut differ = 0;
-    for b in 0..ir.behaviors.len() {
-        for s in 0..jit.num_states() {
-            for (blocked, jumped) in [(false, false), (false, true), (true, false)] {
-                for steps in [1, 2, 3, 7] {
-                    let last = behavior::LastStep { blocked, jumped };
-                    let compiled =
-                        behavior::Stepper::until(&jit, &ir, b, s, last, steps).expect("compiled");
-                    let interpreted = behavior::Stepper::until(&interp, &ir, b, s, last, steps)
-                        .expect("interpreted");
-                    assert_eq!(
-                        compiled, interpreted,
-                        "behavior {b} state {s} {last:?} {steps}"
-                    );
-                    differ += usize::from(compiled);
-                }
-            }
-        }
-    }
-    assert!(differ > 0, "the condition holds somewhere");
+    let lasts = [(false, false), (false, true), (true, false)]
+        .map(|(blocked, jumped)| behavior::LastStep { blocked, jumped });
+    let ends = common::until_agrees(&ir, &lasts, &[1, 2, 3, 7]);
+    assert!(ends > 0, "the condition holds somewhere");
 }
 
 #[test]
 fn a_law_outside_its_control_range_gives_no_step_and_a_warning() {
     let source = LINE.replace("hold u = 0.5", "hold u = 2 * x");
-    let front = compiler::front_end(&source, &[], estimate::DEFAULT_BUDGET);
-    let model = front.model.expect("checks");
+    let model = common::checked(&source);
     let ir = lower::lower(&model, Use::Behaviors).expect("lowers");
     let warnings = lower::warnings(&model, &ir);
     assert!(
@@ -180,7 +147,7 @@ fn a_law_outside_its_control_range_gives_no_step_and_a_warning() {
             .any(|w| w.contains("`half`") && w.contains("outside [0, 1]")),
         "{warnings:?}"
     );
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let jit = compiled(&ir);
     let half = ir.behaviors.iter().position(|b| b.name == "half").unwrap();
     // u = 2 x is in [0, 1] for x <= 0.5 only: the behavior starts there and nowhere above.
     for i in 0..=20 {
@@ -219,8 +186,7 @@ fn hold_behaviors_that_cannot_run_are_refused_with_the_reason() {
         ),
     ];
     for (source, reason) in cases {
-        let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
-        let model = front.model.expect("checks");
+        let model = common::checked(source);
         let err = lower::lower(&model, Use::Behaviors).expect_err("refused");
         assert!(err.message.contains(reason), "{}", err.message);
     }
@@ -241,12 +207,28 @@ fn the_kernel_of_hold_behaviors_is_reviewed() {
     );
     let ir = lowered(&two, Use::Behaviors);
     let text = hybridc_ir::print::print_kernel(&ir);
-    let run_a_steps: Vec<&str> = text
-        .lines()
-        .filter(|l| l.contains("run_a:step") && l.contains("in mode a"))
+    // Each choice block: its header line and the lines under it (bindings, guard, branches).
+    let run_a_steps: Vec<String> = text
+        .split("\n  choice #")
+        .filter(|b| {
+            let header = b.lines().next().unwrap_or("");
+            header.contains("run_a:step") && header.contains("in mode a")
+        })
+        .map(|b| {
+            b.lines()
+                .enumerate()
+                .take_while(|(i, l)| *i == 0 || l.starts_with("    "))
+                .map(|(_, l)| l)
+                .collect::<Vec<_>>()
+                .join("\n")
+        })
         .collect();
     assert_eq!(run_a_steps.len(), 3, "{run_a_steps:#?}");
-    assert!(run_a_steps[2].contains("run_a:step:jump:far") && run_a_steps[2].contains("(!("));
+    assert!(
+        run_a_steps[2].contains("run_a:step:jump:far") && run_a_steps[2].contains("(!("),
+        "{}",
+        run_a_steps[2]
+    );
     insta::assert_snapshot!("hold_two_jumps_kernel", text);
 }
 
@@ -258,38 +240,26 @@ fn learning_over_hold_behaviors_reaches_the_planned_values() {
     let file = dir.path().join("line.hyb");
     std::fs::write(&file, LINE).expect("write");
     let out = dir.path().join("out");
-    let r = std::process::Command::new(env!("CARGO_BIN_EXE_hybridc"))
-        .args([
-            "learn",
-            &file.display().to_string(),
-            "--algorithm",
-            "intra_option",
-        ])
-        .args([
-            "--episodes",
-            "2000",
-            "--epsilon",
-            "0.3",
-            "--alpha",
-            "1",
-            "--seed",
-            "3",
-        ])
-        .args(["--out", &out.display().to_string()])
-        .output()
-        .expect("runs");
-    assert_eq!(
-        r.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&r.stderr)
-    );
-    let curve = std::fs::read_to_string(out.join("curve.csv")).expect("curve.csv");
-    let rms: f64 = curve
-        .lines()
-        .last()
-        .and_then(|l| l.split(',').nth(1))
-        .and_then(|x| x.parse().ok())
-        .expect("rms column");
+    let (file, out) = (file.display().to_string(), out.display().to_string());
+    let r = common::hybridc(&[
+        "learn",
+        &file,
+        "--algorithm",
+        "intra_option",
+        "--episodes",
+        "2000",
+        "--epsilon",
+        "0.3",
+        "--alpha",
+        "1",
+        "--seed",
+        "3",
+        "--out",
+        &out,
+    ]);
+    assert_success(&r, "learn");
+    let curve =
+        std::fs::read_to_string(std::path::Path::new(&out).join("curve.csv")).expect("curve.csv");
+    let rms = common::final_rms_error(&curve);
     assert!(rms < 1e-9, "final rms error {rms}");
 }

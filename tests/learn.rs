@@ -1,15 +1,9 @@
 //! `hybridc learn`: curves are reproducible, algorithms must fit the choice set, divergence
 //! is reported, and learning reaches the planner's values.
 
-use std::process::{Command, Output};
+mod common;
 
-fn hybridc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_hybridc"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("runs")
-}
+use common::{assert_success, final_rms_error, hybridc};
 
 fn learn_curve(extra: &[&str]) -> (String, String) {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -17,13 +11,7 @@ fn learn_curve(extra: &[&str]) -> (String, String) {
     let o = out.display().to_string();
     let mut args = vec!["learn", "examples/peg_in_hole.hyb", "--out", &o];
     args.extend_from_slice(extra);
-    let r = hybridc(&args);
-    assert_eq!(
-        r.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&r.stderr)
-    );
+    assert_success(&hybridc(&args), "learn");
     let curve = std::fs::read_to_string(out.join("curve.csv")).expect("curve.csv");
     let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
     (curve, values)
@@ -78,13 +66,7 @@ fn learning_with_behaviors_reaches_the_planned_behavior_values() {
         "--seed",
         "1",
     ]);
-    let last = curve.lines().last().expect("rows");
-    let rms: f64 = last
-        .split(',')
-        .nth(1)
-        .expect("rms")
-        .parse()
-        .expect("number");
+    let rms = final_rms_error(&curve);
     assert!(rms < 1e-9, "final rms error {rms}");
     assert!(values.contains("main,1,3,580.238"), "{values}");
     assert!(values.contains(",down_to_contact"), "{values}");
@@ -106,13 +88,7 @@ fn q_learning_over_primitive_actions_reaches_the_optimal_values() {
         "--seed",
         "1",
     ]);
-    let rms: f64 = curve
-        .lines()
-        .last()
-        .and_then(|l| l.split(',').nth(1))
-        .expect("rms")
-        .parse()
-        .expect("number");
+    let rms = final_rms_error(&curve);
     assert!(rms < 1e-9, "final rms error {rms}");
     assert!(values.contains("main,1,3,652.66"), "{values}");
 }

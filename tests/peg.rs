@@ -14,10 +14,12 @@
 //!   -1 + 0.9 * 718.69 = 645.821.
 //! - x = 4, 5 mirror x = 2, 1 with `left`.
 
-use hybridc_compiler::{self as compiler, behavior, estimate, lower, model::Use};
+mod common;
+
+use common::{METHODS, chosen, compiled, example, lowered, solved_exactly};
+use hybridc_compiler::{behavior, lower, model::Use};
 use hybridc_ir::interp::Interpreter;
-use hybridc_jit::CompiledKernel;
-use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, SolveOptions};
+use hybridc_runtime::{Method, Model};
 
 const TABLE: [((i64, i64), f64, &str); 11] = [
     ((1, 2), 718.69, "right"),
@@ -38,23 +40,11 @@ fn peg() -> lower::KernelIr {
 }
 
 fn peg_with(use_: Use) -> lower::KernelIr {
-    let source = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/peg_in_hole.hyb"
-    ))
-    .expect("example");
-    let front = compiler::front_end(&source, &[], estimate::DEFAULT_BUDGET);
-    let model = front.model.expect("peg_in_hole checks");
-    lower::lower(&model, use_).expect("lowers")
+    lowered(&example("peg_in_hole"), use_)
 }
 
 fn check_table(name: &str, ir: &lower::KernelIr, model: &dyn Model, method: Method) {
-    let options = SolveOptions {
-        method,
-        tolerance: 1e-12,
-        ..SolveOptions::default()
-    };
-    let sol = runtime::solve(model, &options).expect("solves");
+    let sol = solved_exactly(model, method);
     let interp = Interpreter::new(ir.clone());
     let existing = (0..model.num_states())
         .filter(|s| interp.state_exists(*s).expect("evaluates"))
@@ -67,25 +57,20 @@ fn check_table(name: &str, ir: &lower::KernelIr, model: &dyn Model, method: Meth
             "{name} {method}: V(x={x}, z={z}) = {} (want {value})",
             sol.values[s]
         );
-        let chosen = if sol.policy[s] == NO_CHOICE {
-            String::new()
-        } else {
-            model.choice_name(sol.policy[s])
-        };
-        assert_eq!(chosen, action, "{name} {method}: policy at (x={x}, z={z})");
+        assert_eq!(
+            chosen(model, &sol, s),
+            action,
+            "{name} {method}: policy at (x={x}, z={z})"
+        );
     }
 }
 
 #[test]
 fn every_peg_value_is_pinned_for_every_method_and_both_evaluators() {
     let ir = peg();
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let jit = compiled(&ir);
     let interp = Interpreter::new(ir.clone());
-    for method in [
-        Method::ValueIteration,
-        Method::PolicyIteration,
-        Method::IntervalIteration,
-    ] {
+    for method in METHODS {
         check_table("compiled", &ir, &jit, method);
         check_table("interpreted", &ir, &interp, method);
     }
@@ -120,7 +105,7 @@ const BEHAVIOR_TABLE: [((i64, i64), f64, &str); 11] = [
 #[test]
 fn every_peg_value_planned_with_behaviors_is_pinned_and_differs_where_expected() {
     let ir = peg_with(Use::Behaviors);
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let jit = compiled(&ir);
     let interp = Interpreter::new(ir.clone());
     let compiled_model = behavior::planning_model(&jit, &ir, 10_000).expect("behavior models");
     let interpreted_model =
@@ -129,17 +114,8 @@ fn every_peg_value_planned_with_behaviors_is_pinned_and_differs_where_expected()
         ("compiled", &compiled_model),
         ("interpreted", &interpreted_model),
     ] {
-        for method in [
-            Method::ValueIteration,
-            Method::PolicyIteration,
-            Method::IntervalIteration,
-        ] {
-            let options = SolveOptions {
-                method,
-                tolerance: 1e-12,
-                ..SolveOptions::default()
-            };
-            let sol = runtime::solve(model, &options).expect("solves");
+        for method in METHODS {
+            let sol = solved_exactly(model, method);
             for (((x, z), value, action), (_, optimal, _)) in
                 BEHAVIOR_TABLE.iter().zip(TABLE.iter())
             {
@@ -149,13 +125,9 @@ fn every_peg_value_planned_with_behaviors_is_pinned_and_differs_where_expected()
                     "{name} {method}: V(x={x}, z={z}) = {}",
                     sol.values[s]
                 );
-                let chosen = if sol.policy[s] == NO_CHOICE {
-                    String::new()
-                } else {
-                    model.choice_name(sol.policy[s])
-                };
                 assert_eq!(
-                    chosen, *action,
+                    chosen(model, &sol, s),
+                    *action,
                     "{name} {method}: behavior at (x={x}, z={z})"
                 );
                 let differs = (value - optimal).abs() > 1e-9;
@@ -174,10 +146,9 @@ fn a_behavior_that_never_ends_is_an_error_naming_it_and_its_start() {
     let source = "system s\nstate x: int in 0..3\ntarget x == 3\naction stay { x := x } cost 1\n\
                   action go { x := x + 1 } cost 1\nbehavior loiter = repeat stay until x == 2\n\
                   solve { use all; max_steps 50 }\n";
-    let front = compiler::front_end(source, &[], estimate::DEFAULT_BUDGET);
-    let model = front.model.expect("checks");
+    let model = common::checked(source);
     let ir = lower::lower(&model, Use::All).expect("lowers");
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let jit = compiled(&ir);
     let err = behavior::planning_model(&jit, &ir, model.solve.max_steps).expect_err("never ends");
     assert!(
         err.message.contains("`loiter`")
@@ -190,27 +161,9 @@ fn a_behavior_that_never_ends_is_an_error_naming_it_and_its_start() {
 
 #[test]
 fn compiled_termination_conditions_equal_the_interpreted_ones() {
-    let ir = peg_with(Use::Behaviors);
-    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
-    let interp = Interpreter::new(ir.clone());
-    for b in 0..ir.behaviors.len() {
-        for s in 0..jit.num_states() {
-            for blocked in [false, true] {
-                for steps in [1, 2, 7] {
-                    let last = behavior::LastStep {
-                        blocked,
-                        jumped: false,
-                    };
-                    let compiled =
-                        behavior::Stepper::until(&jit, &ir, b, s, last, steps).expect("compiled");
-                    let interpreted = behavior::Stepper::until(&interp, &ir, b, s, last, steps)
-                        .expect("interpreted");
-                    assert_eq!(
-                        compiled, interpreted,
-                        "behavior {b} state {s} blocked {blocked} steps {steps}"
-                    );
-                }
-            }
-        }
-    }
+    let lasts = [false, true].map(|blocked| behavior::LastStep {
+        blocked,
+        jumped: false,
+    });
+    common::until_agrees(&peg_with(Use::Behaviors), &lasts, &[1, 2, 7]);
 }

@@ -5,27 +5,20 @@
 //! (tests/accuracy.rs); the gearbox's, thermostat's, bouncing ball's and stairs' by review of
 //! their policies (docs/examples.md).
 
-use std::process::Command;
+mod common;
+
+use common::{EXAMPLES, assert_success, hybridc};
 
 fn summary(example: &str) -> String {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("out");
-    let r = Command::new(env!("CARGO_BIN_EXE_hybridc"))
-        .args([
-            "run",
-            &format!("examples/{example}.hyb"),
-            "--out",
-            &out.display().to_string(),
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("runs");
-    assert_eq!(
-        r.status.code(),
-        Some(0),
-        "{example}: {}",
-        String::from_utf8_lossy(&r.stderr)
-    );
+    let r = hybridc(&[
+        "run",
+        &format!("examples/{example}.hyb"),
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert_success(&r, example);
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("summary.json")).expect("summary.json"),
     )
@@ -63,14 +56,7 @@ fn summary(example: &str) -> String {
 
 #[test]
 fn every_example_solves_and_its_summary_is_pinned() {
-    for example in [
-        "peg_in_hole",
-        "slip_grid",
-        "thermostat",
-        "bouncing_ball",
-        "gearbox",
-        "stairs",
-    ] {
+    for example in EXAMPLES {
         let mut settings = insta::Settings::clone_current();
         settings.set_prepend_module_to_snapshot(false);
         settings.bind(|| insta::assert_snapshot!(format!("{example}__summary"), summary(example)));
