@@ -15,10 +15,10 @@
 //! (unchanged ones read themselves); a branch leaving a variable's range or landing in a
 //! state that does not exist (forbidden, outside the invariant) is blocked and stays put.
 //!
-//! One file per construct: [`actions`], [`flows`] (flow steps, control levels, `dt`),
-//! [`jumps`] (sequences of autonomous jumps, urgent jumps), [`switches`] (and destination
-//! sets), [`behaviors`]; [`exprs`] holds the grid expressions they share (start sets,
-//! intervals, small powers) and [`warnings`] the diagnostics about a lowered model.
+//! One file per construct: `actions`, `flows` (flow steps, control levels, `dt`), `jumps`
+//! (sequences of autonomous jumps, urgent jumps), `switches` (and destination sets),
+//! `behaviors`; `exprs` holds the grid expressions they share (start sets, intervals, small
+//! powers) and `warnings` the diagnostics about a lowered model ([`warnings()`]).
 
 mod actions;
 mod behaviors;
