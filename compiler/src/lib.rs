@@ -15,7 +15,7 @@ pub mod behavior;
 pub mod check;
 pub mod diagnostic;
 pub mod estimate;
-pub mod flow;
+
 pub mod graph;
 pub mod interval;
 pub mod model;

@@ -5,7 +5,7 @@ use super::*;
 
 /// The actions of mode `mi`, in declaration order, appended to `choices`.
 pub(super) fn lower_actions(
-    g: &Grid,
+    g: &Lowering,
     mi: usize,
     choices: &mut Vec<ChoiceIr>,
 ) -> Result<(), LowerError> {
@@ -36,7 +36,7 @@ pub(super) fn lower_actions(
                         .enumerate()
                         .map(|(i, u)| match u {
                             Some(u) => g.rw(u),
-                            None => flow::index(i),
+                            None => grid::index(i),
                         })
                         .collect(),
                 })

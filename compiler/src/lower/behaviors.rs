@@ -15,7 +15,7 @@ pub(super) fn lower_behaviors(
     let mut steps_out: Vec<ChoiceIr> = Vec::new();
     let mut behaviors = Vec::new();
     // Guards and conditions over state values become expressions over grid indices.
-    let rw = |e: &TExpr| flow::at_point(e, values, &[]);
+    let rw = |e: &TExpr| grid::at_point(e, values, &[]);
     for b in &model.behaviors {
         let guard = rw(&b.guard.clone().unwrap_or(boolean(true)));
         match &b.body {

@@ -78,7 +78,7 @@ pub(super) fn start_set(
         .starts
         .iter()
         .filter(|s| s.mode.is_none_or(|m| m == mi))
-        .map(|s| flow::at_point(&tolerant(&s.guard, reals), values, &[]))
+        .map(|s| grid::at_point(&tolerant(&s.guard, reals), values, &[]))
         .fold(boolean(false), or)
 }
 

@@ -103,10 +103,10 @@ pub(super) fn flow_step(
     let mode = &model.modes[mi];
     let ctl = &setting.levels;
     let held = |e: GExpr| match &setting.law {
-        Some((j, law)) => flow::replace_control(&e, *j, law),
+        Some((j, law)) => grid::replace_control(&e, *j, law),
         None => e,
     };
-    let coords = |e: &TExpr| held(flow::at_point(e, values, ctl));
+    let coords = |e: &TExpr| held(grid::at_point(e, values, ctl));
     let discount = match model.discount {
         Discount::None => 1.0,
         Discount::Factor(f) => f,
@@ -122,11 +122,11 @@ pub(super) fn flow_step(
             mode.flow
                 .iter()
                 .find(|(w, _)| *w == v)
-                .map(|(_, e)| flow::with_controls(e, ctl))
+                .map(|(_, e)| grid::with_controls(e, ctl))
         })
         .collect();
     // A held control keeps the law's value at the start over the whole step.
-    let end: Vec<GExpr> = flow::integrate(model.solve.scheme, values, &rhs, dt)
+    let end: Vec<GExpr> = grid::integrate(model.solve.scheme, values, &rhs, dt)
         .into_iter()
         .map(held)
         .collect();
@@ -159,7 +159,7 @@ pub(super) fn flow_step(
             }
         }
         if let Some(inv) = &model.modes[path.mode].invariant {
-            guard = and(guard, flow::at_point(inv, &path.point, &[]));
+            guard = and(guard, grid::at_point(inv, &path.point, &[]));
         }
         if path.suffix.is_empty() {
             guard = or(guard, broken.clone());
@@ -169,12 +169,12 @@ pub(super) fn flow_step(
             .filter(|&i| path.moved[i])
             .filter_map(|i| reals[i].map(|a| (i, a)))
             .collect();
-        let branches = flow::corners(&axes, &path.point)
+        let branches = grid::corners(&axes, &path.point)
             .into_iter()
             .map(|c| {
                 let mut updates: Vec<GExpr> = (0..reals.len())
                     .map(|i| match reals[i] {
-                        Some(_) => flow::index(i),
+                        Some(_) => grid::index(i),
                         None => path.point[i].clone(),
                     })
                     .collect();
@@ -193,7 +193,7 @@ pub(super) fn flow_step(
             kind: ChoiceKind::Flow,
             mode: mi,
             guard,
-            cost: add(flow::mul(real(dt), running.clone()), path.cost),
+            cost: add(grid::mul(real(dt), running.clone()), path.cost),
             discount,
             // Interpolation weights are non-negative and sum to 1 by construction.
             dynamic_probabilities: false,
@@ -230,7 +230,7 @@ pub(super) fn flow_speeds(model: &Model, reals: &[Option<RealAxis>]) -> Vec<f64>
     for (mi, mode) in model.modes.iter().enumerate() {
         for ctl in combinations(&mode_controls(model, mi), model.controls.len()) {
             for (v, e) in &mode.flow {
-                let rate = crate::interval::eval(&flow::with_controls(e, &ctl), &domain);
+                let rate = crate::interval::eval(&grid::with_controls(e, &ctl), &domain);
                 fastest[*v] = fastest[*v].max(rate.lo.abs().max(rate.hi.abs()));
             }
         }

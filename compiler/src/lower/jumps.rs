@@ -33,7 +33,7 @@ pub(super) fn jump_paths(
     depth: usize,
     first_only: bool,
 ) -> Vec<JumpPath> {
-    let at = |e: &TExpr, p: &[GExpr]| flow::at_point(e, p, &[]);
+    let at = |e: &TExpr, p: &[GExpr]| grid::at_point(e, p, &[]);
     let mode = &model.modes[mi];
     let holds: Vec<GExpr> = mode
         .jumps
@@ -98,7 +98,7 @@ pub(super) fn jump_paths(
 /// at once, so there the enabled jumps are the only choices (the mode's other choices, from
 /// `first` on, are disallowed there).
 pub(super) fn urgent_jumps(
-    g: &Grid,
+    g: &Lowering,
     mi: usize,
     first: usize,
     choices: &mut Vec<ChoiceIr>,

@@ -6,7 +6,7 @@
 //! about a lowered model as diagnostics.
 //! Invariants: state index = mode * per_mode + mixed-radix index of the variables, the last
 //! variable varying fastest; every model expression (value space) enters the IR through
-//! [`flow::at_point`], which replaces each variable by its value over grid coordinates (a
+//! [`grid::at_point`], which replaces each variable by its value over grid coordinates (a
 //! real variable's coordinate is its grid index); `choices` are grouped by mode (each mode's
 //! actions in declaration order, then its flow steps — one per control combination and
 //! sequence of jumps at the step's end — then its switches, then, in a mode without a flow,
@@ -23,6 +23,7 @@
 mod actions;
 mod behaviors;
 mod exprs;
+pub mod grid;
 mod flows;
 mod jumps;
 mod switches;
@@ -33,7 +34,7 @@ pub use switches::MAX_DESTINATIONS;
 pub use warnings::warnings;
 
 use crate::ast::BinOp;
-use crate::flow::{self, RealAxis};
+use grid::RealAxis;
 use crate::model::{BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use};
 use crate::span::Span;
 use hybridc_ir::build::{add, and, boolean, compare, not, or, real, sub, to_real};
@@ -52,7 +53,7 @@ pub struct LowerError {
 }
 
 /// What every construct's lowering reads: the model and how its variables sit on the grid.
-struct Grid<'a> {
+struct Lowering<'a> {
     model: &'a Model,
     /// Per variable, its real axis (`None` for an int variable).
     reals: Vec<Option<RealAxis>>,
@@ -65,10 +66,10 @@ struct Grid<'a> {
     dt: Option<f64>,
 }
 
-impl Grid<'_> {
+impl Lowering<'_> {
     /// A model expression over grid coordinates.
     fn rw(&self, e: &TExpr) -> GExpr {
-        flow::at_point(e, &self.values, &[])
+        grid::at_point(e, &self.values, &[])
     }
 }
 
@@ -84,8 +85,8 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
     let reals: Vec<Option<RealAxis>> = layout.axes.iter().map(|a| a.real).collect();
     let values: Vec<GExpr> = (0..reals.len())
         .map(|i| match reals[i] {
-            Some(a) => flow::coordinate(i, a),
-            None => flow::index(i),
+            Some(a) => grid::coordinate(i, a),
+            None => grid::index(i),
         })
         .collect();
     let dt = if model.has_flows() {
@@ -98,7 +99,7 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         Discount::Factor(f) => f,
         Discount::Rate(l) => (-l).exp(),
     };
-    let g = Grid {
+    let g = Lowering {
         model,
         reals,
         values,
@@ -176,7 +177,7 @@ fn layout(model: &Model) -> Layout {
 
 /// Mode `mi`: its start, existence, target and terminal expressions, and its choices
 /// (appended to `choices`).
-fn lower_mode(g: &Grid, mi: usize, choices: &mut Vec<ChoiceIr>) -> Result<ModeIr, LowerError> {
+fn lower_mode(g: &Lowering, mi: usize, choices: &mut Vec<ChoiceIr>) -> Result<ModeIr, LowerError> {
     let model = g.model;
     let mode = &model.modes[mi];
     let forbidden = g.rw(&model.forbids.iter().cloned().fold(boolean(false), or));

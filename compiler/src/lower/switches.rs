@@ -19,7 +19,7 @@ enum Dest {
 /// one choice, or one per combination of the destinations its sets (`any in [A, B]`,
 /// `one of {...}`) offer; the landing point is interpolated where real.
 pub(super) fn lower_switch(
-    g: &Grid,
+    g: &Lowering,
     mi: usize,
     sw: &crate::model::Jump,
     prefix: &str,
@@ -57,7 +57,7 @@ pub(super) fn lower_switch(
 /// The destinations of each variable (a variable not reset keeps its value), and the
 /// variables reset to a set.
 fn destinations(
-    g: &Grid,
+    g: &Lowering,
     sw: &crate::model::Jump,
 ) -> Result<(Vec<Vec<Dest>>, Vec<usize>), LowerError> {
     let mut options: Vec<Vec<Dest>> = (0..g.reals.len())
@@ -86,7 +86,7 @@ fn destinations(
 /// The grid points of a real axis in `[a, b]`: a grid point counts as inside when it is within
 /// a billionth of a cell of the interval (`x + 0.6` and the grid point 4.6 must not part over
 /// the last bit of their roundings).
-fn any_on_real_axis(g: &Grid, ax: RealAxis, a: &TExpr, b: &TExpr) -> Vec<Dest> {
+fn any_on_real_axis(g: &Lowering, ax: RealAxis, a: &TExpr, b: &TExpr) -> Vec<Dest> {
     let eps = ax.step * 1e-9;
     let lo = add(to_real(g.rw(a)), real(-eps));
     let hi = add(to_real(g.rw(b)), real(eps));
@@ -104,7 +104,7 @@ fn any_on_real_axis(g: &Grid, ax: RealAxis, a: &TExpr, b: &TExpr) -> Vec<Dest> {
 
 /// The values of int variable `v` in `[a, b]`.
 fn any_on_int_axis(
-    g: &Grid,
+    g: &Lowering,
     v: usize,
     a: &TExpr,
     b: &TExpr,
@@ -139,7 +139,7 @@ fn any_on_int_axis(
 
 /// The choice of one combination of destinations (`combo[i]` indexes `options[i]`).
 fn switch_choice(
-    g: &Grid,
+    g: &Lowering,
     mi: usize,
     sw: &crate::model::Jump,
     prefix: &str,
@@ -200,14 +200,14 @@ fn switch_choice(
 /// The branches of a landing point `at`: the corners of its interpolation along the axes in
 /// `moved`, exact grid points where `exact` gives one, unchanged real axes staying.
 fn landing_branches(
-    g: &Grid,
+    g: &Lowering,
     sw: &crate::model::Jump,
     moved: &[(usize, RealAxis)],
     at: &[GExpr],
     exact: &[Option<u64>],
 ) -> Vec<BranchIr> {
     let model = g.model;
-    flow::corners(moved, at)
+    grid::corners(moved, at)
         .into_iter()
         .map(|c| {
             let mut updates: Vec<GExpr> = (0..g.reals.len())
@@ -216,7 +216,7 @@ fn landing_branches(
                     (Some(k), None) => {
                         hybridc_ir::build::int(k as i64 + model.states[i].domain_lo())
                     }
-                    (None, Some(_)) => flow::index(i),
+                    (None, Some(_)) => grid::index(i),
                     (None, None) => at[i].clone(),
                 })
                 .collect();
