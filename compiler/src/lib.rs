@@ -1,30 +1,29 @@
 //! The hybridc compiler: `.hyb` text to a checked model, its mode graph and its kernels.
 //!
-//! Stages (each a function from one form to the next plus diagnostics):
-//! `parser::parse` (text -> [`ast::File`]) -> `check::check` (AST -> [`model::Model`]) ->
-//! `graph` (mode graph, Zeno cycles, DOT) -> `estimate` (state-space size) -> `lower` (kernel
-//! IR) -> `jit` (cranelift kernels) or `interp` (the reference interpreter).
+//! Stages, one folder each (each a function from one form to the next plus diagnostics):
+//! [`front`] (`parser::parse`: text -> [`ast::File`]; `check::check`: AST ->
+//! [`model::Model`]) -> [`analysis`] (`graph`: mode graph, Zeno cycles, DOT; `estimate`:
+//! state-space size) -> [`lower`] (the kernel IR of `hybridc-ir`) -> `hybridc-jit` (cranelift
+//! kernels) or `hybridc_ir::interp` (the reference interpreter); [`pipeline`] chains them for
+//! the CLI. The stage modules are re-exported at the crate root (`hybridc_compiler::model`).
 
 #![forbid(unsafe_code)]
 // Diagnostics are returned by value on the error path of a few small functions; they are
 // built once per failure, so their size does not matter.
 #![allow(clippy::result_large_err)]
 
-pub mod ast;
+pub mod analysis;
 pub mod behavior;
-pub mod check;
 pub mod diagnostic;
-pub mod estimate;
+pub mod front;
 
-pub mod graph;
-pub mod interval;
-pub mod model;
-pub mod parser;
 pub mod pipeline;
 pub mod prism;
 pub mod render;
 pub mod simulate;
 
+pub use analysis::{estimate, graph, interval};
+pub use front::{ast, check, model, parser};
 pub use hybridc_ir::{eval, span};
 
 use diagnostic::Diagnostic;

@@ -23,8 +23,8 @@
 mod actions;
 mod behaviors;
 mod exprs;
-pub mod grid;
 mod flows;
+pub mod grid;
 mod jumps;
 mod switches;
 mod warnings;
@@ -34,9 +34,9 @@ pub use switches::MAX_DESTINATIONS;
 pub use warnings::warnings;
 
 use crate::ast::BinOp;
-use grid::RealAxis;
 use crate::model::{BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use};
 use crate::span::Span;
+use grid::RealAxis;
 use hybridc_ir::build::{add, and, boolean, compare, not, or, real, sub, to_real};
 use hybridc_ir::expr::{GExpr, GExprKind};
 pub use hybridc_ir::kernel::{
