@@ -10,6 +10,8 @@
 //! `results` (state sets, `values.csv`), `output` (stdout and stderr) and `failure` (the one
 //! mapping from failures to exit codes).
 
+#![forbid(unsafe_code)]
+
 mod cli;
 mod commands;
 mod failure;

@@ -36,6 +36,8 @@
 //! assert_eq!(solution.values[15], 0.0); // The target (3, 3).
 //! ```
 
+#![forbid(unsafe_code)]
+
 pub mod explicit;
 pub mod model;
 pub mod reference;
