@@ -17,7 +17,7 @@ use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext, Variable};
 use cranelift_jit::{JITBuilder, JITModule};
 use cranelift_module::{FuncId, Linkage, Module};
 use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
-use hybridc_ir::kernel::{BranchIr, KernelIr, Names};
+use hybridc_ir::kernel::{BranchIr, ChoiceIr, KernelIr, Names};
 use hybridc_ir::ops::{BinOp, Sense, UnOp};
 use hybridc_runtime::NO_CHOICE;
 use std::collections::{BTreeMap, HashMap};
@@ -220,6 +220,64 @@ struct CondValues {
     time: Value,
     /// The current mode (i64).
     mode: Value,
+}
+
+/// What the pieces of a Bellman function share: its parameters, the sweep's directions, the
+/// odometer's and the loop's variables, and the loop's blocks.
+struct Sweep {
+    /// The values read outside the in-place part (`read`, indexed by state).
+    read: Value,
+    /// The block's values and policy (indexed from `first`).
+    values: Value,
+    policy: Value,
+    /// The block's first state and its number of states.
+    first: Value,
+    len: Value,
+    /// Where a failure's state and choice are written.
+    err: Value,
+    /// The sweep's direction (i8) and the direction along the last axis (i8).
+    forward: Value,
+    inner_forward: Value,
+    /// Whether this is the row-order function.
+    rows: bool,
+    /// Successors within `first..first + gs_len` are read from `values` (i64).
+    gs_len: Value,
+    /// `values - 8 * first`: state `s`'s slot in `values` is at `values_base + 8 * s`.
+    values_base: Value,
+    /// The odometer: the state index, its mode and its axis values (i64 each).
+    s_var: Variable,
+    mode_var: Variable,
+    axis_vars: Vec<Variable>,
+    /// States done (i64) and the largest relative change so far (f64).
+    k_var: Variable,
+    maxc_var: Variable,
+    /// The current state's best value so far (f64) and its choice (i32).
+    new_var: Variable,
+    arg_var: Variable,
+    /// Whether a choice of the current state failed (i8).
+    bad_var: Variable,
+    /// The loop's blocks: the count test, a state's code, its store, the return, and the
+    /// failure report (with the state and choice as parameters).
+    head: Block,
+    body: Block,
+    store: Block,
+    exit: Block,
+    fail: Block,
+}
+
+/// The successor values loaded at one state, by [`successor_key`]: those loaded outside any
+/// guard serve every later choice, those loaded inside a guarded choice only that choice.
+#[derive(Default)]
+struct LoadedValues {
+    shared: HashMap<String, Value>,
+    local: HashMap<String, Value>,
+}
+
+impl LoadedValues {
+    /// The value loaded for successor `key`, if any.
+    fn get(&self, key: &str) -> Option<Value> {
+        self.local.get(key).or(self.shared.get(key)).copied()
+    }
 }
 
 struct Gen<'a> {
@@ -661,8 +719,42 @@ impl<'a> Gen<'a> {
     /// with flags bit 0 = in place (Gauss-Seidel), bit 1 = forward. With `rows` (the
     /// `bellman_rows` function, for blocks of whole rows) the rows are visited in the
     /// direction of `forward` and each row's states the other way.
+    ///
+    /// A loop over the block's states ([`Gen::bellman_entry`] sets it up): `head` counts the
+    /// states, `body` dispatches on the mode to the mode's code ([`Gen::bellman_mode`]), which
+    /// goes on to `store` ([`Gen::bellman_store`]) with the state's new value and choice, or to
+    /// `fail` with the state and choice whose value is not finite ([`Gen::bellman_exits`]).
     fn bellman(&mut self, rows: bool) {
-        let ir = self.ir;
+        let sw = self.bellman_entry(rows);
+
+        self.b.switch_to_block(sw.head);
+        let k = self.b.use_var(sw.k_var);
+        let done = self
+            .b
+            .ins()
+            .icmp(IntCC::UnsignedGreaterThanOrEqual, k, sw.len);
+        self.b.ins().brif(done, sw.exit, &[], sw.body, &[]);
+
+        self.b.switch_to_block(sw.body);
+        let s = self.b.use_var(sw.s_var);
+        let mode = self.b.use_var(sw.mode_var);
+        let vars: Vec<Value> = sw.axis_vars.iter().map(|v| self.b.use_var(*v)).collect();
+        let idx = self.b.ins().isub(s, sw.first);
+        self.start_state(&sw);
+        let mode_blocks = self.mode_dispatch(mode, sw.store);
+        for (mi, mb) in mode_blocks.into_iter().enumerate() {
+            self.bellman_mode(&sw, mi, mb, s, &vars);
+        }
+
+        self.bellman_store(&sw, idx, k);
+        self.bellman_exits(&sw);
+        self.b.seal_all_blocks();
+    }
+
+    /// The entry block of a Bellman function: its parameters, the sweep's directions, the
+    /// odometer at the first state of the sweep order, the loop's variables and its blocks
+    /// (the entry ends jumping to `head`).
+    fn bellman_entry(&mut self, rows: bool) -> Sweep {
         let entry = self.b.create_block();
         self.b.append_block_params_for_function_params(entry);
         self.b.switch_to_block(entry);
@@ -670,16 +762,7 @@ impl<'a> Gen<'a> {
         let (read, values, policy, first, len, flags, err) = (
             params[0], params[1], params[2], params[3], params[4], params[5], params[6],
         );
-        let mem = MemFlagsData::trusted();
-        let in_place = self.b.ins().band_imm_u(flags, 1);
-        let in_place = self.b.ins().icmp_imm_s(IntCC::NotEqual, in_place, 0);
-        let forward = self.b.ins().band_imm_u(flags, 2);
-        let forward = self.b.ins().icmp_imm_s(IntCC::NotEqual, forward, 0);
-        let inner_forward = if rows {
-            self.b.ins().bxor_imm_u(forward, 1)
-        } else {
-            forward
-        };
+        let (in_place, forward, inner_forward) = self.sweep_flags(flags, rows);
         // Successors within `first..first + gs_len` are read from this block's new values:
         // the whole block under Gauss-Seidel, none under Jacobi.
         let zero_len = self.iconst(0);
@@ -689,29 +772,8 @@ impl<'a> Gen<'a> {
         let values_base = self.b.ins().isub(values, first8);
         // The states are visited with an odometer over the layout: decoded once here, then
         // stepped without division.
-        let last = self.b.ins().iadd_imm_s(len, -1);
-        let last_s = self.b.ins().iadd(first, last);
-        let s0 = if rows {
-            // Row orders start at the first row's last state, or at the last row's first.
-            let row = self.ir.layout.axes.last().map_or(1, |a| a.count) as i64;
-            let first_row_end = self.b.ins().iadd_imm_s(first, row - 1);
-            let last_row_start = self.b.ins().iadd_imm_s(last_s, 1 - row);
-            self.b.ins().select(forward, first_row_end, last_row_start)
-        } else {
-            self.b.ins().select(forward, first, last_s)
-        };
-        let (mode0, vars0) = self.decode(s0);
-        let s_var = self.b.declare_var(types::I64);
-        let mode_var = self.b.declare_var(types::I64);
-        let axis_vars: Vec<_> = vars0
-            .iter()
-            .map(|_| self.b.declare_var(types::I64))
-            .collect();
-        self.b.def_var(s_var, s0);
-        self.b.def_var(mode_var, mode0);
-        for (v, x) in axis_vars.iter().zip(&vars0) {
-            self.b.def_var(*v, *x);
-        }
+        let s0 = self.sweep_start(first, len, forward, rows);
+        let (s_var, mode_var, axis_vars) = self.odometer_at(s0);
         let k_var = self.b.declare_var(types::I64);
         let maxc_var = self.b.declare_var(types::F64);
         let new_var = self.b.declare_var(types::F64);
@@ -730,238 +792,432 @@ impl<'a> Gen<'a> {
         self.b.append_block_param(fail, types::I64);
         self.b.append_block_param(fail, types::I64);
         self.b.ins().jump(head, &[]);
+        Sweep {
+            read,
+            values,
+            policy,
+            first,
+            len,
+            err,
+            forward,
+            inner_forward,
+            rows,
+            gs_len,
+            values_base,
+            s_var,
+            mode_var,
+            axis_vars,
+            k_var,
+            maxc_var,
+            new_var,
+            arg_var,
+            bad_var,
+            head,
+            body,
+            store,
+            exit,
+            fail,
+        }
+    }
 
-        self.b.switch_to_block(head);
-        let k = self.b.use_var(k_var);
-        let done = self.b.ins().icmp(IntCC::UnsignedGreaterThanOrEqual, k, len);
-        self.b.ins().brif(done, exit, &[], body, &[]);
+    /// The flags decoded: (in place, forward, forward along the last axis), each an i8.
+    fn sweep_flags(&mut self, flags: Value, rows: bool) -> (Value, Value, Value) {
+        let in_place = self.b.ins().band_imm_u(flags, 1);
+        let in_place = self.b.ins().icmp_imm_s(IntCC::NotEqual, in_place, 0);
+        let forward = self.b.ins().band_imm_u(flags, 2);
+        let forward = self.b.ins().icmp_imm_s(IntCC::NotEqual, forward, 0);
+        let inner_forward = if rows {
+            self.b.ins().bxor_imm_u(forward, 1)
+        } else {
+            forward
+        };
+        (in_place, forward, inner_forward)
+    }
 
-        self.b.switch_to_block(body);
-        let s = self.b.use_var(s_var);
-        let mode = self.b.use_var(mode_var);
-        let vars: Vec<Value> = axis_vars.iter().map(|v| self.b.use_var(*v)).collect();
-        let idx = self.b.ins().isub(s, first);
-        let infeasible = self.fconst(match ir.sense {
+    /// The first state of the sweep order over `first..first + len`.
+    fn sweep_start(&mut self, first: Value, len: Value, forward: Value, rows: bool) -> Value {
+        let last = self.b.ins().iadd_imm_s(len, -1);
+        let last_s = self.b.ins().iadd(first, last);
+        if rows {
+            // Row orders start at the first row's last state, or at the last row's first.
+            let row = self.ir.layout.axes.last().map_or(1, |a| a.count) as i64;
+            let first_row_end = self.b.ins().iadd_imm_s(first, row - 1);
+            let last_row_start = self.b.ins().iadd_imm_s(last_s, 1 - row);
+            self.b.ins().select(forward, first_row_end, last_row_start)
+        } else {
+            self.b.ins().select(forward, first, last_s)
+        }
+    }
+
+    /// The odometer's variables (state index, mode, axis values), set to state `s0` decoded.
+    fn odometer_at(&mut self, s0: Value) -> (Variable, Variable, Vec<Variable>) {
+        let (mode0, vars0) = self.decode(s0);
+        let s_var = self.b.declare_var(types::I64);
+        let mode_var = self.b.declare_var(types::I64);
+        let axis_vars: Vec<_> = vars0
+            .iter()
+            .map(|_| self.b.declare_var(types::I64))
+            .collect();
+        self.b.def_var(s_var, s0);
+        self.b.def_var(mode_var, mode0);
+        for (v, x) in axis_vars.iter().zip(&vars0) {
+            self.b.def_var(*v, *x);
+        }
+        (s_var, mode_var, axis_vars)
+    }
+
+    /// A state's best value and choice before any choice is seen: infeasible, no choice.
+    fn start_state(&mut self, sw: &Sweep) {
+        let infeasible = self.fconst(match self.ir.sense {
             Sense::Minimize => f64::INFINITY,
             Sense::Maximize => f64::NEG_INFINITY,
         });
         let no_choice = self.b.ins().iconst(types::I32, i64::from(NO_CHOICE as i32));
-        self.b.def_var(new_var, infeasible);
-        self.b.def_var(arg_var, no_choice);
+        self.b.def_var(sw.new_var, infeasible);
+        self.b.def_var(sw.arg_var, no_choice);
+    }
 
-        // Dispatch on the mode.
-        let mode_blocks: Vec<Block> = ir.modes.iter().map(|_| self.b.create_block()).collect();
+    /// Branches on `mode` to one new block per mode (returned in mode order), or to `other`
+    /// when it is none of them.
+    fn mode_dispatch(&mut self, mode: Value, other: Block) -> Vec<Block> {
+        let mode_blocks: Vec<Block> = self
+            .ir
+            .modes
+            .iter()
+            .map(|_| self.b.create_block())
+            .collect();
         for (mi, mb) in mode_blocks.iter().enumerate() {
             let next = self.b.create_block();
             let is = self.b.ins().icmp_imm_s(IntCC::Equal, mode, mi as i64);
             self.b.ins().brif(is, *mb, &[], next, &[]);
             self.b.switch_to_block(next);
         }
-        self.b.ins().jump(store, &[]);
+        self.b.ins().jump(other, &[]);
+        mode_blocks
+    }
 
-        let values_addr = |g: &mut Gen, succ: Value| -> Value {
-            // Read a successor inside this block from `values` when in place, else from `read`.
-            let local = g.b.ins().isub(succ, first);
-            let use_local = g.b.ins().icmp(IntCC::UnsignedLessThan, local, gs_len);
-            let base = g.b.ins().select(use_local, values_base, read);
-            let off = g.b.ins().ishl_imm_u(succ, 3);
-            g.b.ins().iadd(base, off)
-        };
+    /// Mode `mi`'s code in block `mb` for state `s` (variable values `vars`): a state that
+    /// does not exist keeps the infeasible value, a target takes its terminal value, any
+    /// other state the best of its mode's choices.
+    fn bellman_mode(&mut self, sw: &Sweep, mi: usize, mb: Block, s: Value, vars: &[Value]) {
+        let ir = self.ir;
+        let m = &ir.modes[mi];
+        self.b.switch_to_block(mb);
+        let ex = self.expr(&m.exists, vars);
+        let check_target = self.b.create_block();
+        self.b.ins().brif(ex, check_target, &[], sw.store, &[]);
+        self.b.switch_to_block(check_target);
+        let t = self.expr(&m.target, vars);
+        let term = self.b.create_block();
+        let choices = self.b.create_block();
+        self.b.ins().brif(t, term, &[], choices, &[]);
 
-        for (mi, mb) in mode_blocks.iter().enumerate() {
-            let m = &ir.modes[mi];
-            self.b.switch_to_block(*mb);
-            let ex = self.expr(&m.exists, &vars);
-            let check_target = self.b.create_block();
-            self.b.ins().brif(ex, check_target, &[], store, &[]);
-            self.b.switch_to_block(check_target);
-            let t = self.expr(&m.target, &vars);
-            let term = self.b.create_block();
-            let choices = self.b.create_block();
-            self.b.ins().brif(t, term, &[], choices, &[]);
+        self.b.switch_to_block(term);
+        let tv = self.expr(&m.terminal, vars);
+        let fin = self.finite(tv);
+        let ok = self.b.create_block();
+        let nc = self.iconst(i64::from(NO_CHOICE));
+        self.b
+            .ins()
+            .brif(fin, ok, &[], sw.fail, &[s.into(), nc.into()]);
+        self.b.switch_to_block(ok);
+        self.b.def_var(sw.new_var, tv);
+        self.b.ins().jump(sw.store, &[]);
 
-            self.b.switch_to_block(term);
-            let tv = self.expr(&m.terminal, &vars);
-            let fin = self.finite(tv);
-            let ok = self.b.create_block();
-            let nc = self.iconst(i64::from(NO_CHOICE));
-            self.b
-                .ins()
-                .brif(fin, ok, &[], fail, &[s.into(), nc.into()]);
-            self.b.switch_to_block(ok);
-            self.b.def_var(new_var, tv);
-            self.b.ins().jump(store, &[]);
+        self.b.switch_to_block(choices);
+        self.bellman_choices(sw, mi, s, vars);
+    }
 
-            self.b.switch_to_block(choices);
-            let clean = self.b.ins().iconst(types::I8, 0);
-            self.b.def_var(bad_var, clean);
-            // Until a choice allowed everywhere has been seen, the best may still be "none".
-            let mut maybe_none = true;
-            let mut shared_memo: HashMap<String, Value> = HashMap::new();
-            for ci in m.choices.clone() {
-                let mut local_memo: HashMap<String, Value> = HashMap::new();
-                let c = &ir.choices[ci];
-                // A choice allowed everywhere gets no branch, so that the successors and
-                // value loads it shares with other choices are computed once.
-                let guarded = c.guard.kind != GExprKind::Bool(true);
-                let cnext = self.b.create_block();
-                if guarded {
-                    let g = self.expr(&c.guard, &vars);
-                    let cbody = self.b.create_block();
-                    self.b.ins().brif(g, cbody, &[], cnext, &[]);
-                    self.b.switch_to_block(cbody);
-                }
-                let cost = self.expr(&c.cost, &vars);
-                // Constants are finite (the checker folds them with overflow checks), so only
-                // computed costs and probabilities are tested.
-                let mut all_finite = if c.cost.constant().is_some() {
-                    self.b.ins().iconst(types::I8, 1)
-                } else {
-                    self.finite(cost)
-                };
-                // The sum starts from its first term (the interpreter sums the same way).
-                let mut acc: Option<Value> = None;
-                let mut psum = self.fconst(0.0);
-                let mut nonneg = self.b.ins().iconst(types::I8, 1);
-                for br in &c.branches {
-                    let constant_p = br.probability.constant().map(|v| v.as_f64());
-                    let p = self.expr(&br.probability, &vars);
-                    if constant_p.is_none() {
-                        let pf = self.finite(p);
-                        all_finite = self.b.ins().band(all_finite, pf);
-                    }
-                    // The same successor under several choices is computed and loaded once
-                    // (nothing is stored while a state's choices are evaluated). A value made
-                    // inside a guarded choice is reused only within that choice, where its
-                    // block dominates the use.
-                    let key = successor_key(&ir.names, br);
-                    let cached = local_memo.get(&key).or(shared_memo.get(&key)).copied();
-                    let v = match cached {
-                        Some(v) => v,
-                        None => {
-                            let new: Vec<Value> =
-                                br.updates.iter().map(|u| self.expr(u, &vars)).collect();
-                            let succ = self.successor(s, mi, br.to_mode, &vars, &br.updates, &new);
-                            let addr = values_addr(self, succ);
-                            let v = self.b.ins().load(types::F64, mem, addr, 0);
-                            if guarded {
-                                local_memo.insert(key, v);
-                            } else {
-                                shared_memo.insert(key, v);
-                            }
-                            v
-                        }
-                    };
-                    let pv = self.b.ins().fmul(p, v);
-                    let zero = self.fconst(0.0);
-                    // A zero-probability branch contributes nothing (not 0 * inf = NaN).
-                    let contrib = if constant_p.is_some_and(|c| c != 0.0) {
-                        pv
-                    } else {
-                        let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
-                        self.b.ins().select(pz, zero, pv)
-                    };
-                    acc = Some(match acc {
-                        Some(a) => self.b.ins().fadd(a, contrib),
-                        None => contrib,
-                    });
-                    if c.dynamic_probabilities {
-                        psum = self.b.ins().fadd(psum, p);
-                        let ge = self.b.ins().fcmp(FloatCC::GreaterThanOrEqual, p, zero);
-                        nonneg = self.b.ins().band(nonneg, ge);
-                    }
-                }
-                if c.dynamic_probabilities {
-                    let one = self.fconst(1.0);
-                    let d = self.b.ins().fsub(psum, one);
-                    let d = self.b.ins().fabs(d);
-                    let tol = self.fconst(1e-9);
-                    let close = self.b.ins().fcmp(FloatCC::LessThanOrEqual, d, tol);
-                    all_finite = self.b.ins().band(all_finite, close);
-                    all_finite = self.b.ins().band(all_finite, nonneg);
-                }
-                let acc = match acc {
-                    Some(a) => a,
-                    None => self.fconst(0.0),
-                };
-                // Multiplying by a discount of 1 is exact, so it is left out.
-                let bacc = if c.discount == 1.0 {
-                    acc
-                } else {
-                    let beta = self.fconst(c.discount);
-                    self.b.ins().fmul(beta, acc)
-                };
-                let q = self.b.ins().fadd(cost, bacc);
-                // A failure is remembered and reported after the last choice, so that the
-                // choices need no branches between them. With a constant cost and constant
-                // probabilities nothing can fail: constants are finite, and the values read
-                // are never NaN nor infinite of the wrong sign (the runtime checks every
-                // value it stores), so the Q-value cannot be NaN.
-                let constant_choice = c.cost.constant().is_some()
-                    && c.branches
-                        .iter()
-                        .all(|b| b.probability.constant().is_some());
-                if !constant_choice {
-                    let is_nan = self.b.ins().fcmp(FloatCC::Unordered, q, q);
-                    let okv = self.b.ins().bxor_imm_u(all_finite, 1);
-                    let bad = self.b.ins().bor(is_nan, okv);
-                    let seen = self.b.use_var(bad_var);
-                    let seen = self.b.ins().bor(seen, bad);
-                    self.b.def_var(bad_var, seen);
-                }
-                let best = self.b.use_var(new_var);
-                let arg = self.b.use_var(arg_var);
-                let cc = match ir.sense {
-                    Sense::Minimize => FloatCC::LessThan,
-                    Sense::Maximize => FloatCC::GreaterThan,
-                };
-                let ci32 = self.b.ins().iconst(types::I32, ci as i64);
-                let (nb, na) = if maybe_none && !guarded && ci == m.choices.start {
-                    // The first choice, allowed everywhere: it is the best so far.
-                    (q, ci32)
-                } else {
-                    let better = self.b.ins().fcmp(cc, q, best);
-                    let take = if maybe_none {
-                        let none =
-                            self.b
-                                .ins()
-                                .icmp_imm_s(IntCC::Equal, arg, i64::from(NO_CHOICE as i32));
-                        self.b.ins().bor(better, none)
-                    } else {
-                        better
-                    };
-                    (
-                        self.b.ins().select(take, q, best),
-                        self.b.ins().select(take, ci32, arg),
-                    )
-                };
-                if !guarded {
-                    maybe_none = false;
-                }
-                self.b.def_var(new_var, nb);
-                self.b.def_var(arg_var, na);
-                self.b.ins().jump(cnext, &[]);
-                self.b.switch_to_block(cnext);
-            }
-            // Which choice failed is found by the interpreter (see `update_block`).
-            let seen = self.b.use_var(bad_var);
-            let unknown = self.iconst(i64::from(NO_CHOICE));
-            self.b
-                .ins()
-                .brif(seen, fail, &[s.into(), unknown.into()], store, &[]);
+    /// The best of mode `mi`'s choices at state `s`, into the best-value and choice
+    /// variables; then on to `store`, or to `fail` when a choice failed.
+    fn bellman_choices(&mut self, sw: &Sweep, mi: usize, s: Value, vars: &[Value]) {
+        let clean = self.b.ins().iconst(types::I8, 0);
+        self.b.def_var(sw.bad_var, clean);
+        // Until a choice allowed everywhere has been seen, the best may still be "none".
+        let mut maybe_none = true;
+        let mut loaded = LoadedValues::default();
+        for ci in self.ir.modes[mi].choices.clone() {
+            loaded.local.clear();
+            maybe_none = self.bellman_choice(sw, mi, ci, s, vars, maybe_none, &mut loaded);
         }
+        // Which choice failed is found by the interpreter (see `update_block`).
+        let seen = self.b.use_var(sw.bad_var);
+        let unknown = self.iconst(i64::from(NO_CHOICE));
+        self.b
+            .ins()
+            .brif(seen, sw.fail, &[s.into(), unknown.into()], sw.store, &[]);
+    }
 
-        // Store the new value and choice, and track the largest relative change.
-        self.b.switch_to_block(store);
-        let new = self.b.use_var(new_var);
-        let arg = self.b.use_var(arg_var);
+    /// Choice `ci` of mode `mi` at state `s`: when its guard holds, its Q-value replaces the
+    /// best so far when better. `maybe_none` says whether the best may still be "none";
+    /// returned updated.
+    #[allow(clippy::too_many_arguments)]
+    fn bellman_choice(
+        &mut self,
+        sw: &Sweep,
+        mi: usize,
+        ci: usize,
+        s: Value,
+        vars: &[Value],
+        maybe_none: bool,
+        loaded: &mut LoadedValues,
+    ) -> bool {
+        let ir = self.ir;
+        let c = &ir.choices[ci];
+        // A choice allowed everywhere gets no branch, so that the successors and value loads
+        // it shares with other choices are computed once.
+        let guarded = c.guard.kind != GExprKind::Bool(true);
+        let cnext = self.b.create_block();
+        if guarded {
+            let g = self.expr(&c.guard, vars);
+            let cbody = self.b.create_block();
+            self.b.ins().brif(g, cbody, &[], cnext, &[]);
+            self.b.switch_to_block(cbody);
+        }
+        let (q, all_finite) = self.choice_q(sw, mi, c, s, vars, guarded, loaded);
+        self.note_failure(sw, c, q, all_finite);
+        let first_everywhere = maybe_none && !guarded && ci == self.ir.modes[mi].choices.start;
+        self.take_if_better(sw, ci, q, maybe_none, first_everywhere);
+        self.b.ins().jump(cnext, &[]);
+        self.b.switch_to_block(cnext);
+        maybe_none && guarded
+    }
+
+    /// A choice's Q-value, `cost + discount * sum_b p_b * V(succ_b)`, and the i8 that is 1
+    /// when its computed cost and probabilities are finite (and, with dynamic probabilities,
+    /// nonnegative and summing to 1).
+    #[allow(clippy::too_many_arguments)]
+    fn choice_q(
+        &mut self,
+        sw: &Sweep,
+        mi: usize,
+        c: &ChoiceIr,
+        s: Value,
+        vars: &[Value],
+        guarded: bool,
+        loaded: &mut LoadedValues,
+    ) -> (Value, Value) {
+        let cost = self.expr(&c.cost, vars);
+        // Constants are finite (the checker folds them with overflow checks), so only
+        // computed costs and probabilities are tested.
+        let all_finite = if c.cost.constant().is_some() {
+            self.b.ins().iconst(types::I8, 1)
+        } else {
+            self.finite(cost)
+        };
+        let (acc, all_finite) = self.expectation(sw, mi, c, s, vars, guarded, loaded, all_finite);
+        let acc = match acc {
+            Some(a) => a,
+            None => self.fconst(0.0),
+        };
+        // Multiplying by a discount of 1 is exact, so it is left out.
+        let bacc = if c.discount == 1.0 {
+            acc
+        } else {
+            let beta = self.fconst(c.discount);
+            self.b.ins().fmul(beta, acc)
+        };
+        (self.b.ins().fadd(cost, bacc), all_finite)
+    }
+
+    /// The expected successor value `sum_b p_b * V(succ_b)` of a choice (`None` without
+    /// branches) and `all_finite` with its probabilities' checks added.
+    #[allow(clippy::too_many_arguments)]
+    fn expectation(
+        &mut self,
+        sw: &Sweep,
+        mi: usize,
+        c: &ChoiceIr,
+        s: Value,
+        vars: &[Value],
+        guarded: bool,
+        loaded: &mut LoadedValues,
+        mut all_finite: Value,
+    ) -> (Option<Value>, Value) {
+        // The sum starts from its first term (the interpreter sums the same way).
+        let mut acc: Option<Value> = None;
+        let mut psum = self.fconst(0.0);
+        let mut nonneg = self.b.ins().iconst(types::I8, 1);
+        for br in &c.branches {
+            let constant_p = br.probability.constant().map(|v| v.as_f64());
+            let p = self.expr(&br.probability, vars);
+            if constant_p.is_none() {
+                let pf = self.finite(p);
+                all_finite = self.b.ins().band(all_finite, pf);
+            }
+            let v = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
+            let pv = self.b.ins().fmul(p, v);
+            let zero = self.fconst(0.0);
+            // A zero-probability branch contributes nothing (not 0 * inf = NaN).
+            let contrib = if constant_p.is_some_and(|c| c != 0.0) {
+                pv
+            } else {
+                let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
+                self.b.ins().select(pz, zero, pv)
+            };
+            acc = Some(match acc {
+                Some(a) => self.b.ins().fadd(a, contrib),
+                None => contrib,
+            });
+            if c.dynamic_probabilities {
+                psum = self.b.ins().fadd(psum, p);
+                let ge = self.b.ins().fcmp(FloatCC::GreaterThanOrEqual, p, zero);
+                nonneg = self.b.ins().band(nonneg, ge);
+            }
+        }
+        if c.dynamic_probabilities {
+            let one = self.fconst(1.0);
+            let d = self.b.ins().fsub(psum, one);
+            let d = self.b.ins().fabs(d);
+            let tol = self.fconst(1e-9);
+            let close = self.b.ins().fcmp(FloatCC::LessThanOrEqual, d, tol);
+            all_finite = self.b.ins().band(all_finite, close);
+            all_finite = self.b.ins().band(all_finite, nonneg);
+        }
+        (acc, all_finite)
+    }
+
+    /// The value of a branch's successor, loaded once per state and successor: the same
+    /// successor under several choices is computed and loaded once (nothing is stored while
+    /// a state's choices are evaluated). A value made inside a guarded choice is reused only
+    /// within that choice, where its block dominates the use.
+    #[allow(clippy::too_many_arguments)]
+    fn branch_value(
+        &mut self,
+        sw: &Sweep,
+        mi: usize,
+        br: &BranchIr,
+        s: Value,
+        vars: &[Value],
+        guarded: bool,
+        loaded: &mut LoadedValues,
+    ) -> Value {
+        let key = successor_key(&self.ir.names, br);
+        if let Some(v) = loaded.get(&key) {
+            return v;
+        }
+        let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, vars)).collect();
+        let succ = self.successor(s, mi, br.to_mode, vars, &br.updates, &new);
+        let addr = self.successor_value_addr(sw, succ);
+        let v = self
+            .b
+            .ins()
+            .load(types::F64, MemFlagsData::trusted(), addr, 0);
+        if guarded {
+            loaded.local.insert(key, v);
+        } else {
+            loaded.shared.insert(key, v);
+        }
+        v
+    }
+
+    /// The address of successor `succ`'s value: inside this block from `values` when in
+    /// place, else from `read`.
+    fn successor_value_addr(&mut self, sw: &Sweep, succ: Value) -> Value {
+        let local = self.b.ins().isub(succ, sw.first);
+        let use_local = self.b.ins().icmp(IntCC::UnsignedLessThan, local, sw.gs_len);
+        let base = self.b.ins().select(use_local, sw.values_base, sw.read);
+        let off = self.b.ins().ishl_imm_u(succ, 3);
+        self.b.ins().iadd(base, off)
+    }
+
+    /// Remembers a failure of a choice (a NaN Q-value, or `all_finite` 0) in the failure
+    /// variable.
+    fn note_failure(&mut self, sw: &Sweep, c: &ChoiceIr, q: Value, all_finite: Value) {
+        // A failure is remembered and reported after the last choice, so that the choices
+        // need no branches between them. With a constant cost and constant probabilities
+        // nothing can fail: constants are finite, and the values read are never NaN nor
+        // infinite of the wrong sign (the runtime checks every value it stores), so the
+        // Q-value cannot be NaN.
+        let constant_choice = c.cost.constant().is_some()
+            && c.branches
+                .iter()
+                .all(|b| b.probability.constant().is_some());
+        if !constant_choice {
+            let is_nan = self.b.ins().fcmp(FloatCC::Unordered, q, q);
+            let okv = self.b.ins().bxor_imm_u(all_finite, 1);
+            let bad = self.b.ins().bor(is_nan, okv);
+            let seen = self.b.use_var(sw.bad_var);
+            let seen = self.b.ins().bor(seen, bad);
+            self.b.def_var(sw.bad_var, seen);
+        }
+    }
+
+    /// Makes choice `ci` with Q-value `q` the best so far when it is better (or the best is
+    /// still "none", when `maybe_none`); `first_everywhere`: it is the mode's first choice and
+    /// allowed everywhere, so it is the best so far.
+    fn take_if_better(
+        &mut self,
+        sw: &Sweep,
+        ci: usize,
+        q: Value,
+        maybe_none: bool,
+        first_everywhere: bool,
+    ) {
+        let best = self.b.use_var(sw.new_var);
+        let arg = self.b.use_var(sw.arg_var);
+        let cc = match self.ir.sense {
+            Sense::Minimize => FloatCC::LessThan,
+            Sense::Maximize => FloatCC::GreaterThan,
+        };
+        let ci32 = self.b.ins().iconst(types::I32, ci as i64);
+        let (nb, na) = if first_everywhere {
+            (q, ci32)
+        } else {
+            let better = self.b.ins().fcmp(cc, q, best);
+            let take = if maybe_none {
+                let none = self
+                    .b
+                    .ins()
+                    .icmp_imm_s(IntCC::Equal, arg, i64::from(NO_CHOICE as i32));
+                self.b.ins().bor(better, none)
+            } else {
+                better
+            };
+            (
+                self.b.ins().select(take, q, best),
+                self.b.ins().select(take, ci32, arg),
+            )
+        };
+        self.b.def_var(sw.new_var, nb);
+        self.b.def_var(sw.arg_var, na);
+    }
+
+    /// The `store` block: stores the state's new value and choice (at offset `idx` of the
+    /// block), tracks the largest relative change, counts the state (`k` states before it)
+    /// and steps the odometer; then back to `head`.
+    fn bellman_store(&mut self, sw: &Sweep, idx: Value, k: Value) {
+        let mem = MemFlagsData::trusted();
+        self.b.switch_to_block(sw.store);
+        let new = self.b.use_var(sw.new_var);
+        let arg = self.b.use_var(sw.arg_var);
         let off = self.b.ins().imul_imm_s(idx, 8);
-        let vaddr = self.b.ins().iadd(values, off);
+        let vaddr = self.b.ins().iadd(sw.values, off);
         let old = self.b.ins().load(types::F64, mem, vaddr, 0);
         self.b.ins().store(mem, new, vaddr, 0);
         let poff = self.b.ins().imul_imm_s(idx, 4);
-        let paddr = self.b.ins().iadd(policy, poff);
+        let paddr = self.b.ins().iadd(sw.policy, poff);
         self.b.ins().store(mem, arg, paddr, 0);
+        let change = self.relative_change(new, old);
+        let maxc = self.b.use_var(sw.maxc_var);
+        let bigger = self.b.ins().fcmp(FloatCC::GreaterThan, change, maxc);
+        let m2 = self.b.ins().select(bigger, change, maxc);
+        self.b.def_var(sw.maxc_var, m2);
+        let k1 = self.b.ins().iadd_imm_s(k, 1);
+        self.b.def_var(sw.k_var, k1);
+        self.advance(
+            sw.forward,
+            sw.inner_forward,
+            sw.rows,
+            sw.s_var,
+            sw.mode_var,
+            &sw.axis_vars,
+        );
+        self.b.ins().jump(sw.head, &[]);
+    }
+
+    /// `|new - old| / max(|new|, 1)`: 0 when they are equal, infinite when it is NaN.
+    fn relative_change(&mut self, new: Value, old: Value) -> Value {
         let diff = self.b.ins().fsub(new, old);
         let diff = self.b.ins().fabs(diff);
         let an = self.b.ins().fabs(new);
@@ -974,28 +1230,23 @@ impl<'a> Gen<'a> {
         let rel = self.b.ins().select(rel_nan, inf, rel);
         let same = self.b.ins().fcmp(FloatCC::Equal, new, old);
         let zero = self.fconst(0.0);
-        let change = self.b.ins().select(same, zero, rel);
-        let maxc = self.b.use_var(maxc_var);
-        let bigger = self.b.ins().fcmp(FloatCC::GreaterThan, change, maxc);
-        let m2 = self.b.ins().select(bigger, change, maxc);
-        self.b.def_var(maxc_var, m2);
-        let k1 = self.b.ins().iadd_imm_s(k, 1);
-        self.b.def_var(k_var, k1);
-        self.advance(forward, inner_forward, rows, s_var, mode_var, &axis_vars);
-        self.b.ins().jump(head, &[]);
+        self.b.ins().select(same, zero, rel)
+    }
 
-        self.b.switch_to_block(exit);
-        let m = self.b.use_var(maxc_var);
+    /// The `exit` block (returns the largest relative change) and the `fail` block (writes
+    /// the failing state and choice to `err` and returns NaN).
+    fn bellman_exits(&mut self, sw: &Sweep) {
+        let mem = MemFlagsData::trusted();
+        self.b.switch_to_block(sw.exit);
+        let m = self.b.use_var(sw.maxc_var);
         self.b.ins().return_(&[m]);
 
-        self.b.switch_to_block(fail);
-        let fp = self.b.block_params(fail).to_vec();
-        self.b.ins().store(mem, fp[0], err, 0);
-        self.b.ins().store(mem, fp[1], err, 8);
+        self.b.switch_to_block(sw.fail);
+        let fp = self.b.block_params(sw.fail).to_vec();
+        self.b.ins().store(mem, fp[0], sw.err, 0);
+        self.b.ins().store(mem, fp[1], sw.err, 8);
         let nan = self.fconst(f64::NAN);
         self.b.ins().return_(&[nan]);
-
-        self.b.seal_all_blocks();
     }
 
     /// `until(behavior, state, blocked, jumped, steps, time) -> 1 or 0`: whether behavior
@@ -1049,7 +1300,6 @@ impl<'a> Gen<'a> {
         self.b.switch_to_block(entry);
         let params = self.b.block_params(entry).to_vec();
         let (s, choice) = (params[0], params[1]);
-        let mem = MemFlagsData::trusted();
         let not_allowed = self.b.create_block();
         let failed = self.b.create_block();
         let (mode, vars) = self.decode(s);
@@ -1080,61 +1330,7 @@ impl<'a> Gen<'a> {
                 let is_c = self.b.ins().icmp_imm_s(IntCC::Equal, choice, ci as i64);
                 self.b.ins().brif(is_c, this, &[], other, &[]);
                 self.b.switch_to_block(this);
-                let g = self.expr(&c.guard, &vars);
-                let allowed = self.b.create_block();
-                self.b.ins().brif(g, allowed, &[], not_allowed, &[]);
-                self.b.switch_to_block(allowed);
-                let cost = self.expr(&c.cost, &vars);
-                let mut ok = self.finite(cost);
-                let mut acc = self.fconst(0.0);
-                let mut chosen = s;
-                let mut chosen_blocked = self.b.ins().iconst(types::I8, 0);
-                let mut have = self.b.ins().iconst(types::I8, 0);
-                for (bi, br) in c.branches.iter().enumerate() {
-                    let p = self.expr(&br.probability, &vars);
-                    let pf = self.finite(p);
-                    ok = self.b.ins().band(ok, pf);
-                    let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, &vars)).collect();
-                    let (succ, blocked) =
-                        self.successor_and_blocked(s, mi, br.to_mode, &vars, &br.updates, &new);
-                    if sample {
-                        // take = p > 0 && (nothing chosen yet || acc <= u)
-                        let zero = self.fconst(0.0);
-                        let positive = self.b.ins().fcmp(FloatCC::GreaterThan, p, zero);
-                        let below = self.b.ins().fcmp(FloatCC::LessThanOrEqual, acc, params[2]);
-                        let none = self.b.ins().bxor_imm_u(have, 1);
-                        let either = self.b.ins().bor(none, below);
-                        let take = self.b.ins().band(positive, either);
-                        chosen = self.b.ins().select(take, succ, chosen);
-                        chosen_blocked = self.b.ins().select(take, blocked, chosen_blocked);
-                        have = self.b.ins().bor(have, take);
-                        acc = self.b.ins().fadd(acc, p);
-                    } else {
-                        let (out_idx, out_p, out_blocked) = (params[2], params[3], params[5]);
-                        self.b.ins().store(mem, blocked, out_blocked, bi as i32);
-                        self.b.ins().store(mem, succ, out_idx, (bi * 8) as i32);
-                        self.b.ins().store(mem, p, out_p, (bi * 8) as i32);
-                    }
-                }
-                let beta = self.fconst(c.discount);
-                let result = if sample {
-                    let out = params[3];
-                    self.b.ins().store(mem, chosen, out, 0);
-                    self.b.ins().store(mem, cost, out, 8);
-                    self.b.ins().store(mem, beta, out, 16);
-                    let b64 = self.b.ins().uextend(types::I64, chosen_blocked);
-                    self.b.ins().store(mem, b64, out, 24);
-                    self.iconst(0)
-                } else {
-                    let out_step = params[4];
-                    self.b.ins().store(mem, cost, out_step, 0);
-                    self.b.ins().store(mem, beta, out_step, 8);
-                    self.iconst(c.branches.len() as i64)
-                };
-                let done = self.b.create_block();
-                self.b.ins().brif(ok, done, &[], failed, &[]);
-                self.b.switch_to_block(done);
-                self.b.ins().return_(&[result]);
+                self.successors_of_choice(sample, &params, mi, c, &vars, [not_allowed, failed]);
                 self.b.switch_to_block(other);
             }
             self.b.ins().jump(not_allowed, &[]);
@@ -1148,6 +1344,79 @@ impl<'a> Gen<'a> {
         let m2 = self.iconst(-2);
         self.b.ins().return_(&[m2]);
         self.b.seal_all_blocks();
+    }
+
+    /// The code of choice `c` (of mode `mi`) in the successor function or the sampler (see
+    /// [`Gen::successors`], whose parameters are `params`): its guard, then every branch's
+    /// successor written out, or the sampled one; it returns, or goes to `not_allowed` or
+    /// `failed` (`exits`).
+    fn successors_of_choice(
+        &mut self,
+        sample: bool,
+        params: &[Value],
+        mi: usize,
+        c: &ChoiceIr,
+        vars: &[Value],
+        exits: [Block; 2],
+    ) {
+        let [not_allowed, failed] = exits;
+        let s = params[0];
+        let mem = MemFlagsData::trusted();
+        let g = self.expr(&c.guard, vars);
+        let allowed = self.b.create_block();
+        self.b.ins().brif(g, allowed, &[], not_allowed, &[]);
+        self.b.switch_to_block(allowed);
+        let cost = self.expr(&c.cost, vars);
+        let mut ok = self.finite(cost);
+        let mut acc = self.fconst(0.0);
+        let mut chosen = s;
+        let mut chosen_blocked = self.b.ins().iconst(types::I8, 0);
+        let mut have = self.b.ins().iconst(types::I8, 0);
+        for (bi, br) in c.branches.iter().enumerate() {
+            let p = self.expr(&br.probability, vars);
+            let pf = self.finite(p);
+            ok = self.b.ins().band(ok, pf);
+            let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, vars)).collect();
+            let (succ, blocked) =
+                self.successor_and_blocked(s, mi, br.to_mode, vars, &br.updates, &new);
+            if sample {
+                // take = p > 0 && (nothing chosen yet || acc <= u)
+                let zero = self.fconst(0.0);
+                let positive = self.b.ins().fcmp(FloatCC::GreaterThan, p, zero);
+                let below = self.b.ins().fcmp(FloatCC::LessThanOrEqual, acc, params[2]);
+                let none = self.b.ins().bxor_imm_u(have, 1);
+                let either = self.b.ins().bor(none, below);
+                let take = self.b.ins().band(positive, either);
+                chosen = self.b.ins().select(take, succ, chosen);
+                chosen_blocked = self.b.ins().select(take, blocked, chosen_blocked);
+                have = self.b.ins().bor(have, take);
+                acc = self.b.ins().fadd(acc, p);
+            } else {
+                let (out_idx, out_p, out_blocked) = (params[2], params[3], params[5]);
+                self.b.ins().store(mem, blocked, out_blocked, bi as i32);
+                self.b.ins().store(mem, succ, out_idx, (bi * 8) as i32);
+                self.b.ins().store(mem, p, out_p, (bi * 8) as i32);
+            }
+        }
+        let beta = self.fconst(c.discount);
+        let result = if sample {
+            let out = params[3];
+            self.b.ins().store(mem, chosen, out, 0);
+            self.b.ins().store(mem, cost, out, 8);
+            self.b.ins().store(mem, beta, out, 16);
+            let b64 = self.b.ins().uextend(types::I64, chosen_blocked);
+            self.b.ins().store(mem, b64, out, 24);
+            self.iconst(0)
+        } else {
+            let out_step = params[4];
+            self.b.ins().store(mem, cost, out_step, 0);
+            self.b.ins().store(mem, beta, out_step, 8);
+            self.iconst(c.branches.len() as i64)
+        };
+        let done = self.b.create_block();
+        self.b.ins().brif(ok, done, &[], failed, &[]);
+        self.b.switch_to_block(done);
+        self.b.ins().return_(&[result]);
     }
 }
 
