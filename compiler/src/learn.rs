@@ -146,6 +146,8 @@ struct Learner<'a> {
     allowed_start: Vec<usize>,
     terminal: Vec<Option<f64>>,
     rng: Xoshiro256PlusPlus,
+    /// TD(0)'s learned values `V` (unused by the other algorithms).
+    v: Vec<f64>,
 }
 
 impl Learner<'_> {
@@ -347,6 +349,37 @@ pub fn learn(
     policy: &[u32],
     opts: &LearnOptions,
 ) -> Result<Learned, LearnError> {
+    check_setup(ir, starts, opts)?;
+    let mut l = Learner::new(sim, ir, opts)?;
+    let mut curve = Vec::with_capacity(opts.episodes.min(1 << 22) as usize);
+    let mut total_steps = 0u64;
+    for episode in 1..=opts.episodes {
+        let (ret, steps) = l.episode(episode, starts, policy)?;
+        total_steps += steps;
+        let (rms_error, max_error) = if opts.record_errors {
+            l.curve_errors(reference)
+        } else {
+            (f64::NAN, f64::NAN)
+        };
+        curve.push(EpisodeRecord {
+            episode,
+            rms_error,
+            max_error,
+            ret,
+            steps,
+        });
+    }
+    Ok(Learned {
+        values: l.learned_values(),
+        policy: l.learned_policy(policy),
+        curve,
+        steps: total_steps,
+    })
+}
+
+/// Refuses an algorithm that does not fit the choice set, a model without start states and
+/// options out of range.
+fn check_setup(ir: &KernelIr, starts: &[usize], opts: &LearnOptions) -> Result<(), LearnError> {
     let with_behaviors = !ir.behaviors.is_empty();
     match opts.algorithm {
         Algorithm::SmdpQ | Algorithm::IntraOption if !with_behaviors => {
@@ -367,13 +400,30 @@ pub fn learn(
             "alpha must be a positive number and epsilon in [0, 1]".into(),
         ));
     }
-    let n = sim.num_states();
-    let prims = if ir.primitives { sim.num_choices() } else { 0 };
-    let k = prims + ir.behaviors.len();
+    Ok(())
+}
+
+/// Every state's terminal value and allowed choices (see [`allowed_choices`]).
+struct ChoiceSets {
+    /// The terminal value of every state (`None` off the targets).
+    terminal: Vec<Option<f64>>,
+    /// Allowed choices of state `s`: `allowed[allowed_start[s]..allowed_start[s + 1]]`.
+    allowed: Vec<u32>,
+    allowed_start: Vec<usize>,
+}
+
+/// Every state's terminal value and allowed choices: none at a target; else the primitive
+/// choices (`prims` of them) whose successors exist, then the behaviors whose guard holds
+/// and whose first step is allowed, where the state exists.
+fn allowed_choices(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    prims: usize,
+) -> Result<ChoiceSets, ModelError> {
     let mut buf = Vec::new();
     let mut allowed = Vec::new();
     let mut allowed_start = vec![0usize];
-    let mut terminal = vec![None; n];
+    let mut terminal = vec![None; sim.num_states()];
     for (s, term) in terminal.iter_mut().enumerate() {
         *term = sim.terminal(s);
         if term.is_some() {
@@ -398,38 +448,69 @@ pub fn learn(
         }
         allowed_start.push(allowed.len());
     }
-    let sense = if sim.objective() == Objective::Maximize {
-        1.0
-    } else {
-        -1.0
-    };
-    let mut l = Learner {
-        sim,
-        ir,
-        opts,
-        prims,
-        k,
-        sense,
-        q: vec![0.0; n * k],
-        visits: vec![0; n * k],
+    Ok(ChoiceSets {
+        terminal,
         allowed,
         allowed_start,
-        terminal,
-        rng: Xoshiro256PlusPlus::seed_from_u64(opts.seed),
-    };
-    // TD(0) learns V, kept in the first column of `q`.
-    let mut v = vec![0.0; n];
-    let mut curve = Vec::with_capacity(opts.episodes.min(1 << 22) as usize);
-    let mut total_steps = 0u64;
-    for episode in 1..=opts.episodes {
+    })
+}
+
+impl<'a> Learner<'a> {
+    /// A learner at the start: every value 0, the allowed choices found, the sampler seeded.
+    fn new(
+        sim: &'a dyn Stepper,
+        ir: &'a KernelIr,
+        opts: &'a LearnOptions,
+    ) -> Result<Learner<'a>, LearnError> {
+        let n = sim.num_states();
+        let prims = if ir.primitives { sim.num_choices() } else { 0 };
+        let k = prims + ir.behaviors.len();
+        let ChoiceSets {
+            terminal,
+            allowed,
+            allowed_start,
+        } = allowed_choices(sim, ir, prims)?;
+        let sense = if sim.objective() == Objective::Maximize {
+            1.0
+        } else {
+            -1.0
+        };
+        Ok(Learner {
+            sim,
+            ir,
+            opts,
+            prims,
+            k,
+            sense,
+            q: vec![0.0; n * k],
+            visits: vec![0; n * k],
+            allowed,
+            allowed_start,
+            terminal,
+            rng: Xoshiro256PlusPlus::seed_from_u64(opts.seed),
+            v: vec![0.0; n],
+        })
+    }
+}
+
+impl Learner<'_> {
+    /// Runs episode `episode` (from 1) from a sampled start: (its discounted return, terminal
+    /// term included, and its primitive steps).
+    fn episode(
+        &mut self,
+        episode: u64,
+        starts: &[usize],
+        policy: &[u32],
+    ) -> Result<(f64, u64), LearnError> {
+        let opts = self.opts;
         let epsilon = opts.epsilon / (1.0 + opts.epsilon_decay * (episode - 1) as f64);
-        let mut s = starts[l.rng.random_range(0..starts.len())];
+        let mut s = starts[self.rng.random_range(0..starts.len())];
         let (mut ret, mut disc, mut steps) = (0.0, 1.0, 0u64);
         let mut c = match opts.algorithm {
             Algorithm::Td0 => policy[s],
-            _ => l.choose(s, epsilon),
+            _ => self.choose(s, epsilon),
         };
-        while l.terminal[s].is_none() && steps < opts.max_steps && c != NO_CHOICE {
+        while self.terminal[s].is_none() && steps < opts.max_steps && c != NO_CHOICE {
             let intra = opts.algorithm == Algorithm::IntraOption;
             let mut on_step = |l: &mut Learner,
                                from: usize,
@@ -442,123 +523,174 @@ pub fn learn(
                 if !intra {
                     return Ok(());
                 }
-                // Every behavior that would have taken the same step learns from it (a
-                // `repeat` of the action taken; a `hold` behavior's steps are its own).
-                let (mode, _) = l.ir.layout.decode(from as u64);
-                for b in 0..l.ir.behaviors.len() {
-                    let o = (l.prims + b) as u32;
-                    if !l.ir.behaviors[b].steps[mode].contains(&(a as usize))
-                        || !l.is_allowed(from, o)
-                    {
-                        continue;
-                    }
-                    let ends = l.behavior_ends(b, a, to, blocked, 1)?;
-                    let cont = if ends || !l.is_allowed(to, o) {
-                        l.value(to)
-                    } else {
-                        l.q[to * l.k + o as usize]
-                    };
-                    l.update(from, o, r + d * cont, episode)?;
-                }
-                if (a as usize) < l.prims && l.is_allowed(from, a) {
-                    let target = r + d * l.value(to);
-                    l.update(from, a, target, episode)?;
-                }
-                Ok(())
+                l.intra_option_step(episode, from, a, r, d, to, blocked)
             };
-            let out = l.execute(s, c, &mut on_step)?;
+            let out = self.execute(s, c, &mut on_step)?;
             ret += disc * out.reward;
             disc *= out.discount;
             steps += out.steps;
-            let t = out.next;
-            let next_c = match opts.algorithm {
-                Algorithm::Td0 => {
-                    let target = out.reward + out.discount * l.terminal[t].unwrap_or(v[t]);
-                    let a = l.rate(s, 0);
-                    v[s] += a * (target - v[s]);
-                    if v[s].is_nan() || v[s].abs() >= LEARN_LIMIT {
-                        return Err(LearnError::Diverged(format!(
-                            "learning diverged in episode {episode}: the value at {} reached {:e}; lower --alpha",
-                            ir.layout.state_name(s as u64),
-                            v[s]
-                        )));
-                    }
-                    if l.terminal[t].is_some() {
-                        NO_CHOICE
-                    } else {
-                        policy[t]
-                    }
-                }
-                Algorithm::Sarsa => {
-                    let next = if l.terminal[t].is_some() {
-                        NO_CHOICE
-                    } else {
-                        l.choose(t, epsilon)
-                    };
-                    let q_next = match (l.terminal[t], next) {
-                        (Some(term), _) => term,
-                        (None, NO_CHOICE) => 0.0,
-                        (None, a) => l.q[t * l.k + a as usize],
-                    };
-                    l.update(s, c, out.reward + out.discount * q_next, episode)?;
-                    next
-                }
-                Algorithm::IntraOption => {
-                    if l.terminal[t].is_some() {
-                        NO_CHOICE
-                    } else {
-                        l.choose(t, epsilon)
-                    }
-                }
-                Algorithm::QLearning | Algorithm::SmdpQ => {
-                    // The greedy choice at `t` serves both the target and the next choice
-                    // (recomputed only when the update touched `t` itself).
-                    let (v_t, g) = match l.terminal[t] {
-                        Some(term) => (term, NO_CHOICE),
-                        None => match l.greedy(t) {
-                            NO_CHOICE => (0.0, NO_CHOICE),
-                            g => (l.q[t * l.k + g as usize], g),
-                        },
-                    };
-                    l.update(s, c, out.reward + out.discount * v_t, episode)?;
-                    if l.terminal[t].is_some() {
-                        NO_CHOICE
-                    } else {
-                        let g = if s == t { l.greedy(t) } else { g };
-                        l.choose_given(t, epsilon, g)
-                    }
-                }
-            };
-            s = t;
+            let next_c = self.learn_from(episode, epsilon, s, c, &out, policy)?;
+            s = out.next;
             c = next_c;
         }
-        if let Some(term) = l.terminal[s] {
+        if let Some(term) = self.terminal[s] {
             ret += disc * term;
         }
-        total_steps += steps;
-        let learned = |l: &Learner, s: usize| {
-            if opts.algorithm == Algorithm::Td0 {
-                l.terminal[s].unwrap_or(v[s])
-            } else {
-                l.value(s)
-            }
-        };
-        if !opts.record_errors {
-            curve.push(EpisodeRecord {
-                episode,
-                rms_error: f64::NAN,
-                max_error: f64::NAN,
-                ret,
-                steps,
-            });
-            continue;
-        }
-        let (mut sum, mut count, mut max) = (0.0, 0usize, 0.0f64);
-        for (s, &planned) in reference.iter().enumerate() {
-            if l.terminal[s].is_some() || l.allowed(s).is_empty() || !planned.is_finite() {
+        Ok((ret, steps))
+    }
+
+    /// The intra-option updates of one primitive step (from, primitive action `a`, reward,
+    /// discount, to, blocked): every behavior that would have taken the same step learns from
+    /// it (a `repeat` of the action taken; a `hold` behavior's steps are its own), and so does
+    /// the action itself.
+    #[allow(clippy::too_many_arguments)]
+    fn intra_option_step(
+        &mut self,
+        episode: u64,
+        from: usize,
+        a: u32,
+        r: f64,
+        d: f64,
+        to: usize,
+        blocked: bool,
+    ) -> Result<(), LearnError> {
+        let (mode, _) = self.ir.layout.decode(from as u64);
+        for b in 0..self.ir.behaviors.len() {
+            let o = (self.prims + b) as u32;
+            if !self.ir.behaviors[b].steps[mode].contains(&(a as usize))
+                || !self.is_allowed(from, o)
+            {
                 continue;
             }
-            let e = (learned(&l, s) - planned).abs() / planned.abs().max(1.0);
+            let ends = self.behavior_ends(b, a, to, blocked, 1)?;
+            let cont = if ends || !self.is_allowed(to, o) {
+                self.value(to)
+            } else {
+                self.q[to * self.k + o as usize]
+            };
+            self.update(from, o, r + d * cont, episode)?;
+        }
+        if (a as usize) < self.prims && self.is_allowed(from, a) {
+            let target = r + d * self.value(to);
+            self.update(from, a, target, episode)?;
+        }
+        Ok(())
+    }
+
+    /// The algorithm's update after choice `c` at `s` produced `out`, and the next choice
+    /// (NO_CHOICE at a target).
+    fn learn_from(
+        &mut self,
+        episode: u64,
+        epsilon: f64,
+        s: usize,
+        c: u32,
+        out: &Outcome,
+        policy: &[u32],
+    ) -> Result<u32, LearnError> {
+        let t = out.next;
+        Ok(match self.opts.algorithm {
+            Algorithm::Td0 => {
+                self.td0_update(episode, s, out)?;
+                if self.terminal[t].is_some() {
+                    NO_CHOICE
+                } else {
+                    policy[t]
+                }
+            }
+            Algorithm::Sarsa => {
+                let next = if self.terminal[t].is_some() {
+                    NO_CHOICE
+                } else {
+                    self.choose(t, epsilon)
+                };
+                let q_next = match (self.terminal[t], next) {
+                    (Some(term), _) => term,
+                    (None, NO_CHOICE) => 0.0,
+                    (None, a) => self.q[t * self.k + a as usize],
+                };
+                self.update(s, c, out.reward + out.discount * q_next, episode)?;
+                next
+            }
+            Algorithm::IntraOption => {
+                if self.terminal[t].is_some() {
+                    NO_CHOICE
+                } else {
+                    self.choose(t, epsilon)
+                }
+            }
+            Algorithm::QLearning | Algorithm::SmdpQ => {
+                self.q_learning_update(episode, epsilon, s, c, out)?
+            }
+        })
+    }
+
+    /// TD(0): moves `V(s)` towards the outcome's reward plus the discounted value where it
+    /// ends.
+    fn td0_update(&mut self, episode: u64, s: usize, out: &Outcome) -> Result<(), LearnError> {
+        let t = out.next;
+        let target = out.reward + out.discount * self.terminal[t].unwrap_or(self.v[t]);
+        let a = self.rate(s, 0);
+        self.v[s] += a * (target - self.v[s]);
+        if self.v[s].is_nan() || self.v[s].abs() >= LEARN_LIMIT {
+            return Err(LearnError::Diverged(format!(
+                "learning diverged in episode {episode}: the value at {} reached {:e}; lower --alpha",
+                self.ir.layout.state_name(s as u64),
+                self.v[s]
+            )));
+        }
+        Ok(())
+    }
+
+    /// Q-learning (SMDP Q-learning over behaviors): moves `Q(s, c)` towards the outcome's
+    /// reward plus the discounted greedy value where it ends; returns the next choice.
+    fn q_learning_update(
+        &mut self,
+        episode: u64,
+        epsilon: f64,
+        s: usize,
+        c: u32,
+        out: &Outcome,
+    ) -> Result<u32, LearnError> {
+        let t = out.next;
+        // The greedy choice at `t` serves both the target and the next choice (recomputed
+        // only when the update touched `t` itself).
+        let (v_t, g) = match self.terminal[t] {
+            Some(term) => (term, NO_CHOICE),
+            None => match self.greedy(t) {
+                NO_CHOICE => (0.0, NO_CHOICE),
+                g => (self.q[t * self.k + g as usize], g),
+            },
+        };
+        self.update(s, c, out.reward + out.discount * v_t, episode)?;
+        Ok(if self.terminal[t].is_some() {
+            NO_CHOICE
+        } else {
+            let g = if s == t { self.greedy(t) } else { g };
+            self.choose_given(t, epsilon, g)
+        })
+    }
+
+    /// The learned value of `s`: `V(s)` under TD(0), else `best_c Q(s, c)`; the terminal
+    /// value at a target.
+    fn learned(&self, s: usize) -> f64 {
+        if self.opts.algorithm == Algorithm::Td0 {
+            self.terminal[s].unwrap_or(self.v[s])
+        } else {
+            self.value(s)
+        }
+    }
+
+    /// The errors of the learning curve: (root-mean-square, largest) relative error against
+    /// the planned values `reference`, over the existing non-target states whose planned
+    /// value is finite.
+    fn curve_errors(&self, reference: &[f64]) -> (f64, f64) {
+        let (mut sum, mut count, mut max) = (0.0, 0usize, 0.0f64);
+        for (s, &planned) in reference.iter().enumerate() {
+            if self.terminal[s].is_some() || self.allowed(s).is_empty() || !planned.is_finite() {
+                continue;
+            }
+            let e = (self.learned(s) - planned).abs() / planned.abs().max(1.0);
             sum += e * e;
             count += 1;
             max = max.max(e);
@@ -568,33 +700,30 @@ pub fn learn(
         } else {
             (sum / count as f64).sqrt()
         };
-        curve.push(EpisodeRecord {
-            episode,
-            rms_error: rms,
-            max_error: max,
-            ret,
-            steps,
-        });
+        (rms, max)
     }
-    let values: Vec<f64> = (0..n)
-        .map(|s| match (l.terminal[s], opts.algorithm) {
-            (Some(t), _) => t,
-            (None, Algorithm::Td0) => v[s],
-            (None, _) if l.allowed(s).is_empty() => sim.objective().infeasible(),
-            (None, _) => l.value(s),
-        })
-        .collect();
-    let greedy: Vec<u32> = (0..n)
-        .map(|s| match (l.terminal[s], opts.algorithm) {
-            (Some(_), _) => NO_CHOICE,
-            (None, Algorithm::Td0) => policy[s],
-            (None, _) => l.greedy(s),
-        })
-        .collect();
-    Ok(Learned {
-        values,
-        policy: greedy,
-        curve,
-        steps: total_steps,
-    })
+
+    /// The learned value of every state (infeasible where nothing is allowed, except under
+    /// TD(0)).
+    fn learned_values(&self) -> Vec<f64> {
+        (0..self.terminal.len())
+            .map(|s| match (self.terminal[s], self.opts.algorithm) {
+                (Some(t), _) => t,
+                (None, Algorithm::Td0) => self.v[s],
+                (None, _) if self.allowed(s).is_empty() => self.sim.objective().infeasible(),
+                (None, _) => self.value(s),
+            })
+            .collect()
+    }
+
+    /// The greedy choice of every state (the evaluated `policy` under TD(0)).
+    fn learned_policy(&self, policy: &[u32]) -> Vec<u32> {
+        (0..self.terminal.len())
+            .map(|s| match (self.terminal[s], self.opts.algorithm) {
+                (Some(_), _) => NO_CHOICE,
+                (None, Algorithm::Td0) => policy[s],
+                (None, _) => self.greedy(s),
+            })
+            .collect()
+    }
 }
