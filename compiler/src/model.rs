@@ -462,10 +462,29 @@ fn print_update(m: &Model, var: usize, u: &Update) -> String {
 /// Prints the checked model: every declaration resolved, typed and folded.
 pub fn print_model(m: &Model) -> String {
     let mut o = String::new();
-    let word = match m.sense {
+    print_header(&mut o, m);
+    print_variables(&mut o, m);
+    print_sets(&mut o, m);
+    for (mi, mode) in m.modes.iter().enumerate() {
+        print_mode(&mut o, m, mi, mode);
+    }
+    for b in &m.behaviors {
+        print_behavior(&mut o, m, b);
+    }
+    print_settings(&mut o, m);
+    o
+}
+
+/// The word of the model's running and instant terms: `cost`, or `reward` under maximize.
+fn objective_word(m: &Model) -> &'static str {
+    match m.sense {
         Sense::Minimize => "cost",
         Sense::Maximize => "reward",
-    };
+    }
+}
+
+/// The `system`, `objective`, `discount` and `const` lines.
+fn print_header(o: &mut String, m: &Model) {
     let _ = writeln!(o, "system {}", m.name);
     let sense = match m.sense {
         Sense::Minimize => "minimize cost",
@@ -484,6 +503,10 @@ pub fn print_model(m: &Model) -> String {
     for (n, v) in &m.consts {
         let _ = writeln!(o, "const {n} = {} : {}", v.show(), v.ty().name());
     }
+}
+
+/// The `state` and `control` lines, numbered.
+fn print_variables(o: &mut String, m: &Model) {
     for (i, s) in m.states.iter().enumerate() {
         match s.domain {
             Domain::Real { lo, hi, points } => {
@@ -517,6 +540,10 @@ pub fn print_model(m: &Model) -> String {
             }
         }
     }
+}
+
+/// The `target`, `start` and `forbid` lines.
+fn print_sets(o: &mut String, m: &Model) {
     for t in &m.targets {
         let term = t
             .terminal
@@ -535,99 +562,112 @@ pub fn print_model(m: &Model) -> String {
     for f in &m.forbids {
         let _ = writeln!(o, "forbid {}", print_texpr(m, f));
     }
-    for (mi, mode) in m.modes.iter().enumerate() {
-        let _ = writeln!(o, "mode #{mi} {}", mode.name);
-        if let Some(inv) = &mode.invariant {
-            let _ = writeln!(o, "  invariant {}", print_texpr(m, inv));
-        }
-        for (v, e) in &mode.flow {
-            let _ = writeln!(o, "  flow {}' = {}", m.states[*v].name, typed(m, e));
-        }
-        if let Some(r) = &mode.running {
-            let _ = writeln!(o, "  running {word} {}", typed(m, r));
-        }
-        for (ai, a) in mode.actions.iter().enumerate() {
-            let g = a
-                .guard
-                .as_ref()
-                .map(|g| format!(" when {}", print_texpr(m, g)))
-                .unwrap_or_default();
-            let c = a
-                .cost
-                .as_ref()
-                .map(|c| format!(" {word} {}", typed(m, c)))
-                .unwrap_or_default();
-            let _ = writeln!(o, "  action #{ai} {}{g}{c}", a.name);
-            for b in &a.branches {
-                let ups: Vec<String> = b
-                    .updates
-                    .iter()
-                    .map(|(v, u)| print_update(m, *v, u))
-                    .collect();
-                let _ = writeln!(
-                    o,
-                    "    | {}: {}",
-                    print_texpr(m, &b.probability),
-                    ups.join("; ")
-                );
-            }
-        }
-        for (kind, list) in [("jump", &mode.jumps), ("switch", &mode.switches)] {
-            for j in list {
-                let g = j
-                    .guard
-                    .as_ref()
-                    .map(|g| format!(" when {}", print_texpr(m, g)))
-                    .unwrap_or_default();
-                let c = j
-                    .cost
-                    .as_ref()
-                    .map(|c| format!(" {word} {}", typed(m, c)))
-                    .unwrap_or_default();
-                let ups: Vec<String> = j
-                    .resets
-                    .iter()
-                    .map(|(v, u)| print_update(m, *v, u))
-                    .collect();
-                let r = if ups.is_empty() {
-                    String::new()
-                } else {
-                    format!(" {{ {} }}", ups.join("; "))
-                };
-                let _ = writeln!(
-                    o,
-                    "  {kind} {}{g} -> {}{r}{c}",
-                    j.name, m.modes[j.target].name
-                );
-            }
+}
+
+/// Mode `mi`: its line, then indented its invariant, flow, running term, actions (with their
+/// branches), jumps and switches.
+fn print_mode(o: &mut String, m: &Model, mi: usize, mode: &Mode) {
+    let word = objective_word(m);
+    let _ = writeln!(o, "mode #{mi} {}", mode.name);
+    if let Some(inv) = &mode.invariant {
+        let _ = writeln!(o, "  invariant {}", print_texpr(m, inv));
+    }
+    for (v, e) in &mode.flow {
+        let _ = writeln!(o, "  flow {}' = {}", m.states[*v].name, typed(m, e));
+    }
+    if let Some(r) = &mode.running {
+        let _ = writeln!(o, "  running {word} {}", typed(m, r));
+    }
+    for (ai, a) in mode.actions.iter().enumerate() {
+        print_action(o, m, ai, a);
+    }
+    for (kind, list) in [("jump", &mode.jumps), ("switch", &mode.switches)] {
+        for j in list {
+            print_jump(o, m, kind, j);
         }
     }
-    for b in &m.behaviors {
-        let g = b
-            .guard
-            .as_ref()
-            .map(|g| format!(" when {}", print_texpr(m, g)))
-            .unwrap_or_default();
-        let body = match &b.body {
-            BehaviorBody::Repeat { action, until } => {
-                format!("repeat {action} until {}", print_texpr(m, until))
-            }
-            BehaviorBody::Hold {
-                control,
-                law,
-                mode,
-                until,
-            } => format!(
-                "hold {} = {}{} until {}",
-                m.controls[*control].name,
-                typed(m, law),
-                mode.map(|i| format!(" in {}", m.modes[i].name))
-                    .unwrap_or_default(),
-                print_texpr(m, until)
-            ),
-        };
-        let _ = writeln!(o, "behavior {}{g} = {body}", b.name);
+}
+
+/// Action `ai` of a mode and its branches.
+fn print_action(o: &mut String, m: &Model, ai: usize, a: &Action) {
+    let g = print_guard(m, a.guard.as_ref());
+    let c = print_instant_term(m, a.cost.as_ref());
+    let _ = writeln!(o, "  action #{ai} {}{g}{c}", a.name);
+    for b in &a.branches {
+        let ups: Vec<String> = b
+            .updates
+            .iter()
+            .map(|(v, u)| print_update(m, *v, u))
+            .collect();
+        let _ = writeln!(
+            o,
+            "    | {}: {}",
+            print_texpr(m, &b.probability),
+            ups.join("; ")
+        );
     }
+}
+
+/// A jump or a switch (`kind`) of a mode.
+fn print_jump(o: &mut String, m: &Model, kind: &str, j: &Jump) {
+    let g = print_guard(m, j.guard.as_ref());
+    let c = print_instant_term(m, j.cost.as_ref());
+    let ups: Vec<String> = j
+        .resets
+        .iter()
+        .map(|(v, u)| print_update(m, *v, u))
+        .collect();
+    let r = if ups.is_empty() {
+        String::new()
+    } else {
+        format!(" {{ {} }}", ups.join("; "))
+    };
+    let _ = writeln!(
+        o,
+        "  {kind} {}{g} -> {}{r}{c}",
+        j.name, m.modes[j.target].name
+    );
+}
+
+/// ` when GUARD`, or nothing without a guard.
+fn print_guard(m: &Model, guard: Option<&TExpr>) -> String {
+    guard
+        .map(|g| format!(" when {}", print_texpr(m, g)))
+        .unwrap_or_default()
+}
+
+/// ` cost EXPR : TYPE` (`reward` under maximize), or nothing without a term.
+fn print_instant_term(m: &Model, cost: Option<&TExpr>) -> String {
+    cost.map(|c| format!(" {} {}", objective_word(m), typed(m, c)))
+        .unwrap_or_default()
+}
+
+/// A `behavior` line.
+fn print_behavior(o: &mut String, m: &Model, b: &Behavior) {
+    let g = print_guard(m, b.guard.as_ref());
+    let body = match &b.body {
+        BehaviorBody::Repeat { action, until } => {
+            format!("repeat {action} until {}", print_texpr(m, until))
+        }
+        BehaviorBody::Hold {
+            control,
+            law,
+            mode,
+            until,
+        } => format!(
+            "hold {} = {}{} until {}",
+            m.controls[*control].name,
+            typed(m, law),
+            mode.map(|i| format!(" in {}", m.modes[i].name))
+                .unwrap_or_default(),
+            print_texpr(m, until)
+        ),
+    };
+    let _ = writeln!(o, "behavior {}{g} = {body}", b.name);
+}
+
+/// The `solve` and `learn` settings lines.
+fn print_settings(o: &mut String, m: &Model) {
     let s = &m.solve;
     let dt = s.dt.map(format_real).unwrap_or_else(|| "auto".to_string());
     let scheme = match s.scheme {
@@ -655,5 +695,4 @@ pub fn print_model(m: &Model) -> String {
         l.seed,
         l.max_steps
     );
-    o
 }
