@@ -13,7 +13,7 @@
 //! the terminal term, so the value of the first property equals hybridc's value function.
 
 use crate::ast::{BinOp, Sense, UnOp};
-use crate::lower::KernelIr;
+use crate::lower::{ChoiceIr, KernelIr};
 use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
 use std::fmt::Write;
 
@@ -146,10 +146,32 @@ pub struct PrismExport {
 
 /// Exports the IR.
 pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
-    let l = &ir.layout;
-    let names: Vec<String> = l.axes.iter().map(|a| a.name.clone()).collect();
-    let multi = l.modes.len() > 1;
+    let names: Vec<String> = ir.layout.axes.iter().map(|a| a.name.clone()).collect();
     let mut o = String::new();
+    header(&mut o, ir);
+    declarations(&mut o, ir);
+    let mut rewards = String::new();
+    let beta = uniform_discount(ir)?;
+    for mi in 0..ir.modes.len() {
+        mode_commands(&mut o, &mut rewards, ir, mi, &names)?;
+    }
+    o.push_str("  [hyb_sink] hyb_done -> true;\nendmodule\n\n");
+    o.push_str("init true endinit\n\n");
+    let _ = writeln!(o, "label \"goal\" = hyb_done;\n");
+    o.push_str("rewards \"value\"\n");
+    o.push_str(&rewards);
+    o.push_str("endrewards\n");
+    Ok(PrismExport {
+        model: o,
+        properties: properties(ir, beta),
+    })
+}
+
+/// The comment lines: the title, the modes' numbers and how to map each real axis's grid
+/// index back to its point.
+fn header(o: &mut String, ir: &KernelIr) {
+    let l = &ir.layout;
+    let multi = l.modes.len() > 1;
     let _ = writeln!(
         o,
         "// {} exported by hybridc: the discretized model, every state initial.",
@@ -170,8 +192,14 @@ pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
             );
         }
     }
+}
+
+/// `mdp`, the module's start and its variables: `mode` (with several modes), the axes and
+/// the sink `hyb_done`.
+fn declarations(o: &mut String, ir: &KernelIr) {
+    let l = &ir.layout;
     o.push_str("mdp\n\nmodule main\n");
-    if multi {
+    if l.modes.len() > 1 {
         let _ = writeln!(o, "  mode : [0..{}];", l.modes.len() - 1);
     }
     for a in &l.axes {
@@ -184,7 +212,10 @@ pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
         );
     }
     o.push_str("  hyb_done : bool;\n\n");
-    let mut rewards = String::new();
+}
+
+/// The one discount of every choice (1 without choices); an error when they differ.
+fn uniform_discount(ir: &KernelIr) -> Result<f64, String> {
     let discounts: Vec<f64> = ir.choices.iter().map(|c| c.discount).collect();
     let beta = discounts.first().copied().unwrap_or(1.0);
     if discounts.iter().any(|d| *d != beta) {
@@ -192,128 +223,172 @@ pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
             "the choices have different discounts; PRISM properties discount uniformly".into(),
         );
     }
-    for (mi, mode) in ir.modes.iter().enumerate() {
-        let in_mode = if multi {
-            format!("mode = {mi} & ")
-        } else {
-            String::new()
-        };
-        let exists = expr(&mode.exists, &names)?;
-        let target = expr(&mode.target, &names)?;
-        let live = format!("!hyb_done & {in_mode}{exists} & !{target}");
-        let _ = writeln!(
-            o,
-            "  [hyb_stop] !hyb_done & {in_mode}{exists} & {target} -> (hyb_done' = true);"
-        );
-        // States that do not exist (forbidden, outside the invariant) are never entered; they
-        // get a transition to the sink so that the model has no deadlocks.
-        let _ = writeln!(
-            o,
-            "  [hyb_none] !hyb_done & {in_mode}!{exists} -> (hyb_done' = true);"
-        );
-        let _ = writeln!(
-            rewards,
-            "  [hyb_stop] !hyb_done & {in_mode}{exists} & {target} : {};",
-            expr(&mode.terminal, &names)?
-        );
-        for ci in mode.choices.clone() {
-            let c = &ir.choices[ci];
-            let label = label(ci, &c.name);
-            let guard = expr(&finite_only(&c.guard), &names)?;
-            let b = c.branches.len();
-            if b > MAX_SPLIT_BRANCHES {
-                return Err(format!(
-                    "`{}` has {b} branches; the export splits at most {MAX_SPLIT_BRANCHES}",
-                    c.name
-                ));
-            }
-            let mut oks = Vec::new();
-            let mut updates = Vec::new();
-            for br in &c.branches {
-                let new: Vec<String> = br
-                    .updates
-                    .iter()
-                    .map(|u| expr(u, &names))
-                    .collect::<Result<_, _>>()?;
-                let mut conds = Vec::new();
-                for (a, v) in l.axes.iter().zip(&new) {
-                    conds.push(format!("{v} >= {}", a.lo));
-                    conds.push(format!("{v} <= {}", a.lo + a.count as i64 - 1));
-                }
-                conds.push(expr(&ir.modes[br.to_mode].exists, &new)?);
-                oks.push(format!("({})", conds.join(" & ")));
-                let mut assign: Vec<String> = l
-                    .axes
-                    .iter()
-                    .zip(&new)
-                    .filter(|(a, v)| **v != a.name)
-                    .map(|(a, v)| format!("({}' = {v})", a.name))
-                    .collect();
-                if br.to_mode != mi {
-                    assign.push(format!("(mode' = {})", br.to_mode));
-                }
-                updates.push((
-                    expr(&br.probability, &names)?,
-                    if assign.is_empty() {
-                        "true".to_string()
-                    } else {
-                        assign.join(" & ")
-                    },
-                ));
-            }
-            for pattern in 0..(1usize << b) {
-                let cond: Vec<String> = (0..b)
-                    .map(|i| {
-                        if pattern >> i & 1 == 1 {
-                            oks[i].clone()
-                        } else {
-                            format!("!{}", oks[i])
-                        }
-                    })
-                    .collect();
-                let ups: Vec<String> = updates
-                    .iter()
-                    .enumerate()
-                    .map(|(i, (p, u))| {
-                        if pattern >> i & 1 == 1 {
-                            format!("{p} : {u}")
-                        } else {
-                            format!("{p} : true")
-                        }
-                    })
-                    .collect();
-                let _ = writeln!(
-                    o,
-                    "  [{label}] {live} & {guard} & {} -> {};",
-                    cond.join(" & "),
-                    ups.join(" + ")
-                );
-            }
-            let _ = writeln!(
-                rewards,
-                "  [{label}] {live} & {guard} : {};",
-                expr(&c.cost, &names)?
-            );
-        }
+    Ok(beta)
+}
+
+/// Mode `mi`'s commands into `o` and their rewards into `rewards`: the stop at a target, the
+/// sink of the states that do not exist, and every choice's commands.
+fn mode_commands(
+    o: &mut String,
+    rewards: &mut String,
+    ir: &KernelIr,
+    mi: usize,
+    names: &[String],
+) -> Result<(), String> {
+    let mode = &ir.modes[mi];
+    let in_mode = if ir.layout.modes.len() > 1 {
+        format!("mode = {mi} & ")
+    } else {
+        String::new()
+    };
+    let exists = expr(&mode.exists, names)?;
+    let target = expr(&mode.target, names)?;
+    let live = format!("!hyb_done & {in_mode}{exists} & !{target}");
+    let _ = writeln!(
+        o,
+        "  [hyb_stop] !hyb_done & {in_mode}{exists} & {target} -> (hyb_done' = true);"
+    );
+    // States that do not exist (forbidden, outside the invariant) are never entered; they
+    // get a transition to the sink so that the model has no deadlocks.
+    let _ = writeln!(
+        o,
+        "  [hyb_none] !hyb_done & {in_mode}!{exists} -> (hyb_done' = true);"
+    );
+    let _ = writeln!(
+        rewards,
+        "  [hyb_stop] !hyb_done & {in_mode}{exists} & {target} : {};",
+        expr(&mode.terminal, names)?
+    );
+    for ci in mode.choices.clone() {
+        choice_commands(o, rewards, ir, mi, ci, names, &live)?;
     }
-    o.push_str("  [hyb_sink] hyb_done -> true;\nendmodule\n\n");
-    o.push_str("init true endinit\n\n");
-    let _ = writeln!(o, "label \"goal\" = hyb_done;\n");
-    o.push_str("rewards \"value\"\n");
-    o.push_str(&rewards);
-    o.push_str("endrewards\n");
+    Ok(())
+}
+
+/// Choice `ci`'s commands (one per pattern of blocked branches) in the states `live`, and its
+/// reward.
+fn choice_commands(
+    o: &mut String,
+    rewards: &mut String,
+    ir: &KernelIr,
+    mi: usize,
+    ci: usize,
+    names: &[String],
+    live: &str,
+) -> Result<(), String> {
+    let c = &ir.choices[ci];
+    let label = label(ci, &c.name);
+    let guard = expr(&finite_only(&c.guard), names)?;
+    let b = c.branches.len();
+    if b > MAX_SPLIT_BRANCHES {
+        return Err(format!(
+            "`{}` has {b} branches; the export splits at most {MAX_SPLIT_BRANCHES}",
+            c.name
+        ));
+    }
+    let branches = branch_encodings(ir, mi, c, names)?;
+    for pattern in 0..(1usize << b) {
+        let cond: Vec<String> = (0..b)
+            .map(|i| {
+                if pattern >> i & 1 == 1 {
+                    branches[i].ok.clone()
+                } else {
+                    format!("!{}", branches[i].ok)
+                }
+            })
+            .collect();
+        let ups: Vec<String> = branches
+            .iter()
+            .enumerate()
+            .map(|(i, br)| {
+                if pattern >> i & 1 == 1 {
+                    format!("{} : {}", br.probability, br.update)
+                } else {
+                    format!("{} : true", br.probability)
+                }
+            })
+            .collect();
+        let _ = writeln!(
+            o,
+            "  [{label}] {live} & {guard} & {} -> {};",
+            cond.join(" & "),
+            ups.join(" + ")
+        );
+    }
+    let _ = writeln!(
+        rewards,
+        "  [{label}] {live} & {guard} : {};",
+        expr(&c.cost, names)?
+    );
+    Ok(())
+}
+
+/// A branch in PRISM syntax.
+struct BranchCode {
+    /// The condition under which it is not blocked (in range, landing in a state that
+    /// exists).
+    ok: String,
+    /// Its probability.
+    probability: String,
+    /// Its update (`true` when it changes nothing).
+    update: String,
+}
+
+/// Each branch of choice `c` (of mode `mi`) in PRISM syntax.
+fn branch_encodings(
+    ir: &KernelIr,
+    mi: usize,
+    c: &ChoiceIr,
+    names: &[String],
+) -> Result<Vec<BranchCode>, String> {
+    let l = &ir.layout;
+    let mut out = Vec::new();
+    for br in &c.branches {
+        let new: Vec<String> = br
+            .updates
+            .iter()
+            .map(|u| expr(u, names))
+            .collect::<Result<_, _>>()?;
+        let mut conds = Vec::new();
+        for (a, v) in l.axes.iter().zip(&new) {
+            conds.push(format!("{v} >= {}", a.lo));
+            conds.push(format!("{v} <= {}", a.lo + a.count as i64 - 1));
+        }
+        conds.push(expr(&ir.modes[br.to_mode].exists, &new)?);
+        let ok = format!("({})", conds.join(" & "));
+        let mut assign: Vec<String> = l
+            .axes
+            .iter()
+            .zip(&new)
+            .filter(|(a, v)| **v != a.name)
+            .map(|(a, v)| format!("({}' = {v})", a.name))
+            .collect();
+        if br.to_mode != mi {
+            assign.push(format!("(mode' = {})", br.to_mode));
+        }
+        out.push(BranchCode {
+            ok,
+            probability: expr(&br.probability, names)?,
+            update: if assign.is_empty() {
+                "true".to_string()
+            } else {
+                assign.join(" & ")
+            },
+        });
+    }
+    Ok(out)
+}
+
+/// The properties file: the value function's property, discounted with `beta` below 1.
+fn properties(ir: &KernelIr, beta: f64) -> String {
     let sense = if ir.sense == Sense::Minimize {
         "min"
     } else {
         "max"
     };
-    let properties = if beta < 1.0 {
+    if beta < 1.0 {
         format!("R{{\"value\"}}{sense}=? [ Cdiscount={beta} ]\n")
     } else {
         format!("R{{\"value\"}}{sense}=? [ F hyb_done ]\n")
-    };
-    Ok(PrismExport {
-        model: o,
-        properties,
-    })
+    }
 }
