@@ -14,6 +14,7 @@ pub mod ast;
 pub mod behavior;
 pub mod check;
 pub mod diagnostic;
+pub mod dynamics;
 pub mod estimate;
 pub mod flow;
 pub mod graph;

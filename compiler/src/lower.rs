@@ -921,7 +921,7 @@ fn flow_dt(model: &Model, reals: &[Option<RealAxis>]) -> Result<f64, LowerError>
 /// leaps over a jump set, a feedback law that may leave its control's values.
 pub fn warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
     let mut out = dt_warnings(model, ir);
-    out.extend(crate::simulate::leap_warnings(model, ir));
+    out.extend(crate::dynamics::leap_warnings(model, ir));
     out.extend(law_warnings(model, ir));
     out
 }

@@ -9,14 +9,13 @@
 //! every allowed switch destination, valued with the multilinear interpolation of the solved
 //! values; the chosen control is then applied to the continuous dynamics with fine RK4 steps,
 //! and a jump guard that becomes true inside a fine step is located by bisection before its
-//! reset is applied. Costs are integrated by the trapezoid rule and discounted continuously.
+//! reset is applied (the flows, integrators and jump location are [`crate::dynamics`]'s).
+//! Costs are integrated by the trapezoid rule and discounted continuously.
 
 use crate::ast::Sense;
-use crate::eval::{self, Arith};
+use crate::dynamics::{self, control_levels, first_jump, inside, num, reset, truth};
 use crate::lower::KernelIr;
-use crate::model::{
-    ControlDomain, Discount, Domain, Model, Scheme, TExpr, TExprKind, Update, Value,
-};
+use crate::model::{Discount, Model, Update};
 
 /// One row of the trajectory.
 #[derive(Clone, Debug, PartialEq)]
@@ -46,90 +45,16 @@ pub struct Trajectory {
     pub value_at_start: f64,
 }
 
-/// Evaluates a model expression at a point (state values as reals; int variables rounded).
-pub fn eval_at(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<Value, String> {
-    let rec = |a: &TExpr| eval_at(model, a, x, u);
-    Ok(match &e.kind {
-        TExprKind::Int(v) => Value::Int(*v),
-        TExprKind::Real(v) => Value::Real(*v),
-        TExprKind::Bool(v) => Value::Bool(*v),
-        TExprKind::State(i) => match model.states[*i].domain {
-            Domain::Int { .. } => Value::Int(x[*i].round() as i64),
-            Domain::Real { .. } => Value::Real(x[*i]),
-        },
-        TExprKind::Control(j) => Value::Real(u[*j]),
-        TExprKind::ToReal(a) => Value::Real(rec(a)?.as_f64()),
-        TExprKind::Unary(op, a) => eval::unary(*op, rec(a)?, Arith::Wrapping).map_err(|e| e.0)?,
-        TExprKind::Binary(op, a, b) => {
-            eval::binary(*op, rec(a)?, rec(b)?, Arith::Wrapping).map_err(|e| e.0)?
-        }
-        TExprKind::If(c, a, b) => match rec(c)? {
-            Value::Bool(true) => rec(a)?,
-            _ => rec(b)?,
-        },
-        TExprKind::Call(f, args) => {
-            let vals = args.iter().map(rec).collect::<Result<Vec<_>, _>>()?;
-            eval::call(*f, &vals, Arith::Wrapping).map_err(|e| e.0)?
-        }
-        _ => return Err("a behavior condition term outside a behavior".into()),
-    })
-}
-
-fn truth(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<bool, String> {
-    Ok(matches!(eval_at(model, e, x, u)?, Value::Bool(true)))
-}
-
-fn num(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<f64, String> {
-    Ok(eval_at(model, e, x, u)?.as_f64())
-}
-
+/// The model, the layout and the solved values the decisions are made with.
 struct Sim<'a> {
     model: &'a Model,
     ir: &'a KernelIr,
     values: &'a [f64],
+    /// 1 under minimize, -1 under maximize: `sign * q` is minimized.
     sign: f64,
 }
 
 impl Sim<'_> {
-    fn derivative(&self, mode: usize, x: &[f64], u: &[f64]) -> Result<Vec<f64>, String> {
-        let mut d = vec![0.0; x.len()];
-        for (v, e) in &self.model.modes[mode].flow {
-            d[*v] = num(self.model, e, x, u)?;
-        }
-        Ok(d)
-    }
-
-    fn step(
-        &self,
-        scheme: Scheme,
-        mode: usize,
-        x: &[f64],
-        u: &[f64],
-        h: f64,
-    ) -> Result<Vec<f64>, String> {
-        let add = |a: &[f64], k: &[f64], s: f64| -> Vec<f64> {
-            a.iter().zip(k).map(|(a, k)| a + s * k).collect()
-        };
-        let k1 = self.derivative(mode, x, u)?;
-        Ok(match scheme {
-            Scheme::Euler => add(x, &k1, h),
-            Scheme::Rk2 => {
-                let k2 = self.derivative(mode, &add(x, &k1, h), u)?;
-                let avg: Vec<f64> = k1.iter().zip(&k2).map(|(a, b)| 0.5 * (a + b)).collect();
-                add(x, &avg, h)
-            }
-            Scheme::Rk4 => {
-                let k2 = self.derivative(mode, &add(x, &k1, h / 2.0), u)?;
-                let k3 = self.derivative(mode, &add(x, &k2, h / 2.0), u)?;
-                let k4 = self.derivative(mode, &add(x, &k3, h), u)?;
-                let avg: Vec<f64> = (0..x.len())
-                    .map(|i| (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) / 6.0)
-                    .collect();
-                add(x, &avg, h)
-            }
-        })
-    }
-
     /// The interpolated solved value at a point (`None` outside the grid or the domain).
     fn value(&self, mode: usize, x: &[f64]) -> Option<f64> {
         let l = &self.ir.layout;
@@ -175,32 +100,7 @@ impl Sim<'_> {
         Some(v)
     }
 
-    fn inside(&self, mode: usize, x: &[f64]) -> Result<bool, String> {
-        for (s, v) in self.model.states.iter().zip(x) {
-            let (lo, hi) = match s.domain {
-                Domain::Real { lo, hi, .. } => (lo, hi),
-                Domain::Int { lo, hi } => (lo as f64, hi as f64),
-            };
-            if *v < lo - 1e-9 || *v > hi + 1e-9 {
-                return Ok(false);
-            }
-        }
-        match &self.model.modes[mode].invariant {
-            Some(inv) => truth(self.model, inv, x, &[]),
-            None => Ok(true),
-        }
-    }
-
-    fn reset(&self, resets: &[(usize, Update)], x: &[f64]) -> Result<Vec<f64>, String> {
-        let mut out = x.to_vec();
-        for (v, u) in resets {
-            if let Update::Expr(e) = u {
-                out[*v] = num(self.model, e, x, &[])?;
-            }
-        }
-        Ok(out)
-    }
-
+    /// The terminal term of the first target whose guard holds at `x`, if any.
     fn is_target(&self, x: &[f64]) -> Result<Option<f64>, String> {
         for t in &self.model.targets {
             if truth(self.model, &t.guard, x, &[])? {
@@ -214,25 +114,35 @@ impl Sim<'_> {
     }
 }
 
-/// The control combinations of a mode (all controls; unused ones at their first value).
-fn control_levels(model: &Model) -> Vec<Vec<f64>> {
-    let mut out = vec![Vec::new()];
-    for c in &model.controls {
-        let vals = match &c.domain {
-            ControlDomain::Real { .. } | ControlDomain::Set(_) => c.domain.values(),
-        };
-        out = out
-            .into_iter()
-            .flat_map(|p| {
-                vals.iter().map(move |v| {
-                    let mut q = p.clone();
-                    q.push(*v);
-                    q
-                })
-            })
-            .collect();
-    }
-    out
+/// The best switch at a point: its Q-value, destination mode, landing point, name and cost.
+struct SwitchPick {
+    q: f64,
+    target: usize,
+    landing: Vec<f64>,
+    name: String,
+    cost: f64,
+}
+
+/// A simulation under way: the settings, the current time, mode, point and controls, the
+/// discounted cost so far and the rows so far.
+struct Run<'a> {
+    sim: Sim<'a>,
+    /// The decision interval.
+    dt: f64,
+    /// The discretization's time step (of the planning step of each decision).
+    dt_plan: f64,
+    /// The continuous discount rate.
+    lambda: f64,
+    /// The control levels (see [`control_levels`]).
+    levels: Vec<Vec<f64>>,
+    t: f64,
+    m: usize,
+    x: Vec<f64>,
+    u: Vec<f64>,
+    total: f64,
+    rows: Vec<Row>,
+    /// The interpolated value function at the start.
+    value_at_start: f64,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -248,199 +158,236 @@ pub fn simulate(
     dt: Option<f64>,
     fine: u32,
 ) -> Result<Trajectory, String> {
-    let sim = Sim {
-        model,
-        ir,
-        values,
-        sign: if model.sense == Sense::Maximize {
-            -1.0
-        } else {
-            1.0
-        },
-    };
-    let dt_plan = ir
-        .dt
-        .ok_or("the model has no flow: there is nothing to simulate in continuous time")?;
-    let dt = dt.unwrap_or(dt_plan);
-    let lambda = match model.discount {
-        Discount::Rate(l) => l,
-        Discount::Factor(f) => -f.ln() / dt_plan,
-        Discount::None => 0.0,
-    };
-    let disc = |t: f64| (-lambda * t).exp();
-    let levels = control_levels(model);
-    let value_at_start = sim.value(mode, &x).unwrap_or(f64::NAN);
-    let (mut t, mut m, mut x, mut total) = (0.0f64, mode, x, 0.0f64);
-    let mut u = levels.first().cloned().unwrap_or_default();
-    let mut rows = vec![Row {
-        t,
-        mode: m,
-        x: x.clone(),
-        u: u.clone(),
-        event: "start".into(),
-        cost: 0.0,
-    }];
-    let push = |rows: &mut Vec<Row>, t: f64, m: usize, x: &[f64], u: &[f64], e: String, c: f64| {
-        rows.push(Row {
-            t,
-            mode: m,
-            x: x.to_vec(),
-            u: u.to_vec(),
-            event: e,
-            cost: c,
-        })
-    };
+    let mut run = Run::start(model, ir, values, mode, x, dt)?;
     for _ in 0..decisions {
-        if let Some(term) = sim.is_target(&x)? {
-            total += disc(t) * term;
-            push(&mut rows, t, m, &x, &u, "target".into(), total);
-            return Ok(Trajectory {
-                rows,
-                total,
-                value_at_start,
-            });
+        if let Some(term) = run.sim.is_target(&run.x)? {
+            run.total += run.disc(run.t) * term;
+            run.push("target".into());
+            return Ok(run.finish());
         }
-        // Instant switches first: take one when it beats every flow level.
+        if !run.decide()? {
+            run.push("stuck".into());
+            return Ok(run.finish());
+        }
+        run.integrate(fine)?;
+        run.push("step".into());
+    }
+    run.push("end".into());
+    Ok(run.finish())
+}
+
+impl<'a> Run<'a> {
+    /// A run at `(mode, x)` at time 0, its first row (`start`) recorded, the controls at the
+    /// first level.
+    fn start(
+        model: &'a Model,
+        ir: &'a KernelIr,
+        values: &'a [f64],
+        mode: usize,
+        x: Vec<f64>,
+        dt: Option<f64>,
+    ) -> Result<Run<'a>, String> {
+        let sim = Sim {
+            model,
+            ir,
+            values,
+            sign: if model.sense == Sense::Maximize {
+                -1.0
+            } else {
+                1.0
+            },
+        };
+        let dt_plan = ir
+            .dt
+            .ok_or("the model has no flow: there is nothing to simulate in continuous time")?;
+        let dt = dt.unwrap_or(dt_plan);
+        let lambda = match model.discount {
+            Discount::Rate(l) => l,
+            Discount::Factor(f) => -f.ln() / dt_plan,
+            Discount::None => 0.0,
+        };
+        let levels = control_levels(model);
+        let value_at_start = sim.value(mode, &x).unwrap_or(f64::NAN);
+        let u = levels.first().cloned().unwrap_or_default();
+        let rows = vec![Row {
+            t: 0.0,
+            mode,
+            x: x.clone(),
+            u: u.clone(),
+            event: "start".into(),
+            cost: 0.0,
+        }];
+        Ok(Run {
+            sim,
+            dt,
+            dt_plan,
+            lambda,
+            levels,
+            t: 0.0,
+            m: mode,
+            x,
+            u,
+            total: 0.0,
+            rows,
+            value_at_start,
+        })
+    }
+
+    /// The discount factor at time `t`.
+    fn disc(&self, t: f64) -> f64 {
+        (-self.lambda * t).exp()
+    }
+
+    /// Records a row of the current time, mode, point, controls and cost.
+    fn push(&mut self, event: String) {
+        self.rows.push(Row {
+            t: self.t,
+            mode: self.m,
+            x: self.x.clone(),
+            u: self.u.clone(),
+            event,
+            cost: self.total,
+        });
+    }
+
+    /// The trajectory so far.
+    fn finish(self) -> Trajectory {
+        Trajectory {
+            rows: self.rows,
+            total: self.total,
+            value_at_start: self.value_at_start,
+        }
+    }
+
+    /// A decision: instant switches first, each taken (at most 8 in a row) when it beats
+    /// every flow level, then the best flow level becomes the controls. False when nothing
+    /// is left to do (no flow level and no better switch: stuck).
+    fn decide(&mut self) -> Result<bool, String> {
         let mut switched = 0;
         loop {
-            let flow_best = best_flow(&sim, m, &x, &levels, dt_plan, lambda)?;
-            let mut best_switch: Option<(f64, usize, Vec<f64>, String, f64)> = None;
-            for sw in &model.modes[m].switches {
-                if let Some(g) = &sw.guard
-                    && !truth(model, g, &x, &[])?
-                {
-                    continue;
-                }
-                for landing in switch_landings(&sim, sw, &x)? {
-                    if !sim.inside(sw.target, &landing)? {
-                        continue;
-                    }
-                    let c = sw
-                        .cost
-                        .as_ref()
-                        .map_or(Ok(0.0), |c| num(model, c, &x, &[]))?;
-                    let Some(v) = sim.value(sw.target, &landing) else {
-                        continue;
-                    };
-                    let q = c + v;
-                    if best_switch
-                        .as_ref()
-                        .is_none_or(|b| sim.sign * q < sim.sign * b.0)
-                    {
-                        best_switch = Some((q, sw.target, landing, sw.name.clone(), c));
-                    }
-                }
-            }
-            match (best_switch, &flow_best) {
-                (Some((q, target, landing, name, c)), fb)
-                    if fb
-                        .as_ref()
-                        .is_none_or(|(fq, _)| sim.sign * q < sim.sign * fq)
+            let flow_best = best_flow(
+                &self.sim,
+                self.m,
+                &self.x,
+                &self.levels,
+                self.dt_plan,
+                self.lambda,
+            )?;
+            let sign = self.sim.sign;
+            match (self.best_switch()?, &flow_best) {
+                (Some(sw), fb)
+                    if fb.as_ref().is_none_or(|(fq, _)| sign * sw.q < sign * fq)
                         && switched < 8 =>
                 {
-                    total += disc(t) * c;
-                    m = target;
-                    x = landing;
+                    self.total += self.disc(self.t) * sw.cost;
+                    self.m = sw.target;
+                    self.x = sw.landing;
                     switched += 1;
-                    push(&mut rows, t, m, &x, &u, format!("switch:{name}"), total);
+                    self.push(format!("switch:{}", sw.name));
                 }
                 (_, Some((_, level))) => {
-                    u = level.clone();
-                    break;
+                    self.u = level.clone();
+                    return Ok(true);
                 }
-                (_, None) => {
-                    push(&mut rows, t, m, &x, &u, "stuck".into(), total);
-                    return Ok(Trajectory {
-                        rows,
-                        total,
-                        value_at_start,
+                (_, None) => return Ok(false),
+            }
+        }
+    }
+
+    /// The best allowed switch at the current point, by its cost plus the interpolated value
+    /// where it lands (landings outside the grid or the destination's invariant left out).
+    fn best_switch(&self) -> Result<Option<SwitchPick>, String> {
+        let (model, sim, x) = (self.sim.model, &self.sim, &self.x);
+        let mut best: Option<SwitchPick> = None;
+        for sw in &model.modes[self.m].switches {
+            if let Some(g) = &sw.guard
+                && !truth(model, g, x, &[])?
+            {
+                continue;
+            }
+            for landing in switch_landings(sim, sw, x)? {
+                if !inside(model, sw.target, &landing)? {
+                    continue;
+                }
+                let c = sw
+                    .cost
+                    .as_ref()
+                    .map_or(Ok(0.0), |c| num(model, c, x, &[]))?;
+                let Some(v) = sim.value(sw.target, &landing) else {
+                    continue;
+                };
+                let q = c + v;
+                if best.as_ref().is_none_or(|b| sim.sign * q < sim.sign * b.q) {
+                    best = Some(SwitchPick {
+                        q,
+                        target: sw.target,
+                        landing,
+                        name: sw.name.clone(),
+                        cost: c,
                     });
                 }
             }
         }
-        // The chosen control on the true dynamics, with fine steps and located jumps.
-        let h = dt / f64::from(fine.max(1));
+        Ok(best)
+    }
+
+    /// The chosen controls on the true dynamics for one decision interval: `fine` fine steps
+    /// (at least one), stopping early at a target.
+    fn integrate(&mut self, fine: u32) -> Result<(), String> {
+        let h = self.dt / f64::from(fine.max(1));
         for _ in 0..fine.max(1) {
-            let g0 = num(
-                model,
-                model.modes[m].running.as_ref().unwrap_or(&TExpr {
-                    kind: TExprKind::Real(0.0),
-                    ty: crate::model::Type::Real,
-                    span: Default::default(),
-                }),
-                &x,
-                &u,
-            )?;
-            let mut next = sim.step(Scheme::Rk4, m, &x, &u, h)?;
-            let mut tau = h;
-            let jump = first_jump(&sim, m, &next)?;
-            if jump.is_some() {
-                // Bisection on the fine step for the first time the guard holds.
-                let (mut lo, mut hi) = (0.0, h);
-                for _ in 0..30 {
-                    let mid = 0.5 * (lo + hi);
-                    let p = sim.step(Scheme::Rk4, m, &x, &u, mid)?;
-                    if first_jump(&sim, m, &p)?.is_some() {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
-                tau = hi;
-                next = sim.step(Scheme::Rk4, m, &x, &u, tau)?;
-            }
-            let running = |p: &[f64]| {
-                num(
-                    model,
-                    model.modes[m].running.as_ref().unwrap_or(&TExpr {
-                        kind: TExprKind::Real(0.0),
-                        ty: crate::model::Type::Real,
-                        span: Default::default(),
-                    }),
-                    p,
-                    &u,
-                )
-            };
-            let g1 = running(&next)?;
-            total += 0.5 * tau * (disc(t) * g0 + disc(t + tau) * g1);
-            t += tau;
-            x = next;
-            if let Some(j) = jump {
-                let jmp = &model.modes[m].jumps[j];
-                let c = jmp
-                    .cost
-                    .as_ref()
-                    .map_or(Ok(0.0), |c| num(model, c, &x, &[]))?;
-                total += disc(t) * c;
-                x = sim.reset(&jmp.resets, &x)?;
-                m = jmp.target;
-                push(&mut rows, t, m, &x, &u, format!("jump:{}", jmp.name), total);
-            }
-            if sim.is_target(&x)?.is_some() {
+            self.fine_step(h)?;
+            if self.sim.is_target(&self.x)?.is_some() {
                 break;
             }
         }
-        push(&mut rows, t, m, &x, &u, "step".into(), total);
+        Ok(())
     }
-    push(&mut rows, t, m, &x, &u, "end".into(), total);
-    Ok(Trajectory {
-        rows,
-        total,
-        value_at_start,
-    })
-}
 
-fn first_jump(sim: &Sim<'_>, m: usize, x: &[f64]) -> Result<Option<usize>, String> {
-    for (i, j) in sim.model.modes[m].jumps.iter().enumerate() {
-        if let Some(g) = &j.guard
-            && truth(sim.model, g, x, &[])?
-        {
-            return Ok(Some(i));
+    /// One fine step of length `h` (shorter when a jump guard is met inside it, the jump then
+    /// taken), its running cost integrated by the trapezoid rule.
+    fn fine_step(&mut self, h: f64) -> Result<(), String> {
+        let model = self.sim.model;
+        let g0 = self.running(&self.x)?;
+        let (next, tau, jump) = dynamics::fine_step(model, self.m, &self.x, &self.u, h)?;
+        let g1 = self.running(&next)?;
+        self.total += 0.5 * tau * (self.disc(self.t) * g0 + self.disc(self.t + tau) * g1);
+        self.t += tau;
+        self.x = next;
+        if let Some(j) = jump {
+            self.take_jump(j)?;
         }
+        Ok(())
     }
-    Ok(None)
+
+    /// The current mode's running cost at `x` under the current controls (0 without one).
+    fn running(&self, x: &[f64]) -> Result<f64, String> {
+        let model = self.sim.model;
+        model.modes[self.m]
+            .running
+            .as_ref()
+            .map_or(Ok(0.0), |r| num(model, r, x, &self.u))
+    }
+
+    /// Takes jump `j` of the current mode at the current point: its cost, its resets, its
+    /// destination, and a row.
+    fn take_jump(&mut self, j: usize) -> Result<(), String> {
+        let model = self.sim.model;
+        let jmp = &model.modes[self.m].jumps[j];
+        let c = jmp
+            .cost
+            .as_ref()
+            .map_or(Ok(0.0), |c| num(model, c, &self.x, &[]))?;
+        self.total += self.disc(self.t) * c;
+        self.x = reset(model, &jmp.resets, &self.x)?;
+        self.m = jmp.target;
+        self.push(format!("jump:{}", jmp.name));
+        Ok(())
+    }
 }
 
+/// The points a switch may land on from `x`: every combination of its resets' options
+/// (an `any in [a, b]` reset gives the grid points or the integers in the interval).
 fn switch_landings(
     sim: &Sim<'_>,
     sw: &crate::model::Jump,
@@ -497,14 +444,14 @@ fn best_flow(
     }
     let mut best: Option<(f64, Vec<f64>)> = None;
     for u in levels {
-        let end = sim.step(model.solve.scheme, m, x, u, dt)?;
+        let end = dynamics::step(model, model.solve.scheme, m, x, u, dt)?;
         let running = mode
             .running
             .as_ref()
             .map_or(Ok(0.0), |r| num(model, r, x, u))?;
         let (mut to, mut point, mut jump_cost) = (m, end, 0.0);
         for _ in 0..4 {
-            let Some(j) = first_jump(sim, to, &point)? else {
+            let Some(j) = first_jump(model, to, &point)? else {
                 break;
             };
             let jmp = &model.modes[to].jumps[j];
@@ -512,10 +459,10 @@ fn best_flow(
                 .cost
                 .as_ref()
                 .map_or(Ok(0.0), |c| num(model, c, &point, &[]))?;
-            point = sim.reset(&jmp.resets, &point)?;
+            point = reset(model, &jmp.resets, &point)?;
             to = jmp.target;
         }
-        if !sim.inside(to, &point)? {
+        if !inside(model, to, &point)? {
             continue;
         }
         let Some(v) = sim.value(to, &point) else {
@@ -527,120 +474,4 @@ fn best_flow(
         }
     }
     Ok(best)
-}
-
-/// Most fine integration steps the leap check takes in all (it samples grid points to stay
-/// within this).
-pub const LEAP_BUDGET: usize = 400_000;
-
-/// Fine steps per flow step in the leap check.
-pub const LEAP_SUBSTEPS: usize = 8;
-
-/// Warnings about flow steps that leap over a jump set: from a grid point, at a control
-/// level, the true trajectory (RK4 in [`LEAP_SUBSTEPS`] fine steps) enters the guard of an
-/// autonomous jump and leaves it again before the step ends, so the discretized step, which
-/// tests guards at its end only, misses the jump. One warning per jump, at the first such
-/// point found; grid points are sampled evenly when the modes are large (at most
-/// [`LEAP_BUDGET`] fine steps in all), so a leap at unsampled points can go unreported.
-pub fn leap_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
-    let Some(dt) = ir.dt else {
-        return Vec::new();
-    };
-    let sim = Sim {
-        model,
-        ir,
-        values: &[],
-        sign: 1.0,
-    };
-    let levels = control_levels(model);
-    let l = &ir.layout;
-    let mut out = Vec::new();
-    for (mi, mode) in model.modes.iter().enumerate() {
-        if mode.jumps.is_empty() || mode.flow.is_empty() {
-            continue;
-        }
-        let per_point = levels.len() * LEAP_SUBSTEPS;
-        let points = (LEAP_BUDGET / per_point.max(1)).max(1) as u64;
-        let stride = l.per_mode.div_ceil(points).max(1);
-        let mut reported = vec![false; mode.jumps.len()];
-        let mut r = 0;
-        while r < l.per_mode && reported.iter().any(|done| !done) {
-            let s = mi as u64 * l.per_mode + r;
-            r += stride;
-            let (_, idx) = l.decode(s);
-            let x0: Vec<f64> = idx
-                .iter()
-                .zip(&l.axes)
-                .map(|(v, a)| match a.real {
-                    Some(g) => g.lo + g.step * *v as f64,
-                    None => *v as f64,
-                })
-                .collect();
-            if !matches!(sim.inside(mi, &x0), Ok(true)) {
-                continue;
-            }
-            for u in &levels {
-                if let Some((j, at)) = leap(&sim, mi, &x0, u, dt)
-                    && !reported[j]
-                {
-                    reported[j] = true;
-                    let controls: Vec<String> = model
-                        .controls
-                        .iter()
-                        .zip(u)
-                        .map(|(c, v)| format!("{}={v}", c.name))
-                        .collect();
-                    let with = if controls.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" at {}", controls.join(", "))
-                    };
-                    out.push(format!(
-                        "in mode `{}`, the flow step of dt {dt} from {}{with} passes through the guard of jump `{}` (at t = {at:.3}) and leaves it before the step ends: the discretized step tests guards at its end and misses the jump there; lower `dt`, or widen the guard",
-                        mode.name,
-                        l.state_name(s),
-                        mode.jumps[j].name
-                    ));
-                }
-            }
-        }
-    }
-    out
-}
-
-/// The first jump (and the time within the step) whose guard holds inside the step from `x0`
-/// under `u` but at neither end; `None` when there is none (or the trajectory fails).
-fn leap(sim: &Sim<'_>, mode: usize, x0: &[f64], u: &[f64], dt: f64) -> Option<(usize, f64)> {
-    let jumps = &sim.model.modes[mode].jumps;
-    let holds = |x: &[f64]| -> Vec<bool> {
-        jumps
-            .iter()
-            .map(|j| match &j.guard {
-                Some(g) => truth(sim.model, g, x, u).unwrap_or(false),
-                None => true,
-            })
-            .collect()
-    };
-    let at_start = holds(x0);
-    let h = dt / LEAP_SUBSTEPS as f64;
-    let mut x = x0.to_vec();
-    let mut inside: Vec<Option<f64>> = vec![None; jumps.len()];
-    for k in 1..=LEAP_SUBSTEPS {
-        x = sim.step(Scheme::Rk4, mode, &x, u, h).ok()?;
-        if x.iter().any(|v| !v.is_finite()) {
-            return None;
-        }
-        let now = holds(&x);
-        if k == LEAP_SUBSTEPS {
-            return (0..jumps.len())
-                .find(|&j| inside[j].is_some() && !now[j] && !at_start[j])
-                .map(|j| (j, inside[j].unwrap_or(0.0)));
-        }
-        for (j, hit) in now.into_iter().enumerate() {
-            if hit && inside[j].is_none() {
-                inside[j] = Some(k as f64 * h);
-            }
-        }
-    }
-    None
 }
