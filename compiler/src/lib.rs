@@ -13,16 +13,14 @@
 #![allow(clippy::result_large_err)]
 
 pub mod analysis;
-pub mod behavior;
+pub mod back;
 pub mod diagnostic;
 pub mod front;
-
 pub mod pipeline;
-pub mod prism;
 pub mod render;
-pub mod simulate;
 
 pub use analysis::{estimate, graph, interval};
+pub use back::{behavior, dynamics, learn, prism, simulate};
 pub use front::{ast, check, model, parser};
 pub use hybridc_ir::{eval, span};
 
@@ -126,5 +124,4 @@ pub fn decode(bytes: &[u8]) -> Result<&str, Diagnostic> {
         .with_help("a .hyb file is UTF-8 text")
     })
 }
-pub mod learn;
 pub mod lower;

@@ -17,7 +17,7 @@ pub fn warnings(model: &Model, ir: &KernelIr) -> Vec<Diagnostic> {
                 .with_help("leave `dt` out of the solve block, or make it larger")
         })
         .collect();
-    for m in crate::simulate::leap_warnings(model, ir) {
+    for m in crate::dynamics::leap_warnings(model, ir) {
         let jump = model
             .modes
             .iter()

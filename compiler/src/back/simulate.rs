@@ -1,0 +1,477 @@
+//! Simulation of the computed policy through the true continuous dynamics.
+//!
+//! Input: the checked model, the kernel IR (layout, time step) and the solved values on the
+//! grid. Output: a [`Trajectory`]: one row per event (start, decision, jump, switch, target,
+//! end) with time, mode, state, controls and the discounted cost so far.
+//! Invariants and method: at each decision (every `dt` of the discretization) the choice is
+//! the Bellman minimization at the current off-grid point — every control level's flow step
+//! (the solver's integrator and `dt`, followed by the jumps whose guards hold at its end) and
+//! every allowed switch destination, valued with the multilinear interpolation of the solved
+//! values; the chosen control is then applied to the continuous dynamics with fine RK4 steps,
+//! and a jump guard that becomes true inside a fine step is located by bisection before its
+//! reset is applied (the flows, integrators and jump location are [`crate::dynamics`]'s).
+//! Costs are integrated by the trapezoid rule and discounted continuously.
+
+use crate::ast::Sense;
+use crate::dynamics::{self, control_levels, first_jump, inside, num, reset, truth};
+use crate::lower::KernelIr;
+use crate::model::{Discount, Model, Update};
+
+/// One row of the trajectory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// Time.
+    pub t: f64,
+    /// Mode index.
+    pub mode: usize,
+    /// State values.
+    pub x: Vec<f64>,
+    /// Control values in force.
+    pub u: Vec<f64>,
+    /// What happened (`start`, `step`, `jump:NAME`, `switch:NAME`, `target`, `stuck`, `end`).
+    pub event: String,
+    /// Discounted cost accumulated so far (terminal term included at a target).
+    pub cost: f64,
+}
+
+/// The result of a simulation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory {
+    /// The rows, in time order.
+    pub rows: Vec<Row>,
+    /// The total discounted cost.
+    pub total: f64,
+    /// The interpolated value function at the start, for comparison.
+    pub value_at_start: f64,
+}
+
+/// The model, the layout and the solved values the decisions are made with.
+struct Sim<'a> {
+    model: &'a Model,
+    ir: &'a KernelIr,
+    values: &'a [f64],
+    /// 1 under minimize, -1 under maximize: `sign * q` is minimized.
+    sign: f64,
+}
+
+impl Sim<'_> {
+    /// The interpolated solved value at a point (`None` outside the grid or the domain).
+    fn value(&self, mode: usize, x: &[f64]) -> Option<f64> {
+        let l = &self.ir.layout;
+        let mut corners: Vec<(u64, f64)> = vec![(mode as u64 * l.per_mode, 1.0)];
+        for (i, a) in l.axes.iter().enumerate() {
+            let mut next = Vec::with_capacity(corners.len() * 2);
+            match a.real {
+                Some(r) => {
+                    let g = (x[i] - r.lo) / r.step;
+                    if !(g >= -1e-9 && g <= (r.points - 1) as f64 + 1e-9) {
+                        return None;
+                    }
+                    let i0 = (g.floor().max(0.0) as u64).min(r.points - 2);
+                    let w = (g - i0 as f64).clamp(0.0, 1.0);
+                    for (s, p) in &corners {
+                        next.push((s + i0 * a.stride, p * (1.0 - w)));
+                        next.push((s + (i0 + 1) * a.stride, p * w));
+                    }
+                }
+                None => {
+                    let off = x[i].round() as i64 - a.lo;
+                    if off < 0 || off as u64 >= a.count {
+                        return None;
+                    }
+                    for (s, p) in &corners {
+                        next.push((s + off as u64 * a.stride, *p));
+                    }
+                }
+            }
+            corners = next;
+        }
+        let mut v = 0.0;
+        for (s, p) in corners {
+            if p == 0.0 {
+                continue;
+            }
+            let val = self.values[s as usize];
+            if !val.is_finite() {
+                return None;
+            }
+            v += p * val;
+        }
+        Some(v)
+    }
+
+    /// The terminal term of the first target whose guard holds at `x`, if any.
+    fn is_target(&self, x: &[f64]) -> Result<Option<f64>, String> {
+        for t in &self.model.targets {
+            if truth(self.model, &t.guard, x, &[])? {
+                return Ok(Some(match &t.terminal {
+                    Some(e) => num(self.model, e, x, &[])?,
+                    None => 0.0,
+                }));
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// The best switch at a point: its Q-value, destination mode, landing point, name and cost.
+struct SwitchPick {
+    q: f64,
+    target: usize,
+    landing: Vec<f64>,
+    name: String,
+    cost: f64,
+}
+
+/// A simulation under way: the settings, the current time, mode, point and controls, the
+/// discounted cost so far and the rows so far.
+struct Run<'a> {
+    sim: Sim<'a>,
+    /// The decision interval.
+    dt: f64,
+    /// The discretization's time step (of the planning step of each decision).
+    dt_plan: f64,
+    /// The continuous discount rate.
+    lambda: f64,
+    /// The control levels (see [`control_levels`]).
+    levels: Vec<Vec<f64>>,
+    t: f64,
+    m: usize,
+    x: Vec<f64>,
+    u: Vec<f64>,
+    total: f64,
+    rows: Vec<Row>,
+    /// The interpolated value function at the start.
+    value_at_start: f64,
+}
+
+#[allow(clippy::too_many_arguments)]
+/// Simulates from `(mode, x)` for at most `decisions` decisions of length `dt` (the
+/// discretization's step unless given), integrating with `fine` RK4 steps per decision.
+pub fn simulate(
+    model: &Model,
+    ir: &KernelIr,
+    values: &[f64],
+    mode: usize,
+    x: Vec<f64>,
+    decisions: u64,
+    dt: Option<f64>,
+    fine: u32,
+) -> Result<Trajectory, String> {
+    let mut run = Run::start(model, ir, values, mode, x, dt)?;
+    for _ in 0..decisions {
+        if let Some(term) = run.sim.is_target(&run.x)? {
+            run.total += run.disc(run.t) * term;
+            run.push("target".into());
+            return Ok(run.finish());
+        }
+        if !run.decide()? {
+            run.push("stuck".into());
+            return Ok(run.finish());
+        }
+        run.integrate(fine)?;
+        run.push("step".into());
+    }
+    run.push("end".into());
+    Ok(run.finish())
+}
+
+impl<'a> Run<'a> {
+    /// A run at `(mode, x)` at time 0, its first row (`start`) recorded, the controls at the
+    /// first level.
+    fn start(
+        model: &'a Model,
+        ir: &'a KernelIr,
+        values: &'a [f64],
+        mode: usize,
+        x: Vec<f64>,
+        dt: Option<f64>,
+    ) -> Result<Run<'a>, String> {
+        let sim = Sim {
+            model,
+            ir,
+            values,
+            sign: if model.sense == Sense::Maximize {
+                -1.0
+            } else {
+                1.0
+            },
+        };
+        let dt_plan = ir
+            .dt
+            .ok_or("the model has no flow: there is nothing to simulate in continuous time")?;
+        let dt = dt.unwrap_or(dt_plan);
+        let lambda = match model.discount {
+            Discount::Rate(l) => l,
+            Discount::Factor(f) => -f.ln() / dt_plan,
+            Discount::None => 0.0,
+        };
+        let levels = control_levels(model);
+        let value_at_start = sim.value(mode, &x).unwrap_or(f64::NAN);
+        let u = levels.first().cloned().unwrap_or_default();
+        let rows = vec![Row {
+            t: 0.0,
+            mode,
+            x: x.clone(),
+            u: u.clone(),
+            event: "start".into(),
+            cost: 0.0,
+        }];
+        Ok(Run {
+            sim,
+            dt,
+            dt_plan,
+            lambda,
+            levels,
+            t: 0.0,
+            m: mode,
+            x,
+            u,
+            total: 0.0,
+            rows,
+            value_at_start,
+        })
+    }
+
+    /// The discount factor at time `t`.
+    fn disc(&self, t: f64) -> f64 {
+        (-self.lambda * t).exp()
+    }
+
+    /// Records a row of the current time, mode, point, controls and cost.
+    fn push(&mut self, event: String) {
+        self.rows.push(Row {
+            t: self.t,
+            mode: self.m,
+            x: self.x.clone(),
+            u: self.u.clone(),
+            event,
+            cost: self.total,
+        });
+    }
+
+    /// The trajectory so far.
+    fn finish(self) -> Trajectory {
+        Trajectory {
+            rows: self.rows,
+            total: self.total,
+            value_at_start: self.value_at_start,
+        }
+    }
+
+    /// A decision: instant switches first, each taken (at most 8 in a row) when it beats
+    /// every flow level, then the best flow level becomes the controls. False when nothing
+    /// is left to do (no flow level and no better switch: stuck).
+    fn decide(&mut self) -> Result<bool, String> {
+        let mut switched = 0;
+        loop {
+            let flow_best = best_flow(
+                &self.sim,
+                self.m,
+                &self.x,
+                &self.levels,
+                self.dt_plan,
+                self.lambda,
+            )?;
+            let sign = self.sim.sign;
+            match (self.best_switch()?, &flow_best) {
+                (Some(sw), fb)
+                    if fb.as_ref().is_none_or(|(fq, _)| sign * sw.q < sign * fq)
+                        && switched < 8 =>
+                {
+                    self.total += self.disc(self.t) * sw.cost;
+                    self.m = sw.target;
+                    self.x = sw.landing;
+                    switched += 1;
+                    self.push(format!("switch:{}", sw.name));
+                }
+                (_, Some((_, level))) => {
+                    self.u = level.clone();
+                    return Ok(true);
+                }
+                (_, None) => return Ok(false),
+            }
+        }
+    }
+
+    /// The best allowed switch at the current point, by its cost plus the interpolated value
+    /// where it lands (landings outside the grid or the destination's invariant left out).
+    fn best_switch(&self) -> Result<Option<SwitchPick>, String> {
+        let (model, sim, x) = (self.sim.model, &self.sim, &self.x);
+        let mut best: Option<SwitchPick> = None;
+        for sw in &model.modes[self.m].switches {
+            if let Some(g) = &sw.guard
+                && !truth(model, g, x, &[])?
+            {
+                continue;
+            }
+            for landing in switch_landings(sim, sw, x)? {
+                if !inside(model, sw.target, &landing)? {
+                    continue;
+                }
+                let c = sw
+                    .cost
+                    .as_ref()
+                    .map_or(Ok(0.0), |c| num(model, c, x, &[]))?;
+                let Some(v) = sim.value(sw.target, &landing) else {
+                    continue;
+                };
+                let q = c + v;
+                if best.as_ref().is_none_or(|b| sim.sign * q < sim.sign * b.q) {
+                    best = Some(SwitchPick {
+                        q,
+                        target: sw.target,
+                        landing,
+                        name: sw.name.clone(),
+                        cost: c,
+                    });
+                }
+            }
+        }
+        Ok(best)
+    }
+
+    /// The chosen controls on the true dynamics for one decision interval: `fine` fine steps
+    /// (at least one), stopping early at a target.
+    fn integrate(&mut self, fine: u32) -> Result<(), String> {
+        let h = self.dt / f64::from(fine.max(1));
+        for _ in 0..fine.max(1) {
+            self.fine_step(h)?;
+            if self.sim.is_target(&self.x)?.is_some() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// One fine step of length `h` (shorter when a jump guard is met inside it, the jump then
+    /// taken), its running cost integrated by the trapezoid rule.
+    fn fine_step(&mut self, h: f64) -> Result<(), String> {
+        let model = self.sim.model;
+        let g0 = self.running(&self.x)?;
+        let (next, tau, jump) = dynamics::fine_step(model, self.m, &self.x, &self.u, h)?;
+        let g1 = self.running(&next)?;
+        self.total += 0.5 * tau * (self.disc(self.t) * g0 + self.disc(self.t + tau) * g1);
+        self.t += tau;
+        self.x = next;
+        if let Some(j) = jump {
+            self.take_jump(j)?;
+        }
+        Ok(())
+    }
+
+    /// The current mode's running cost at `x` under the current controls (0 without one).
+    fn running(&self, x: &[f64]) -> Result<f64, String> {
+        let model = self.sim.model;
+        model.modes[self.m]
+            .running
+            .as_ref()
+            .map_or(Ok(0.0), |r| num(model, r, x, &self.u))
+    }
+
+    /// Takes jump `j` of the current mode at the current point: its cost, its resets, its
+    /// destination, and a row.
+    fn take_jump(&mut self, j: usize) -> Result<(), String> {
+        let model = self.sim.model;
+        let jmp = &model.modes[self.m].jumps[j];
+        let c = jmp
+            .cost
+            .as_ref()
+            .map_or(Ok(0.0), |c| num(model, c, &self.x, &[]))?;
+        self.total += self.disc(self.t) * c;
+        self.x = reset(model, &jmp.resets, &self.x)?;
+        self.m = jmp.target;
+        self.push(format!("jump:{}", jmp.name));
+        Ok(())
+    }
+}
+
+/// The points a switch may land on from `x`: every combination of its resets' options
+/// (an `any in [a, b]` reset gives the grid points or the integers in the interval).
+fn switch_landings(
+    sim: &Sim<'_>,
+    sw: &crate::model::Jump,
+    x: &[f64],
+) -> Result<Vec<Vec<f64>>, String> {
+    let mut out = vec![x.to_vec()];
+    for (v, u) in &sw.resets {
+        let options: Vec<f64> = match u {
+            Update::Expr(e) => vec![num(sim.model, e, x, &[])?],
+            Update::OneOf(es) => es
+                .iter()
+                .map(|e| num(sim.model, e, x, &[]))
+                .collect::<Result<_, _>>()?,
+            Update::Any(a, b) => {
+                let (a, b) = (num(sim.model, a, x, &[])?, num(sim.model, b, x, &[])?);
+                match sim.ir.layout.axes[*v].real {
+                    Some(r) => (0..r.points)
+                        .map(|k| r.lo + r.step * k as f64)
+                        .filter(|c| *c >= a - 1e-9 && *c <= b + 1e-9)
+                        .collect(),
+                    None => ((a.ceil() as i64)..=(b.floor() as i64))
+                        .map(|k| k as f64)
+                        .collect(),
+                }
+            }
+        };
+        out = out
+            .into_iter()
+            .flat_map(|p| {
+                options.iter().map(move |o| {
+                    let mut q = p.clone();
+                    q[*v] = *o;
+                    q
+                })
+            })
+            .collect();
+    }
+    Ok(out)
+}
+
+/// The best control level at a point: its Q-value by one planning step and interpolation.
+fn best_flow(
+    sim: &Sim<'_>,
+    m: usize,
+    x: &[f64],
+    levels: &[Vec<f64>],
+    dt: f64,
+    lambda: f64,
+) -> Result<Option<(f64, Vec<f64>)>, String> {
+    let model = sim.model;
+    let mode = &model.modes[m];
+    if mode.flow.is_empty() {
+        return Ok(None);
+    }
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for u in levels {
+        let end = dynamics::step(model, model.solve.scheme, m, x, u, dt)?;
+        let running = mode
+            .running
+            .as_ref()
+            .map_or(Ok(0.0), |r| num(model, r, x, u))?;
+        let (mut to, mut point, mut jump_cost) = (m, end, 0.0);
+        for _ in 0..4 {
+            let Some(j) = first_jump(model, to, &point)? else {
+                break;
+            };
+            let jmp = &model.modes[to].jumps[j];
+            jump_cost += jmp
+                .cost
+                .as_ref()
+                .map_or(Ok(0.0), |c| num(model, c, &point, &[]))?;
+            point = reset(model, &jmp.resets, &point)?;
+            to = jmp.target;
+        }
+        if !inside(model, to, &point)? {
+            continue;
+        }
+        let Some(v) = sim.value(to, &point) else {
+            continue;
+        };
+        let q = dt * running + jump_cost + (-lambda * dt).exp() * v;
+        if best.as_ref().is_none_or(|b| sim.sign * q < sim.sign * b.0) {
+            best = Some((q, u.clone()));
+        }
+    }
+    Ok(best)
+}
