@@ -100,10 +100,14 @@ impl Sim<'_> {
         Some(v)
     }
 
-    /// The terminal term of the first target whose guard holds at `x`, if any.
+    /// The terminal term of the first target whose guard holds at `x`, if any. As for start
+    /// sets, a comparison that reads a real variable holds within a billionth of its cell: a
+    /// trajectory that ends at 5.4999999999999885 has reached `x >= 5.5`.
     fn is_target(&self, x: &[f64]) -> Result<Option<f64>, String> {
+        let reals: Vec<_> = self.ir.layout.axes.iter().map(|a| a.real).collect();
         for t in &self.model.targets {
-            if truth(self.model, &t.guard, x, &[])? {
+            let guard = crate::lower::tolerant(&t.guard, &reals);
+            if truth(self.model, &guard, x, &[])? {
                 return Ok(Some(match &t.terminal {
                     Some(e) => num(self.model, e, x, &[])?,
                     None => 0.0,
@@ -354,10 +358,43 @@ impl<'a> Run<'a> {
         self.total += 0.5 * tau * (self.disc(self.t) * g0 + self.disc(self.t + tau) * g1);
         self.t += tau;
         self.x = next;
-        if let Some(j) = jump {
+        if jump.is_some() {
+            let j = self.best_jump()?;
             self.take_jump(j)?;
         }
         Ok(())
+    }
+
+    /// Of the jumps whose guards hold at the current point, the one the Bellman update takes:
+    /// the least (under maximize, the greatest) jump cost plus discounted interpolated value
+    /// at the landing point; ties and points where no landing has a value go to the first
+    /// declared.
+    fn best_jump(&self) -> Result<usize, String> {
+        let model = self.sim.model;
+        let mut best: Option<(usize, f64)> = None;
+        let mut first = None;
+        for (i, j) in model.modes[self.m].jumps.iter().enumerate() {
+            let Some(g) = &j.guard else { continue };
+            if !truth(model, g, &self.x, &[])? {
+                continue;
+            }
+            first.get_or_insert(i);
+            let cost = j
+                .cost
+                .as_ref()
+                .map_or(Ok(0.0), |c| num(model, c, &self.x, &[]))?;
+            let landing = reset(model, &j.resets, &self.x)?;
+            let Some(v) = self.sim.value(j.target, &landing) else {
+                continue;
+            };
+            let q = self.sim.sign * (cost + v);
+            if best.is_none_or(|(_, b)| q < b) {
+                best = Some((i, q));
+            }
+        }
+        best.map(|(i, _)| i)
+            .or(first)
+            .ok_or_else(|| "no jump guard holds where the step was cut".to_string())
     }
 
     /// The current mode's running cost at `x` under the current controls (0 without one).

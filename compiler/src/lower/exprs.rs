@@ -84,7 +84,7 @@ pub(super) fn start_set(
 
 /// `e` with each comparison of reals that reads a real variable widened by a billionth of
 /// the finest cell among the real variables it reads.
-fn tolerant(e: &TExpr, reals: &[Option<RealAxis>]) -> TExpr {
+pub fn tolerant(e: &TExpr, reals: &[Option<RealAxis>]) -> TExpr {
     e.rewrite(&mut |x| {
         let TExprKind::Binary(op, a, b) = &x.kind else {
             return None;

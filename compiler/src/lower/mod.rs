@@ -29,6 +29,7 @@ mod jumps;
 mod switches;
 mod warnings;
 
+pub use exprs::tolerant;
 pub use jumps::MAX_JUMP_CHAIN;
 pub use switches::MAX_DESTINATIONS;
 pub use warnings::warnings;
