@@ -19,8 +19,8 @@ pub mod front;
 pub mod pipeline;
 pub mod render;
 
-pub use analysis::{estimate, graph, interval};
-pub use back::{behavior, dynamics, learn, prism, simulate};
+pub use analysis::{dynamics, estimate, graph, interval};
+pub use back::{behavior, learn, prism, simulate};
 pub use front::{ast, check, model, parser};
 pub use hybridc_ir::{eval, span};
 
@@ -57,7 +57,14 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
             seconds: (parsed, 0.0),
         };
     };
-    let (model, check_diags) = check::check(&file, overrides);
+    let (model, mut check_diags) = check::check(&file, overrides);
+    // The mode graph's diagnostics (unreachable modes, Zeno cycles) join the checker's, in
+    // source order.
+    if let Some(m) = &model {
+        check_diags.extend(graph::ModeGraph::new(m).diagnostics(m));
+        check_diags.sort_by_key(|d| (d.span.start, d.span.end));
+    }
+    let model = model.filter(|_| !diagnostic::has_errors(&check_diags));
     diagnostics.extend(check_diags);
     let model = model.and_then(|m| match estimate::check_size(&m, memory_budget) {
         Some(d) => {

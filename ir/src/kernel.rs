@@ -10,8 +10,9 @@
 //! after every choice's; every branch's `updates` gives the new coordinate of every variable
 //! (unchanged ones read themselves).
 
-use crate::expr::{GExpr, NameTable};
-use crate::ops::Sense;
+use crate::build::{add, compare, real, sub};
+use crate::expr::{GExpr, NameTable, TExpr, TExprKind, Type};
+use crate::ops::{BinOp, Sense};
 
 /// The coordinates of a real axis: value at index `i` is `lo + step * i`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -256,4 +257,55 @@ pub struct BehaviorIr {
     pub step_time: f64,
     /// Termination condition, evaluated after each step (may use condition terms).
     pub until: GExpr,
+}
+
+/// A value-space condition as the grid sees it: each comparison of reals that reads a real
+/// variable widened by a billionth of the finest cell among the real variables it reads, so
+/// that a grid point whose coordinate `lo + step * i` rounds (0.30000000000000004) still
+/// satisfies `x == 0.3`. Start sets (lowering) and targets reached off the grid
+/// (`hybridc simulate`) use it. `reals[i]` is variable `i`'s real axis.
+pub fn within_cells(e: &TExpr, reals: &[Option<RealAxis>]) -> TExpr {
+    e.rewrite(&mut |x| {
+        let TExprKind::Binary(op, a, b) = &x.kind else {
+            return None;
+        };
+        if !op.is_comparison() || a.ty != Type::Real || b.ty != Type::Real {
+            return None;
+        }
+        let mut cell = f64::INFINITY;
+        x.visit(&mut |y| {
+            if let TExprKind::State(i) = y.kind
+                && let Some(r) = reals[i]
+            {
+                cell = cell.min(r.step);
+            }
+        });
+        if !cell.is_finite() {
+            return None;
+        }
+        let (a, b) = (within_cells(a, reals), within_cells(b, reals));
+        let eps = real(cell * 1e-9);
+        let abs =
+            |d: TExpr| TExpr::new(TExprKind::Call(crate::expr::Func::Abs, vec![d]), Type::Real);
+        Some(match op {
+            BinOp::Eq => compare(BinOp::Le, abs(sub(a, b)), eps),
+            BinOp::Ne => compare(BinOp::Gt, abs(sub(a, b)), eps),
+            BinOp::Le | BinOp::Lt => {
+                let eps = if *op == BinOp::Le {
+                    eps
+                } else {
+                    real(-cell * 1e-9)
+                };
+                compare(*op, a, add(b, eps))
+            }
+            _ => {
+                let eps = if *op == BinOp::Ge {
+                    eps
+                } else {
+                    real(-cell * 1e-9)
+                };
+                compare(*op, add(a, eps), b)
+            }
+        })
+    })
 }

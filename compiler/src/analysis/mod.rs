@@ -1,11 +1,15 @@
 //! Analyses of the checked model before it is lowered.
 //!
-//! [`graph`] (the mode graph: reachability, Zeno cycles, DOT), [`interval`] (interval
+//! [`graph`] (the mode graph: reachability, Zeno cycles, DOT), [`dynamics`] (the numeric
+//! flows, integrators and jumps at real points, and the check that a flow step leaps over a
+//! jump set, which lowering reports and `simulate` integrates with), [`interval`] (interval
 //! arithmetic over the state box, shared by the Zeno check, the time step and the law-range
 //! warning) and [`estimate`] (the discretized size, refused before allocation).
 //! Input: a [`crate::model::Model`]. Output: diagnostics, bounds and the size estimate.
-//! Invariant: nothing here allocates in proportion to the state space.
+//! Invariant: nothing here allocates in proportion to the state space (the leap check samples
+//! at most `dynamics::LEAP_BUDGET` fine steps).
 
+pub mod dynamics;
 pub mod estimate;
 pub mod graph;
 pub mod interval;

@@ -21,9 +21,9 @@
 //!   error naming the episode (a too-large constant alpha).
 
 use crate::behavior::{LastStep, Stepper, behavior_step};
-use crate::lower::KernelIr;
 use crate::model::{Algorithm, Value};
 use hybridc_ir::interp::eval_in;
+use hybridc_ir::kernel::KernelIr;
 use hybridc_runtime::{ModelError, NO_CHOICE, Objective};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;

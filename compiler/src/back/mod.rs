@@ -3,13 +3,11 @@
 //!
 //! [`behavior`] (exact macro steps of behaviors and the semi-MDP planning model), [`learn`]
 //! (TD and Q-learning over a `Stepper`), [`prism`] (the PRISM export for Storm), [`simulate`]
-//! (the policy rolled through the true dynamics) over [`dynamics`] (the numeric, value-space
-//! flows, integrators, jumps and the leap check that lowering's warnings also use).
+//! (the policy rolled through the true dynamics of [`crate::analysis::dynamics`]).
 //! Input: a `KernelIr`, a `Stepper` or the compiled kernel, solved values. Output: planning
 //! models, learned values, PRISM text, trajectories.
 
 pub mod behavior;
-pub mod dynamics;
 pub mod learn;
 pub mod prism;
 pub mod simulate;

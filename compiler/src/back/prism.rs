@@ -13,8 +13,8 @@
 //! the terminal term, so the value of the first property equals hybridc's value function.
 
 use crate::ast::{BinOp, Sense, UnOp};
-use crate::lower::{ChoiceIr, KernelIr};
 use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
+use hybridc_ir::kernel::{ChoiceIr, KernelIr};
 use std::fmt::Write;
 
 /// Most branches of one choice the export splits by blocked pattern (2^branches commands).

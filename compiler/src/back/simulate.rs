@@ -14,8 +14,8 @@
 
 use crate::ast::Sense;
 use crate::dynamics::{self, control_levels, first_jump, inside, num, reset, truth};
-use crate::lower::KernelIr;
 use crate::model::{Discount, Model, Update};
+use hybridc_ir::kernel::KernelIr;
 
 /// One row of the trajectory.
 #[derive(Clone, Debug, PartialEq)]
@@ -106,7 +106,7 @@ impl Sim<'_> {
     fn is_target(&self, x: &[f64]) -> Result<Option<f64>, String> {
         let reals: Vec<_> = self.ir.layout.axes.iter().map(|a| a.real).collect();
         for t in &self.model.targets {
-            let guard = crate::lower::tolerant(&t.guard, &reals);
+            let guard = hybridc_ir::kernel::within_cells(&t.guard, &reals);
             if truth(self.model, &guard, x, &[])? {
                 return Ok(Some(match &t.terminal {
                     Some(e) => num(self.model, e, x, &[])?,

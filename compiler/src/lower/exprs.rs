@@ -2,6 +2,7 @@
 //! interval and finiteness tests of flow steps, and the rewrite of small powers.
 
 use super::*;
+use hybridc_ir::kernel::within_cells;
 
 /// Rewrites small powers in every expression the kernels evaluate in the hot loop.
 pub(super) fn expand_small_powers<'a>(
@@ -78,60 +79,8 @@ pub(super) fn start_set(
         .starts
         .iter()
         .filter(|s| s.mode.is_none_or(|m| m == mi))
-        .map(|s| grid::at_point(&tolerant(&s.guard, reals), values, &[]))
+        .map(|s| grid::at_point(&within_cells(&s.guard, reals), values, &[]))
         .fold(boolean(false), or)
-}
-
-/// `e` with each comparison of reals that reads a real variable widened by a billionth of
-/// the finest cell among the real variables it reads.
-pub fn tolerant(e: &TExpr, reals: &[Option<RealAxis>]) -> TExpr {
-    e.rewrite(&mut |x| {
-        let TExprKind::Binary(op, a, b) = &x.kind else {
-            return None;
-        };
-        if !op.is_comparison() || a.ty != Type::Real || b.ty != Type::Real {
-            return None;
-        }
-        let mut cell = f64::INFINITY;
-        x.visit(&mut |y| {
-            if let TExprKind::State(i) = y.kind
-                && let Some(r) = reals[i]
-            {
-                cell = cell.min(r.step);
-            }
-        });
-        if !cell.is_finite() {
-            return None;
-        }
-        let (a, b) = (tolerant(a, reals), tolerant(b, reals));
-        let eps = real(cell * 1e-9);
-        let abs = |d: TExpr| {
-            TExpr::new(
-                TExprKind::Call(crate::model::Func::Abs, vec![d]),
-                Type::Real,
-            )
-        };
-        Some(match op {
-            BinOp::Eq => compare(BinOp::Le, abs(sub(a, b)), eps),
-            BinOp::Ne => compare(BinOp::Gt, abs(sub(a, b)), eps),
-            BinOp::Le | BinOp::Lt => {
-                let eps = if *op == BinOp::Le {
-                    eps
-                } else {
-                    real(-cell * 1e-9)
-                };
-                compare(*op, a, add(b, eps))
-            }
-            _ => {
-                let eps = if *op == BinOp::Ge {
-                    eps
-                } else {
-                    real(-cell * 1e-9)
-                };
-                compare(*op, add(a, eps), b)
-            }
-        })
-    })
 }
 
 /// `!(abs(x) < inf)`: true when `x` is NaN or infinite.

@@ -29,7 +29,6 @@ mod jumps;
 mod switches;
 mod warnings;
 
-pub use exprs::tolerant;
 pub use jumps::MAX_JUMP_CHAIN;
 pub use switches::MAX_DESTINATIONS;
 pub use warnings::warnings;
@@ -38,7 +37,7 @@ use crate::ast::BinOp;
 use crate::model::{BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use};
 use crate::span::Span;
 use grid::RealAxis;
-use hybridc_ir::build::{add, and, boolean, compare, not, or, real, sub, to_real};
+use hybridc_ir::build::{add, and, boolean, compare, not, or, real, to_real};
 use hybridc_ir::expr::{GExpr, GExprKind};
 pub use hybridc_ir::kernel::{
     Axis, BehaviorIr, BranchIr, ChoiceIr, ChoiceKind, KernelIr, Layout, ModeIr, Names,

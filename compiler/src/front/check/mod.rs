@@ -133,8 +133,6 @@ impl<'o> Checker<'o> {
         if crate::diagnostic::has_errors(&self.diags) {
             return None;
         }
-        let graph = crate::graph::ModeGraph::new(&model);
-        self.diags.extend(graph.diagnostics(&model));
         Some(model)
     }
 }

@@ -15,8 +15,8 @@
 //! are not used here (the simulator, [`crate::simulate`], adds them).
 
 use crate::eval::{self, Arith};
-use crate::lower::KernelIr;
 use crate::model::{ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Value};
+use hybridc_ir::kernel::KernelIr;
 
 /// Evaluates a model expression at a point (state values as reals; int variables rounded).
 pub fn eval_at(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<Value, String> {
