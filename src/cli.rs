@@ -165,3 +165,122 @@ pub fn open(args: &ModelArgs) -> Result<(Session, Checked), Failure> {
     let checked = session.reported(checked)?;
     Ok((session, checked))
 }
+
+/// The bounds of the command line's numbers, checked as the command line is parsed (a value
+/// outside them is a usage error, exit 2, before any work): `docs/language.md`, "Command-line
+/// bounds".
+pub mod bounds {
+    /// Most worker threads of `run --threads` (0 means all cores).
+    pub const MAX_THREADS: usize = hybridc_runtime::MAX_THREADS;
+    /// Most episodes of `learn --episodes`.
+    pub const MAX_EPISODES: u64 = 10_000_000;
+    /// Largest decision interval of `simulate --dt`.
+    pub const MAX_SIM_DT: f64 = 1e6;
+    /// Most decisions of `simulate --steps`.
+    pub const MAX_SIM_STEPS: u64 = 1_000_000;
+    /// Most fine integration steps per decision of `simulate --fine`.
+    pub const MAX_FINE: u32 = 10_000;
+    /// Largest decay rate of `learn --alpha-decay` and `--epsilon-decay`.
+    pub const MAX_DECAY: f64 = 1e12;
+
+    /// A real number: finite, else the error clap reports with the flag's name.
+    fn real(s: &str) -> Result<f64, String> {
+        match s.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err("must be a finite number".into()),
+            Err(_) => Err("not a number".into()),
+        }
+    }
+
+    /// An integer in `lo..=hi`.
+    fn int<T>(s: &str, lo: T, hi: T) -> Result<T, String>
+    where
+        T: std::str::FromStr + PartialOrd + std::fmt::Display + Copy,
+    {
+        match s.trim().parse::<T>() {
+            Ok(v) if v >= lo && v <= hi => Ok(v),
+            _ => Err(format!("must be an integer in {lo}..={hi}")),
+        }
+    }
+
+    /// `run --threads`: 0 (all cores) to [`MAX_THREADS`].
+    pub fn threads(s: &str) -> Result<usize, String> {
+        int(s, 0, MAX_THREADS)
+    }
+
+    /// `run --max-iterations`: at least 1.
+    pub fn max_iterations(s: &str) -> Result<u64, String> {
+        int(s, 1, u64::MAX)
+    }
+
+    /// `learn --episodes`: 1 to [`MAX_EPISODES`].
+    pub fn episodes(s: &str) -> Result<u64, String> {
+        int(s, 1, MAX_EPISODES)
+    }
+
+    /// `learn --max-steps`: at least 1.
+    pub fn max_steps(s: &str) -> Result<u64, String> {
+        int(s, 1, u64::MAX)
+    }
+
+    /// `simulate --steps`: 1 to [`MAX_SIM_STEPS`].
+    pub fn sim_steps(s: &str) -> Result<u64, String> {
+        int(s, 1, MAX_SIM_STEPS)
+    }
+
+    /// `simulate --fine`: 1 to [`MAX_FINE`].
+    pub fn fine(s: &str) -> Result<u32, String> {
+        int(s, 1, MAX_FINE)
+    }
+
+    /// `run --tolerance`: in (0, 1].
+    pub fn tolerance(s: &str) -> Result<f64, String> {
+        let v = real(s)?;
+        if v > 0.0 && v <= 1.0 {
+            Ok(v)
+        } else {
+            Err("must be in (0, 1]".into())
+        }
+    }
+
+    /// `learn --alpha`: a finite number above 0 (above 1 is warned about).
+    pub fn alpha(s: &str) -> Result<f64, String> {
+        let v = real(s)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err("must be a finite number above 0".into())
+        }
+    }
+
+    /// `learn --epsilon`: in [0, 1].
+    pub fn epsilon(s: &str) -> Result<f64, String> {
+        let v = real(s)?;
+        if (0.0..=1.0).contains(&v) {
+            Ok(v)
+        } else {
+            Err("must be in [0, 1]".into())
+        }
+    }
+
+    /// `learn --alpha-decay` and `--epsilon-decay`: in [0, [`MAX_DECAY`]] (a negative rate
+    /// would drive the denominator `1 + D * n` through zero).
+    pub fn decay(s: &str) -> Result<f64, String> {
+        let v = real(s)?;
+        if (0.0..=MAX_DECAY).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("must be in [0, {MAX_DECAY:e}]"))
+        }
+    }
+
+    /// `simulate --dt`: in (0, [`MAX_SIM_DT`]].
+    pub fn sim_dt(s: &str) -> Result<f64, String> {
+        let v = real(s)?;
+        if v > 0.0 && v <= MAX_SIM_DT {
+            Ok(v)
+        } else {
+            Err(format!("must be in (0, {MAX_SIM_DT:e}]"))
+        }
+    }
+}

@@ -51,10 +51,13 @@ pub fn fmt_value(v: f64) -> String {
     }
 }
 
-/// A value as `summary.json` writes it: a number, or the text of an infinity or NaN.
+/// A value as `summary.json` writes it: a number, the text of an infinity (`"inf"`,
+/// `"-inf"`), or `null` for NaN (no value).
 pub fn json_number(v: f64) -> serde_json::Value {
     if v.is_finite() {
         serde_json::json!(v)
+    } else if v.is_nan() {
+        serde_json::Value::Null
     } else {
         serde_json::json!(fmt_value(v))
     }

@@ -50,7 +50,8 @@ mod vi;
 
 pub use model::*;
 pub use solve::{
-    Method, Phase, Progress, ProgressCallback, Solution, SolveError, SolveOptions, Sweep, solve,
+    MAX_THREADS, Method, Phase, Progress, ProgressCallback, Solution, SolveError, SolveOptions,
+    Sweep, solve,
 };
 
 /// Relative change between an old and a new value, as [`Model::update_block`] defines it:

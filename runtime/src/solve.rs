@@ -145,7 +145,8 @@ pub struct SolveOptions {
     /// Most sweeps (value and interval iteration) or improvement steps (policy iteration;
     /// each iterative evaluation gets as many sweeps) before giving up (default 100000).
     pub max_iterations: u64,
-    /// Worker threads; 0 means all cores (default 0). Results do not depend on it.
+    /// Worker threads; 0 means all cores (default 0), at most [`MAX_THREADS`]. Results do not
+    /// depend on it.
     pub threads: usize,
     /// States per block; 0 (the default) chooses [`auto_block_size`]. Results depend on it,
     /// not on the thread count.
@@ -363,6 +364,10 @@ pub fn auto_block_size_rows(n: usize, row: usize) -> usize {
     }
 }
 
+/// Most worker threads [`SolveOptions::threads`] may ask for: more are refused as invalid
+/// options before any thread is started.
+pub const MAX_THREADS: usize = 1024;
+
 /// Solves `model` with `options`.
 ///
 /// # Errors
@@ -374,6 +379,12 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
         return Err(SolveError::InvalidOptions(format!(
             "the tolerance must be a positive number, not {}",
             options.tolerance
+        )));
+    }
+    if options.threads > MAX_THREADS {
+        return Err(SolveError::InvalidOptions(format!(
+            "at most {MAX_THREADS} threads are supported, not {}",
+            options.threads
         )));
     }
     let n = model.num_states();

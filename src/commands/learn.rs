@@ -1,7 +1,7 @@
 //! `hybridc learn`: reinforcement learning on the compiled model, with its learning curve
 //! measured against the planner's values for the same choice set.
 
-use crate::cli::{self, ModelArgs, UseArg};
+use crate::cli::{self, ModelArgs, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{self, Out, outln};
 use crate::results::{self, ValueTable, fmt_value};
@@ -23,26 +23,27 @@ pub struct LearnArgs {
     /// What the learner may choose from.
     #[arg(long = "use", value_enum)]
     use_: Option<UseArg>,
-    /// Episodes.
-    #[arg(long)]
+    /// Episodes, 1 to 10000000.
+    #[arg(long, value_parser = bounds::episodes, allow_negative_numbers = true)]
     episodes: Option<u64>,
-    /// Learning rate (the step size of each update).
-    #[arg(long)]
+    /// Learning rate (the step size of each update), a finite number above 0.
+    #[arg(long, value_parser = bounds::alpha, allow_negative_numbers = true)]
     alpha: Option<f64>,
-    /// Decaying step size: alpha / (1 + D * visits of the state-choice pair); 0 is constant.
-    #[arg(long, default_value_t = 0.0, value_name = "D")]
+    /// Decaying step size: alpha / (1 + D * visits of the state-choice pair); 0 is constant;
+    /// D in [0, 1e12].
+    #[arg(long, default_value_t = 0.0, value_name = "D", value_parser = bounds::decay, allow_negative_numbers = true)]
     alpha_decay: f64,
-    /// Exploration rate of the epsilon-greedy choice.
-    #[arg(long)]
+    /// Exploration rate of the epsilon-greedy choice, in [0, 1].
+    #[arg(long, value_parser = bounds::epsilon, allow_negative_numbers = true)]
     epsilon: Option<f64>,
-    /// Decaying exploration: epsilon / (1 + D * episode); 0 is constant.
-    #[arg(long, default_value_t = 0.0, value_name = "D")]
+    /// Decaying exploration: epsilon / (1 + D * episode); 0 is constant; D in [0, 1e12].
+    #[arg(long, default_value_t = 0.0, value_name = "D", value_parser = bounds::decay, allow_negative_numbers = true)]
     epsilon_decay: f64,
     /// Seed of the sampler.
     #[arg(long)]
     seed: Option<u64>,
-    /// Most primitive steps of one episode.
-    #[arg(long)]
+    /// Most primitive steps of one episode, at least 1.
+    #[arg(long, value_parser = bounds::max_steps, allow_negative_numbers = true)]
     max_steps: Option<u64>,
     /// Write curve.csv and values.csv here.
     #[arg(long)]
@@ -72,9 +73,16 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
         Some(m) => m,
         None => &kernel,
     };
-    let reference = reference_values(planner)?;
     let existing = results::existing_states(&ir);
     let starts = results::start_states(&ir, &existing);
+    if starts.is_empty() {
+        // Episodes begin at start states: with none there is nothing to learn from, and the
+        // planning pass of the yardstick would be wasted.
+        return Err(Failure::Model(
+            "the `start` condition selects no state: there is no start state to begin episodes from".into(),
+        ));
+    }
+    let reference = reference_values(planner)?;
     let options = learn_options(opts, model);
     if options.alpha > 1.0 {
         output::warn(format!(

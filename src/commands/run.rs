@@ -1,6 +1,6 @@
 //! `hybridc run`: lower, compile, solve, report.
 
-use crate::cli::{self, ModelArgs, Session, UseArg};
+use crate::cli::{self, ModelArgs, Session, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{self, Out, outln};
 use crate::results::{self, ValueTable, fmt_value, json_number};
@@ -22,14 +22,14 @@ pub struct SolveArgs {
     /// Value-iteration sweep: gauss_seidel (default) or jacobi.
     #[arg(long, value_enum, default_value = "gauss_seidel")]
     sweep: SweepArg,
-    /// Stop when the largest relative change of a sweep is at most this.
-    #[arg(long)]
+    /// Stop when the largest relative change of a sweep is at most this, in (0, 1].
+    #[arg(long, value_parser = bounds::tolerance, allow_negative_numbers = true)]
     tolerance: Option<f64>,
-    /// Most sweeps (or policy improvements).
-    #[arg(long)]
+    /// Most sweeps (or policy improvements), at least 1.
+    #[arg(long, value_parser = bounds::max_iterations, allow_negative_numbers = true)]
     max_iterations: Option<u64>,
-    /// Worker threads (0: all cores). Results are identical for any count.
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads (0: all cores; at most 1024). Results are identical for any count.
+    #[arg(long, default_value_t = 0, value_parser = bounds::threads, allow_negative_numbers = true)]
     threads: usize,
     /// What the planner may choose from.
     #[arg(long = "use", value_enum)]
@@ -125,12 +125,8 @@ fn solve_options(opts: &SolveArgs, model: &model::Model) -> Result<SolveOptions,
             )));
         }
     };
+    // `--tolerance` is in (0, 1] as parsed, the `solve` block's as checked (H0028).
     let tolerance = opts.tolerance.unwrap_or(model.solve.tolerance);
-    if !(tolerance > 0.0 && tolerance <= 1.0) {
-        return Err(Failure::Usage(format!(
-            "--tolerance must be in (0, 1], got {tolerance}"
-        )));
-    }
     Ok(SolveOptions {
         method,
         sweep: match opts.sweep {
@@ -200,7 +196,8 @@ struct Solved<'a> {
     sol: &'a Solution,
     existing: Vec<usize>,
     starts: Vec<usize>,
-    start_mean: f64,
+    /// The mean value of the start states; `None` when `start` selects no state.
+    start_mean: Option<f64>,
     /// Allowed state-choice pairs.
     choices: usize,
     timings: Timings,
@@ -235,9 +232,12 @@ impl<'a> Solved<'a> {
             ));
         }
         let start_mean = if starts.is_empty() {
-            f64::NAN
+            output::warn(
+                "the `start` condition selects no state: there is no expected value to report",
+            );
+            None
         } else {
-            starts.iter().map(|s| sol.values[*s]).sum::<f64>() / starts.len() as f64
+            Some(starts.iter().map(|s| sol.values[*s]).sum::<f64>() / starts.len() as f64)
         };
         Ok(Solved {
             model,
@@ -293,13 +293,19 @@ impl<'a> Solved<'a> {
             t.compile,
             t.solve
         );
-        outln!(
-            out,
-            "start      {} state{}, expected value {}",
-            self.starts.len(),
-            if self.starts.len() == 1 { "" } else { "s" },
-            fmt_value(self.start_mean)
-        );
+        match self.start_mean {
+            Some(mean) => outln!(
+                out,
+                "start      {} state{}, expected value {}",
+                self.starts.len(),
+                if self.starts.len() == 1 { "" } else { "s" },
+                fmt_value(mean)
+            ),
+            None => outln!(
+                out,
+                "start      0 states (the `start` condition selects none)"
+            ),
+        }
         for s in self.starts.iter().take(10) {
             let name = self.planner.state_name(*s);
             outln!(out, "  {name} = {}", fmt_value(sol.values[*s]));
@@ -352,7 +358,7 @@ impl<'a> Solved<'a> {
             "converged": sol.converged,
             "seconds": { "parse": t.parse, "check": t.check, "compile": t.compile, "solve": t.solve },
             "start_states": self.starts.len(),
-            "start_mean": json_number(self.start_mean),
+            "start_mean": self.start_mean.map_or(serde_json::Value::Null, json_number),
             "start": start_values,
         })
     }

@@ -1,11 +1,12 @@
 //! `hybridc simulate`: the computed policy rolled through the true continuous dynamics.
 
-use crate::cli::{self, ModelArgs};
+use crate::cli::{self, ModelArgs, bounds};
 use crate::failure::Failure;
 use crate::output::{Out, outln};
 use crate::results::fmt_value;
+use hybridc_compiler::model::Value;
 use hybridc_compiler::model::{self, Use};
-use hybridc_compiler::simulate::{Trajectory, simulate as roll};
+use hybridc_compiler::simulate::{Trajectory, eval_at, simulate as roll};
 use hybridc_runtime::{self as runtime, SolveOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -17,14 +18,14 @@ pub struct SimulateArgs {
     /// out when there is one).
     #[arg(long)]
     from: String,
-    /// Most decisions (each of the discretization's time step).
-    #[arg(long, default_value_t = 10_000)]
+    /// Most decisions (each of the discretization's time step), 1 to 1000000.
+    #[arg(long, default_value_t = 10_000, value_parser = bounds::sim_steps, allow_negative_numbers = true)]
     steps: u64,
-    /// Decision interval (default: the discretization's time step).
-    #[arg(long)]
+    /// Decision interval (default: the discretization's time step), in (0, 1e6].
+    #[arg(long, value_parser = bounds::sim_dt, allow_negative_numbers = true)]
     dt: Option<f64>,
-    /// Fine integration steps per decision.
-    #[arg(long, default_value_t = 20)]
+    /// Fine integration steps per decision, 1 to 10000.
+    #[arg(long, default_value_t = 20, value_parser = bounds::fine, allow_negative_numbers = true)]
     fine: u32,
     /// Write trajectory.csv here.
     #[arg(long)]
@@ -36,6 +37,7 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let (mut session, checked) = cli::open(args)?;
     let model = &checked.model;
     let (mode, x) = start_point(model, &opts.from)?;
+    inside(model, mode, &x)?;
     let ir = session.lower(model, Use::Actions)?;
     let kernel = session.compile(ir.clone())?;
     let options = SolveOptions {
@@ -132,6 +134,38 @@ fn start_point(model: &model::Model, from: &str) -> Result<(usize, Vec<f64>), Fa
         ));
     };
     Ok((mode, x))
+}
+
+/// Refuses a start point outside the state box or outside its mode's invariant (exit 1): the
+/// value function is not defined there, and a trajectory from it would report `NaN`.
+fn inside(model: &model::Model, mode: usize, x: &[f64]) -> Result<(), Failure> {
+    for (s, &v) in model.states.iter().zip(x) {
+        let (ok, range) = match s.domain {
+            model::Domain::Real { lo, hi, .. } => (lo <= v && v <= hi, format!("[{lo}, {hi}]")),
+            model::Domain::Int { lo, hi } => (
+                v.fract() == 0.0 && lo as f64 <= v && v <= hi as f64,
+                format!("the integers {lo}..{hi}"),
+            ),
+        };
+        if !ok {
+            return Err(Failure::Model(format!(
+                "--from: {} = {v} is outside the state space of {}: `{}` ranges over {range}",
+                s.name, model.name, s.name
+            )));
+        }
+    }
+    let m = &model.modes[mode];
+    if let Some(inv) = &m.invariant {
+        let u = vec![0.0; model.controls.len()];
+        if let Ok(Value::Bool(false)) = eval_at(model, inv, x, &u) {
+            return Err(Failure::Model(format!(
+                "--from: the point is outside the invariant of mode `{}`: `{}` is false there",
+                m.name,
+                model::print_texpr(model, inv)
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn mode_index(model: &model::Model, name: &str) -> Result<usize, Failure> {

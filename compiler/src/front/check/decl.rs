@@ -131,7 +131,7 @@ impl Checker<'_> {
             ast::StateDomain::Real(lo, hi) => {
                 let idx = states.len();
                 let points = settings.grid.get(&idx).copied().unwrap_or(DEFAULT_GRID);
-                self.interval(n, lo, hi)
+                self.interval(n, lo, hi, points, "grid points")
                     .map(|(lo, hi)| Domain::Real { lo, hi, points })
             }
         };
@@ -193,7 +193,7 @@ impl Checker<'_> {
         let domain = match d {
             ast::ControlDomain::Real(lo, hi) => {
                 let levels = settings.levels.get(&idx).copied().unwrap_or(DEFAULT_LEVELS);
-                self.interval(n, lo, hi)
+                self.interval(n, lo, hi, levels, "levels")
                     .map(|(lo, hi)| ControlDomain::Real { lo, hi, levels })
             }
             ast::ControlDomain::Set(vs) => {
@@ -387,12 +387,18 @@ impl Checker<'_> {
         self.constant(e)
     }
 
-    /// `[LO, HI]` of a real state or control: constant ends, low end below high end.
+    /// `[LO, HI]` of a real state or control: constant ends, low end below high end, and a
+    /// width `HI - LO` and a step `(HI - LO) / (points - 1)` between its `points` grid points
+    /// (or control levels, `what`) that are finite normal numbers, the step large enough that
+    /// neighbouring points differ (else H0020: the discretization would compute with
+    /// infinities or with points that coincide).
     pub(super) fn interval(
         &mut self,
         n: &Ident,
         lo: &ast::Expr,
         hi: &ast::Expr,
+        points: u64,
+        what: &str,
     ) -> Option<(f64, f64)> {
         let l = self.const_real(lo);
         let h = self.const_real(hi);
@@ -408,6 +414,58 @@ impl Checker<'_> {
             );
             return None;
         }
+        let width = h - l;
+        let step = width / (points.max(2) - 1) as f64;
+        let scale = l.abs().max(h.abs());
+        if !width.is_finite() {
+            self.err(
+                Diagnostic::error(
+                    codes::EMPTY_RANGE,
+                    format!(
+                        "the interval [{}, {}] of `{}` is too wide: its width overflows to infinity",
+                        short(l),
+                        short(h),
+                        n.name
+                    ),
+                    lo.span.to(hi.span),
+                )
+                .with_label("the width HI - LO is not a finite number")
+                .with_help(format!(
+                    "keep the width below {:e}; rescale the variable if it must span more",
+                    f64::MAX
+                )),
+            );
+            return None;
+        }
+        if !step.is_normal() || step <= 4.0 * f64::EPSILON * scale {
+            self.err(
+                Diagnostic::error(
+                    codes::EMPTY_RANGE,
+                    format!(
+                        "the interval [{}, {}] of `{}` is too narrow for its {points} {what}: their step {step:e} cannot be told apart from zero at this scale",
+                        short(l),
+                        short(h),
+                        n.name
+                    ),
+                    lo.span.to(hi.span),
+                )
+                .with_label("the step (HI - LO) / (points - 1) underflows")
+                .with_help(format!(
+                    "widen the interval, use fewer {what}, or rescale the variable (the step must be at least {:e} and at least 4 ulps of the ends)",
+                    f64::MIN_POSITIVE
+                )),
+            );
+            return None;
+        }
         Some((l, h))
+    }
+}
+
+/// A real as a message quotes it: plain when short, in exponent form when very large or small.
+fn short(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e15).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
     }
 }
