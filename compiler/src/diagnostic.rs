@@ -7,7 +7,7 @@
 use crate::span::Span;
 
 /// How bad a diagnostic is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Severity {
     /// The model cannot be compiled.
     Error,
@@ -92,6 +92,80 @@ impl Diagnostic {
 /// True when any of the diagnostics is an error.
 pub fn has_errors(diagnostics: &[Diagnostic]) -> bool {
     diagnostics.iter().any(Diagnostic::is_error)
+}
+
+/// Most spans one grouped diagnostic labels (its primary span included); the rest are counted
+/// in a note.
+pub const MAX_GROUP_LABELS: usize = 10;
+
+/// One diagnostic per cause: diagnostics that differ only in their primary span (the same
+/// severity, code, message, label, notes and help, and no secondary labels: one cause met at
+/// several places, such as every use of a state variable in a constant) become the first of
+/// them, with the others' spans as secondary labels (with the same label text), at most [`MAX_GROUP_LABELS`] spans in
+/// all, and a note counting the rest. The order of first occurrences is kept.
+pub fn group_repeats(diagnostics: Vec<Diagnostic>) -> Vec<Diagnostic> {
+    use std::collections::HashMap;
+    type Key = (
+        Severity,
+        &'static str,
+        String,
+        String,
+        Vec<String>,
+        Option<String>,
+    );
+    let key = |d: &Diagnostic| -> Key {
+        (
+            d.severity,
+            d.code,
+            d.message.clone(),
+            d.label.clone(),
+            d.notes.clone(),
+            d.help.clone(),
+        )
+    };
+    let mut out: Vec<Diagnostic> = Vec::with_capacity(diagnostics.len());
+    let mut first: HashMap<Key, usize> = HashMap::new();
+    let mut more: Vec<usize> = Vec::new();
+    for d in diagnostics {
+        if !d.labels.is_empty() {
+            out.push(d);
+            more.push(0);
+            continue;
+        }
+        let k = key(&d);
+        match first.get(&k) {
+            Some(&i) => {
+                let g = &mut out[i];
+                if g.span == d.span {
+                    continue;
+                }
+                if g.labels.len() + 1 < MAX_GROUP_LABELS {
+                    let text = if d.label.is_empty() {
+                        "the same here".to_string()
+                    } else {
+                        d.label.clone()
+                    };
+                    g.labels.push((d.span, text));
+                } else {
+                    more[i] += 1;
+                }
+            }
+            None => {
+                first.insert(k, out.len());
+                out.push(d);
+                more.push(0);
+            }
+        }
+    }
+    for (d, n) in out.iter_mut().zip(more) {
+        if n > 0 {
+            d.notes.push(format!(
+                "and {n} more place{} with the same problem",
+                if n == 1 { "" } else { "s" }
+            ));
+        }
+    }
+    out
 }
 
 /// The diagnostic codes. Each is documented in `docs/language.md` ("Diagnostics").

@@ -159,7 +159,10 @@ impl Pipeline {
             return Err(Halt::Diagnosed);
         }
         let front = crate::front_end(&self.text, overrides, memory_budget);
-        self.diagnostics.extend(front.diagnostics);
+        // One diagnostic per cause (the checker's are grouped already; so are the graph's,
+        // the estimate's and lowering's warnings here).
+        self.diagnostics
+            .extend(crate::diagnostic::group_repeats(front.diagnostics));
         self.seconds.parse = front.seconds.0;
         self.seconds.check = front.seconds.1;
         self.lowered = front
@@ -187,7 +190,8 @@ impl Pipeline {
         let lowered = lower::lower(model, use_);
         self.seconds.lower = start.elapsed().as_secs_f64();
         if let Ok(ir) = &lowered {
-            self.diagnostics.extend(lower::warnings(model, ir));
+            self.diagnostics
+                .extend(crate::diagnostic::group_repeats(lower::warnings(model, ir)));
         }
         lowered.map_err(|e| {
             self.diagnostics.push(

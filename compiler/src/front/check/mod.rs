@@ -56,6 +56,8 @@ pub fn check(file: &ast::File, overrides: &[Override]) -> (Option<Model>, Vec<Di
     let model = c.run(file);
     let mut diags = c.diags;
     diags.sort_by_key(|d| (d.span.start, d.span.end));
+    // One diagnostic per cause: the same problem at many places is one report.
+    let diags = crate::diagnostic::group_repeats(diags);
     let ok = !crate::diagnostic::has_errors(&diags);
     (model.filter(|_| ok), diags)
 }
