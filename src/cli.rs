@@ -173,7 +173,7 @@ pub mod bounds {
     /// Most worker threads of `run --threads` (0 means all cores).
     pub const MAX_THREADS: usize = hybridc_runtime::MAX_THREADS;
     /// Most episodes of `learn --episodes`.
-    pub const MAX_EPISODES: u64 = 10_000_000;
+    pub const MAX_EPISODES: u64 = hybridc_compiler::check::MAX_EPISODES;
     /// Largest decision interval of `simulate --dt`.
     pub const MAX_SIM_DT: f64 = 1e6;
     /// Most decisions of `simulate --steps`.

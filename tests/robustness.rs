@@ -299,3 +299,21 @@ fn an_unknown_name_used_twice_is_one_h0010() {
     assert_eq!(err.matches("[H0010]").count(), 1, "{err}");
     assert_eq!(err.matches("not declared").count(), 3, "{err}");
 }
+
+#[test]
+fn a_learn_block_with_too_many_episodes_is_h0028() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let model = write(
+        dir.path(),
+        "episodes.hyb",
+        "system walk\nstate k: int in 0..3\ntarget k == 3\naction up { k := k + 1 } cost 1\n\
+         learn { episodes 10000001 }\n",
+    );
+    let o = hybridc(&["check", model.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("[H0028]") && err.contains("at most 10000000"),
+        "{err}"
+    );
+}

@@ -684,3 +684,15 @@ fn a_cascade_of_states_that_must_leave_is_infeasible_and_the_rest_exact() {
         }
     }
 }
+
+#[test]
+fn more_threads_than_the_cap_are_invalid_options() {
+    let options = SolveOptions {
+        threads: hybridc_runtime::MAX_THREADS + 1,
+        ..SolveOptions::default()
+    };
+    match hybridc_runtime::solve(&walk(3), &options) {
+        Err(SolveError::InvalidOptions(m)) => assert!(m.contains("1024"), "{m}"),
+        other => panic!("expected invalid options, got {other:?}"),
+    }
+}

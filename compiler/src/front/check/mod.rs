@@ -49,6 +49,10 @@ use std::collections::HashMap;
 pub const DEFAULT_GRID: u64 = 51;
 /// Default levels of a real control without a `control` setting.
 pub const DEFAULT_LEVELS: u64 = 5;
+/// Most episodes of `learn`: the `learn` block's `episodes` (else H0028) and
+/// `hybridc learn --episodes` (else a usage error). The learning curve keeps one record per
+/// episode.
+pub const MAX_EPISODES: u64 = 10_000_000;
 
 /// Checks a parsed file.
 pub fn check(file: &ast::File, overrides: &[Override]) -> (Option<Model>, Vec<Diagnostic>) {

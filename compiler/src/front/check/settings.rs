@@ -495,11 +495,24 @@ impl Checker<'_> {
                     ][i];
                 }
             }
-            "episodes" => {
-                if let Some(n) = self.positive_int(st, 1) {
-                    learn.episodes = n;
+            "episodes" => match self.positive_int(st, 1) {
+                Some(n) if n > super::MAX_EPISODES => {
+                    self.err(
+                        Diagnostic::error(
+                            codes::SETTING_RANGE,
+                            format!(
+                                "`episodes` must be at most {}, not {n}",
+                                super::MAX_EPISODES
+                            ),
+                            st.span,
+                        )
+                        .with_label("too large")
+                        .with_help("the learning curve keeps one record per episode"),
+                    );
                 }
-            }
+                Some(n) => learn.episodes = n,
+                None => {}
+            },
             "alpha" => {
                 if let Some(a) = self.real_in(st, 0.0, 1.0, true, "in (0, 1]") {
                     learn.alpha = a;
