@@ -49,6 +49,10 @@ use std::collections::HashMap;
 pub const DEFAULT_GRID: u64 = 51;
 /// Default levels of a real control without a `control` setting.
 pub const DEFAULT_LEVELS: u64 = 5;
+/// Most episodes of `learn`: the `learn` block's `episodes` (else H0028) and
+/// `hybridc learn --episodes` (else a usage error). The learning curve keeps one record per
+/// episode.
+pub const MAX_EPISODES: u64 = 10_000_000;
 
 /// Checks a parsed file.
 pub fn check(file: &ast::File, overrides: &[Override]) -> (Option<Model>, Vec<Diagnostic>) {
@@ -56,6 +60,8 @@ pub fn check(file: &ast::File, overrides: &[Override]) -> (Option<Model>, Vec<Di
     let model = c.run(file);
     let mut diags = c.diags;
     diags.sort_by_key(|d| (d.span.start, d.span.end));
+    // One diagnostic per cause: the same problem at many places is one report.
+    let diags = crate::diagnostic::group_repeats(diags);
     let ok = !crate::diagnostic::has_errors(&diags);
     (model.filter(|_| ok), diags)
 }
