@@ -286,6 +286,103 @@ struct Gen<'a> {
     calls: HashMap<&'static str, FuncRef>,
     /// The condition terms while compiling a behavior's `until`.
     cond: Option<CondValues>,
+    /// The math-library calls of the choice being compiled (see [`CallMemo`]).
+    memo: Option<CallMemo>,
+}
+
+/// The results of the math-library calls (`sin`, `cos`, `pow`, ...) already made for the
+/// choice being compiled, by expression, so that a call that appears in the guard, the cost
+/// and every interpolation weight of a flow step is made once per state (cranelift numbers
+/// pure instructions itself, but not calls). A call made in the choice's guard block is reused
+/// in its body (the guard's block dominates the body); one made in the body only there.
+#[derive(Default)]
+struct CallMemo {
+    /// By structural hash: the expression, its value, and whether it was made in the body.
+    entries: HashMap<u64, Vec<(GExpr, Value, bool)>>,
+    /// Whether the code now being generated is the choice's body.
+    in_body: bool,
+}
+
+impl CallMemo {
+    fn get(&self, key: u64, e: &GExpr) -> Option<Value> {
+        self.entries.get(&key)?.iter().find_map(|(x, v, in_body)| {
+            ((!*in_body || self.in_body) && same_expr(x, e)).then_some(*v)
+        })
+    }
+}
+
+/// Whether a call node goes to the math library (and is worth computing once).
+fn is_libcall(e: &GExpr) -> bool {
+    match &e.kind {
+        GExprKind::Call(f, args) => {
+            matches!(
+                f,
+                Func::Exp | Func::Ln | Func::Sin | Func::Cos | Func::Tan | Func::Tanh | Func::Atan2
+            ) || (matches!(f, Func::Min | Func::Max | Func::Round)
+                && args.first().is_some_and(|a| a.ty == Type::Real))
+        }
+        GExprKind::Binary(BinOp::Pow, _, _) => true,
+        _ => false,
+    }
+}
+
+/// A hash of the expression's structure (source spans left out).
+fn structural_hash(e: &GExpr) -> u64 {
+    use std::hash::{Hash, Hasher};
+    fn walk(e: &GExpr, h: &mut std::collections::hash_map::DefaultHasher) {
+        std::mem::discriminant(&e.kind).hash(h);
+        (e.ty as u8).hash(h);
+        match &e.kind {
+            GExprKind::Int(v) => v.hash(h),
+            GExprKind::Real(v) => v.to_bits().hash(h),
+            GExprKind::Bool(v) => v.hash(h),
+            GExprKind::State(Coord(i)) | GExprKind::Control(i) | GExprKind::InMode(i) => i.hash(h),
+            GExprKind::ToReal(a) => walk(a, h),
+            GExprKind::Unary(op, a) => {
+                (*op as u8).hash(h);
+                walk(a, h);
+            }
+            GExprKind::Binary(op, a, b) => {
+                (*op as u8).hash(h);
+                walk(a, h);
+                walk(b, h);
+            }
+            GExprKind::If(c, a, b) => {
+                walk(c, h);
+                walk(a, h);
+                walk(b, h);
+            }
+            GExprKind::Call(f, args) => {
+                (*f as u8).hash(h);
+                args.iter().for_each(|a| walk(a, h));
+            }
+            GExprKind::Blocked | GExprKind::Jumped | GExprKind::Steps | GExprKind::Time => {}
+        }
+    }
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    walk(e, &mut h);
+    h.finish()
+}
+
+/// Structural equality (source spans left out; reals compared bit for bit).
+fn same_expr(a: &GExpr, b: &GExpr) -> bool {
+    use GExprKind as K;
+    a.ty == b.ty
+        && match (&a.kind, &b.kind) {
+            (K::Real(x), K::Real(y)) => x.to_bits() == y.to_bits(),
+            (K::ToReal(x), K::ToReal(y)) => same_expr(x, y),
+            (K::Unary(o, x), K::Unary(p, y)) => o == p && same_expr(x, y),
+            (K::Binary(o, x1, x2), K::Binary(p, y1, y2)) => {
+                o == p && same_expr(x1, y1) && same_expr(x2, y2)
+            }
+            (K::If(c, x1, x2), K::If(d, y1, y2)) => {
+                same_expr(c, d) && same_expr(x1, y1) && same_expr(x2, y2)
+            }
+            (K::Call(f, xs), K::Call(g, ys)) => {
+                f == g && xs.len() == ys.len() && xs.iter().zip(ys).all(|(x, y)| same_expr(x, y))
+            }
+            (x, y) => x == y,
+        }
 }
 
 impl<'a> Gen<'a> {
@@ -302,6 +399,7 @@ impl<'a> Gen<'a> {
             calls.insert(*name, module.declare_func_in_func(*id, b.func));
         }
         Gen {
+            memo: None,
             b,
             ir,
             calls,
@@ -330,7 +428,62 @@ impl<'a> Gen<'a> {
     }
 
     /// Compiles an expression over the variable values `vars` (i64 each). Bools are i8 0/1.
+    /// A math-library call of constants is computed here, with the interpreter's function;
+    /// inside a choice, one already made for the same expression is reused.
     fn expr(&mut self, e: &GExpr, vars: &[Value]) -> Value {
+        if !is_libcall(e) {
+            return self.expr_node(e, vars);
+        }
+        if let Some(v) = self.constant_call(e) {
+            return v;
+        }
+        let Some(memo) = &self.memo else {
+            return self.expr_node(e, vars);
+        };
+        let key = structural_hash(e);
+        if let Some(v) = memo.get(key, e) {
+            return v;
+        }
+        let v = self.expr_node(e, vars);
+        if let Some(memo) = &mut self.memo {
+            let in_body = memo.in_body;
+            memo.entries
+                .entry(key)
+                .or_default()
+                .push((e.clone(), v, in_body));
+        }
+        v
+    }
+
+    /// The value of a math-library call whose arguments are constants, computed at compile
+    /// time by `eval` (the functions the generated calls and the interpreter use).
+    fn constant_call(&mut self, e: &GExpr) -> Option<Value> {
+        let value = match &e.kind {
+            GExprKind::Call(f, args) => {
+                let vals = args
+                    .iter()
+                    .map(|a| a.constant())
+                    .collect::<Option<Vec<_>>>()?;
+                hybridc_ir::eval::call(*f, &vals, hybridc_ir::eval::Arith::Wrapping).ok()?
+            }
+            GExprKind::Binary(op, a, b) => hybridc_ir::eval::binary(
+                *op,
+                a.constant()?,
+                b.constant()?,
+                hybridc_ir::eval::Arith::Wrapping,
+            )
+            .ok()?,
+            _ => return None,
+        };
+        match value {
+            hybridc_ir::expr::Value::Real(v) => Some(self.fconst(v)),
+            hybridc_ir::expr::Value::Int(v) => Some(self.iconst(v)),
+            hybridc_ir::expr::Value::Bool(_) => None,
+        }
+    }
+
+    /// Compiles one node, its operands through [`Gen::expr`].
+    fn expr_node(&mut self, e: &GExpr, vars: &[Value]) -> Value {
         match &e.kind {
             GExprKind::Int(v) => self.iconst(*v),
             GExprKind::Real(v) => self.fconst(*v),
@@ -968,14 +1121,19 @@ impl<'a> Gen<'a> {
         // it shares with other choices are computed once.
         let guarded = c.guard.kind != GExprKind::Bool(true);
         let cnext = self.b.create_block();
+        self.memo = Some(CallMemo::default());
         if guarded {
             let g = self.expr(&c.guard, vars);
             let cbody = self.b.create_block();
             self.b.ins().brif(g, cbody, &[], cnext, &[]);
             self.b.switch_to_block(cbody);
+            if let Some(m) = &mut self.memo {
+                m.in_body = true;
+            }
         }
         let (q, all_finite) = self.choice_q(sw, mi, c, s, vars, guarded, loaded);
         self.note_failure(sw, c, q, all_finite);
+        self.memo = None;
         let first_everywhere = maybe_none && !guarded && ci == self.ir.modes[mi].choices.start;
         self.take_if_better(sw, ci, q, maybe_none, first_everywhere);
         self.b.ins().jump(cnext, &[]);
@@ -1362,10 +1520,14 @@ impl<'a> Gen<'a> {
         let [not_allowed, failed] = exits;
         let s = params[0];
         let mem = MemFlagsData::trusted();
+        self.memo = Some(CallMemo::default());
         let g = self.expr(&c.guard, vars);
         let allowed = self.b.create_block();
         self.b.ins().brif(g, allowed, &[], not_allowed, &[]);
         self.b.switch_to_block(allowed);
+        if let Some(m) = &mut self.memo {
+            m.in_body = true;
+        }
         let cost = self.expr(&c.cost, vars);
         let mut ok = self.finite(cost);
         let mut acc = self.fconst(0.0);
@@ -1413,6 +1575,7 @@ impl<'a> Gen<'a> {
             self.b.ins().store(mem, beta, out_step, 8);
             self.iconst(c.branches.len() as i64)
         };
+        self.memo = None;
         let done = self.b.create_block();
         self.b.ins().brif(ok, done, &[], failed, &[]);
         self.b.switch_to_block(done);
