@@ -718,3 +718,25 @@ fn a_model_that_cannot_be_lowered_is_h0039_from_every_command() {
         );
     }
 }
+
+/// A model where most states cannot reach the target: `run` says how many, the first, and
+/// the box they span. Here a walker on [0, 10] moves left at unit speed and the target is
+/// x >= 9.5: only the target's grid points (9.5 and 10) are finite, 19 of 21 states are not.
+#[test]
+fn many_infinite_values_are_counted_and_located() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(
+        dir.path(),
+        "away.hyb",
+        b"system away\nstate x: real in [0, 10]\ncontrol u in {1}\ntarget x >= 9.5\nflow { x' = -u }\ncost 1\nsolve {\n  grid x: 21\n  dt 0.5\n}\n",
+    );
+    let o = hybridc(&["run", &p]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("19 of 21 states (90.5%) cannot reach a target")
+            && err.contains("the first (x=0)")
+            && err.contains("they span x in [0, 9]"),
+        "{err}"
+    );
+}

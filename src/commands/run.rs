@@ -203,6 +203,61 @@ struct Solved<'a> {
     timings: Timings,
 }
 
+/// Share of existing states above which `run` warns that many states have an infinite value.
+const INFEASIBLE_SHARE: f64 = 0.05;
+
+/// A warning when more than [`INFEASIBLE_SHARE`] of the existing states have an infinite
+/// value (they cannot reach a target with probability 1 under any policy): how many, the
+/// first, and the box of grid values they span per mode, so that a modeller can see where
+/// the feasible set ends.
+fn infeasible_share(ir: &KernelIr, existing: &[usize], values: &[f64]) -> Option<String> {
+    let inf: Vec<usize> = existing
+        .iter()
+        .copied()
+        .filter(|s| values[*s].is_infinite())
+        .collect();
+    let share = inf.len() as f64 / existing.len().max(1) as f64;
+    if share <= INFEASIBLE_SHARE {
+        return None;
+    }
+    let l = &ir.layout;
+    let mut boxes: Vec<Option<Vec<(i64, i64)>>> = vec![None; l.modes.len()];
+    for &s in &inf {
+        let (m, vals) = l.decode(s as u64);
+        let b = boxes[m].get_or_insert_with(|| vals.iter().map(|v| (*v, *v)).collect());
+        for (r, v) in b.iter_mut().zip(&vals) {
+            *r = (r.0.min(*v), r.1.max(*v));
+        }
+    }
+    let regions: Vec<String> = boxes
+        .iter()
+        .enumerate()
+        .filter_map(|(m, b)| {
+            let axes: Vec<String> = l
+                .axes
+                .iter()
+                .zip(b.as_ref()?)
+                .map(|(a, (lo, hi))| format!("{} in [{}, {}]", a.name, a.show(*lo), a.show(*hi)))
+                .collect();
+            let mode = if l.modes.len() > 1 {
+                format!("mode {}: ", l.modes[m])
+            } else {
+                String::new()
+            };
+            Some(format!("{mode}{}", axes.join(", ")))
+        })
+        .collect();
+    Some(format!(
+        "{} of {} states ({:.1}%) cannot reach a target with probability 1 under any policy (value {}), the first {}; they span {}",
+        inf.len(),
+        existing.len(),
+        100.0 * share,
+        fmt_value(values[inf[0]]),
+        l.state_name(inf[0] as u64),
+        regions.join("; ")
+    ))
+}
+
 impl<'a> Solved<'a> {
     /// Counts the allowed choices (none at all, outside targets, is an error) and the start
     /// states (one that cannot reach a target is warned about).
@@ -224,6 +279,9 @@ impl<'a> Solved<'a> {
             )));
         }
         let starts = results::start_states(ir, &existing);
+        if let Some(w) = infeasible_share(ir, &existing, &sol.values) {
+            output::warn(w);
+        }
         if let Some(&s) = starts.iter().find(|s| sol.values[**s].is_infinite()) {
             output::warn(format!(
                 "the start state {} cannot reach a target with probability 1 under any policy: its value is {}",
