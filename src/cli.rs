@@ -141,6 +141,18 @@ impl Session {
         self.reported(compiled)
     }
 
+    /// The failure of a solve: a model error that points at the source is rendered as a
+    /// diagnostic there (H0040); any other is its message.
+    pub fn solve_failure(&mut self, e: &hybridc_runtime::SolveError) -> Failure {
+        if let hybridc_runtime::SolveError::Model(me) = e
+            && self.pipeline.runtime_error(me)
+        {
+            output::stderr(&self.pipeline.render_new(self.color));
+            return Failure::Diagnosed;
+        }
+        Failure::Model(e.to_string())
+    }
+
     /// Writes the diagnostics found since the last stage and maps a halt to its failure.
     fn reported<T>(&mut self, result: Result<T, Halt>) -> Result<T, Failure> {
         output::stderr(&self.pipeline.render_new(self.color));

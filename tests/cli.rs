@@ -740,3 +740,23 @@ fn many_infinite_values_are_counted_and_located() {
         "{err}"
     );
 }
+
+/// A run-time NaN is a diagnostic at the user's expression (H0040), with the state in its
+/// real coordinates, not the lowered expression over grid indices.
+#[test]
+fn a_run_time_nan_points_at_the_source_expression() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write(
+        dir.path(),
+        "sq.hyb",
+        b"system sq\nstate x: real in [0, 4]\ncontrol u in {1}\ntarget x >= 4\nflow { x' = u }\ncost sqrt(x - 2)\nsolve {\n  grid x: 41\n  dt 0.1\n}\n",
+    );
+    let o = hybridc(&["run", &p]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("[H0040]"), "{err}");
+    assert!(err.contains("sq.hyb:6:6"), "{err}");
+    assert!(err.contains("cost sqrt(x - 2)"), "{err}");
+    assert!(err.contains("at (x=0)"), "{err}");
+    assert!(!err.contains("real(x)"), "{err}");
+}

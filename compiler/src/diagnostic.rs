@@ -234,6 +234,9 @@ pub mod codes {
     pub const BAD_OVERRIDE: &str = "H0038";
     /// A construct this version cannot solve yet (said plainly, never approximated).
     pub const UNSUPPORTED: &str = "H0039";
+    /// An expression that is not a finite number when the model runs (a cost, probability,
+    /// flow step or terminal value at some state).
+    pub const NOT_FINITE: &str = "H0040";
     /// A mode that no start state can reach.
     pub const UNREACHABLE_MODE: &str = "W0001";
     /// A model with neither discount nor target: values may diverge.

@@ -202,6 +202,24 @@ impl Pipeline {
         })
     }
 
+    /// A run-time failure of the model that points at its source (a cost, probability or flow
+    /// step that is not a finite number at some state), as an error diagnostic (H0040) at
+    /// that expression; false, and nothing added, for one without a source position.
+    pub fn runtime_error(&mut self, e: &hybridc_runtime::ModelError) -> bool {
+        let Some((start, end)) = e.source else {
+            return false;
+        };
+        self.diagnostics.push(
+            Diagnostic::error(
+                codes::NOT_FINITE,
+                e.message.clone(),
+                crate::span::Span::new(start, end),
+            )
+            .with_label("this is not a finite number there"),
+        );
+        true
+    }
+
     /// Compiles the IR into native kernels with cranelift (the kernel keeps the IR:
     /// `kernel.interpreter().ir()`).
     pub fn compile(&mut self, ir: KernelIr) -> Result<CompiledKernel, Halt> {

@@ -11,6 +11,7 @@
 use crate::eval::{self, Arith};
 use crate::expr::{Coord, GExpr, GExprKind, Value, print_expr};
 use crate::kernel::{ChoiceKind, KernelIr, Names};
+use crate::span::Span;
 use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step, relative_change};
 
 /// Evaluates the kernel IR directly.
@@ -117,7 +118,17 @@ impl Interpreter {
             state,
             choice,
             message,
+            source: None,
         }
+    }
+
+    /// [`Interpreter::err`] pointing at the source text of `span` (none for a built node).
+    fn err_at(&self, state: usize, choice: Option<u32>, message: String, span: Span) -> ModelError {
+        let mut e = self.err(state, choice, message);
+        if span != Span::default() {
+            e.source = Some((span.start, span.end));
+        }
+        e
     }
 
     fn exists(&self, mode: usize, vars: &[i64]) -> Result<bool, String> {
@@ -241,7 +252,7 @@ impl Interpreter {
         let m = &ir.names;
         // The innermost sub-expression that is not a finite number (its operands are): the
         // one that produced it, such as `sqrt((x - 0.5))`.
-        fn origin(m: &Names, e: &GExpr, vars: &[i64]) -> Option<String> {
+        fn origin(m: &Names, e: &GExpr, vars: &[i64]) -> Option<(String, Span)> {
             let mut children: Vec<&GExpr> = Vec::new();
             match &e.kind {
                 GExprKind::ToReal(a) | GExprKind::Unary(_, a) => children.push(a),
@@ -254,45 +265,54 @@ impl Interpreter {
                 return Some(found);
             }
             match eval_expr(e, vars) {
-                Ok(Value::Real(v)) if !v.is_finite() => Some(print_expr(m, e)),
+                Ok(Value::Real(v)) if !v.is_finite() => Some((print_expr(m, e), e.span)),
                 _ => None,
             }
         }
         let bad = |e: &GExpr| origin(m, e, &vars);
+        // With a source span the diagnostic shows the user's expression; without one (a node
+        // lowering built) the message quotes the lowered one.
+        let quoted = |(text, span): &(String, Span)| {
+            if *span == Span::default() {
+                format!(": `{text}`")
+            } else {
+                String::new()
+            }
+        };
         let mode_ir = &ir.modes[mode];
         if let Some(e) = bad(&mode_ir.terminal) {
-            return self.err(
-                state,
-                choice,
-                format!("the terminal value `{e}` is not a finite number at {at}"),
+            let msg = format!(
+                "the terminal value is not a finite number at {at}{}",
+                quoted(&e)
             );
+            return self.err_at(state, choice, msg, e.1);
         }
         if let Some(ch) = choice.and_then(|c| ir.choice(c as usize)) {
             if let Some(e) = bad(&ch.cost) {
-                return self.err(
-                    state,
-                    choice,
-                    format!(
-                        "the cost of `{}`, `{e}`, is not a finite number at {at}",
-                        ch.name
-                    ),
+                let msg = format!(
+                    "the cost of `{}` is not a finite number at {at}{}",
+                    ch.name,
+                    quoted(&e)
                 );
+                return self.err_at(state, choice, msg, e.1);
             }
             let mut total = 0.0;
             for b in &ch.branches {
                 if let Some(e) = bad(&b.probability) {
-                    return self.err(
-                        state,
-                        choice,
-                        if ch.kind == ChoiceKind::Flow {
-                            format!(
-                                "the flow step `{}` is not a finite number at {at}: `{e}` (a real variable appears there as `lo + step * real(its grid index)`)",
-                                ch.name
-                            )
-                        } else {
-                            format!("the probability `{e}` of `{}` is not a finite number at {at}", ch.name)
-                        },
-                    );
+                    let msg = if ch.kind == ChoiceKind::Flow {
+                        format!(
+                            "the flow step `{}` is not a finite number at {at}{}",
+                            ch.name,
+                            quoted(&e)
+                        )
+                    } else {
+                        format!(
+                            "a probability of `{}` is not a finite number at {at}{}",
+                            ch.name,
+                            quoted(&e)
+                        )
+                    };
+                    return self.err_at(state, choice, msg, e.1);
                 }
                 let p = number(&b.probability, &vars).unwrap_or(f64::NAN);
                 if p < 0.0 {

@@ -93,6 +93,7 @@ pub trait Stepper: Model {
             state,
             choice: None,
             message,
+            source: None,
         })
     }
 

@@ -61,6 +61,9 @@ pub struct ModelError {
     pub choice: Option<u32>,
     /// What went wrong, in the model's own words (the model formats state and expression).
     pub message: String,
+    /// Where known, the byte range `(start, end)` of the model's source text that the
+    /// failing expression came from, for a diagnostic that points at it.
+    pub source: Option<(usize, usize)>,
 }
 
 impl fmt::Display for ModelError {

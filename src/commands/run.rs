@@ -85,7 +85,7 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
         None => kernel.as_ref(),
     };
     let compile = t1.elapsed().as_secs_f64();
-    let (solution, solve_s) = solve(planner, options)?;
+    let (solution, solve_s) = solve(&mut session, planner, options)?;
     let seconds = session.seconds();
     let timings = Timings {
         parse: seconds.parse,
@@ -155,7 +155,11 @@ fn stepper(
 
 /// Solves the planner's model (with a progress bar on a terminal); the solution and the
 /// seconds it took.
-fn solve(planner: &dyn Model, mut options: SolveOptions) -> Result<(Solution, f64), Failure> {
+fn solve(
+    session: &mut cli::Session,
+    planner: &dyn Model,
+    mut options: SolveOptions,
+) -> Result<(Solution, f64), Failure> {
     let bar = progress_bar();
     if let Some(bar) = &bar {
         let bar = bar.clone();
@@ -175,7 +179,7 @@ fn solve(planner: &dyn Model, mut options: SolveOptions) -> Result<(Solution, f6
     let seconds = start.elapsed().as_secs_f64();
     result
         .map(|s| (s, seconds))
-        .map_err(|e| Failure::Model(e.to_string()))
+        .map_err(|e| session.solve_failure(&e))
 }
 
 fn progress_bar() -> Option<indicatif::ProgressBar> {

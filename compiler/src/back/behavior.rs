@@ -64,6 +64,7 @@ pub fn macro_step(
         state,
         choice: None,
         message,
+        source: None,
     };
     if sim.terminal(start).is_some() {
         return Ok(None);

@@ -294,6 +294,7 @@ impl Learner<'_> {
                         self.ir.behaviors[b].name,
                         self.ir.layout.state_name(s as u64)
                     ),
+                    source: None,
                 }));
             }
         }
