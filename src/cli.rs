@@ -86,6 +86,22 @@ fn overrides(args: &ModelArgs) -> Result<Vec<Override>, String> {
     Ok(out)
 }
 
+impl ModelArgs {
+    /// These arguments with the `solve` block's `dt` and `max_steps` also overridden (by
+    /// `run --dt` and `run --max-steps`, the short forms of `--solve-dt` and
+    /// `--solve-max-steps` where no other option of the command has those names).
+    pub fn with_solve(&self, dt: Option<&str>, max_steps: Option<&str>) -> ModelArgs {
+        let mut args = self.clone();
+        if let Some(dt) = dt {
+            args.solve_dt = Some(dt.to_string());
+        }
+        if let Some(n) = max_steps {
+            args.solve_max_steps = Some(n.to_string());
+        }
+        args
+    }
+}
+
 /// What the planner (or the learner) may choose from: `--use` of `run` and `learn`.
 #[derive(Clone, Copy, ValueEnum)]
 #[value(rename_all = "snake_case")]

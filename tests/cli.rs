@@ -760,3 +760,29 @@ fn a_run_time_nan_points_at_the_source_expression() {
     assert!(err.contains("at (x=0)"), "{err}");
     assert!(!err.contains("real(x)"), "{err}");
 }
+
+/// `run --dt` and `run --max-steps` are the short forms of `--solve-dt` and
+/// `--solve-max-steps` (run has no other option of those names); giving both forms is a
+/// usage error.
+#[test]
+fn run_takes_dt_and_max_steps_directly() {
+    let o = hybridc(&[
+        "run",
+        "examples/gearbox.hyb",
+        "--dt",
+        "0.2",
+        "--max-steps",
+        "50",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("dt         0.2"), "{}", stdout(&o));
+    let o = hybridc(&[
+        "run",
+        "examples/gearbox.hyb",
+        "--dt",
+        "0.2",
+        "--solve-dt",
+        "0.3",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

@@ -28,6 +28,23 @@ pub struct SolveArgs {
     /// Most sweeps (or policy improvements), at least 1.
     #[arg(long, value_parser = bounds::max_iterations, allow_negative_numbers = true)]
     max_iterations: Option<u64>,
+    /// Override the `solve` block's flow time step `dt` (the same as `--solve-dt`).
+    #[arg(
+        long,
+        value_name = "H",
+        allow_negative_numbers = true,
+        conflicts_with = "solve_dt"
+    )]
+    dt: Option<String>,
+    /// Override the `solve` block's `max_steps`, the most steps of one behavior (the same as
+    /// `--solve-max-steps`).
+    #[arg(
+        long,
+        value_name = "N",
+        allow_negative_numbers = true,
+        conflicts_with = "solve_max_steps"
+    )]
+    max_steps: Option<String>,
     /// Worker threads (0: all cores; at most 1024). Results are identical for any count.
     #[arg(long, default_value_t = 0, value_parser = bounds::threads, allow_negative_numbers = true)]
     threads: usize,
@@ -72,7 +89,8 @@ struct Timings {
 
 /// Runs `hybridc run`: the summary on stdout, `values.csv` and `summary.json` under `--out`.
 pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
-    let (mut session, checked) = cli::open(args)?;
+    let args = args.with_solve(opts.dt.as_deref(), opts.max_steps.as_deref());
+    let (mut session, checked) = cli::open(&args)?;
     let model = &checked.model;
     let use_ = UseArg::or_model(opts.use_, model);
     let options = solve_options(opts, model)?;
