@@ -786,3 +786,27 @@ fn run_takes_dt_and_max_steps_directly() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+/// A run stopped by `--max-iterations` loses nothing: the summary is printed and
+/// `values.csv` and `summary.json` (with `"converged": false`) are written, then it fails.
+#[test]
+fn a_run_stopped_by_the_iteration_limit_writes_its_last_iterate() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out");
+    let o = hybridc(&[
+        "run",
+        "examples/slip_grid.hyb",
+        "--max-iterations",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("did not converge"), "{err}");
+    assert!(stdout(&o).contains("iterations 3"), "{}", stdout(&o));
+    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    assert!(summary.contains("\"converged\": false"), "{summary}");
+    let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
+    assert!(values.lines().count() > 100, "{values}");
+}

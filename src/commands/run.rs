@@ -103,7 +103,7 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
         None => kernel.as_ref(),
     };
     let compile = t1.elapsed().as_secs_f64();
-    let (solution, solve_s) = solve(&mut session, planner, options)?;
+    let (solution, solve_s, unconverged) = solve(&mut session, planner, options)?;
     let seconds = session.seconds();
     let timings = Timings {
         parse: seconds.parse,
@@ -119,7 +119,13 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
             .write(dir)
             .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
     }
-    printed
+    printed?;
+    // A run stopped by the iteration limit still reports and writes its last iterate
+    // (`"converged": false`), then fails.
+    match unconverged {
+        Some(message) => Err(Failure::Model(message)),
+        None => Ok(()),
+    }
 }
 
 /// The solver's options: the command line's, else the model's `solve` block.
@@ -173,11 +179,13 @@ fn stepper(
 
 /// Solves the planner's model (with a progress bar on a terminal); the solution and the
 /// seconds it took.
+/// Solves; the solution, the seconds, and, where the iteration limit stopped it first, the
+/// message (the solution is then the last iterate).
 fn solve(
     session: &mut cli::Session,
     planner: &dyn Model,
     mut options: SolveOptions,
-) -> Result<(Solution, f64), Failure> {
+) -> Result<(Solution, f64, Option<String>), Failure> {
     let bar = progress_bar();
     if let Some(bar) = &bar {
         let bar = bar.clone();
@@ -195,9 +203,15 @@ fn solve(
         bar.finish_and_clear();
     }
     let seconds = start.elapsed().as_secs_f64();
-    result
-        .map(|s| (s, seconds))
-        .map_err(|e| session.solve_failure(&e))
+    match result {
+        Ok(s) => Ok((s, seconds, None)),
+        Err(e) => match &e {
+            runtime::SolveError::NotConverged { partial, .. } => {
+                Ok(((**partial).clone(), seconds, Some(e.to_string())))
+            }
+            _ => Err(session.solve_failure(&e)),
+        },
+    }
 }
 
 fn progress_bar() -> Option<indicatif::ProgressBar> {
