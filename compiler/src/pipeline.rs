@@ -83,6 +83,8 @@ pub struct Pipeline {
     seconds: Seconds,
     /// The front end's lowering, for the model's own `use` setting.
     lowered: Option<(Use, KernelIr)>,
+    /// The memory budget the front end was given (the size estimate for another `use`).
+    budget: u128,
 }
 
 impl Pipeline {
@@ -95,6 +97,7 @@ impl Pipeline {
         };
         Pipeline {
             lowered: None,
+            budget: crate::estimate::DEFAULT_BUDGET,
             name: name.into(),
             text,
             decoded,
@@ -158,6 +161,7 @@ impl Pipeline {
         if !self.decoded {
             return Err(Halt::Diagnosed);
         }
+        self.budget = memory_budget;
         let front = crate::front_end(&self.text, overrides, memory_budget);
         // One diagnostic per cause (the checker's are grouped already; so are the graph's,
         // the estimate's and lowering's warnings here).
@@ -185,6 +189,11 @@ impl Pipeline {
             && *u == use_
         {
             return Ok(ir.clone());
+        }
+        // Another choice set has its own size (behavior steps, the planning table).
+        if let Some(d) = crate::estimate::check_size_for(model, use_, self.budget) {
+            self.diagnostics.push(d);
+            return Err(Halt::Diagnosed);
         }
         let start = Instant::now();
         let lowered = lower::lower(model, use_);

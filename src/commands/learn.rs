@@ -190,7 +190,7 @@ impl Report<'_> {
                 r.rms_error,
                 r.max_error
             );
-            match learned.curve.iter().find(|r| r.rms_error <= 0.01) {
+            match learned.first_within_1pct {
                 Some(first) => outln!(
                     out,
                     "1% rms     first reached after episode {}",

@@ -1,12 +1,33 @@
-//! The state-space size estimate: refuses models whose discretization would not fit in memory
-//! before anything is allocated.
+//! The size estimate: refuses models whose discretization, kernels or planning table would not
+//! fit in memory (or that exceed a documented limit) before anything is allocated.
 //!
-//! Input: a checked [`Model`] and a memory budget in bytes. Output: the [`Estimate`] and, when
-//! it is over budget, a diagnostic naming the setting to change. Invariant: computed in u128
-//! with saturation, never by materializing a range.
+//! Input: a checked [`Model`], the choice set it will be planned with ([`Use`]) and a memory
+//! budget in bytes. Output: the [`Estimate`] and, when a quantity is over its limit or the
+//! total over the budget, a diagnostic (H0035) naming the quantity, by how much it is over,
+//! and the setting to change. Invariant: computed from the model alone in u128 with
+//! saturation, never by materializing a range, a combination or an expression; the counts
+//! mirror the lowering (`lower/flows.rs`, `lower/jumps.rs`, `lower/switches.rs`,
+//! `lower/behaviors.rs`) without building it.
+//!
+//! What is counted (see `docs/language.md`, "Memory and size limits"):
+//! - states = modes x the product of the variables' value counts; `BYTES_PER_STATE` each;
+//! - choices, per mode = actions + (with a flow) control-level combinations x jump sequences
+//!   + per switch the product of its destination counts + (without a flow) the same per urgent
+//!   jump + (under `use behaviors`/`all`) the jump sequences of each `hold` behavior's step;
+//! - kernel nodes, per choice = its branches x (variables + 1) + the nodes of its guard, cost
+//!   and end point (flow steps: the integrator's end point, counted exactly from the number of
+//!   variable occurrences, times the interpolated axes and the jump guards that read it);
+//!   `BYTES_PER_NODE` each plus `BYTES_PER_CHOICE` per choice (the IR, its names and the
+//!   compiled code);
+//! - the behaviors' planning table (under `use behaviors`/`all` with behaviors) = states x
+//!   (`TABLE_BYTES_PER_STATE` + choices x (`TABLE_BYTES_PER_SLOT` + `TABLE_ENDS` x 16)),
+//!   assuming `TABLE_ENDS` ends per distribution on average.
 
 use crate::diagnostic::{Diagnostic, codes};
-use crate::model::{Domain, Model};
+use crate::model::{
+    BehaviorBody, ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Use,
+};
+use crate::span::Span;
 
 /// Bytes the solver keeps per state: value, snapshot copy, policy, plus a second value
 /// array for interval iteration.
@@ -15,25 +36,350 @@ pub const BYTES_PER_STATE: u128 = 8 + 8 + 4 + 8;
 /// Default memory budget: 8 GiB.
 pub const DEFAULT_BUDGET: u128 = 8 << 30;
 
+/// Most jumps one instant may chain after a flow step (the Zeno check rules out cycles at no
+/// cost; this bounds the rest). Lowering follows it (`lower::MAX_JUMP_CHAIN`).
+pub const MAX_JUMP_CHAIN: usize = 4;
+
+/// Most levels (or set members) one control may have.
+pub const MAX_CONTROL_LEVELS: u128 = 10_000;
+
+/// Most choices one mode may lower into.
+pub const MAX_CHOICES_PER_MODE: u128 = 100_000;
+
+/// Most kernel expression nodes the whole model may lower into.
+pub const MAX_KERNEL_NODES: u128 = 200_000_000;
+
+/// Bytes per kernel expression node: the IR node, the compiled code it becomes and the code
+/// generator's working memory (calibrated on `examples/gearbox.hyb` with 200 control levels:
+/// about 1.6 million estimated nodes, 1.8 GB measured).
+pub const BYTES_PER_NODE: u128 = 1200;
+
+/// Bytes per choice beyond its nodes: its name, compiled function and tables.
+pub const BYTES_PER_CHOICE: u128 = 4096;
+
+/// Bytes per state of the planning table: the terminal value and the state's name.
+pub const TABLE_BYTES_PER_STATE: u128 = 16 + 40;
+
+/// Bytes per (state, choice) slot of the planning table.
+pub const TABLE_BYTES_PER_SLOT: u128 = 40;
+
+/// The assumed average number of ends in one end distribution of the planning table.
+pub const TABLE_ENDS: u128 = 4;
+
 /// The discretization's size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Estimate {
     /// Modes x grid points x int values (before removing forbidden states).
     pub states: u128,
-    /// Bytes the solver would allocate.
+    /// Bytes of the solver's per-state arrays.
+    pub state_bytes: u128,
+    /// The choices lowering builds (primitive and behavior steps), all modes.
+    pub choices: u128,
+    /// The mode with the most choices, and how many.
+    pub largest_mode: (usize, u128),
+    /// Kernel expression nodes.
+    pub nodes: u128,
+    /// Bytes of the kernels (IR and compiled code).
+    pub kernel_bytes: u128,
+    /// Bytes of the behaviors' planning table (0 when it is not built).
+    pub table_bytes: u128,
+    /// Everything.
     pub bytes: u128,
 }
 
-/// Computes the estimate.
-pub fn estimate(model: &Model) -> Estimate {
+/// `(nodes, occurrences of each state variable)`.
+fn shape(e: &TExpr, n: usize) -> (u128, Vec<u128>) {
+    let mut occ = vec![0u128; n];
+    let mut total = 0u128;
+    e.visit(&mut |x| {
+        total += 1;
+        if let TExprKind::State(i) = x.kind
+            && let Some(o) = occ.get_mut(i)
+        {
+            *o += 1;
+        }
+    });
+    (total, occ)
+}
+
+/// The nodes of `shape` with each variable replaced by an expression of `at[v]` nodes.
+fn substituted((total, occ): &(u128, Vec<u128>), at: &[u128]) -> u128 {
+    occ.iter().zip(at).fold(*total, |acc, (o, a)| {
+        acc.saturating_add(o.saturating_mul(a.saturating_sub(1)))
+    })
+}
+
+/// The nodes of each variable's value over grid coordinates (`lo + step * index` for a real
+/// one).
+fn grid_values(model: &Model) -> Vec<u128> {
+    model
+        .states
+        .iter()
+        .map(|s| match s.domain {
+            Domain::Real { .. } => 5,
+            Domain::Int { .. } => 1,
+        })
+        .collect()
+}
+
+/// The levels of a control.
+pub fn control_levels(d: &ControlDomain) -> u128 {
+    match d {
+        ControlDomain::Real { levels, .. } => u128::from(*levels).max(2),
+        ControlDomain::Set(v) => v.len() as u128,
+    }
+}
+
+/// The number of jump sequences from mode `m` at `depth` (as `lower::jumps::jump_paths`):
+/// none, or a jump followed by the sequences from its target, at most `MAX_JUMP_CHAIN` deep.
+fn jump_paths(model: &Model, m: usize, depth: usize, memo: &mut [Vec<Option<u128>>]) -> u128 {
+    if depth >= MAX_JUMP_CHAIN {
+        return 1;
+    }
+    if let Some(v) = memo[m][depth] {
+        return v;
+    }
+    let mut n = 1u128;
+    for j in &model.modes[m].jumps {
+        n = n.saturating_add(jump_paths(model, j.target, depth + 1, memo));
+    }
+    memo[m][depth] = Some(n);
+    n
+}
+
+/// The destinations a switch (or urgent jump) expands into (as `lower::switches`).
+fn destinations(model: &Model, sw: &crate::model::Jump) -> u128 {
+    sw.resets.iter().fold(1u128, |acc, (v, u)| {
+        let k = match u {
+            Update::Expr(_) => 1,
+            Update::OneOf(es) => es.len() as u128,
+            Update::Any(..) => model.states[*v].domain.count(),
+        };
+        acc.saturating_mul(k)
+    })
+}
+
+/// Nodes of a switch choice (guard, cost, resets over grid coordinates, and its branches).
+fn switch_nodes(model: &Model, sw: &crate::model::Jump, at: &[u128]) -> u128 {
+    let n = model.states.len();
+    let sub = |e: &TExpr| substituted(&shape(e, n), at);
+    let mut total = sw.guard.as_ref().map_or(1, sub) + sw.cost.as_ref().map_or(1, sub);
+    let mut moved = 0u32;
+    for (v, u) in &sw.resets {
+        match u {
+            Update::Expr(e) => {
+                total = total.saturating_add(sub(e).saturating_mul(6));
+                if matches!(model.states[*v].domain, Domain::Real { .. }) {
+                    moved += 1;
+                }
+            }
+            Update::OneOf(es) => {
+                total = total.saturating_add(es.iter().map(sub).max().unwrap_or(1) * 6)
+            }
+            Update::Any(a, b) => total = total.saturating_add((sub(a) + sub(b)) * 2 + 6),
+        }
+    }
+    let branches = 1u128 << moved.min(100);
+    total.saturating_add(branches.saturating_mul(n as u128 + 1))
+}
+
+/// The end point of one flow step (nodes per variable), as `lower::grid::integrate` builds it
+/// from the grid values `x`.
+fn end_point(scheme: Scheme, x: &[u128], rhs: &[Option<(u128, Vec<u128>)>]) -> Vec<u128> {
+    let f = |at: &[u128]| -> Vec<Option<u128>> {
+        rhs.iter()
+            .map(|r| r.as_ref().map(|r| substituted(r, at)))
+            .collect()
+    };
+    let shift = |at: &[u128], k: &[Option<u128>]| -> Vec<u128> {
+        at.iter()
+            .zip(k)
+            .map(|(a, k)| k.map_or(*a, |k| a.saturating_add(k).saturating_add(3)))
+            .collect()
+    };
+    let stages = match scheme {
+        Scheme::Euler => 1,
+        Scheme::Rk2 => 2,
+        Scheme::Rk4 => 4,
+    };
+    let mut ks = vec![f(x)];
+    for _ in 1..stages {
+        let last = ks.last().cloned().unwrap_or_default();
+        ks.push(f(&shift(x, &last)));
+    }
+    let avg: Vec<Option<u128>> = (0..x.len())
+        .map(|v| {
+            ks.iter().try_fold(0u128, |acc, k| {
+                k[v].map(|k| acc.saturating_add(k).saturating_add(2))
+            })
+        })
+        .collect();
+    shift(x, &avg)
+}
+
+/// The choices and kernel nodes of mode `mi` for planning with `use_`.
+fn mode_size(model: &Model, mi: usize, use_: Use, memo: &mut [Vec<Option<u128>>]) -> (u128, u128) {
+    let mode = &model.modes[mi];
+    let n = model.states.len();
+    let at = grid_values(model);
+    let sub = |e: &TExpr, p: &[u128]| substituted(&shape(e, n), p);
+    let mut choices = 0u128;
+    let mut total = 0u128;
+    // Actions.
+    let running = mode.running.as_ref().map_or(1, |e| sub(e, &at));
+    for a in &mode.actions {
+        choices += 1;
+        let mut k = running + a.guard.as_ref().map_or(1, |e| sub(e, &at));
+        k += a.cost.as_ref().map_or(1, |e| sub(e, &at));
+        for b in &a.branches {
+            k = k
+                .saturating_add(sub(&b.probability, &at))
+                .saturating_add(n as u128);
+            for (_, u) in &b.updates {
+                if let Update::Expr(e) = u {
+                    k = k.saturating_add(sub(e, &at));
+                }
+            }
+        }
+        total = total.saturating_add(k);
+    }
+    // Flow steps: per control combination, per jump sequence.
+    let paths = jump_paths(model, mi, 0, memo);
+    if !mode.flow.is_empty() {
+        let mut used = vec![false; model.controls.len()];
+        let mut mark = |e: &TExpr| {
+            e.visit(&mut |x| {
+                if let TExprKind::Control(j) = x.kind
+                    && let Some(u) = used.get_mut(j)
+                {
+                    *u = true
+                }
+            })
+        };
+        for (_, e) in &mode.flow {
+            mark(e);
+        }
+        if let Some(r) = &mode.running {
+            mark(r);
+        }
+        let combos = model
+            .controls
+            .iter()
+            .zip(&used)
+            .filter(|(_, u)| **u)
+            .fold(1u128, |acc, (c, _)| {
+                acc.saturating_mul(control_levels(&c.domain))
+            });
+        let steps = flow_step_nodes(model, mi, &at);
+        let mut kinds = combos;
+        if use_ != Use::Actions {
+            for b in &model.behaviors {
+                if let BehaviorBody::Hold { mode: m, .. } = &b.body
+                    && m.is_none_or(|m| m == mi)
+                {
+                    kinds = kinds.saturating_add(1);
+                }
+            }
+        }
+        let c = kinds.saturating_mul(paths);
+        choices = choices.saturating_add(c);
+        total = total.saturating_add(c.saturating_mul(steps));
+    }
+    // Switches, and the urgent jumps of a mode without a flow.
+    let urgent: &[crate::model::Jump] = if mode.flow.is_empty() {
+        &mode.jumps
+    } else {
+        &[]
+    };
+    for sw in mode.switches.iter().chain(urgent) {
+        let c = destinations(model, sw);
+        choices = choices.saturating_add(c);
+        total = total.saturating_add(c.saturating_mul(switch_nodes(model, sw, &at)));
+    }
+    (choices, total)
+}
+
+/// Nodes of one flow step of mode `mi`: its end point read by the interpolation of each
+/// branch, the domain and invariant checks and the mode's jump guards, plus the running cost.
+fn flow_step_nodes(model: &Model, mi: usize, at: &[u128]) -> u128 {
+    let mode = &model.modes[mi];
+    let n = model.states.len();
+    let mut rhs: Vec<Option<(u128, Vec<u128>)>> = vec![None; n];
+    for (v, e) in &mode.flow {
+        if let Some(r) = rhs.get_mut(*v) {
+            *r = Some(shape(e, n));
+        }
+    }
+    let end = end_point(model.solve.scheme, at, &rhs);
+    let moved = mode.flow.len() as u32;
+    let branches = 1u128 << moved.min(100);
+    let end_total: u128 = mode.flow.iter().fold(0u128, |acc, (v, _)| {
+        acc.saturating_add(end.get(*v).copied().unwrap_or(1))
+    });
+    let sub = |e: &TExpr| substituted(&shape(e, n), &end);
+    let mut k = end_total
+        .saturating_mul(branches.saturating_mul(3).saturating_add(3))
+        .saturating_add(branches.saturating_mul(n as u128 + 1));
+    k = k.saturating_add(mode.invariant.as_ref().map_or(1, sub));
+    k = k.saturating_add(
+        mode.running
+            .as_ref()
+            .map_or(1, |e| substituted(&shape(e, n), at)),
+    );
+    for j in &mode.jumps {
+        k = k.saturating_add(j.guard.as_ref().map_or(1, sub).saturating_mul(2));
+        k = k.saturating_add(j.cost.as_ref().map_or(1, sub));
+        for (_, u) in &j.resets {
+            if let Update::Expr(e) = u {
+                k = k.saturating_add(sub(e));
+            }
+        }
+    }
+    k
+}
+
+/// Computes the estimate for planning with `use_`.
+pub fn estimate(model: &Model, use_: Use) -> Estimate {
     let per_mode = model
         .states
         .iter()
         .fold(1u128, |acc, s| acc.saturating_mul(s.domain.count()));
     let states = per_mode.saturating_mul(model.modes.len() as u128);
+    let mut memo = vec![vec![None; MAX_JUMP_CHAIN]; model.modes.len()];
+    let mut choices = 0u128;
+    let mut node_count = 0u128;
+    let mut largest_mode = (0, 0);
+    for mi in 0..model.modes.len() {
+        let (c, k) = mode_size(model, mi, use_, &mut memo);
+        choices = choices.saturating_add(c);
+        node_count = node_count.saturating_add(k);
+        if c > largest_mode.1 {
+            largest_mode = (mi, c);
+        }
+    }
+    let kernel_bytes = node_count
+        .saturating_mul(BYTES_PER_NODE)
+        .saturating_add(choices.saturating_mul(BYTES_PER_CHOICE));
+    let table_bytes = if use_ != Use::Actions && !model.behaviors.is_empty() {
+        let k = if use_ == Use::Behaviors { 0 } else { choices }
+            .saturating_add(model.behaviors.len() as u128);
+        let slot = TABLE_BYTES_PER_SLOT + TABLE_ENDS * 16;
+        states.saturating_mul(TABLE_BYTES_PER_STATE.saturating_add(k.saturating_mul(slot)))
+    } else {
+        0
+    };
+    let state_bytes = states.saturating_mul(BYTES_PER_STATE);
     Estimate {
         states,
-        bytes: states.saturating_mul(BYTES_PER_STATE),
+        state_bytes,
+        choices,
+        largest_mode,
+        nodes: node_count,
+        kernel_bytes,
+        table_bytes,
+        bytes: state_bytes
+            .saturating_add(kernel_bytes)
+            .saturating_add(table_bytes),
     }
 }
 
@@ -53,33 +399,157 @@ pub fn show_bytes(b: u128) -> String {
     }
 }
 
-/// The diagnostic for a model over the budget, if it is.
+/// `x` times over `limit`, for a message ("3.2 times").
+fn times(x: u128, limit: u128) -> String {
+    format!("{:.1} times", x as f64 / limit.max(1) as f64)
+}
+
+/// The diagnostic for a model over a limit or the budget (planning with its own `use`), if
+/// it is.
 pub fn check_size(model: &Model, budget: u128) -> Option<Diagnostic> {
-    let e = estimate(model);
+    check_size_for(model, model.solve.use_, budget)
+}
+
+/// The diagnostic for a model over a limit or the budget when planned with `use_`, if it is.
+pub fn check_size_for(model: &Model, use_: Use, budget: u128) -> Option<Diagnostic> {
+    // Limits that hold whatever the budget, first: they bound the work of the estimate's
+    // own callers and name the culprit directly.
+    for c in &model.controls {
+        let levels = control_levels(&c.domain);
+        if levels > MAX_CONTROL_LEVELS {
+            let help = match c.domain {
+                ControlDomain::Real { .. } => format!(
+                    "use fewer levels: `solve {{ control {}: N }}` with N at most {MAX_CONTROL_LEVELS}",
+                    c.name
+                ),
+                ControlDomain::Set(_) => {
+                    format!("give `{}` at most {MAX_CONTROL_LEVELS} values", c.name)
+                }
+            };
+            return Some(
+                Diagnostic::error(
+                    codes::TOO_LARGE,
+                    format!(
+                        "control `{}` has {levels} levels, {} the limit of {MAX_CONTROL_LEVELS} levels per control",
+                        c.name,
+                        times(levels, MAX_CONTROL_LEVELS)
+                    ),
+                    c.span,
+                )
+                .with_label(format!("{levels} levels"))
+                .with_help(help),
+            );
+        }
+    }
+    let e = estimate(model, use_);
+    let (mi, per_mode) = e.largest_mode;
+    if per_mode > MAX_CHOICES_PER_MODE {
+        let mode = &model.modes[mi];
+        return Some(
+            Diagnostic::error(
+                codes::TOO_LARGE,
+                format!(
+                    "mode `{}` would lower into {per_mode} choices, {} the limit of {MAX_CHOICES_PER_MODE} choices per mode",
+                    mode.name,
+                    times(per_mode, MAX_CHOICES_PER_MODE)
+                ),
+                mode.span,
+            )
+            .with_label(format!(
+                "{} control-level combinations and jump sequences",
+                per_mode
+            ))
+            .with_help(
+                "use fewer control levels, fewer jumps whose guards can hold together (each sequence of up to 4 jumps after a flow step is a choice), or fewer destinations in switches",
+            ),
+        );
+    }
+    if e.nodes > MAX_KERNEL_NODES {
+        return Some(
+            Diagnostic::error(
+                codes::TOO_LARGE,
+                format!(
+                    "the kernels would have about {} expression nodes, {} the limit of {MAX_KERNEL_NODES}",
+                    e.nodes,
+                    times(e.nodes, MAX_KERNEL_NODES)
+                ),
+                model.modes[mi].span,
+            )
+            .with_label(format!("mode `{}` has the most choices", model.modes[mi].name))
+            .with_help("use fewer control levels or jumps, smaller expressions, or `scheme euler`"),
+        );
+    }
     if e.bytes <= budget {
         return None;
     }
-    // The axis with the most values is the one to shrink.
-    let big = model.states.iter().max_by_key(|s| s.domain.count())?;
-    let help = match big.domain {
-        Domain::Real { .. } => format!("use fewer grid points: `solve {{ grid {}: N }}`", big.name),
-        Domain::Int { .. } => format!(
-            "narrow the range of `{}` (or lower the constant it uses, e.g. with `--set`)",
-            big.name
-        ),
-    };
+    let over = format!(
+        "over the limit of {} ({})",
+        show_bytes(budget),
+        times(e.bytes, budget)
+    );
+    let parts = format!(
+        "states {}, kernels {}, planning table {}",
+        show_bytes(e.state_bytes),
+        show_bytes(e.kernel_bytes),
+        show_bytes(e.table_bytes)
+    );
+    if e.state_bytes >= e.kernel_bytes && e.state_bytes >= e.table_bytes {
+        // The axis with the most values is the one to shrink.
+        let big = model.states.iter().max_by_key(|s| s.domain.count())?;
+        let help = match big.domain {
+            Domain::Real { .. } => {
+                format!("use fewer grid points: `solve {{ grid {}: N }}`", big.name)
+            }
+            Domain::Int { .. } => format!(
+                "narrow the range of `{}` (or lower the constant it uses, e.g. with `--set`)",
+                big.name
+            ),
+        };
+        return Some(
+            Diagnostic::error(
+                codes::TOO_LARGE,
+                format!(
+                    "the discretized state space has {} states and the model needs about {} ({parts}), {over}",
+                    e.states,
+                    show_bytes(e.bytes),
+                ),
+                big.span,
+            )
+            .with_label(format!("`{}` has {} values", big.name, big.domain.count()))
+            .with_help(help),
+        );
+    }
+    if e.table_bytes >= e.kernel_bytes {
+        let span = model.behaviors.first().map_or(Span::default(), |b| b.span);
+        return Some(
+            Diagnostic::error(
+                codes::TOO_LARGE,
+                format!(
+                    "the behaviors' planning table ({} states x {} choices) needs about {} (the model about {}: {parts}), {over}",
+                    e.states,
+                    if use_ == Use::Behaviors { 0 } else { e.choices } + model.behaviors.len() as u128,
+                    show_bytes(e.table_bytes),
+                    show_bytes(e.bytes),
+                ),
+                span,
+            )
+            .with_label("planned over every state")
+            .with_help("use fewer grid points, `use behaviors` instead of `use all`, or `use actions`"),
+        );
+    }
     Some(
         Diagnostic::error(
             codes::TOO_LARGE,
             format!(
-                "the discretized state space has {} states and needs about {}, over the limit of {}",
-                e.states,
+                "the kernels ({} choices, about {} expression nodes) need about {} (the model about {}: {parts}), {over}",
+                e.choices,
+                e.nodes,
+                show_bytes(e.kernel_bytes),
                 show_bytes(e.bytes),
-                show_bytes(budget)
             ),
-            big.span,
+            model.modes[mi].span,
         )
-        .with_label(format!("`{}` has {} values", big.name, big.domain.count()))
-        .with_help(help),
+        .with_label(format!("mode `{}` has {per_mode} choices", model.modes[mi].name))
+        .with_help("use fewer control levels or jumps, or smaller expressions"),
     )
 }

@@ -57,6 +57,9 @@ pub struct LearnOptions {
     pub record_errors: bool,
 }
 
+/// Most rows the learning curve keeps.
+pub const MAX_CURVE_POINTS: u64 = 10_000;
+
 /// One row of the learning curve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EpisodeRecord {
@@ -79,8 +82,12 @@ pub struct Learned {
     pub values: Vec<f64>,
     /// Greedy choice of every state (NO_CHOICE at targets and where nothing is allowed).
     pub policy: Vec<u32>,
-    /// One record per episode.
+    /// The learning curve: every episode when there are at most [`MAX_CURVE_POINTS`], else
+    /// every k-th (k = ceil(episodes / MAX_CURVE_POINTS)) and the last, so that its memory
+    /// stays bounded whatever `episodes`.
     pub curve: Vec<EpisodeRecord>,
+    /// The first episode whose rms error is at most 1% (among all episodes, recorded or not).
+    pub first_within_1pct: Option<EpisodeRecord>,
     /// Primitive steps simulated in all.
     pub steps: u64,
 }
@@ -351,7 +358,9 @@ pub fn learn(
 ) -> Result<Learned, LearnError> {
     check_setup(ir, starts, opts)?;
     let mut l = Learner::new(sim, ir, opts)?;
-    let mut curve = Vec::with_capacity(opts.episodes.min(1 << 22) as usize);
+    let every = opts.episodes.div_ceil(MAX_CURVE_POINTS).max(1);
+    let mut curve = Vec::with_capacity(opts.episodes.min(MAX_CURVE_POINTS + 1) as usize);
+    let mut first_within_1pct = None;
     let mut total_steps = 0u64;
     for episode in 1..=opts.episodes {
         let (ret, steps) = l.episode(episode, starts, policy)?;
@@ -361,18 +370,25 @@ pub fn learn(
         } else {
             (f64::NAN, f64::NAN)
         };
-        curve.push(EpisodeRecord {
+        let record = EpisodeRecord {
             episode,
             rms_error,
             max_error,
             ret,
             steps,
-        });
+        };
+        if first_within_1pct.is_none() && rms_error <= 0.01 {
+            first_within_1pct = Some(record);
+        }
+        if episode % every == 0 || episode == opts.episodes {
+            curve.push(record);
+        }
     }
     Ok(Learned {
         values: l.learned_values(),
         policy: l.learned_policy(policy),
         curve,
+        first_within_1pct,
         steps: total_steps,
     })
 }

@@ -4,8 +4,8 @@
 use super::*;
 
 /// Most jumps one instant may chain (the Zeno check rules out cycles at no cost; this bounds
-/// the rest).
-pub const MAX_JUMP_CHAIN: usize = 4;
+/// the rest). The size estimate counts the sequences with the same bound.
+pub use crate::estimate::MAX_JUMP_CHAIN;
 
 /// A sequence of autonomous jumps from the end of a flow step.
 pub(super) struct JumpPath {

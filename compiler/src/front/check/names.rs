@@ -161,6 +161,30 @@ impl Checker<'_> {
 
     /// A use of a `let`: its expression, if the scope may use what it depends on.
     fn let_use(&mut self, n: &str, mut e: TExpr, span: Span, scope: Scope) -> Option<TExpr> {
+        // Each use copies the let's expression: count the copies, so that lets doubling each
+        // other are refused instead of growing exponentially (the let itself was built under
+        // the same bound, so counting it is cheap).
+        let mut size = 0u128;
+        e.visit(&mut |_| size += 1);
+        let before = self.inlined;
+        self.inlined = self.inlined.saturating_add(size);
+        if self.inlined > super::MAX_INLINED_NODES {
+            if before <= super::MAX_INLINED_NODES {
+                self.err(
+                    Diagnostic::error(
+                        codes::TOO_COMPLEX,
+                        format!(
+                            "the uses of `let`s copy more than {} expression nodes into the model (this use of `{n}` adds {size})",
+                            super::MAX_INLINED_NODES
+                        ),
+                        span,
+                    )
+                    .with_label(format!("`{n}` is {size} nodes"))
+                    .with_help("each use of a `let` inlines its expression: use it less often, or give the repeated part its own state or constant"),
+                );
+            }
+            return None;
+        }
         if !scope.state && !is_constant_free(&e) {
             self.err(
                 Diagnostic::error(
