@@ -163,7 +163,11 @@ fn destinations(model: &Model, sw: &crate::model::Jump) -> u128 {
 fn switch_nodes(model: &Model, sw: &crate::model::Jump, at: &[u128]) -> u128 {
     let n = model.states.len();
     let sub = |e: &TExpr| substituted(&shape(e, n), at);
-    let mut total = sw.guard.as_ref().map_or(1, sub) + sw.cost.as_ref().map_or(1, sub);
+    let mut total = sw
+        .guard
+        .as_ref()
+        .map_or(1, sub)
+        .saturating_add(sw.cost.as_ref().map_or(1, sub));
     let mut moved = 0u32;
     for (v, u) in &sw.resets {
         match u {
@@ -174,9 +178,17 @@ fn switch_nodes(model: &Model, sw: &crate::model::Jump, at: &[u128]) -> u128 {
                 }
             }
             Update::OneOf(es) => {
-                total = total.saturating_add(es.iter().map(sub).max().unwrap_or(1) * 6)
+                total =
+                    total.saturating_add(es.iter().map(sub).max().unwrap_or(1).saturating_mul(6))
             }
-            Update::Any(a, b) => total = total.saturating_add((sub(a) + sub(b)) * 2 + 6),
+            Update::Any(a, b) => {
+                total = total.saturating_add(
+                    sub(a)
+                        .saturating_add(sub(b))
+                        .saturating_mul(2)
+                        .saturating_add(6),
+                )
+            }
         }
     }
     let branches = 1u128 << moved.min(100);
@@ -229,8 +241,8 @@ fn mode_size(model: &Model, mi: usize, use_: Use, memo: &mut [Vec<Option<u128>>]
     let running = mode.running.as_ref().map_or(1, |e| sub(e, &at));
     for a in &mode.actions {
         choices += 1;
-        let mut k = running + a.guard.as_ref().map_or(1, |e| sub(e, &at));
-        k += a.cost.as_ref().map_or(1, |e| sub(e, &at));
+        let mut k = running.saturating_add(a.guard.as_ref().map_or(1, |e| sub(e, &at)));
+        k = k.saturating_add(a.cost.as_ref().map_or(1, |e| sub(e, &at)));
         for b in &a.branches {
             k = k
                 .saturating_add(sub(&b.probability, &at))
