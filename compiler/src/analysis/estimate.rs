@@ -9,11 +9,12 @@
 //! mirror the lowering (`lower/flows.rs`, `lower/jumps.rs`, `lower/switches.rs`,
 //! `lower/behaviors.rs`) without building it.
 //!
-//! What is counted (see `docs/language.md`, "Memory and size limits"):
+//! What is counted (see `docs/language.md`, "Memory estimate"):
 //! - states = modes x the product of the variables' value counts; `BYTES_PER_STATE` each;
-//! - choices, per mode = actions + (with a flow) control-level combinations x jump sequences
-//!   + per switch the product of its destination counts + (without a flow) the same per urgent
-//!   jump + (under `use behaviors`/`all`) the jump sequences of each `hold` behavior's step;
+//! - choices, per mode: the actions, plus (with a flow) the control-level combinations times
+//!   the jump sequences, plus per switch the product of its destination counts, plus
+//!   (without a flow) the same per urgent jump, plus (under `use behaviors`/`all`) the jump
+//!   sequences of each `hold` behavior's step;
 //! - kernel nodes, per choice = its branches x (variables + 1) + the nodes of its guard, cost
 //!   and end point (flow steps: the integrator's end point, counted exactly from the number of
 //!   variable occurrences, times the interpolated axes and the jump guards that read it);
