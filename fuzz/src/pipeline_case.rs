@@ -55,7 +55,8 @@ pub fn run(data: &[u8]) -> Reached {
             .stack_size(STACK)
             .spawn_scoped(s, || run_here(data))
             .expect("spawn the case thread");
-        case.join().unwrap_or_else(std::panic::resume_unwind)
+        case.join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
     })
 }
 
