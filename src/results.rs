@@ -16,12 +16,12 @@ use std::path::Path;
 
 /// The states that exist (not forbidden, inside their mode's invariant).
 pub fn existing_states(ir: &KernelIr) -> Vec<usize> {
-    hybridc_ir::interp::Interpreter::new(ir.clone()).existing_states()
+    hybridc_ir::interp::existing_states(ir)
 }
 
 /// The existing states where a start declaration holds (all of them when there is none).
 pub fn start_states(ir: &KernelIr, existing: &[usize]) -> Vec<usize> {
-    hybridc_ir::interp::Interpreter::new(ir.clone()).start_states(existing)
+    hybridc_ir::interp::start_states(ir, existing)
 }
 
 /// With behaviors, the semi-MDP the planner works on, whose behavior choices are computed here

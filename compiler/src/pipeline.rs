@@ -83,6 +83,9 @@ pub struct Pipeline {
     seconds: Seconds,
     /// The front end's lowering, for the model's own `use` setting.
     lowered: Option<(Use, KernelIr)>,
+    /// The choice set of the front end's lowering once it has been handed over: its warnings
+    /// are already reported.
+    front_use: Option<Use>,
     /// The memory budget the front end was given (the size estimate for another `use`).
     budget: u128,
 }
@@ -97,6 +100,7 @@ impl Pipeline {
         };
         Pipeline {
             lowered: None,
+            front_use: None,
             budget: crate::estimate::DEFAULT_BUDGET,
             name: name.into(),
             text,
@@ -185,10 +189,14 @@ impl Pipeline {
     /// own `use` setting (and reported the warnings, W0003-W0005); for another `use` the
     /// warnings of that lowering are added here.
     pub fn lower(&mut self, model: &Model, use_: Use) -> Result<KernelIr, Halt> {
-        if let Some((u, ir)) = &self.lowered
-            && *u == use_
+        // The front end's lowering is handed over, not copied (a flow model's IR is large);
+        // lowering that choice set again would report its warnings a second time.
+        let front_use = self.lowered.as_ref().map(|(u, _)| *u);
+        if front_use == Some(use_)
+            && let Some((_, ir)) = self.lowered.take()
         {
-            return Ok(ir.clone());
+            self.front_use = Some(use_);
+            return Ok(ir);
         }
         // Another choice set has its own size (behavior steps, the planning table).
         if let Some(d) = crate::estimate::check_size_for(model, use_, self.budget) {
@@ -198,7 +206,9 @@ impl Pipeline {
         let start = Instant::now();
         let lowered = lower::lower(model, use_);
         self.seconds.lower = start.elapsed().as_secs_f64();
-        if let Ok(ir) = &lowered {
+        if let Ok(ir) = &lowered
+            && self.front_use != Some(use_)
+        {
             self.diagnostics
                 .extend(crate::diagnostic::group_repeats(lower::warnings(model, ir)));
         }

@@ -109,10 +109,3 @@ fn mutated_seeds_go_through_the_pipeline_without_a_panic() {
     let reached = reached.into_inner();
     assert!(reached[Reached::Solved as usize] > 0, "{reached:?}");
 }
-
-/// Regression inputs found by fuzzing that still fail are added here, `#[ignore]`d with the
-/// finding, until the project fixes them (see docs/fuzzing.md).
-#[allow(dead_code)]
-fn regression(input: &[u8]) {
-    let _ = pipeline_case::run(input);
-}

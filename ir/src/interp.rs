@@ -99,6 +99,30 @@ fn int(e: &GExpr, vars: &[i64]) -> Result<i64, String> {
     }
 }
 
+/// The states of `ir` that exist (not forbidden, inside their mode's invariant), in order
+/// (a state whose condition cannot be evaluated does not exist).
+pub fn existing_states(ir: &KernelIr) -> Vec<usize> {
+    (0..ir.layout.num_states as usize)
+        .filter(|&s| {
+            let (mode, vars) = ir.layout.decode(s as u64);
+            truth(&ir.modes[mode].exists, &vars).unwrap_or(false)
+        })
+        .collect()
+}
+
+/// The start states among `existing`, in order: where the mode's start set holds (every
+/// state of a model without a `start` line).
+pub fn start_states(ir: &KernelIr, existing: &[usize]) -> Vec<usize> {
+    existing
+        .iter()
+        .copied()
+        .filter(|&s| {
+            let (mode, vars) = ir.layout.decode(s as u64);
+            truth(&ir.modes[mode].start, &vars).unwrap_or(false)
+        })
+        .collect()
+}
+
 /// One evaluated choice: cost, discount and (successor, probability) pairs.
 type Evaluated = (f64, f64, Vec<(usize, f64, bool)>);
 
@@ -164,18 +188,12 @@ impl Interpreter {
 
     /// The states that exist (not forbidden, inside their mode's invariant), in order.
     pub fn existing_states(&self) -> Vec<usize> {
-        (0..self.ir.layout.num_states as usize)
-            .filter(|s| self.state_exists(*s).unwrap_or(false))
-            .collect()
+        existing_states(&self.ir)
     }
 
     /// The start states among `existing`, in order (all of them without a `start` line).
     pub fn start_states(&self, existing: &[usize]) -> Vec<usize> {
-        existing
-            .iter()
-            .copied()
-            .filter(|s| self.is_start(*s).unwrap_or(false))
-            .collect()
+        start_states(&self.ir, existing)
     }
 
     /// Whether the state exists (not forbidden, inside its mode's invariant).

@@ -16,6 +16,7 @@
 
 use crate::eval::{self, Arith};
 use crate::model::{ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Value};
+use crate::span::Span;
 use hybridc_ir::kernel::KernelIr;
 
 /// Evaluates a model expression at a point (state values as reals; int variables rounded).
@@ -204,7 +205,8 @@ pub const LEAP_SUBSTEPS: usize = 8;
 /// tests guards at its end only, misses the jump. One warning per jump, at the first such
 /// point found; grid points are sampled evenly when the modes are large (at most
 /// [`LEAP_BUDGET`] fine steps in all), so a leap at unsampled points can go unreported.
-pub fn leap_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
+/// Each warning comes with the span of the jump it is about.
+pub fn leap_warnings(model: &Model, ir: &KernelIr) -> Vec<(Span, String)> {
     let Some(dt) = ir.dt else {
         return Vec::new();
     };
@@ -227,7 +229,7 @@ fn mode_leap_warnings(
     mi: usize,
     levels: &[Vec<f64>],
     dt: f64,
-) -> Vec<String> {
+) -> Vec<(Span, String)> {
     let l = &ir.layout;
     let mode = &model.modes[mi];
     let per_point = levels.len() * LEAP_SUBSTEPS;
@@ -248,7 +250,8 @@ fn mode_leap_warnings(
                 && !reported[j]
             {
                 reported[j] = true;
-                out.push(leap_message(model, ir, mi, s, u, dt, j, at));
+                let message = leap_message(model, ir, mi, s, u, dt, j, at);
+                out.push((mode.jumps[j].span, message));
             }
         }
     }

@@ -17,13 +17,7 @@ pub fn warnings(model: &Model, ir: &KernelIr) -> Vec<Diagnostic> {
                 .with_help("leave `dt` out of the solve block, or make it larger")
         })
         .collect();
-    for m in crate::dynamics::leap_warnings(model, ir) {
-        let jump = model
-            .modes
-            .iter()
-            .flat_map(|md| &md.jumps)
-            .find(|j| m.contains(&format!("`{}`", j.name)));
-        let span = jump.map_or(Span::default(), |j| j.span);
+    for (span, m) in crate::dynamics::leap_warnings(model, ir) {
         out.push(
             Diagnostic::warning(codes::JUMP_LEAP, m, span).with_label("this jump can be missed"),
         );
