@@ -12,7 +12,9 @@ use crate::eval::{self, Arith};
 use crate::expr::{Coord, GExpr, GExprKind, Value, print_expr};
 use crate::kernel::{ChoiceKind, KernelIr, Names};
 use crate::span::Span;
-use hybridc_runtime::{Model, ModelError, NO_CHOICE, Objective, Step, relative_change};
+use hybridc_runtime::{
+    Model, ModelError, NO_CHOICE, Objective, Step, relative_change, renormalized_mean,
+};
 
 /// Evaluates the kernel IR directly.
 pub struct Interpreter {
@@ -452,6 +454,12 @@ impl Model for Interpreter {
         self.sweep_block(first, read, values, policy, in_place, &order)
     }
 
+    fn renormalized(&self, choice: u32) -> bool {
+        self.ir
+            .choice(choice as usize)
+            .is_some_and(|c| c.renormalized)
+    }
+
     fn choice_name(&self, choice: u32) -> String {
         self.ir
             .choice(choice as usize)
@@ -492,19 +500,28 @@ impl Interpreter {
                     let Some((cost, beta, succ)) = self.evaluate(s, c)? else {
                         continue;
                     };
-                    // The sum starts from its first term, as in the compiled kernel.
-                    let mut acc: Option<f64> = None;
-                    for (t, p, _) in succ {
-                        let v = if in_place && t >= first && t < first + n {
+                    let value = |t: usize| {
+                        if in_place && t >= first && t < first + n {
                             values[t - first]
                         } else {
                             read[t]
-                        };
-                        // A zero-probability branch contributes nothing (not 0 * inf = NaN).
-                        let term = if p == 0.0 { 0.0 } else { p * v };
-                        acc = Some(acc.map_or(term, |a| a + term));
-                    }
-                    let acc = acc.unwrap_or(0.0);
+                        }
+                    };
+                    let acc = if self.ir.choices[c].renormalized {
+                        renormalized_mean(
+                            succ.iter().map(|&(t, p, _)| (p, value(t))),
+                            objective.infeasible(),
+                        )
+                    } else {
+                        // The sum starts from its first term, as in the compiled kernel.
+                        let mut acc: Option<f64> = None;
+                        for (t, p, _) in succ {
+                            // A zero-probability branch contributes nothing (not 0 * inf).
+                            let term = if p == 0.0 { 0.0 } else { p * value(t) };
+                            acc = Some(acc.map_or(term, |a| a + term));
+                        }
+                        acc.unwrap_or(0.0)
+                    };
                     let q = cost + if beta == 1.0 { acc } else { beta * acc };
                     if q.is_nan() {
                         return Err(self.err(

@@ -172,6 +172,11 @@ pub struct ChoiceIr {
     pub dynamic_probabilities: bool,
     /// True for a flow step that ends with autonomous jumps (the `jumped` condition term).
     pub jumped: bool,
+    /// True when the branches are the corners of an interpolation (a flow step, a reset of
+    /// real variables): the Bellman update reads them through
+    /// [`hybridc_runtime::renormalized_mean`], so that an infeasible corner is dropped and the
+    /// rest renormalized instead of making the whole step infeasible.
+    pub renormalized: bool,
 }
 
 /// Per mode: which states exist and which are targets.

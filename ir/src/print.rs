@@ -60,6 +60,9 @@ const HEADER: &str = "\
 // A branch `| p = P: x := E -> M` moves with probability P to the coordinates E (read on the
 // old state; variables not named keep theirs) in mode M (no `->`: the same mode). It is
 // blocked, and the state stays, unless the new state is in range and exists.
+// The branches of a choice marked `(interpolated)` are the corners of an interpolation: a
+// corner whose value is infeasible (inf) is dropped and the others renormalized; the step is
+// infeasible where the feasible corners carry less than half of the weight.
 ";
 
 /// Prints the kernel IR (`hybridc emit kernel`).
@@ -172,7 +175,12 @@ fn print_choice(o: &mut String, ir: &KernelIr, ci: usize, c: &ChoiceIr) {
     } else {
         String::new()
     };
-    let _ = writeln!(o, "  choice #{ci} {}{hidden}", c.name);
+    let interpolated = if c.renormalized && c.branches.len() > 1 {
+        " (interpolated)"
+    } else {
+        ""
+    };
+    let _ = writeln!(o, "  choice #{ci} {}{interpolated}{hidden}", c.name);
     let mut b = Block::new(m);
     b.line(vec![Part::Text("when ".into()), Part::Expr(&c.guard)]);
     b.line(vec![

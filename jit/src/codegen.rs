@@ -1192,6 +1192,10 @@ impl<'a> Gen<'a> {
         loaded: &mut LoadedValues,
         mut all_finite: Value,
     ) -> (Option<Value>, Value) {
+        if c.renormalized && !c.branches.is_empty() {
+            let mean = self.renormalized_expectation(sw, mi, c, s, vars, guarded, loaded);
+            return (Some(mean), all_finite);
+        }
         // The sum starts from its first term (the interpreter sums the same way).
         let mut acc: Option<Value> = None;
         let mut psum = self.fconst(0.0);
@@ -1233,6 +1237,54 @@ impl<'a> Gen<'a> {
             all_finite = self.b.ins().band(all_finite, nonneg);
         }
         (acc, all_finite)
+    }
+
+    /// The expected successor value of an interpolated step, as
+    /// [`hybridc_runtime::renormalized_mean`] defines it: the interpolation over the corners
+    /// whose value is finite, renormalized by their weight, where that weight is at least
+    /// [`hybridc_runtime::FEASIBLE_WEIGHT`] (else the infeasible value); the plain sum, not
+    /// divided, where every corner with a positive weight is finite. (Interpolation weights
+    /// are finite and nonnegative by construction, so they need no checks.)
+    #[allow(clippy::too_many_arguments)]
+    fn renormalized_expectation(
+        &mut self,
+        sw: &Sweep,
+        mi: usize,
+        c: &ChoiceIr,
+        s: Value,
+        vars: &[Value],
+        guarded: bool,
+        loaded: &mut LoadedValues,
+    ) -> Value {
+        let zero = self.fconst(0.0);
+        let inf = self.fconst(f64::INFINITY);
+        let (mut num, mut den) = (zero, zero);
+        let mut all = self.b.ins().iconst(types::I8, 1);
+        for br in &c.branches {
+            let p = self.expr(&br.probability, vars);
+            let v = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
+            let mag = self.b.ins().fabs(v);
+            let finite = self.b.ins().fcmp(FloatCC::LessThan, mag, inf);
+            let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
+            let counts = self.b.ins().bor(finite, pz);
+            all = self.b.ins().band(all, counts);
+            // An infinite corner contributes nothing to either sum (not p * inf).
+            let pv = self.b.ins().fmul(p, v);
+            let term = self.b.ins().select(finite, pv, zero);
+            let term = self.b.ins().select(pz, zero, term);
+            num = self.b.ins().fadd(num, term);
+            let w = self.b.ins().select(finite, p, zero);
+            den = self.b.ins().fadd(den, w);
+        }
+        let infeasible = self.fconst(match self.ir.sense {
+            Sense::Minimize => f64::INFINITY,
+            Sense::Maximize => f64::NEG_INFINITY,
+        });
+        let least = self.fconst(hybridc_runtime::FEASIBLE_WEIGHT);
+        let enough = self.b.ins().fcmp(FloatCC::GreaterThanOrEqual, den, least);
+        let ratio = self.b.ins().fdiv(num, den);
+        let partial = self.b.ins().select(enough, ratio, infeasible);
+        self.b.ins().select(all, num, partial)
     }
 
     /// The value of a branch's successor, loaded once per state and successor: the same

@@ -204,6 +204,10 @@ impl Model for CompiledKernel {
         )
     }
 
+    fn renormalized(&self, choice: u32) -> bool {
+        self.interp.renormalized(choice)
+    }
+
     fn choice_name(&self, choice: u32) -> String {
         self.interp.choice_name(choice)
     }

@@ -11,9 +11,10 @@
 //! the solver's diagnostics. In `update_block`, `q = cost + discount * sum p V(s')` sums the
 //! successors in the order given, starting from 0, and skips zero-probability successors (so
 //! an infinite successor value with probability 0 does not give NaN); ties go to the lowest
-//! choice.
+//! choice. A choice marked with [`ExplicitModel::set_renormalized`] takes
+//! [`renormalized_mean`] instead of the plain sum.
 
-use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step};
+use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step, renormalized_mean};
 use crate::relative_change;
 
 /// One allowed (state, choice) pair.
@@ -35,6 +36,8 @@ pub struct ExplicitModel {
     transitions: Vec<(usize, f64)>,
     state_names: Vec<Option<String>>,
     choice_names: Vec<Option<String>>,
+    /// Per choice: [`Model::renormalized`].
+    renormalized: Vec<bool>,
 }
 
 impl ExplicitModel {
@@ -48,7 +51,17 @@ impl ExplicitModel {
             transitions: Vec::new(),
             state_names: vec![None; num_states],
             choice_names: vec![None; num_choices],
+            renormalized: vec![false; num_choices],
         }
+    }
+
+    /// Marks `choice` as an interpolated step (see [`Model::renormalized`]).
+    ///
+    /// # Panics
+    ///
+    /// If the choice is out of range.
+    pub fn set_renormalized(&mut self, choice: u32, renormalized: bool) {
+        self.renormalized[choice as usize] = renormalized;
     }
 
     /// Tabulates any model (its names included).
@@ -74,6 +87,7 @@ impl ExplicitModel {
         }
         for c in 0..k as u32 {
             out.choice_names[c as usize] = Some(model.choice_name(c));
+            out.renormalized[c as usize] = model.renormalized(c);
         }
         Ok(out)
     }
@@ -195,17 +209,28 @@ impl Model for ExplicitModel {
                 let mut best = (self.objective.infeasible(), NO_CHOICE);
                 for (c, slot) in self.slots[s * k..(s + 1) * k].iter().enumerate() {
                     let Some(slot) = slot else { continue };
-                    let mut acc = 0.0;
-                    for &(t, p) in &self.transitions[slot.start..slot.end] {
-                        if p != 0.0 {
-                            let v = if in_place && t.wrapping_sub(first) < len {
-                                values[t - first]
-                            } else {
-                                read[t]
-                            };
-                            acc += p * v;
+                    let value = |t: usize| {
+                        if in_place && t.wrapping_sub(first) < len {
+                            values[t - first]
+                        } else {
+                            read[t]
                         }
-                    }
+                    };
+                    let succ = &self.transitions[slot.start..slot.end];
+                    let acc = if self.renormalized[c] {
+                        renormalized_mean(
+                            succ.iter().map(|&(t, p)| (p, value(t))),
+                            self.objective.infeasible(),
+                        )
+                    } else {
+                        let mut acc = 0.0;
+                        for &(t, p) in succ {
+                            if p != 0.0 {
+                                acc += p * value(t);
+                            }
+                        }
+                        acc
+                    };
                     let q = slot.step.cost + slot.step.discount * acc;
                     if best.1 == NO_CHOICE || self.objective.better(q, best.0) {
                         best = (q, c as u32);
@@ -218,6 +243,10 @@ impl Model for ExplicitModel {
             residual = residual.max(relative_change(new, old));
         }
         Ok(residual)
+    }
+
+    fn renormalized(&self, choice: u32) -> bool {
+        self.renormalized[choice as usize]
     }
 
     fn choice_name(&self, choice: u32) -> String {

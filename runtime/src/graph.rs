@@ -15,7 +15,7 @@
 
 use rayon::prelude::*;
 
-use crate::model::{NO_CHOICE, Step};
+use crate::model::{NO_CHOICE, Step, within_feasible};
 use crate::solve::{Ctx, SolveError};
 
 /// Slack allowed on the sum of a step's probabilities.
@@ -298,9 +298,31 @@ pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Graph), SolveEr
     Ok((stats, Graph { rev_start, rev }))
 }
 
-/// Whether choice `c` of `s` is allowed, stays within `u` (all its successors are in `u`),
-/// and leaks (discount below 1) or can move into `r`. Self-loops count as staying in `u`
-/// (the caller only asks about states of `u`).
+/// The successors of choice `c` of `s` that stay within `u`: `Ok(Some(step))` with them in
+/// `buf` when the choice is allowed and its positive successors are all in `u` — for a
+/// renormalized choice, when those in `u` carry at least [`crate::model::FEASIBLE_WEIGHT`] of the
+/// probability (the others are then dropped, [`within_feasible`]).
+fn step_within(
+    ctx: &Ctx<'_>,
+    buf: &mut Vec<(usize, f64)>,
+    s: usize,
+    c: u32,
+    u: &[bool],
+) -> Option<Step> {
+    let Ok(Some(step)) = ctx.model.successors(s, c, buf) else {
+        return None;
+    };
+    let stays = if ctx.model.renormalized(c) {
+        within_feasible(buf, |t| u[t])
+    } else {
+        buf.iter().all(|e| e.1 <= 0.0 || u[e.0])
+    };
+    stays.then_some(step)
+}
+
+/// Whether choice `c` of `s` is allowed, stays within `u` ([`step_within`]), and leaks
+/// (discount below 1) or can move into `r`. Self-loops count as staying in `u` (the caller
+/// only asks about states of `u`).
 fn pair_qualifies(
     ctx: &Ctx<'_>,
     buf: &mut Vec<(usize, f64)>,
@@ -309,25 +331,18 @@ fn pair_qualifies(
     u: &[bool],
     r: Option<&[bool]>,
 ) -> bool {
-    let Ok(Some(step)) = ctx.model.successors(s, c, buf) else {
+    let Some(step) = step_within(ctx, buf, s, c, u) else {
         return false;
     };
-    let positive = || buf.iter().filter(|e| e.1 > 0.0);
-    if !positive().all(|e| u[e.0]) {
-        return false;
-    }
     match r {
         None => step.discount < 1.0,
-        Some(r) => positive().any(|e| r[e.0]),
+        Some(r) => buf.iter().any(|e| e.1 > 0.0 && r[e.0]),
     }
 }
 
 /// Whether some allowed choice of `s` keeps every successor in `u`.
 fn has_safe_pair(ctx: &Ctx<'_>, buf: &mut Vec<(usize, f64)>, s: usize, u: &[bool]) -> bool {
-    (0..ctx.k as u32).any(|c| match ctx.model.successors(s, c, buf) {
-        Ok(Some(_)) => buf.iter().all(|e| e.1 <= 0.0 || u[e.0]),
-        _ => false,
-    })
+    (0..ctx.k as u32).any(|c| step_within(ctx, buf, s, c, u).is_some())
 }
 
 /// Shrinks `u` to its largest subset in which every non-target state has a choice whose

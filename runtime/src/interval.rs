@@ -244,7 +244,7 @@ fn check_signs(
                 return Ok(None);
             }
             for c in 0..ctx.k as u32 {
-                let Some(step) = ctx.model.successors(s, c, buf)? else {
+                let Some(step) = ctx.successors_within(s, c, buf, |t| qual.feasible[t])? else {
                     continue;
                 };
                 let wrong = if minimize {

@@ -9,9 +9,82 @@
 //!   for a non-target state `s`, `new(s) = best over allowed c of cost(s,c) + discount(s,c) *
 //!   sum p(s'|s,c) V(s')`, where "best" is min under [`Objective::Minimize`] and max under
 //!   [`Objective::Maximize`]; a state with no allowed choice gets `+inf` (`-inf` when maximizing)
-//!   and policy [`NO_CHOICE`].
+//!   and policy [`NO_CHOICE`];
+//! - a choice for which [`Model::renormalized`] is true (an interpolated step: its successors
+//!   are the corners of an interpolation) is read through [`within_feasible`]: its successors
+//!   that are infeasible (value `+inf` when minimizing, `-inf` when maximizing) are dropped
+//!   and the rest renormalized, and the choice is not allowed where they carry less than
+//!   [`FEASIBLE_WEIGHT`] of the probability.
 
 use std::fmt;
+
+/// The least share of an interpolated step's weight that must lie on feasible corners for the
+/// step to be allowed (see [`within_feasible`]).
+pub const FEASIBLE_WEIGHT: f64 = 0.5;
+
+/// Restricts the successors `succ` of a renormalized choice to the states where `feasible`
+/// holds, renormalizing their probabilities to sum to 1; returns whether the feasible ones
+/// carried at least [`FEASIBLE_WEIGHT`] of the probability (when not, the choice is not
+/// allowed and `succ` is left as it was). Where every positive successor is feasible the list
+/// is left untouched (not divided by a sum that rounds to 1), so that a model without
+/// infeasible states gives bit-identical values.
+///
+/// This is the discretization of state constraints on interpolated steps: the end point of a
+/// step is feasible when it lies at least as near the feasible grid points as the infeasible
+/// ones (in the weights of its interpolation), and then its value is interpolated from the
+/// feasible corners only. Unlike "any infeasible corner makes the step infeasible" (which
+/// erodes the feasible set by a cell per step, step after step) and "any feasible corner
+/// suffices" (which grows it the same way), the error stays at the boundary.
+pub fn within_feasible(succ: &mut Vec<(usize, f64)>, feasible: impl Fn(usize) -> bool) -> bool {
+    let mut kept = 0.0;
+    let mut all = true;
+    for &(t, p) in succ.iter() {
+        if p > 0.0 {
+            if feasible(t) {
+                kept += p;
+            } else {
+                all = false;
+            }
+        }
+    }
+    if all {
+        return true;
+    }
+    if kept < FEASIBLE_WEIGHT {
+        return false;
+    }
+    succ.retain(|&(t, p)| p > 0.0 && feasible(t));
+    for e in succ.iter_mut() {
+        e.1 /= kept;
+    }
+    true
+}
+
+/// The expected value `sum p V(s')` of a renormalized choice's successors under
+/// [`within_feasible`]'s rule, with `value(t)` the value of successor `t` and `infeasible`
+/// the objective's infeasible value: the feasible (finite-valued) corners' interpolation,
+/// renormalized, or `infeasible` where they carry less than [`FEASIBLE_WEIGHT`].
+pub fn renormalized_mean(succ: impl Iterator<Item = (f64, f64)>, infeasible: f64) -> f64 {
+    let (mut num, mut den, mut all) = (0.0, 0.0, true);
+    for (p, v) in succ {
+        if p == 0.0 {
+            continue;
+        }
+        if v.is_finite() {
+            num += p * v;
+            den += p;
+        } else {
+            all = false;
+        }
+    }
+    if all {
+        num
+    } else if den >= FEASIBLE_WEIGHT {
+        num / den
+    } else {
+        infeasible
+    }
+}
 
 /// Policy entry of a state where no choice is taken (target, or nothing allowed).
 pub const NO_CHOICE: u32 = u32::MAX;
@@ -150,6 +223,14 @@ pub trait Model: Sync {
         self.update_block(first, read, values, policy, in_place, rows_forward)
     }
 
+    /// Whether `choice` is an interpolated step whose successors are read through
+    /// [`within_feasible`] (and whose [`Model::update_block`] uses [`renormalized_mean`]).
+    /// The default, `false`, takes the successors as they are.
+    fn renormalized(&self, choice: u32) -> bool {
+        let _ = choice;
+        false
+    }
+
     /// The display name of a choice (for messages), e.g. `up` or `switch:to_on`.
     fn choice_name(&self, choice: u32) -> String {
         format!("choice {choice}")
@@ -158,5 +239,42 @@ pub trait Model: Sync {
     /// The display name of a state (for messages), e.g. `(x=3, z=2)`.
     fn state_name(&self, state: usize) -> String {
         format!("state {state}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn feasible_corners_are_renormalized_where_they_carry_half_the_weight() {
+        let feasible = |t: usize| t != 2;
+        let mut succ = vec![(1, 0.25), (2, 0.25), (3, 0.5)];
+        assert!(within_feasible(&mut succ, feasible));
+        assert_eq!(succ, vec![(1, 1.0 / 3.0), (3, 2.0 / 3.0)]);
+        let mut short = vec![(1, 0.4), (2, 0.6)];
+        assert!(!within_feasible(&mut short, feasible));
+        assert_eq!(short, vec![(1, 0.4), (2, 0.6)]);
+        // Exactly half is enough; a zero-weight infeasible corner changes nothing.
+        let mut half = vec![(1, 0.5), (2, 0.5)];
+        assert!(within_feasible(&mut half, feasible));
+        assert_eq!(half, vec![(1, 1.0)]);
+        let mut zero = vec![(1, 1.0), (2, 0.0)];
+        assert!(within_feasible(&mut zero, feasible));
+        assert_eq!(zero, vec![(1, 1.0), (2, 0.0)]);
+    }
+
+    #[test]
+    fn the_renormalized_mean_drops_infinite_corners() {
+        let inf = f64::INFINITY;
+        let mean = |s: &[(f64, f64)]| renormalized_mean(s.iter().copied(), inf);
+        assert_eq!(mean(&[(0.25, 4.0), (0.75, 8.0)]), 7.0);
+        assert_eq!(mean(&[(0.25, 4.0), (0.25, inf), (0.5, 10.0)]), 8.0);
+        assert_eq!(mean(&[(0.4, 4.0), (0.6, inf)]), inf);
+        assert_eq!(mean(&[(1.0, 4.0), (0.0, inf)]), 4.0);
+        assert_eq!(
+            renormalized_mean([(0.5, -inf), (0.5, 2.0)].into_iter(), -inf),
+            2.0
+        );
     }
 }

@@ -154,7 +154,7 @@ fn chain_block(
         let step = if c == NO_CHOICE {
             None
         } else {
-            ctx.model.successors(s, c, buf)?
+            ctx.successors_within(s, c, buf, |t| active[t] || ctx.model.terminal(t).is_some())?
         };
         let Some(step) = step else {
             out.missing.push(s as u32);
@@ -556,7 +556,8 @@ pub(crate) fn improve(
                 let mut best = (NO_CHOICE, obj.infeasible());
                 let mut q_old = None;
                 for c in 0..ctx.k as u32 {
-                    let Some(step) = ctx.model.successors(s, c, buf)? else {
+                    let Some(step) = ctx.successors_within(s, c, buf, |t| values[t].is_finite())?
+                    else {
                         continue;
                     };
                     let mut acc = 0.0;

@@ -341,6 +341,26 @@ impl Ctx<'_> {
     pub fn choice(&self, c: u32) -> String {
         self.model.choice_name(c)
     }
+
+    /// The successors of `(s, c)` in `buf` as the Bellman equation reads them once the
+    /// feasible states are known: for a renormalized choice restricted to the states where
+    /// `feasible` holds ([`crate::model::within_feasible`]; `None` when they carry too little
+    /// weight), for any other choice as the model gives them.
+    pub fn successors_within(
+        &self,
+        s: usize,
+        c: u32,
+        buf: &mut Vec<(usize, f64)>,
+        feasible: impl Fn(usize) -> bool,
+    ) -> Result<Option<crate::model::Step>, ModelError> {
+        let Some(step) = self.model.successors(s, c, buf)? else {
+            return Ok(None);
+        };
+        if self.model.renormalized(c) && !crate::model::within_feasible(buf, feasible) {
+            return Ok(None);
+        }
+        Ok(Some(step))
+    }
 }
 
 /// The smallest block [`auto_block_size`] chooses.

@@ -169,9 +169,19 @@ pub fn planning_model(
     }
     for c in 0..k_prim as u32 {
         m.set_choice_name(c, sim.choice_name(c));
+        m.set_renormalized(c, sim.renormalized(c));
     }
     for (i, b) in ir.behaviors.iter().enumerate() {
-        m.set_choice_name((k_prim + i) as u32, b.name.clone());
+        let c = (k_prim + i) as u32;
+        m.set_choice_name(c, b.name.clone());
+        // A behavior made of interpolated steps ends on interpolation corners: its end
+        // distribution is read like theirs, infeasible ends dropped and the rest renormalized.
+        let interpolated = b
+            .steps
+            .iter()
+            .flatten()
+            .all(|&s| ir.choice(s).is_some_and(|c| c.renormalized));
+        m.set_renormalized(c, interpolated && b.steps.iter().any(|s| !s.is_empty()));
     }
     Ok(m)
 }

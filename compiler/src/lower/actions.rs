@@ -54,6 +54,7 @@ pub(super) fn lower_actions(
                 .iter()
                 .any(|b| b.probability.constant().is_none()),
             jumped: false,
+            renormalized: false,
             branches,
         });
     }

@@ -198,6 +198,7 @@ pub(super) fn flow_step(
             // Interpolation weights are non-negative and sum to 1 by construction.
             dynamic_probabilities: false,
             jumped: !path.suffix.is_empty(),
+            renormalized: true,
             branches,
         });
     }

@@ -193,6 +193,7 @@ fn switch_choice(
         discount: 1.0,
         dynamic_probabilities: false,
         jumped: false,
+        renormalized: true,
         branches,
     }
 }
