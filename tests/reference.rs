@@ -7,9 +7,9 @@
 //! it cannot solve that came back finite. The table is printed (`-- --nocapture`, and on
 //! failure) and reproduced in `docs/accuracy.md`.
 //!
-//! `cargo test --test reference -- --nocapture` runs every grid (about 12 s in a debug build
-//! on two cores, 9 s in release) and prints the table; `HYBRIDC_REFERENCE_ONLY=NAME` runs one
-//! problem. The bounds are in one table, `BOUNDS`; every failure is collected and reported
+//! `cargo test --test reference -- --nocapture` runs every grid (under 20 s in a debug
+//! build on two cores, under 10 s in release) and prints the table;
+//! `HYBRIDC_REFERENCE_ONLY=NAME` runs one problem. The bounds are in one table, `BOUNDS`; every failure is collected and reported
 //! together, after the table.
 
 mod common;
