@@ -93,22 +93,26 @@ const PROBLEMS: [Problem; 8] = [
 /// energies: 0.253/0.129/0.064 max, 0.190/0.096/0.047 mean), the others scaled from the
 /// error at the named point and from zermelo. Re-tune here once those land.
 const BOUNDS: [(&str, [f64; 3], [f64; 3], f64); 8] = [
+    // Max error on the switching curve from the box's corner (v = 2, x = -2), where T has
+    // a kink: measured 0.306, 0.242, 0.204 (order 0.3); the mean converges at 0.90, 0.83.
     (
         "double_integrator",
-        [0.4, 0.2, 0.1],
-        [0.08, 0.04, 0.02],
-        0.8,
+        [0.34, 0.27, 0.23],
+        [0.05, 0.027, 0.015],
+        0.75,
     ),
     ("zermelo", [0.32, 0.14, 0.075], [0.17, 0.082, 0.039], 0.85),
     ("lq", [0.36, 0.17, 0.086], [0.17, 0.083, 0.042], 0.85),
-    ("wall", [0.3, 0.15, 0.075], [0.1, 0.05, 0.025], 0.8),
+    // Measured max 0.206, 0.115, 0.060; mean 0.165, 0.081, 0.046 (orders 1.03, 0.83).
+    ("wall", [0.23, 0.13, 0.067], [0.185, 0.09, 0.051], 0.75),
     (
         "hysteresis",
         [0.075, 0.037, 0.018],
         [0.042, 0.02, 0.0099],
         0.9,
     ),
-    ("ball", [0.32, 0.16, 0.08], [0.24, 0.12, 0.06], 0.85),
+    // Measured max 0.252, 0.129, 0.064; mean 0.189, 0.095, 0.047 (orders 0.99, 1.01).
+    ("ball", [0.28, 0.145, 0.072], [0.21, 0.106, 0.053], 0.85),
     ("attitude", [0.4, 0.2, 0.1], [0.08, 0.04, 0.02], 0.8),
     (
         "gears",

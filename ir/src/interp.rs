@@ -485,6 +485,7 @@ impl Interpreter {
         let objective = self.objective();
         let n = values.len();
         let mut max_change: f64 = 0.0;
+        let held = self.ir.choices.iter().any(|c| c.renormalized);
         for k in 0..n {
             let k = order(k);
             let s = first + k;
@@ -492,6 +493,9 @@ impl Interpreter {
                 (objective.infeasible(), NO_CHOICE)
             } else if let Some(t) = self.terminal_value(s)? {
                 (t, NO_CHOICE)
+            } else if held && read[s] == objective.infeasible() {
+                // Outside the feasible set the runtime holds, as in the compiled kernel.
+                (objective.infeasible(), NO_CHOICE)
             } else {
                 let (mode, _) = self.ir.layout.decode(s as u64);
                 let mut best = objective.infeasible();

@@ -11,7 +11,7 @@
 //! (unchanged ones read themselves).
 
 use crate::build::{add, compare, real, sub};
-use crate::expr::{GExpr, NameTable, TExpr, TExprKind, Type};
+use crate::expr::{GExpr, GExprKind, NameTable, TExpr, TExprKind, Type};
 use crate::ops::{BinOp, Sense};
 
 /// The coordinates of a real axis: value at index `i` is `lo + step * i`.
@@ -222,6 +222,60 @@ pub struct KernelIr {
 }
 
 impl KernelIr {
+    /// The IR of this model's stay-probability model (`hybridc_runtime::feasible`): the same
+    /// states and primitive choices, each paying `1 - discount` instead of its cost and never
+    /// renormalized, and a last choice `give up` in each mode (worth 0: discount 0, staying);
+    /// targets worth 1; maximized; no behaviors. Its value at a state is the largest
+    /// probability that the interpolation chain reaches a target or leaks through a discount
+    /// before it is stuck, which decides the state-constrained feasible set.
+    pub fn stay_probability(&self) -> KernelIr {
+        let mut choices = Vec::new();
+        let mut modes = self.modes.clone();
+        let vars = self.layout.axes.len();
+        for (mi, mode) in modes.iter_mut().enumerate() {
+            let first = choices.len();
+            for c in &self.choices[mode.choices.clone()] {
+                choices.push(ChoiceIr {
+                    cost: real(1.0 - c.discount),
+                    renormalized: false,
+                    ..c.clone()
+                });
+            }
+            choices.push(ChoiceIr {
+                name: "give up".into(),
+                kind: ChoiceKind::Action,
+                mode: mi,
+                guard: crate::build::boolean(true),
+                cost: real(0.0),
+                discount: 0.0,
+                branches: vec![BranchIr {
+                    probability: real(1.0),
+                    to_mode: mi,
+                    updates: (0..vars)
+                        .map(|i| {
+                            GExpr::new(GExprKind::State(crate::expr::Coord(i)), Type::Int)
+                        })
+                        .collect(),
+                }],
+                dynamic_probabilities: false,
+                jumped: false,
+                renormalized: false,
+            });
+            mode.choices = first..choices.len();
+            mode.terminal = real(1.0);
+        }
+        KernelIr {
+            name: format!("{} (stay probability)", self.name),
+            sense: Sense::Maximize,
+            modes,
+            choices,
+            behavior_steps: Vec::new(),
+            behaviors: Vec::new(),
+            primitives: true,
+            ..self.clone()
+        }
+    }
+
     /// The choice with id `id`: one of `choices`, or one of `behavior_steps` after them.
     pub fn choice(&self, id: usize) -> Option<&ChoiceIr> {
         self.choices

@@ -1078,7 +1078,32 @@ impl<'a> Gen<'a> {
         self.b.ins().jump(sw.store, &[]);
 
         self.b.switch_to_block(choices);
+        if ir.choices.iter().any(|c| c.renormalized) {
+            self.skip_held_infeasible(sw, s);
+        }
         self.bellman_choices(sw, mi, s, vars);
+    }
+
+    /// In a model with interpolated choices, a state whose value at the start of the sweep is
+    /// the infeasible value is outside the feasible set the runtime holds: it keeps that value
+    /// (on to `store` with the infeasible value and no choice), so that a state updated
+    /// earlier in the same block never looks feasible to the renormalized interpolation of a
+    /// later one.
+    fn skip_held_infeasible(&mut self, sw: &Sweep, s: Value) {
+        let off = self.b.ins().ishl_imm_u(s, 3);
+        let addr = self.b.ins().iadd(sw.read, off);
+        let old = self
+            .b
+            .ins()
+            .load(types::F64, MemFlagsData::trusted(), addr, 0);
+        let infeasible = self.fconst(match self.ir.sense {
+            Sense::Minimize => f64::INFINITY,
+            Sense::Maximize => f64::NEG_INFINITY,
+        });
+        let held = self.b.ins().fcmp(FloatCC::Equal, old, infeasible);
+        let live = self.b.create_block();
+        self.b.ins().brif(held, sw.store, &[], live, &[]);
+        self.b.switch_to_block(live);
     }
 
     /// The best of mode `mi`'s choices at state `s`, into the best-value and choice
@@ -1241,8 +1266,8 @@ impl<'a> Gen<'a> {
 
     /// The expected successor value of an interpolated step, as
     /// [`hybridc_runtime::renormalized_mean`] defines it: the interpolation over the corners
-    /// whose value is finite, renormalized by their weight, where that weight is at least
-    /// [`hybridc_runtime::FEASIBLE_WEIGHT`] (else the infeasible value); the plain sum, not
+    /// whose value is finite, renormalized by their weight, where that weight is positive
+    /// (else the infeasible value); the plain sum, not
     /// divided, where every corner with a positive weight is finite. (Interpolation weights
     /// are finite and nonnegative by construction, so they need no checks.)
     #[allow(clippy::too_many_arguments)]
@@ -1280,8 +1305,7 @@ impl<'a> Gen<'a> {
             Sense::Minimize => f64::INFINITY,
             Sense::Maximize => f64::NEG_INFINITY,
         });
-        let least = self.fconst(hybridc_runtime::FEASIBLE_WEIGHT);
-        let enough = self.b.ins().fcmp(FloatCC::GreaterThanOrEqual, den, least);
+        let enough = self.b.ins().fcmp(FloatCC::GreaterThan, den, zero);
         let ratio = self.b.ins().fdiv(num, den);
         let partial = self.b.ins().select(enough, ratio, infeasible);
         self.b.ins().select(all, num, partial)

@@ -28,16 +28,25 @@ pub struct CompiledKernel {
     kernels: abi::Kernels,
     interp: Interpreter,
     clif: String,
+    /// For a model with interpolated choices, its stay-probability model, compiled
+    /// ([`KernelIr::stay_probability`]), which the runtime solves for the feasible set.
+    stay: Option<Box<CompiledKernel>>,
 }
 
 impl CompiledKernel {
-    /// Compiles the IR.
+    /// Compiles the IR (and, when it has interpolated choices, its stay-probability model).
     pub fn compile(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
+        let stay = if ir.choices.iter().any(|c| c.renormalized) {
+            Some(Box::new(CompiledKernel::compile(ir.stay_probability())?))
+        } else {
+            None
+        };
         let (kernels, clif) = codegen::compile(&ir)?;
         Ok(CompiledKernel {
             kernels,
             interp: Interpreter::new(ir),
             clif,
+            stay,
         })
     }
 
@@ -206,6 +215,10 @@ impl Model for CompiledKernel {
 
     fn renormalized(&self, choice: u32) -> bool {
         self.interp.renormalized(choice)
+    }
+
+    fn stay_probability(&self) -> Option<&dyn Model> {
+        self.stay.as_deref().map(|k| k as &dyn Model)
     }
 
     fn choice_name(&self, choice: u32) -> String {

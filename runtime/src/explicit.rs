@@ -199,12 +199,16 @@ impl Model for ExplicitModel {
         let len = values.len();
         let k = self.num_choices;
         let mut residual = 0.0f64;
+        let held = self.renormalized.iter().any(|&r| r);
         for step in 0..len {
             let i = if forward { step } else { len - 1 - step };
             let s = first + i;
             let old = values[i];
             let (new, best) = if let Some(t) = self.terminal[s] {
                 (t, NO_CHOICE)
+            } else if held && read[s] == self.objective.infeasible() {
+                // Outside the feasible set the runtime holds (see `Model::renormalized`).
+                (self.objective.infeasible(), NO_CHOICE)
             } else {
                 let mut best = (self.objective.infeasible(), NO_CHOICE);
                 for (c, slot) in self.slots[s * k..(s + 1) * k].iter().enumerate() {

@@ -300,8 +300,8 @@ pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Graph), SolveEr
 
 /// The successors of choice `c` of `s` that stay within `u`: `Ok(Some(step))` with them in
 /// `buf` when the choice is allowed and its positive successors are all in `u` — for a
-/// renormalized choice, when those in `u` carry at least [`crate::model::FEASIBLE_WEIGHT`] of the
-/// probability (the others are then dropped, [`within_feasible`]).
+/// renormalized choice, when some positive successor is in `u` (the others are then dropped,
+/// [`within_feasible`]).
 fn step_within(
     ctx: &Ctx<'_>,
     buf: &mut Vec<(usize, f64)>,
@@ -384,7 +384,8 @@ fn keep_safe(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool], u: &mut [bool]) {
 /// probability 1, where a discounted pair counts as reaching a (virtual) target with
 /// probability `1 - discount`.
 ///
-/// `u` starts as all states (greatest fixpoint); each round first shrinks `u` to its safe
+/// `u` starts as all states (greatest fixpoint), or as the state-constrained feasible set of a
+/// model with interpolated choices ([`crate::feasible`]); each round first shrinks `u` to its safe
 /// part ([`keep_safe`]: states without a choice that stays in `u` cannot be in the answer),
 /// then computes the least fixpoint `r` of `targets ∪ {s ∈ u : some pair of s has all
 /// successors in u and (leaks or has a successor in r)}` by a backward search over the reverse
@@ -397,7 +398,7 @@ fn keep_safe(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool], u: &mut [bool]) {
 /// attractor policy reaches a target (or leaks) with probability 1.
 pub(crate) fn prob1e(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool]) -> Qualitative {
     let n = is_target.len();
-    let mut u = vec![true; n];
+    let mut u = ctx.constraint.clone().unwrap_or_else(|| vec![true; n]);
     let mut attractor = vec![NO_CHOICE; n];
     let mut queue: Vec<u32> = Vec::with_capacity(n);
     let mut buf = Vec::new();

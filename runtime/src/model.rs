@@ -13,28 +13,20 @@
 //! - a choice for which [`Model::renormalized`] is true (an interpolated step: its successors
 //!   are the corners of an interpolation) is read through [`within_feasible`]: its successors
 //!   that are infeasible (value `+inf` when minimizing, `-inf` when maximizing) are dropped
-//!   and the rest renormalized, and the choice is not allowed where they carry less than
-//!   [`FEASIBLE_WEIGHT`] of the probability.
+//!   and the rest renormalized, and the choice is not allowed where none is left. Which
+//!   states are feasible is decided beforehand, by [`crate::feasible`].
 
 use std::fmt;
 
-/// The least share of an interpolated step's weight that must lie on feasible corners for the
-/// step to be allowed (see [`within_feasible`]).
-pub const FEASIBLE_WEIGHT: f64 = 0.5;
-
 /// Restricts the successors `succ` of a renormalized choice to the states where `feasible`
-/// holds, renormalizing their probabilities to sum to 1; returns whether the feasible ones
-/// carried at least [`FEASIBLE_WEIGHT`] of the probability (when not, the choice is not
-/// allowed and `succ` is left as it was). Where every positive successor is feasible the list
-/// is left untouched (not divided by a sum that rounds to 1), so that a model without
-/// infeasible states gives bit-identical values.
+/// holds, renormalizing their probabilities to sum to 1; returns whether some feasible one has
+/// a positive probability (when none has, the choice is not allowed and `succ` is left as it
+/// was). Where every positive successor is feasible the list is left untouched (not divided by
+/// a sum that rounds to 1), so that a model without infeasible states gives bit-identical
+/// values.
 ///
-/// This is the discretization of state constraints on interpolated steps: the end point of a
-/// step is feasible when it lies at least as near the feasible grid points as the infeasible
-/// ones (in the weights of its interpolation), and then its value is interpolated from the
-/// feasible corners only. Unlike "any infeasible corner makes the step infeasible" (which
-/// erodes the feasible set by a cell per step, step after step) and "any feasible corner
-/// suffices" (which grows it the same way), the error stays at the boundary.
+/// This is how an interpolated step reads the state-constrained feasible set (which
+/// [`crate::feasible`] computes): its value is interpolated from the feasible corners only.
 pub fn within_feasible(succ: &mut Vec<(usize, f64)>, feasible: impl Fn(usize) -> bool) -> bool {
     let mut kept = 0.0;
     let mut all = true;
@@ -50,7 +42,7 @@ pub fn within_feasible(succ: &mut Vec<(usize, f64)>, feasible: impl Fn(usize) ->
     if all {
         return true;
     }
-    if kept < FEASIBLE_WEIGHT {
+    if kept <= 0.0 {
         return false;
     }
     succ.retain(|&(t, p)| p > 0.0 && feasible(t));
@@ -61,9 +53,9 @@ pub fn within_feasible(succ: &mut Vec<(usize, f64)>, feasible: impl Fn(usize) ->
 }
 
 /// The expected value `sum p V(s')` of a renormalized choice's successors under
-/// [`within_feasible`]'s rule, with `value(t)` the value of successor `t` and `infeasible`
-/// the objective's infeasible value: the feasible (finite-valued) corners' interpolation,
-/// renormalized, or `infeasible` where they carry less than [`FEASIBLE_WEIGHT`].
+/// [`within_feasible`]'s rule, with `infeasible` the objective's infeasible value: the
+/// feasible (finite-valued) corners' interpolation, renormalized, or `infeasible` where no
+/// corner with a positive weight is feasible.
 pub fn renormalized_mean(succ: impl Iterator<Item = (f64, f64)>, infeasible: f64) -> f64 {
     let (mut num, mut den, mut all) = (0.0, 0.0, true);
     for (p, v) in succ {
@@ -79,7 +71,7 @@ pub fn renormalized_mean(succ: impl Iterator<Item = (f64, f64)>, infeasible: f64
     }
     if all {
         num
-    } else if den >= FEASIBLE_WEIGHT {
+    } else if den > 0.0 {
         num / den
     } else {
         infeasible
@@ -225,10 +217,22 @@ pub trait Model: Sync {
 
     /// Whether `choice` is an interpolated step whose successors are read through
     /// [`within_feasible`] (and whose [`Model::update_block`] uses [`renormalized_mean`]).
-    /// The default, `false`, takes the successors as they are.
+    /// The default, `false`, takes the successors as they are. A model with such a choice
+    /// must also leave a state whose value in `read` is the infeasible value unchanged in
+    /// [`Model::update_block`] (infeasible, [`NO_CHOICE`]): the runtime holds those states
+    /// outside the feasible set, and a value computed for one in place would make it look
+    /// feasible to the states updated after it.
     fn renormalized(&self, choice: u32) -> bool {
         let _ = choice;
         false
+    }
+
+    /// A compiled form of this model's stay-probability model (see [`crate::feasible`]), used
+    /// to find the feasible set when some choice is [`Model::renormalized`]; the default,
+    /// `None`, evaluates it through [`Model::successors`]
+    /// ([`crate::feasible::StayProbability`]).
+    fn stay_probability(&self) -> Option<&dyn Model> {
+        None
     }
 
     /// The display name of a choice (for messages), e.g. `up` or `switch:to_on`.
@@ -247,18 +251,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn feasible_corners_are_renormalized_where_they_carry_half_the_weight() {
+    fn feasible_corners_are_renormalized_where_there_is_one() {
         let feasible = |t: usize| t != 2;
         let mut succ = vec![(1, 0.25), (2, 0.25), (3, 0.5)];
         assert!(within_feasible(&mut succ, feasible));
         assert_eq!(succ, vec![(1, 1.0 / 3.0), (3, 2.0 / 3.0)]);
-        let mut short = vec![(1, 0.4), (2, 0.6)];
-        assert!(!within_feasible(&mut short, feasible));
-        assert_eq!(short, vec![(1, 0.4), (2, 0.6)]);
-        // Exactly half is enough; a zero-weight infeasible corner changes nothing.
-        let mut half = vec![(1, 0.5), (2, 0.5)];
-        assert!(within_feasible(&mut half, feasible));
-        assert_eq!(half, vec![(1, 1.0)]);
+        let mut short = vec![(1, 0.25), (2, 0.75)];
+        assert!(within_feasible(&mut short, feasible));
+        assert_eq!(short, vec![(1, 1.0)]);
+        let mut none = vec![(2, 1.0), (1, 0.0)];
+        assert!(!within_feasible(&mut none, feasible));
+        assert_eq!(none, vec![(2, 1.0), (1, 0.0)]);
+        // A zero-weight infeasible corner changes nothing.
         let mut zero = vec![(1, 1.0), (2, 0.0)];
         assert!(within_feasible(&mut zero, feasible));
         assert_eq!(zero, vec![(1, 1.0), (2, 0.0)]);
@@ -270,7 +274,8 @@ mod tests {
         let mean = |s: &[(f64, f64)]| renormalized_mean(s.iter().copied(), inf);
         assert_eq!(mean(&[(0.25, 4.0), (0.75, 8.0)]), 7.0);
         assert_eq!(mean(&[(0.25, 4.0), (0.25, inf), (0.5, 10.0)]), 8.0);
-        assert_eq!(mean(&[(0.4, 4.0), (0.6, inf)]), inf);
+        assert_eq!(mean(&[(0.4, 4.0), (0.6, inf)]), 4.0);
+        assert_eq!(mean(&[(1.0, inf), (0.0, 4.0)]), inf);
         assert_eq!(mean(&[(1.0, 4.0), (0.0, inf)]), 4.0);
         assert_eq!(
             renormalized_mean([(0.5, -inf), (0.5, 2.0)].into_iter(), -inf),

@@ -312,6 +312,9 @@ pub(crate) struct Ctx<'a> {
     pub k: usize,
     pub objective: Objective,
     pub block_size: usize,
+    /// For a model with interpolated choices, its state-constrained feasible set
+    /// ([`crate::feasible`]): the qualitative pre-pass starts from it and always runs.
+    pub constraint: Option<Vec<bool>>,
 }
 
 impl Ctx<'_> {
@@ -419,17 +422,21 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
         .num_threads(options.threads)
         .build()
         .map_err(|e| SolveError::ThreadPool(e.to_string()))?;
+    let block_size = if options.block_size == 0 {
+        auto_block_size_rows(n, model.row_len())
+    } else {
+        options.block_size
+    };
+    let constraint =
+        pool.install(|| crate::feasible::constrained_set(model, options, block_size))?;
     let ctx = Ctx {
+        constraint,
         model,
         opts: options,
         n,
         k,
         objective: model.objective(),
-        block_size: if options.block_size == 0 {
-            auto_block_size_rows(n, model.row_len())
-        } else {
-            options.block_size
-        },
+        block_size,
     };
     pool.install(|| match options.method {
         Method::ValueIteration => crate::vi::run(&ctx),

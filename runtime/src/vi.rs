@@ -124,7 +124,7 @@ pub(crate) fn iterate(
 pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let (mut stats, _) = scan(ctx, false)?;
     check_stoppable(&stats)?;
-    let qual = if stats.any_undiscounted() {
+    let qual = if stats.any_undiscounted() || ctx.constraint.is_some() {
         let (s, graph) = scan(ctx, true)?;
         stats = s;
         Some(prob1e(ctx, &graph, &stats.is_target))
@@ -133,8 +133,8 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     };
     let feasible = qual.as_ref().map(|q| q.feasible.as_slice());
     let start = match &qual {
-        Some(q) => pessimistic_start(ctx, &stats, q),
-        None => 0.0,
+        Some(q) if stats.any_undiscounted() => pessimistic_start(ctx, &stats, q),
+        _ => 0.0,
     };
     let mut values = initial_values(ctx, &stats, feasible, start);
     let mut policy = vec![NO_CHOICE; ctx.n];
