@@ -237,6 +237,8 @@ pub mod codes {
     /// An expression that is not a finite number when the model runs (a cost, probability,
     /// flow step or terminal value at some state).
     pub const NOT_FINITE: &str = "H0040";
+    /// A boundary modifier (`periodic`, `clamp`) on something that is not a real state axis.
+    pub const BAD_BOUNDARY: &str = "H0041";
     /// A mode that no start state can reach.
     pub const UNREACHABLE_MODE: &str = "W0001";
     /// A model with neither discount nor target: values may diverge.

@@ -14,15 +14,78 @@ use crate::build::{add, compare, real, sub};
 use crate::expr::{GExpr, NameTable, TExpr, TExprKind, Type};
 use crate::ops::{BinOp, Sense};
 
+/// What happens to a real state variable whose new value (a flow step's end, a reset)
+/// leaves its interval `[lo, hi]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Boundary {
+    /// The move is not allowed (a state constraint): the default.
+    #[default]
+    Constrained,
+    /// `clamp`: the value saturates at the nearer end.
+    Clamp,
+    /// `periodic`: the value wraps into `[lo, hi)`; `hi` is the same point as `lo`.
+    Periodic,
+}
+
+impl Boundary {
+    /// The modifier as written after the interval (`""` for the default).
+    pub fn word(self) -> &'static str {
+        match self {
+            Boundary::Constrained => "",
+            Boundary::Clamp => "clamp",
+            Boundary::Periodic => "periodic",
+        }
+    }
+
+    /// The value `x` after this boundary on `[lo, hi]`, in f64 (the simulator's and the
+    /// dynamics' version of the kernels' [`Boundary`] expressions): clamped onto the
+    /// interval, or wrapped into `[lo, hi)` as `lo + rem_euclid(x - lo, hi - lo)` (a result
+    /// that rounds to `hi` is `lo`; a value already in `[lo, hi)` stays as it is, bit for
+    /// bit); unchanged when constrained. A NaN stays NaN.
+    pub fn apply(self, x: f64, lo: f64, hi: f64) -> f64 {
+        match self {
+            Boundary::Constrained => x,
+            Boundary::Clamp => {
+                if x < lo {
+                    lo
+                } else if x > hi {
+                    hi
+                } else {
+                    x
+                }
+            }
+            Boundary::Periodic if lo <= x && x < hi => x,
+            Boundary::Periodic => {
+                let w = lo + (x - lo).rem_euclid(hi - lo);
+                if w >= hi { lo } else { w }
+            }
+        }
+    }
+}
+
 /// The coordinates of a real axis: value at index `i` is `lo + step * i`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RealAxis {
     /// Low end.
     pub lo: f64,
-    /// Grid spacing.
+    /// Grid spacing: `(hi - lo) / (points - 1)`, or `(hi - lo) / points` on a periodic axis
+    /// (whose `hi` is `lo` again and has no grid point of its own).
     pub step: f64,
     /// Grid points.
     pub points: u64,
+    /// What a value leaving the interval does.
+    pub boundary: Boundary,
+}
+
+impl RealAxis {
+    /// The high end of the interval: the last grid point, or on a periodic axis the point one
+    /// step after it (the same point as `lo`).
+    pub fn hi(&self) -> f64 {
+        match self.boundary {
+            Boundary::Periodic => self.lo + self.step * self.points as f64,
+            _ => self.lo + self.step * (self.points - 1) as f64,
+        }
+    }
 }
 
 /// The names that the IR's indices refer to.

@@ -91,9 +91,21 @@ pub fn print_kernel(ir: &KernelIr) -> String {
         l.per_mode
     );
     for a in &l.axes {
+        // A `clamp` or `periodic` real axis says so (with its period: the point after the
+        // last is point 0 again); a constrained one prints as it always did.
+        let modifier = match a.real {
+            Some(r) if r.boundary == crate::kernel::Boundary::Periodic => format!(
+                ", periodic: lo {} step {} period {}",
+                format_real(r.lo),
+                format_real(r.step),
+                format_real(r.step * r.points as f64)
+            ),
+            Some(r) if r.boundary == crate::kernel::Boundary::Clamp => ", clamp".to_string(),
+            _ => String::new(),
+        };
         let _ = writeln!(
             o,
-            "  axis {}: {}..{} ({} values, stride {})",
+            "  axis {}: {}..{} ({} values, stride {}{modifier})",
             a.name,
             a.lo,
             a.lo + a.count as i64 - 1,

@@ -8,7 +8,9 @@
 //! `x` (every state variable as an f64; an int variable is read rounded) and control values
 //! `u`. Output: derivatives, integrated points, the jump whose guard holds, the leap
 //! warnings.
-//! Invariants: pure functions of their arguments, in f64 with the model's own operations
+//! Invariants: a point returned (a step's end, a reset) has each real variable of a `clamp`
+//! or `periodic` axis brought back onto its interval ([`bounded`]), as the kernels do; pure
+//! functions of their arguments, in f64 with the model's own operations
 //! (wrapping integer arithmetic, as `eval`): the same inputs give the same bits, so the
 //! simulator and the leap check see one trajectory; an expression that cannot be evaluated
 //! is an `Err` with its message, never a panic; the grid, the solved values and the policy
@@ -81,7 +83,7 @@ pub fn step(
         a.iter().zip(k).map(|(a, k)| a + s * k).collect()
     };
     let k1 = flow(model, mode, x, u)?;
-    Ok(match scheme {
+    let end = match scheme {
         Scheme::Euler => add(x, &k1, h),
         Scheme::Rk2 => {
             let k2 = flow(model, mode, &add(x, &k1, h), u)?;
@@ -97,7 +99,23 @@ pub fn step(
                 .collect();
             add(x, &avg, h)
         }
-    })
+    };
+    Ok(bounded(model, end))
+}
+
+/// `x` with each real variable on a `clamp` axis clamped onto its interval and each one on a
+/// `periodic` axis wrapped into `[lo, hi)` ([`hybridc_ir::kernel::Boundary::apply`]); the
+/// others as they are.
+pub fn bounded(model: &Model, mut x: Vec<f64>) -> Vec<f64> {
+    for (s, v) in model.states.iter().zip(x.iter_mut()) {
+        if let Domain::Real {
+            lo, hi, boundary, ..
+        } = s.domain
+        {
+            *v = boundary.apply(*v, lo, hi);
+        }
+    }
+    x
 }
 
 /// One fine step of the true dynamics: RK4 of length `h` from `x`, cut short where a jump
@@ -151,7 +169,7 @@ pub fn reset(model: &Model, resets: &[(usize, Update)], x: &[f64]) -> Result<Vec
             out[*v] = num(model, e, x, &[])?;
         }
     }
-    Ok(out)
+    Ok(bounded(model, out))
 }
 
 /// Whether `x` lies in the state box (within 1e-9) and satisfies mode `mode`'s invariant.

@@ -190,6 +190,20 @@ fn header(o: &mut String, ir: &KernelIr) {
                 "// grid {} lo={:e} step={:e} points={}: the variable is the grid index i of the point lo + step * i",
                 a.name, r.lo, r.step, r.points
             );
+            if r.boundary != hybridc_ir::kernel::Boundary::Constrained {
+                // The wrap or the clamp is already in the update expressions.
+                let _ = writeln!(
+                    o,
+                    "// grid {} is {}: steps leaving it are {} in the updates below",
+                    a.name,
+                    r.boundary.word(),
+                    if r.boundary == hybridc_ir::kernel::Boundary::Periodic {
+                        "wrapped (the point after i = points - 1 is i = 0)"
+                    } else {
+                        "clamped onto its ends"
+                    }
+                );
+            }
         }
     }
 }

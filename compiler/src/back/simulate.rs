@@ -10,12 +10,15 @@
 //! values; the chosen control is then applied to the continuous dynamics with fine RK4 steps,
 //! and a jump guard that becomes true inside a fine step is located by bisection before its
 //! reset is applied (the flows, integrators and jump location are [`crate::dynamics`]'s).
-//! Costs are integrated by the trapezoid rule and discounted continuously.
+//! Costs are integrated by the trapezoid rule and discounted continuously. The state is
+//! kept on `clamp` and `periodic` axes as the kernels keep it (every step's end and reset
+//! through [`dynamics::bounded`]); a periodic axis interpolates between its last point and
+//! point 0.
 
 use crate::ast::Sense;
 use crate::dynamics::{self, control_levels, first_jump, inside, num, reset, truth};
 use crate::model::{Discount, Model, Update};
-use hybridc_ir::kernel::KernelIr;
+use hybridc_ir::kernel::{Boundary, KernelIr};
 
 /// One row of the trajectory.
 #[derive(Clone, Debug, PartialEq)]
@@ -64,14 +67,22 @@ impl Sim<'_> {
             match a.real {
                 Some(r) => {
                     let g = (x[i] - r.lo) / r.step;
-                    if !(g >= -1e-9 && g <= (r.points - 1) as f64 + 1e-9) {
+                    // On a periodic axis the cell after the last point ends at point 0.
+                    let periodic = r.boundary == Boundary::Periodic;
+                    let cells = if periodic { r.points } else { r.points - 1 };
+                    if !(g >= -1e-9 && g <= cells as f64 + 1e-9) {
                         return None;
                     }
-                    let i0 = (g.floor().max(0.0) as u64).min(r.points - 2);
+                    let i0 = (g.floor().max(0.0) as u64).min(cells - 1);
+                    let i1 = if periodic {
+                        (i0 + 1) % r.points
+                    } else {
+                        i0 + 1
+                    };
                     let w = (g - i0 as f64).clamp(0.0, 1.0);
                     for (s, p) in &corners {
                         next.push((s + i0 * a.stride, p * (1.0 - w)));
-                        next.push((s + (i0 + 1) * a.stride, p * w));
+                        next.push((s + i1 * a.stride, p * w));
                     }
                 }
                 None => {
@@ -211,6 +222,8 @@ impl<'a> Run<'a> {
             Discount::None => 0.0,
         };
         let levels = control_levels(model);
+        // A start on a periodic axis's `hi` is its `lo`.
+        let x = dynamics::bounded(model, x);
         let value_at_start = sim.value(mode, &x).unwrap_or(f64::NAN);
         let u = levels.first().cloned().unwrap_or_default();
         let rows = vec![Row {
@@ -462,7 +475,11 @@ fn switch_landings(
             })
             .collect();
     }
-    Ok(out)
+    // A reset value leaving a `clamp` or `periodic` axis comes back onto it, as in the kernels.
+    Ok(out
+        .into_iter()
+        .map(|p| dynamics::bounded(sim.model, p))
+        .collect())
 }
 
 /// The best control level at a point: its Q-value by one planning step and interpolation.

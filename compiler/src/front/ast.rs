@@ -5,6 +5,7 @@
 //! came from; nothing is resolved, folded or reordered; no pest type appears here.
 
 use crate::span::Span;
+pub use hybridc_ir::kernel::Boundary;
 pub use hybridc_ir::ops::{BinOp, Sense, UnOp, format_real};
 use std::fmt::Write;
 
@@ -130,8 +131,9 @@ pub enum ItemKind {
     Const(Ident, Expr),
     /// `let NAME = EXPR`.
     Let(Ident, Expr),
-    /// `state NAME: ...`.
-    State(Ident, StateDomain),
+    /// `state NAME: ...`, with its boundary modifier (`periodic`, `clamp`) and where it is
+    /// written.
+    State(Ident, StateDomain, Option<(Boundary, Span)>),
     /// `control NAME ...`.
     Control(Ident, ControlDomain),
     /// `objective minimize cost`.
@@ -403,6 +405,14 @@ fn term(t: &Option<Term>) -> String {
     }
 }
 
+/// A state's boundary modifier as printed after its domain: ` periodic @span`, or nothing.
+fn modifier(b: &Option<(Boundary, Span)>) -> String {
+    match b {
+        Some((b, at)) => format!(" {} @{}", b.word(), span(*at)),
+        None => String::new(),
+    }
+}
+
 fn write_item(out: &mut String, item: &Item) {
     let at = span(item.span);
     match &item.kind {
@@ -412,22 +422,24 @@ fn write_item(out: &mut String, item: &Item) {
         ItemKind::Let(n, e) => {
             let _ = writeln!(out, "let {} = {} @{at}", n.name, print_expr(e));
         }
-        ItemKind::State(n, StateDomain::Real(lo, hi)) => {
+        ItemKind::State(n, StateDomain::Real(lo, hi), b) => {
             let _ = writeln!(
                 out,
-                "state {}: real in [{}, {}] @{at}",
+                "state {}: real in [{}, {}]{} @{at}",
                 n.name,
                 print_expr(lo),
-                print_expr(hi)
+                print_expr(hi),
+                modifier(b)
             );
         }
-        ItemKind::State(n, StateDomain::Int(lo, hi)) => {
+        ItemKind::State(n, StateDomain::Int(lo, hi), b) => {
             let _ = writeln!(
                 out,
-                "state {}: int in {}..{} @{at}",
+                "state {}: int in {}..{}{} @{at}",
                 n.name,
                 print_expr(lo),
-                print_expr(hi)
+                print_expr(hi),
+                modifier(b)
             );
         }
         ItemKind::Control(n, ControlDomain::Real(lo, hi)) => {

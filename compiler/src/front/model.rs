@@ -11,6 +11,7 @@
 use crate::ast::format_real;
 use crate::span::Span;
 pub use hybridc_ir::expr::{Func, NameTable, TExpr, TExprKind, Type, Value};
+pub use hybridc_ir::kernel::Boundary;
 use std::fmt::Write;
 
 /// A state variable.
@@ -33,8 +34,12 @@ pub enum Domain {
         lo: f64,
         /// High end.
         hi: f64,
-        /// Grid points, endpoints included.
+        /// Grid points: endpoints included, or on a periodic axis `lo` and not `hi` (the
+        /// same point).
         points: u64,
+        /// What a value leaving `[lo, hi]` does (`clamp`, `periodic`; by default the move is
+        /// not allowed).
+        boundary: Boundary,
     },
     /// `int in lo..hi` (inclusive).
     Int {
@@ -509,10 +514,19 @@ fn print_header(o: &mut String, m: &Model) {
 fn print_variables(o: &mut String, m: &Model) {
     for (i, s) in m.states.iter().enumerate() {
         match s.domain {
-            Domain::Real { lo, hi, points } => {
+            Domain::Real {
+                lo,
+                hi,
+                points,
+                boundary,
+            } => {
+                let modifier = match boundary {
+                    Boundary::Constrained => String::new(),
+                    b => format!(" {}", b.word()),
+                };
                 let _ = writeln!(
                     o,
-                    "state #{i} {}: real in [{}, {}] grid {points}",
+                    "state #{i} {}: real in [{}, {}]{modifier} grid {points}",
                     s.name,
                     format_real(lo),
                     format_real(hi)

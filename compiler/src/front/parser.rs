@@ -203,6 +203,7 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::real_domain | Rule::k_real => "`real`",
         Rule::int_domain | Rule::k_int => "`int`",
         Rule::value_set => "`{`",
+        Rule::boundary | Rule::periodic | Rule::clamp_word => "`periodic` or `clamp`",
         Rule::objective_decl | Rule::k_objective => "`objective`",
         Rule::minimize | Rule::k_minimize => "`minimize`",
         Rule::maximize | Rule::k_maximize => "`maximize`",
@@ -405,6 +406,16 @@ impl Builder {
                 let d = it.next().expect("grammar: state domain");
                 let is_real = d.as_rule() == Rule::real_domain;
                 let (lo, hi) = self.two_exprs(d);
+                let boundary = it.next().map(|b| {
+                    let at = span_of(&b);
+                    let word = b.into_inner().next().map(|w| w.as_rule());
+                    let kind = if word == Some(Rule::periodic) {
+                        Boundary::Periodic
+                    } else {
+                        Boundary::Clamp
+                    };
+                    (kind, at)
+                });
                 ItemKind::State(
                     n,
                     if is_real {
@@ -412,6 +423,7 @@ impl Builder {
                     } else {
                         StateDomain::Int(lo, hi)
                     },
+                    boundary,
                 )
             }
             Rule::control_decl => {

@@ -98,9 +98,15 @@ pub(super) fn not_finite(x: &GExpr) -> GExpr {
     not(lt)
 }
 
-/// `lo <= x && x <= hi` of a real axis.
+/// `lo <= x && x <= hi` of a constrained real axis; `true` on a `clamp` or `periodic` one,
+/// where `x` has passed through [`grid::bound`] (a value it cannot bring inside, a NaN or one
+/// beyond the int range of its wrap, is interpolated at the clamped corners, or reported as
+/// not finite).
 pub(super) fn in_interval(x: &GExpr, a: RealAxis) -> GExpr {
-    let hi = a.lo + a.step * (a.points - 1) as f64;
+    if a.boundary != grid::Boundary::Constrained {
+        return boolean(true);
+    }
+    let hi = a.hi();
     let ge = GExpr {
         kind: GExprKind::Binary(BinOp::Ge, Box::new(x.clone()), Box::new(real(a.lo))),
         ty: Type::Bool,

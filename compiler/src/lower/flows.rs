@@ -147,7 +147,10 @@ pub(super) fn flow_step(
         or(acc, exprs::not_finite(&end[v]))
     });
     let mut out = Vec::new();
-    for path in jump_paths(model, mi, end, moved, 0, setting.first_jump_only) {
+    // The end on a `clamp` or `periodic` axis is brought back onto it before anything reads it.
+    let end = grid::bound_point(end, reals, &moved);
+    let first_only = setting.first_jump_only;
+    for path in jump_paths(model, reals, mi, end, moved, 0, first_only) {
         let mut guard = path.guard;
         for (v, a) in reals
             .iter()

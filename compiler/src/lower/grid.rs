@@ -6,16 +6,19 @@
 //! Output: expressions over grid indices — the coordinate of a real variable at grid index `i`
 //! is `lo + h * i` — and [`Corner`] branches whose probabilities are the interpolation weights.
 //! Invariants: every expression returned is well typed; the weights of one interpolation are
-//! non-negative and sum to 1 (each factor is `w` or `1 - w` with `w` clamped to [0, 1]); a flow
-//! step whose end leaves an axis's interval or the mode's invariant is not allowed (the guard
-//! says so), so interpolation never reads outside the grid.
+//! non-negative and sum to 1 (each factor is `w` or `1 - w` with `w` clamped to [0, 1]); every
+//! corner index lies in `0..points` (the lower index is clamped; on a periodic axis the upper
+//! neighbour of the last point is point 0); a new value of a real variable (a flow step's end,
+//! a reset) passes through its axis's [`bound`] first — clamped, wrapped, or on a constrained
+//! axis left as it is, and then a step leaving the interval is not allowed (the guard says
+//! so).
 
 use crate::ast::BinOp;
 use crate::model::{Func, Scheme, TExpr, Type};
 use hybridc_ir::build::binary as bin;
 pub use hybridc_ir::build::{add, and, mul, real, sub};
 use hybridc_ir::expr::{Coord, Expr, ExprKind, GExpr, GExprKind, Space, to_grid};
-pub use hybridc_ir::kernel::RealAxis;
+pub use hybridc_ir::kernel::{Boundary, RealAxis};
 
 fn t(kind: GExprKind, ty: Type) -> GExpr {
     GExpr::new(kind, ty)
@@ -123,6 +126,55 @@ pub fn integrate(scheme: Scheme, x: &[GExpr], rhs: &[Option<TExpr>], dt: f64) ->
     }
 }
 
+/// A new value `x` of a real variable on axis `a`, after the axis's boundary: `clamp(x, lo,
+/// hi)` on a `clamp` axis; on a `periodic` one `x - L * real(floor((x - lo) / L))` with the
+/// period `L = step * points`, which lies in `[lo, lo + L]` up to rounding (the corners map
+/// the end `lo + L` to point 0); `x` itself on a constrained axis. A NaN stays NaN (so the
+/// kernels still report it).
+pub fn bound(x: GExpr, a: RealAxis) -> GExpr {
+    match a.boundary {
+        Boundary::Constrained => x,
+        Boundary::Clamp => t(
+            GExprKind::Call(Func::Clamp, vec![x, real(a.lo), real(a.hi())]),
+            Type::Real,
+        ),
+        Boundary::Periodic => {
+            let period = a.step * a.points as f64;
+            let turns = t(
+                GExprKind::Call(
+                    Func::Floor,
+                    vec![bin(
+                        BinOp::Div,
+                        sub(x.clone(), real(a.lo)),
+                        real(period),
+                        Type::Real,
+                    )],
+                ),
+                Type::Int,
+            );
+            sub(
+                x,
+                mul(
+                    real(period),
+                    t(GExprKind::ToReal(Box::new(turns)), Type::Real),
+                ),
+            )
+        }
+    }
+}
+
+/// The point `p` (each variable's value) with every real variable that `moved` passed through
+/// its axis's [`bound`].
+pub fn bound_point(p: Vec<GExpr>, reals: &[Option<RealAxis>], moved: &[bool]) -> Vec<GExpr> {
+    p.into_iter()
+        .enumerate()
+        .map(|(v, x)| match reals[v] {
+            Some(a) if moved[v] => bound(x, a),
+            _ => x,
+        })
+        .collect()
+}
+
 /// One corner of an interpolation: the probability and the new index of each interpolated
 /// axis.
 pub struct Corner {
@@ -136,21 +188,20 @@ pub struct Corner {
 /// `axes`) on the grid.
 pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
     // Per axis: the lower index i0 = clamp(floor(g), 0, points - 2) and the weight
-    // w = clamp(g - i0, 0, 1) of the upper neighbour, g = (x - lo) / step.
-    let per_axis: Vec<(usize, GExpr, GExpr)> = axes
+    // w = clamp(g - i0, 0, 1) of the upper neighbour i0 + 1, g = (x - lo) / step; on a
+    // periodic axis i0 = clamp(floor(g), 0, points - 1) and the upper neighbour of the last
+    // point is point 0 (the cell from `lo + step * (points - 1)` to `lo + L`, which is `lo`).
+    let int = |k: i64| t(GExprKind::Int(k), Type::Int);
+    let per_axis: Vec<(usize, GExpr, GExpr, GExpr)> = axes
         .iter()
         .map(|&(v, a)| {
+            let periodic = a.boundary == Boundary::Periodic;
+            let last = a.points as i64 - 1;
             let g = mul(sub(at[v].clone(), real(a.lo)), real(1.0 / a.step));
             let floor = t(GExprKind::Call(Func::Floor, vec![g.clone()]), Type::Int);
+            let top = if periodic { last } else { last - 1 };
             let i0 = t(
-                GExprKind::Call(
-                    Func::Clamp,
-                    vec![
-                        floor,
-                        t(GExprKind::Int(0), Type::Int),
-                        t(GExprKind::Int(a.points as i64 - 2), Type::Int),
-                    ],
-                ),
+                GExprKind::Call(Func::Clamp, vec![floor, int(0), int(top)]),
                 Type::Int,
             );
             let frac = sub(g, t(GExprKind::ToReal(Box::new(i0.clone())), Type::Real));
@@ -158,7 +209,20 @@ pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
                 GExprKind::Call(Func::Clamp, vec![frac, real(0.0), real(1.0)]),
                 Type::Real,
             );
-            (v, i0, w)
+            let next = bin(BinOp::Add, i0.clone(), int(1), Type::Int);
+            let i1 = if periodic {
+                t(
+                    GExprKind::If(
+                        Box::new(bin(BinOp::Eq, i0.clone(), int(last), Type::Bool)),
+                        Box::new(int(0)),
+                        Box::new(next),
+                    ),
+                    Type::Int,
+                )
+            } else {
+                next
+            };
+            (v, i0, i1, w)
         })
         .collect();
     let d = per_axis.len();
@@ -166,7 +230,7 @@ pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
         .map(|bits| {
             let mut weight: Option<GExpr> = None;
             let mut indices = Vec::new();
-            for (k, (v, i0, w)) in per_axis.iter().enumerate() {
+            for (k, (v, i0, i1, w)) in per_axis.iter().enumerate() {
                 let up = bits >> k & 1 == 1;
                 let factor = if up {
                     w.clone()
@@ -177,16 +241,7 @@ pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
                     Some(acc) => mul(acc, factor),
                     None => factor,
                 });
-                let idx = if up {
-                    bin(
-                        BinOp::Add,
-                        i0.clone(),
-                        t(GExprKind::Int(1), Type::Int),
-                        Type::Int,
-                    )
-                } else {
-                    i0.clone()
-                };
+                let idx = if up { i1.clone() } else { i0.clone() };
                 indices.push((*v, idx));
             }
             Corner {

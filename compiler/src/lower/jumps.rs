@@ -24,9 +24,12 @@ pub(super) struct JumpPath {
 }
 
 /// Every sequence of jumps from `point` in mode `mi`: none (when no jump guard holds there) or
-/// a jump whose guard holds followed by the sequences from its landing point.
+/// a jump whose guard holds followed by the sequences from its landing point (a reset value
+/// of a real variable passed through its axis's [`grid::bound`]; `reals[i]` is variable `i`'s
+/// real axis).
 pub(super) fn jump_paths(
     model: &Model,
+    reals: &[Option<RealAxis>],
     mi: usize,
     point: Vec<GExpr>,
     moved: Vec<bool>,
@@ -68,13 +71,17 @@ pub(super) fn jump_paths(
         let mut landed_moved = moved.clone();
         for (v, u) in &j.resets {
             if let Update::Expr(e) = u {
-                landing[*v] = at(e, &point);
+                landing[*v] = match reals[*v] {
+                    Some(a) => grid::bound(at(e, &point), a),
+                    None => at(e, &point),
+                };
                 landed_moved[*v] = true;
             }
         }
         let cost = j.cost.as_ref().map_or(real(0.0), |c| at(c, &point));
         for sub in jump_paths(
             model,
+            reals,
             j.target,
             landing,
             landed_moved,

@@ -34,7 +34,9 @@ pub use switches::MAX_DESTINATIONS;
 pub use warnings::warnings;
 
 use crate::ast::BinOp;
-use crate::model::{BehaviorBody, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use};
+use crate::model::{
+    BehaviorBody, Boundary, Discount, Domain, Model, TExpr, TExprKind, Type, Update, Use,
+};
 use crate::span::Span;
 use grid::RealAxis;
 use hybridc_ir::build::{add, and, boolean, compare, not, or, real, to_real};
@@ -149,15 +151,25 @@ fn layout(model: &Model) -> Layout {
                 stride: 0,
                 real: None,
             },
-            Domain::Real { lo, hi, points } => Axis {
+            Domain::Real {
+                lo,
+                hi,
+                points,
+                boundary,
+            } => Axis {
                 name: s.name.clone(),
                 lo: 0,
                 count: points,
                 stride: 0,
                 real: Some(RealAxis {
                     lo,
-                    step: (hi - lo) / (points - 1) as f64,
+                    // A periodic axis's `hi` is `lo` again: `points` cells, not one fewer.
+                    step: match boundary {
+                        Boundary::Periodic => (hi - lo) / points as f64,
+                        _ => (hi - lo) / (points - 1) as f64,
+                    },
                     points,
+                    boundary,
                 }),
             },
         })

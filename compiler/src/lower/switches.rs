@@ -160,6 +160,7 @@ fn switch_choice(
                 at[i] = e.clone();
                 let reset = sw.resets.iter().any(|(v, _)| *v == i);
                 if let (true, Some(ax)) = (reset, g.reals[i]) {
+                    at[i] = grid::bound(e.clone(), ax);
                     guard = and(guard, exprs::in_interval(&at[i], ax));
                     moved.push((i, ax));
                 }

@@ -73,7 +73,7 @@ impl Checker<'_> {
         for item in &file.items {
             let (n, kind) = match &item.kind {
                 ItemKind::Let(n, _) => (n, "`let`"),
-                ItemKind::State(n, _) => (n, "state variable"),
+                ItemKind::State(n, _, _) => (n, "state variable"),
                 ItemKind::Control(n, _) => (n, "control"),
                 _ => continue,
             };
@@ -111,7 +111,7 @@ impl Checker<'_> {
                     let t = self.expr(e, DYNAMIC);
                     self.declare(n, Name::Let(t));
                 }
-                ItemKind::State(n, d) => self.state_decl(n, d, settings, &mut states),
+                ItemKind::State(n, d, b) => self.state_decl(n, d, *b, settings, &mut states),
                 ItemKind::Control(n, d) => self.control_decl(n, d, settings, &mut controls),
                 _ => {}
             }
@@ -123,16 +123,29 @@ impl Checker<'_> {
         &mut self,
         n: &Ident,
         d: &ast::StateDomain,
+        modifier: Option<(Boundary, Span)>,
         settings: &Settings,
         states: &mut Vec<StateVar>,
     ) {
+        let boundary = modifier.map_or(Boundary::Constrained, |(b, _)| b);
         let domain = match d {
-            ast::StateDomain::Int(lo, hi) => self.int_range(n, lo, hi),
+            ast::StateDomain::Int(lo, hi) => {
+                if let Some((b, at)) = modifier {
+                    self.boundary_on_int(n, b, at);
+                }
+                self.int_range(n, lo, hi)
+            }
             ast::StateDomain::Real(lo, hi) => {
                 let idx = states.len();
                 let points = settings.grid.get(&idx).copied().unwrap_or(DEFAULT_GRID);
-                self.interval(n, lo, hi, points, "grid points")
-                    .map(|(lo, hi)| Domain::Real { lo, hi, points })
+                let periodic = boundary == Boundary::Periodic;
+                self.interval(n, lo, hi, points, "grid points", periodic)
+                    .map(|(lo, hi)| Domain::Real {
+                        lo,
+                        hi,
+                        points,
+                        boundary,
+                    })
             }
         };
         let ty = match d {
@@ -150,6 +163,7 @@ impl Checker<'_> {
                         lo: 0.0,
                         hi: 1.0,
                         points: 2,
+                        boundary: Boundary::Constrained,
                     },
                 }),
                 span: n.span,
@@ -158,6 +172,31 @@ impl Checker<'_> {
         } else {
             self.declare(n, Name::State(0));
         }
+    }
+
+    /// H0041: a boundary modifier on an int range (an int variable's moves that leave its
+    /// range are blocked; there is no grid to wrap or clamp).
+    fn boundary_on_int(&mut self, n: &Ident, b: Boundary, at: Span) {
+        let k = &n.name;
+        let help = match b {
+            Boundary::Periodic => format!(
+                "remove it, and wrap the update itself: `{k} := if {k} == HI then LO else {k} + 1`"
+            ),
+            _ => format!("remove it, and saturate the update itself: `{k} := min({k} + 1, HI)`"),
+        };
+        self.err(
+            Diagnostic::error(
+                codes::BAD_BOUNDARY,
+                format!(
+                    "`{}` applies to a real state variable, and `{}` is an int range",
+                    b.word(),
+                    n.name
+                ),
+                at,
+            )
+            .with_label("only after `real in [LO, HI]`")
+            .with_help(help),
+        );
     }
 
     /// `int in LO..HI`: constant int ends, low end at most high end.
@@ -193,7 +232,7 @@ impl Checker<'_> {
         let domain = match d {
             ast::ControlDomain::Real(lo, hi) => {
                 let levels = settings.levels.get(&idx).copied().unwrap_or(DEFAULT_LEVELS);
-                self.interval(n, lo, hi, levels, "levels")
+                self.interval(n, lo, hi, levels, "levels", false)
                     .map(|(lo, hi)| ControlDomain::Real { lo, hi, levels })
             }
             ast::ControlDomain::Set(vs) => {
@@ -399,6 +438,7 @@ impl Checker<'_> {
         hi: &ast::Expr,
         points: u64,
         what: &str,
+        periodic: bool,
     ) -> Option<(f64, f64)> {
         let l = self.const_real(lo);
         let h = self.const_real(hi);
@@ -415,7 +455,13 @@ impl Checker<'_> {
             return None;
         }
         let width = h - l;
-        let step = width / (points.max(2) - 1) as f64;
+        // A periodic axis has as many cells as points (its last cell ends at `lo` again).
+        let cells = if periodic {
+            points.max(2)
+        } else {
+            points.max(2) - 1
+        };
+        let step = width / cells as f64;
         let scale = l.abs().max(h.abs());
         if !width.is_finite() {
             self.err(
@@ -449,7 +495,11 @@ impl Checker<'_> {
                     ),
                     lo.span.to(hi.span),
                 )
-                .with_label("the step (HI - LO) / (points - 1) underflows")
+                .with_label(if periodic {
+                    "the step (HI - LO) / points underflows"
+                } else {
+                    "the step (HI - LO) / (points - 1) underflows"
+                })
                 .with_help(format!(
                     "widen the interval, use fewer {what}, or rescale the variable (the step must be at least {:e} and at least 4 ulps of the ends)",
                     f64::MIN_POSITIVE

@@ -85,7 +85,7 @@ fn axes(file: &ast::File) -> (Axes<'_>, Axes<'_>) {
     let mut control_axes: Vec<(&str, bool)> = Vec::new();
     for item in &file.items {
         match &item.kind {
-            ItemKind::State(n, d) if !state_axes.iter().any(|(x, _)| *x == n.name) => {
+            ItemKind::State(n, d, _) if !state_axes.iter().any(|(x, _)| *x == n.name) => {
                 state_axes.push((&n.name, matches!(d, ast::StateDomain::Real(..))));
             }
             ItemKind::Control(n, d) if !control_axes.iter().any(|(x, _)| *x == n.name) => {
