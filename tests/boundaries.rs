@@ -300,3 +300,26 @@ fn the_f64_boundaries_wrap_and_clamp() {
     assert!(Boundary::Clamp.apply(f64::NAN, 0.0, 2.0).is_nan());
     assert_eq!(Boundary::Constrained.apply(5.0, 0.0, 2.0), 5.0);
 }
+
+#[test]
+fn a_zeno_cycle_through_a_wrap_is_found() {
+    // From th in (3, pi), `go` lands in (4, pi + 1), wrapped to (-2.28, -2.14): `back` holds
+    // there and lands near 3.1 again, at no cost. On a constrained axis the first reset
+    // leaves the interval, so the cycle cannot repeat.
+    let src = |modifier: &str| {
+        format!(
+            "system z\nconst PI = 3.141592653589793\nstate th: real in [-PI, PI]{modifier}\n\
+             discount 0.9\nmode a {{\n  switch go when th > 3 -> b {{ th := th + 1 }}\n}}\n\
+             mode b {{\n  switch back when th < -2 -> a {{ th := th - 1 + 2 * PI }}\n}}\n"
+        )
+    };
+    let codes = |s: &str| -> Vec<String> {
+        common::front(s)
+            .diagnostics
+            .iter()
+            .map(|d| d.code.to_string())
+            .collect()
+    };
+    assert_eq!(codes(&src(" periodic")), ["H0034"]);
+    assert!(codes(&src("")).is_empty());
+}

@@ -148,13 +148,17 @@ proptest! {
 }
 
 /// A flow model (two real axes, a control, every integrator, a mode switch with a real reset
-/// and a rate discount): compiled and interpreted kernels agree bit for bit on successors and
-/// Bellman updates.
+/// and a rate discount), with constrained axes and with a `periodic` and a `clamp` one:
+/// compiled and interpreted kernels agree bit for bit on successors and Bellman updates.
 #[test]
 fn flows_jit_equals_interpreter() {
-    for scheme in ["euler", "rk2", "rk4"] {
+    let boundaries = [("", ""), (" periodic", " clamp")];
+    for (scheme, (bx, bv)) in ["euler", "rk2", "rk4"]
+        .into_iter()
+        .flat_map(|s| boundaries.map(|b| (s, b)))
+    {
         let source = format!(
-            "system f\nstate x: real in [-1, 1]\nstate v: real in [-2, 2]\ncontrol u: real in [-1, 1]\n\
+            "system f\nstate x: real in [-1, 1]{bx}\nstate v: real in [-2, 2]{bv}\ncontrol u: real in [-1, 1]\n\
              discount rate 0.5\ntarget abs(x) <= 0.1 && abs(v) <= 0.2\n\
              mode a {{\n  flow {{ x' = v; v' = u - 0.3 * v^2 * sign(v) }}\n  cost x^2 + 0.1 * u^2\n\
              switch coast when v > 0 -> b {{ v := v / 2 }} cost 0.5\n}}\n\
@@ -180,7 +184,7 @@ fn flows_jit_equals_interpreter() {
                     x.map(|st| (st.cost.to_bits(), st.discount.to_bits())),
                     y.map(|st| (st.cost.to_bits(), st.discount.to_bits()))
                 );
-                assert_eq!(a, b, "{scheme}: state {s} choice {c}");
+                assert_eq!(a, b, "{scheme}{bx}{bv}: state {s} choice {c}");
             }
         }
         let read: Vec<f64> = (0..n).map(|s| (s as f64 * 0.37).sin() * 5.0).collect();

@@ -26,7 +26,7 @@
 
 use crate::diagnostic::{Diagnostic, codes};
 use crate::model::{
-    BehaviorBody, ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Use,
+    BehaviorBody, Boundary, ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Use,
 };
 use crate::span::Span;
 
@@ -323,7 +323,20 @@ fn flow_step_nodes(model: &Model, mi: usize, at: &[u128]) -> u128 {
             *r = Some(shape(e, n));
         }
     }
-    let end = end_point(model.solve.scheme, at, &rhs);
+    let mut end = end_point(model.solve.scheme, at, &rhs);
+    // A `clamp` or `periodic` axis brings the end back (`lower::grid::bound`): a clamp reads
+    // the end once, a wrap twice.
+    for (v, _) in &mode.flow {
+        if let (Some(e), Some(s)) = (end.get_mut(*v), model.states.get(*v))
+            && let Domain::Real { boundary, .. } = s.domain
+        {
+            *e = match boundary {
+                Boundary::Constrained => *e,
+                Boundary::Clamp => e.saturating_add(3),
+                Boundary::Periodic => e.saturating_mul(2).saturating_add(8),
+            };
+        }
+    }
     let moved = mode.flow.len() as u32;
     let branches = 1u128 << moved.min(100);
     let end_total: u128 = mode.flow.iter().fold(0u128, |acc, (v, _)| {

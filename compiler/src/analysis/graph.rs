@@ -224,7 +224,7 @@ impl ModeGraph {
                 }
                 cost_lo += c;
             }
-            b = interval::reset(&j.resets, &b);
+            b = interval::bounded(model, interval::reset(&j.resets, &b));
             for (x, d) in b.iter_mut().zip(domain) {
                 *x = x.meet(*d);
             }

@@ -5,7 +5,7 @@
 //! Invariant: results are sound over-approximations; what cannot be bounded is the whole line.
 
 use crate::ast::{BinOp, UnOp};
-use crate::model::{Domain, Func, Model, TExpr, TExprKind, Update};
+use crate::model::{Boundary, Domain, Func, Model, TExpr, TExprKind, Update};
 
 /// An interval of reals whose ends may be open.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -320,6 +320,31 @@ fn flip(op: BinOp) -> BinOp {
         BinOp::Ge => BinOp::Le,
         o => o,
     }
+}
+
+/// The box `b` after each real variable's boundary (`clamp`: the interval clamped onto the
+/// axis; `periodic`: the whole axis unless the interval already lies inside it, since a wrap
+/// can land anywhere), so that a reset's box on such an axis is never cut to nothing by the
+/// state box it is met with.
+pub fn bounded(model: &Model, mut b: Vec<Interval>) -> Vec<Interval> {
+    for (x, s) in b.iter_mut().zip(&model.states) {
+        let Domain::Real {
+            lo, hi, boundary, ..
+        } = s.domain
+        else {
+            continue;
+        };
+        if x.is_empty() {
+            continue;
+        }
+        *x = match boundary {
+            Boundary::Constrained => *x,
+            Boundary::Clamp => Interval::closed(x.lo.clamp(lo, hi), x.hi.clamp(lo, hi)),
+            Boundary::Periodic if lo <= x.lo && x.hi <= hi => *x,
+            Boundary::Periodic => Interval::closed(lo, hi),
+        };
+    }
+    b
 }
 
 /// The box after resets (all read the box before them).
