@@ -323,3 +323,35 @@ fn a_zeno_cycle_through_a_wrap_is_found() {
     assert_eq!(codes(&src(" periodic")), ["H0034"]);
     assert!(codes(&src("")).is_empty());
 }
+
+#[test]
+fn values_csv_lists_the_points_of_a_periodic_axis() {
+    // 72 points from -pi up to pi - h; pi itself is -pi and is not listed again.
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let file = dir.path().join("heading.hyb");
+    std::fs::write(&file, heading(" periodic")).expect("writes");
+    let out = dir.path().join("out");
+    let o = common::hybridc(&[
+        "run",
+        file.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    common::assert_success(&o, "run");
+    let csv = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
+    let th: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .nth(1)
+                .and_then(|x| x.parse().ok())
+                .expect("th")
+        })
+        .collect();
+    let h = 2.0 * PI / 72.0;
+    assert_eq!(th.len(), 72);
+    assert_eq!(th[0], -PI);
+    assert!((th[71] - (PI - h)).abs() < 1e-12, "{}", th[71]);
+    assert!(!csv.contains("inf"), "{csv}");
+}
