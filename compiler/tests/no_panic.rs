@@ -80,6 +80,8 @@ const TOKENS: &[&str] = &[
     "//",
     "let",
     "const",
+    "periodic",
+    "clamp",
 ];
 
 fn check_input(text: &str) {
@@ -130,7 +132,7 @@ proptest! {
     /// the kernels, the behavior models and one sweep never panic.
     #[test]
     fn mutated_hybrid_models_lower_compile_and_step_without_panics(
-        which in 0usize..2,
+        which in 0usize..3,
         edits in proptest::collection::vec((any::<usize>(), any::<u8>(), 0u8..3), 1..4),
     ) {
         let mut bytes = HYBRID[which].as_bytes().to_vec();
@@ -166,8 +168,9 @@ proptest! {
 }
 
 /// The seeds of the hybrid-model mutations: a `hold` model with a jump, and the same with two
-/// jumps, a switch with a destination set and a discrete mode with an urgent jump.
-const HYBRID: [&str; 2] = [
+/// jumps, a switch with a destination set and a discrete mode with an urgent jump; a model
+/// with a `periodic` and a `clamp` axis, a wrapping reset and a jump at the clamped end.
+const HYBRID: [&str; 3] = [
     "system hold_line
 state x: real in [0, 2]
 control u: real in [0, 1]
@@ -204,5 +207,25 @@ mode b {
 }
 behavior go = hold u = clamp(1 - x, -1, 1) in a until x >= 1 || time >= 2
 solve { grid x: 11; control u: 3; dt 0.2 }
+",
+    "system ring
+const PI = 3.141592653589793
+state th: real in [-PI, PI] periodic
+state v: real in [0, 2] clamp
+control u in {-1, 0, 1}
+discount rate 0.5
+mode a {
+  flow { th' = v; v' = u }
+  cost 1
+  jump stop when v >= 2 -> b { v := v - 3; th := th + PI }
+  switch turn -> a { th := any in [th - 1, th + 1] } cost 0.5
+}
+mode b {
+  flow { th' = -1 }
+  cost 1
+}
+target abs(th) <= 0.2
+behavior spin = hold u = 1 until jumped || time >= 1
+solve { grid th: 12; grid v: 5; dt 0.3 }
 ",
 ];
