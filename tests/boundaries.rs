@@ -59,6 +59,18 @@ fn successors(ir: &KernelIr, state: usize, name: &str) -> Option<Vec<(usize, f64
     Some(merged)
 }
 
+/// The one state `(state, choice named name)` lands on (all but 1e-9 of the mass, the rest
+/// being interpolation rounding), or `None` where the choice is not allowed.
+fn landing(ir: &KernelIr, state: usize, name: &str) -> Option<usize> {
+    let to = successors(ir, state, name)?;
+    let &(s, p) = to
+        .iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("a successor");
+    assert!(p > 1.0 - 1e-9, "{name} from {state}: {to:?}");
+    Some(s)
+}
+
 #[test]
 fn a_periodic_heading_reaches_its_target_across_the_wrap() {
     let ir = lowered(&heading(" periodic"), Use::All);
@@ -153,9 +165,11 @@ fn a_periodic_reset_wraps() {
     );
     let ir = lowered(&src, Use::All);
     for i in [0usize, 1, 35, 36, 40, 71] {
-        let to = successors(&ir, i, "switch:turn").expect("allowed everywhere");
-        assert_eq!(to.len(), 1, "from {i}: {to:?}");
-        assert_eq!(to[0].0, (i + 36) % 72, "from {i}");
+        assert_eq!(
+            landing(&ir, i, "switch:turn"),
+            Some((i + 36) % 72),
+            "from {i}"
+        );
     }
     // The point TH + pi (index 32) is 36 cells, 18 steps, from TH; the turn costs 0.5.
     let sol = solve_both(&ir);
@@ -354,4 +368,33 @@ fn values_csv_lists_the_points_of_a_periodic_axis() {
     assert_eq!(th[0], -PI);
     assert!((th[71] - (PI - h)).abs() < 1e-12, "{}", th[71]);
     assert!(!csv.contains("inf"), "{csv}");
+}
+
+#[test]
+fn jump_guards_read_the_wrapped_end_and_resets_wrap() {
+    // th' = 1 on 72 points (h = 5 degrees, dt = 2h). `seam` holds where th < -3: from the
+    // last point pi - h the step ends at pi + h, which is -pi + h = -3.05, so the jump
+    // happens (unwrapped, 3.23 would not hold) and lands on th = 0 (index 36). `flip` holds
+    // on [2.5, 2.6]: from index 63 (135 degrees) the step ends at 145 degrees, 2.531 (index
+    // 65), and the reset adds pi: 325 degrees, wrapped to -35 degrees, index 29. Neither cycle is Zeno: after `flip` the landing
+    // -0.61 is outside [2.5, 2.6] (the check wraps the reset's interval, it does not give
+    // up on it).
+    let src = "system seam\nconst PI = 3.141592653589793\n\
+               state th: real in [-PI, PI] periodic\ndiscount 0.9\nflow { th' = 1 }\ncost 1\n\
+               jump seam when th < -3 -> main { th := 0 }\n\
+               jump flip when th >= 2.5 && th <= 2.6 -> main { th := th + PI }\n\
+               solve { grid th: 72 }\n";
+    let ir = lowered(src, Use::All);
+    assert_eq!(landing(&ir, 71, "flow:jump:seam"), Some(36));
+    assert_eq!(landing(&ir, 71, "flow"), None);
+    assert_eq!(landing(&ir, 63, "flow:jump:flip"), Some(29));
+    assert_eq!(landing(&ir, 63, "flow"), None);
+    assert_eq!(landing(&ir, 10, "flow"), Some(12));
+    // No Zeno error (a leap warning, W0004, about the narrow `flip` guard is right).
+    let codes: Vec<String> = common::front(src)
+        .diagnostics
+        .iter()
+        .map(|d| d.code.to_string())
+        .collect();
+    assert_eq!(codes, ["W0004"]);
 }

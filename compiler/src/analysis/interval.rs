@@ -323,9 +323,10 @@ fn flip(op: BinOp) -> BinOp {
 }
 
 /// The box `b` after each real variable's boundary (`clamp`: the interval clamped onto the
-/// axis; `periodic`: the whole axis unless the interval already lies inside it, since a wrap
-/// can land anywhere), so that a reset's box on such an axis is never cut to nothing by the
-/// state box it is met with.
+/// axis; `periodic`: the interval shifted by the whole turns that bring it inside, widened by
+/// a billionth of the period against rounding, when it lies within one turn, else the whole
+/// axis), so that a reset's box on such an axis is never cut to nothing by the state box it
+/// is met with.
 pub fn bounded(model: &Model, mut b: Vec<Interval>) -> Vec<Interval> {
     for (x, s) in b.iter_mut().zip(&model.states) {
         let Domain::Real {
@@ -340,11 +341,28 @@ pub fn bounded(model: &Model, mut b: Vec<Interval>) -> Vec<Interval> {
         *x = match boundary {
             Boundary::Constrained => *x,
             Boundary::Clamp => Interval::closed(x.lo.clamp(lo, hi), x.hi.clamp(lo, hi)),
-            Boundary::Periodic if lo <= x.lo && x.hi <= hi => *x,
-            Boundary::Periodic => Interval::closed(lo, hi),
+            Boundary::Periodic => wrapped(*x, lo, hi),
         };
     }
     b
+}
+
+/// The interval `x` wrapped onto `[lo, hi)`: shifted by whole periods when it lies within
+/// one turn `[lo + k L, hi + k L)` with a billionth of the period to spare at both ends,
+/// else (or when it is not finite) the whole axis.
+fn wrapped(x: Interval, lo: f64, hi: f64) -> Interval {
+    if lo <= x.lo && x.hi < hi {
+        return x;
+    }
+    let period = hi - lo;
+    let turns = ((x.lo - lo) / period).floor();
+    let (a, b) = (x.lo - turns * period, x.hi - turns * period);
+    let eps = period * 1e-9;
+    if turns.is_finite() && a - eps >= lo && b + eps < hi {
+        Interval::closed(a - eps, b + eps)
+    } else {
+        Interval::closed(lo, hi)
+    }
 }
 
 /// The box after resets (all read the box before them).
