@@ -64,6 +64,10 @@ run_case slip_grid_30 examples/slip_grid.hyb --set N=30
 run_case gearbox examples/gearbox.hyb
 run_case bouncing_ball examples/bouncing_ball.hyb
 run_case stairs examples/stairs.hyb
+# Boundary modifiers: a periodic heading (the seam's interpolation in the updates) and a
+# clamped speed.
+run_case heading_periodic tests/storm/heading_periodic.hyb
+run_case speed_clamp tests/storm/speed_clamp.hyb
 
 if [ "$status" -eq 0 ]; then echo "== all Storm cross-checks passed"; else echo "== Storm cross-check FAILED"; fi
 exit "$status"
