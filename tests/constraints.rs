@@ -5,9 +5,10 @@
 //! hysteresis, whose minimum time is a closed form.
 //!
 //! The pinned numbers come from an independent numpy implementation of the same scheme
-//! (interpolated steps read through their feasible corners, renormalized, where those carry
-//! at least half of the weight), written from `docs/language.md`: it gives 1,120 `inf` states
-//! and `V(-2, 0)` = 2.8855533648678 at 81^2, as `hybridc` does.
+//! (feasible where the interpolation chain reaches the target with probability at least 1/2;
+//! interpolated steps read their feasible corners, renormalized), written from
+//! `docs/language.md`: it gives 1,180 `inf` states and `V(-2, 0)` = 2.88555336 at 81^2, as
+//! `hybridc` does.
 
 mod common;
 
@@ -43,7 +44,7 @@ fn the_feasible_set_of_the_double_integrator_does_not_erode() {
         let sol = solved_to(&kernel, method, 1e-9);
         let n = sol.values.len();
         let inf = sol.values.iter().filter(|v| v.is_infinite()).count();
-        assert_eq!(inf, 1120, "{method:?}");
+        assert_eq!(inf, 1180, "{method:?}");
         let (mut inf_where_viable, mut finite_where_not) = (0, 0);
         for (s, v) in sol.values.iter().enumerate() {
             let (x, vel) = point(s);
@@ -53,11 +54,11 @@ fn the_feasible_set_of_the_double_integrator_does_not_erode() {
                 _ => {}
             }
         }
-        // Measured 4 and 40 of 6561 (0.06% and 0.61%): a band of a cell or two along the
-        // braking curves. The first rule (any infeasible corner makes a step infeasible)
-        // left 75% of the states `inf` here.
-        assert!(inf_where_viable * 1000 <= n, "{inf_where_viable}");
-        assert!(finite_where_not * 100 <= n, "{finite_where_not}");
+        // Measured 24 of 6561 (0.37%): a band of about a cell along the braking curves, which
+        // halves with the cell. The first rule (any infeasible corner makes a step
+        // infeasible) left 75% of the states `inf` here.
+        assert!(inf_where_viable * 200 <= n, "{inf_where_viable}");
+        assert_eq!(finite_where_not, 0);
         // (x, v) = (-2, 0): i = 0, j = 40.
         let v0 = sol.values[40];
         assert!((v0 - 2.8855533648678016).abs() < 1e-6, "{method:?}: {v0}");

@@ -113,7 +113,11 @@ const BOUNDS: [(&str, [f64; 3], [f64; 3], f64); 8] = [
     ),
     // Measured max 0.252, 0.129, 0.064; mean 0.189, 0.095, 0.047 (orders 0.99, 1.01).
     ("ball", [0.28, 0.145, 0.072], [0.21, 0.106, 0.053], 0.85),
-    ("attitude", [0.4, 0.2, 0.1], [0.08, 0.04, 0.02], 0.8),
+    // Slow: every optimal path ends riding a switching curve at up to |w| = 2.75, where the
+    // value has a kink. Measured max 0.822, 0.715, 0.574; mean 0.265, 0.197, 0.137 (orders
+    // 0.42, 0.53). The periodic axis is not the cause: the same problem unrolled on
+    // [-3 PI, 3 PI] without `periodic` agrees within 3.3e-6 where |w| < 2.5.
+    ("attitude", [0.9, 0.79, 0.64], [0.29, 0.22, 0.152], 0.35),
     (
         "gears",
         [0.028, 0.014, 0.0072],

@@ -61,8 +61,8 @@ const HEADER: &str = "\
 // old state; variables not named keep theirs) in mode M (no `->`: the same mode). It is
 // blocked, and the state stays, unless the new state is in range and exists.
 // The branches of a choice marked `(interpolated)` are the corners of an interpolation: a
-// corner whose value is infeasible (inf) is dropped and the others renormalized; the step is
-// infeasible where the feasible corners carry less than half of the weight.
+// corner whose value is infeasible (inf) is dropped and the others renormalized (which states
+// are feasible is found before the solve: docs/language.md, State constraints).
 ";
 
 /// Prints the kernel IR (`hybridc emit kernel`).
@@ -94,9 +94,21 @@ pub fn print_kernel(ir: &KernelIr) -> String {
         l.per_mode
     );
     for a in &l.axes {
+        // A `clamp` or `periodic` real axis says so (with its period: the point after the
+        // last is point 0 again); a constrained one prints as it always did.
+        let modifier = match a.real {
+            Some(r) if r.boundary == crate::kernel::Boundary::Periodic => format!(
+                ", periodic: lo {} step {} period {}",
+                format_real(r.lo),
+                format_real(r.step),
+                format_real(r.step * r.points as f64)
+            ),
+            Some(r) if r.boundary == crate::kernel::Boundary::Clamp => ", clamp".to_string(),
+            _ => String::new(),
+        };
         let _ = writeln!(
             o,
-            "  axis {}: {}..{} ({} values, stride {})",
+            "  axis {}: {}..{} ({} values, stride {}{modifier})",
             a.name,
             a.lo,
             a.lo + a.count as i64 - 1,

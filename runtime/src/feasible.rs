@@ -151,13 +151,10 @@ impl Model for StayProbability<'_> {
                 discount: 0.0,
             }));
         }
-        Ok(self
-            .inner
-            .successors(state, choice, out)?
-            .map(|step| Step {
-                cost: 1.0 - step.discount,
-                discount: step.discount,
-            }))
+        Ok(self.inner.successors(state, choice, out)?.map(|step| Step {
+            cost: 1.0 - step.discount,
+            discount: step.discount,
+        }))
     }
 
     fn update_block(

@@ -5,7 +5,7 @@
 //! Invariant: results are sound over-approximations; what cannot be bounded is the whole line.
 
 use crate::ast::{BinOp, UnOp};
-use crate::model::{Domain, Func, Model, TExpr, TExprKind, Update};
+use crate::model::{Boundary, Domain, Func, Model, TExpr, TExprKind, Update};
 
 /// An interval of reals whose ends may be open.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -319,6 +319,49 @@ fn flip(op: BinOp) -> BinOp {
         BinOp::Gt => BinOp::Lt,
         BinOp::Ge => BinOp::Le,
         o => o,
+    }
+}
+
+/// The box `b` after each real variable's boundary (`clamp`: the interval clamped onto the
+/// axis; `periodic`: the interval shifted by the whole turns that bring it inside, widened by
+/// a billionth of the period against rounding, when it lies within one turn, else the whole
+/// axis), so that a reset's box on such an axis is never cut to nothing by the state box it
+/// is met with.
+pub fn bounded(model: &Model, mut b: Vec<Interval>) -> Vec<Interval> {
+    for (x, s) in b.iter_mut().zip(&model.states) {
+        let Domain::Real {
+            lo, hi, boundary, ..
+        } = s.domain
+        else {
+            continue;
+        };
+        if x.is_empty() {
+            continue;
+        }
+        *x = match boundary {
+            Boundary::Constrained => *x,
+            Boundary::Clamp => Interval::closed(x.lo.clamp(lo, hi), x.hi.clamp(lo, hi)),
+            Boundary::Periodic => wrapped(*x, lo, hi),
+        };
+    }
+    b
+}
+
+/// The interval `x` wrapped onto `[lo, hi)`: shifted by whole periods when it lies within
+/// one turn `[lo + k L, hi + k L)` with a billionth of the period to spare at both ends,
+/// else (or when it is not finite) the whole axis.
+fn wrapped(x: Interval, lo: f64, hi: f64) -> Interval {
+    if lo <= x.lo && x.hi < hi {
+        return x;
+    }
+    let period = hi - lo;
+    let turns = ((x.lo - lo) / period).floor();
+    let (a, b) = (x.lo - turns * period, x.hi - turns * period);
+    let eps = period * 1e-9;
+    if turns.is_finite() && a - eps >= lo && b + eps < hi {
+        Interval::closed(a - eps, b + eps)
+    } else {
+        Interval::closed(lo, hi)
     }
 }
 
