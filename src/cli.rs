@@ -157,6 +157,12 @@ impl Session {
         self.reported(compiled)
     }
 
+    /// Compiles the IR into native kernels, keeping their CLIF text.
+    pub fn compile_with_clif(&mut self, ir: KernelIr) -> Result<CompiledKernel, Failure> {
+        let compiled = self.pipeline.compile_with_clif(ir);
+        self.reported(compiled)
+    }
+
     /// The failure of a solve: a model error that points at the source is rendered as a
     /// diagnostic there (H0040); any other is its message.
     pub fn solve_failure(&mut self, e: &hybridc_runtime::SolveError) -> Failure {

@@ -157,7 +157,7 @@ fn every_stage_of_every_example() {
                     &source,
                     &hybridc_ir::print::print_kernel(&ir),
                 );
-                let k = jit::CompiledKernel::compile(ir).expect("compiles and verifies");
+                let k = jit::CompiledKernel::compile_with_clif(ir).expect("compiles and verifies");
                 if cfg!(debug_assertions) {
                     let clif = k.clif();
                     let text = if clif.lines().count() <= FULL_CLIF_LINES {

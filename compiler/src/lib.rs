@@ -19,7 +19,7 @@ pub mod front;
 pub mod pipeline;
 pub mod render;
 
-pub use analysis::{dynamics, estimate, graph, interval};
+pub use analysis::{chains, dynamics, estimate, graph, interval};
 pub use back::{behavior, learn, prism, simulate};
 pub use front::{ast, check, model, parser};
 pub use hybridc_ir::{eval, span};

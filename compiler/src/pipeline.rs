@@ -242,8 +242,22 @@ impl Pipeline {
     /// Compiles the IR into native kernels with cranelift (the kernel keeps the IR:
     /// `kernel.interpreter().ir()`).
     pub fn compile(&mut self, ir: KernelIr) -> Result<CompiledKernel, Halt> {
+        self.compile_as(ir, false)
+    }
+
+    /// Compiles the IR as [`Pipeline::compile`] does, keeping the CLIF text of the kernels
+    /// (`kernel.clif()`, for `hybridc emit clif`).
+    pub fn compile_with_clif(&mut self, ir: KernelIr) -> Result<CompiledKernel, Halt> {
+        self.compile_as(ir, true)
+    }
+
+    fn compile_as(&mut self, ir: KernelIr, text: bool) -> Result<CompiledKernel, Halt> {
         let start = Instant::now();
-        let compiled = CompiledKernel::compile(ir);
+        let compiled = if text {
+            CompiledKernel::compile_with_clif(ir)
+        } else {
+            CompiledKernel::compile(ir)
+        };
         self.seconds.compile = start.elapsed().as_secs_f64();
         compiled.map_err(Halt::Codegen)
     }
@@ -266,7 +280,7 @@ mod tests {
         let checked = p.front_end(&[], budget()).expect("checks");
         assert_eq!(checked.model.name, "s");
         let ir = p.lower(&checked.model, Use::Actions).expect("lowers");
-        let kernel = p.compile(ir).expect("compiles");
+        let kernel = p.compile_with_clif(ir).expect("compiles");
         assert!(!kernel.clif().is_empty());
         assert!(p.diagnostics().is_empty());
         assert_eq!(p.render_new(false), "");

@@ -9,6 +9,7 @@
 //! otherwise).
 
 use crate::abi;
+use crate::numbering::{NodeKey, Numbering};
 use cranelift_codegen::Context;
 use cranelift_codegen::ir::condcodes::{FloatCC, IntCC};
 use cranelift_codegen::ir::{Block, FuncRef, InstBuilder, MemFlagsData, TrapCode, Value, types};
@@ -82,8 +83,10 @@ const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] = [
     ("hyb_fmax", hyb_fmax),
 ];
 
-/// Compiles the IR: the finalized functions and their CLIF text.
-pub(crate) fn compile(ir: &KernelIr) -> Result<(abi::Kernels, String), CodegenError> {
+/// Compiles the IR: the finalized functions and, when `text`, their CLIF text (empty
+/// otherwise: printing takes as long as a fifth of the compilation and as much memory as the
+/// functions).
+pub(crate) fn compile(ir: &KernelIr, text: bool) -> Result<(abi::Kernels, String), CodegenError> {
     let mut module = jit_module()?;
     let libcalls = declare_libcalls(&mut module)?;
     let max_branches = ir
@@ -120,7 +123,7 @@ pub(crate) fn compile(ir: &KernelIr) -> Result<(abi::Kernels, String), CodegenEr
             }
             g.b.finalize(frontend);
         }
-        define(&mut module, &mut ctx, id, &mut clif)?;
+        define(&mut module, &mut ctx, id, text.then_some(&mut clif))?;
     }
     let shape = abi::Shape {
         num_states: ir.layout.num_states as usize,
@@ -190,7 +193,7 @@ fn define(
     module: &mut JITModule,
     ctx: &mut Context,
     id: FuncId,
-    clif: &mut String,
+    clif: Option<&mut String>,
 ) -> Result<(), CodegenError> {
     if let Err(errors) = cranelift_codegen::verify_function(&ctx.func, module.isa().flags()) {
         module.clear_context(ctx);
@@ -198,8 +201,10 @@ fn define(
             "the verifier rejected the generated code: {errors}"
         )));
     }
-    clif.push_str(&ctx.func.display().to_string());
-    clif.push('\n');
+    if let Some(clif) = clif {
+        clif.push_str(&ctx.func.display().to_string());
+        clif.push('\n');
+    }
     let r = module
         .define_function(id, ctx)
         .map_err(|x| CodegenError(format!("{x:?}")));
@@ -286,32 +291,14 @@ struct Gen<'a> {
     calls: HashMap<&'static str, FuncRef>,
     /// The condition terms while compiling a behavior's `until`.
     cond: Option<CondValues>,
-    /// The math-library calls of the choice being compiled (see [`CallMemo`]).
-    memo: Option<CallMemo>,
+    /// The values computed so far in the state's (or the choice's) code, while compiling
+    /// choices (see [`Numbering`]): cranelift numbers pure instructions itself, but not calls,
+    /// and not before it has built them all.
+    memo: Option<Numbering>,
 }
 
-/// The results of the math-library calls (`sin`, `cos`, `pow`, ...) already made for the
-/// choice being compiled, by expression, so that a call that appears in the guard, the cost
-/// and every interpolation weight of a flow step is made once per state (cranelift numbers
-/// pure instructions itself, but not calls). A call made in the choice's guard block is reused
-/// in its body (the guard's block dominates the body); one made in the body only there.
-#[derive(Default)]
-struct CallMemo {
-    /// By structural hash: the expression, its value, and whether it was made in the body.
-    entries: HashMap<u64, Vec<(GExpr, Value, bool)>>,
-    /// Whether the code now being generated is the choice's body.
-    in_body: bool,
-}
-
-impl CallMemo {
-    fn get(&self, key: u64, e: &GExpr) -> Option<Value> {
-        self.entries.get(&key)?.iter().find_map(|(x, v, in_body)| {
-            ((!*in_body || self.in_body) && same_expr(x, e)).then_some(*v)
-        })
-    }
-}
-
-/// Whether a call node goes to the math library (and is worth computing once).
+/// Whether a call node goes to the math library (a call of constants is then computed at
+/// compile time).
 fn is_libcall(e: &GExpr) -> bool {
     match &e.kind {
         GExprKind::Call(f, args) => {
@@ -324,65 +311,6 @@ fn is_libcall(e: &GExpr) -> bool {
         GExprKind::Binary(BinOp::Pow, _, _) => true,
         _ => false,
     }
-}
-
-/// A hash of the expression's structure (source spans left out).
-fn structural_hash(e: &GExpr) -> u64 {
-    use std::hash::{Hash, Hasher};
-    fn walk(e: &GExpr, h: &mut std::collections::hash_map::DefaultHasher) {
-        std::mem::discriminant(&e.kind).hash(h);
-        (e.ty as u8).hash(h);
-        match &e.kind {
-            GExprKind::Int(v) => v.hash(h),
-            GExprKind::Real(v) => v.to_bits().hash(h),
-            GExprKind::Bool(v) => v.hash(h),
-            GExprKind::State(Coord(i)) | GExprKind::Control(i) | GExprKind::InMode(i) => i.hash(h),
-            GExprKind::ToReal(a) => walk(a, h),
-            GExprKind::Unary(op, a) => {
-                (*op as u8).hash(h);
-                walk(a, h);
-            }
-            GExprKind::Binary(op, a, b) => {
-                (*op as u8).hash(h);
-                walk(a, h);
-                walk(b, h);
-            }
-            GExprKind::If(c, a, b) => {
-                walk(c, h);
-                walk(a, h);
-                walk(b, h);
-            }
-            GExprKind::Call(f, args) => {
-                (*f as u8).hash(h);
-                args.iter().for_each(|a| walk(a, h));
-            }
-            GExprKind::Blocked | GExprKind::Jumped | GExprKind::Steps | GExprKind::Time => {}
-        }
-    }
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    walk(e, &mut h);
-    h.finish()
-}
-
-/// Structural equality (source spans left out; reals compared bit for bit).
-fn same_expr(a: &GExpr, b: &GExpr) -> bool {
-    use GExprKind as K;
-    a.ty == b.ty
-        && match (&a.kind, &b.kind) {
-            (K::Real(x), K::Real(y)) => x.to_bits() == y.to_bits(),
-            (K::ToReal(x), K::ToReal(y)) => same_expr(x, y),
-            (K::Unary(o, x), K::Unary(p, y)) => o == p && same_expr(x, y),
-            (K::Binary(o, x1, x2), K::Binary(p, y1, y2)) => {
-                o == p && same_expr(x1, y1) && same_expr(x2, y2)
-            }
-            (K::If(c, x1, x2), K::If(d, y1, y2)) => {
-                same_expr(c, d) && same_expr(x1, y1) && same_expr(x2, y2)
-            }
-            (K::Call(f, xs), K::Call(g, ys)) => {
-                f == g && xs.len() == ys.len() && xs.iter().zip(ys).all(|(x, y)| same_expr(x, y))
-            }
-            (x, y) => x == y,
-        }
 }
 
 impl<'a> Gen<'a> {
@@ -429,28 +357,37 @@ impl<'a> Gen<'a> {
 
     /// Compiles an expression over the variable values `vars` (i64 each). Bools are i8 0/1.
     /// A math-library call of constants is computed here, with the interpreter's function;
-    /// inside a choice, one already made for the same expression is reused.
+    /// inside a choice, a node already computed on the same operands is reused.
     fn expr(&mut self, e: &GExpr, vars: &[Value]) -> Value {
-        if !is_libcall(e) {
-            return self.expr_node(e, vars);
-        }
-        if let Some(v) = self.constant_call(e) {
+        if is_libcall(e)
+            && let Some(v) = self.constant_call(e)
+        {
             return v;
         }
-        let Some(memo) = &self.memo else {
-            return self.expr_node(e, vars);
+        let args: Vec<Value> = match &e.kind {
+            GExprKind::State(Coord(i)) => return vars[*i],
+            GExprKind::ToReal(a) | GExprKind::Unary(_, a) => vec![self.expr(a, vars)],
+            GExprKind::Binary(_, a, c) => {
+                let x = self.expr(a, vars);
+                vec![x, self.expr(c, vars)]
+            }
+            GExprKind::If(c, a, d) => {
+                let cond = self.expr(c, vars);
+                let x = self.expr(a, vars);
+                vec![cond, x, self.expr(d, vars)]
+            }
+            GExprKind::Call(_, args) => args.iter().map(|a| self.expr(a, vars)).collect(),
+            _ => Vec::new(),
         };
-        let key = structural_hash(e);
-        if let Some(v) = memo.get(key, e) {
+        let key = self.memo.as_ref().and_then(|_| NodeKey::of(e, &args));
+        if let (Some(memo), Some(key)) = (&self.memo, &key)
+            && let Some(v) = memo.get(key)
+        {
             return v;
         }
-        let v = self.expr_node(e, vars);
-        if let Some(memo) = &mut self.memo {
-            let in_body = memo.in_body;
-            memo.entries
-                .entry(key)
-                .or_default()
-                .push((e.clone(), v, in_body));
+        let v = self.expr_node(e, &args);
+        if let (Some(memo), Some(key)) = (&mut self.memo, key) {
+            memo.insert(key, v);
         }
         v
     }
@@ -482,49 +419,32 @@ impl<'a> Gen<'a> {
         }
     }
 
-    /// Compiles one node, its operands through [`Gen::expr`].
-    fn expr_node(&mut self, e: &GExpr, vars: &[Value]) -> Value {
+    /// Compiles one node whose operands (in order) have the values `args`.
+    fn expr_node(&mut self, e: &GExpr, args: &[Value]) -> Value {
         match &e.kind {
             GExprKind::Int(v) => self.iconst(*v),
             GExprKind::Real(v) => self.fconst(*v),
             GExprKind::Bool(v) => self.b.ins().iconst(types::I8, i64::from(*v)),
-            GExprKind::State(Coord(i)) => vars[*i],
-            GExprKind::ToReal(a) => {
-                let x = self.expr(a, vars);
-                self.b.ins().fcvt_from_sint(types::F64, x)
-            }
+            GExprKind::ToReal(_) => self.b.ins().fcvt_from_sint(types::F64, args[0]),
             GExprKind::Unary(UnOp::Neg, a) => {
-                let x = self.expr(a, vars);
                 if a.ty == Type::Int {
-                    self.b.ins().ineg(x)
+                    self.b.ins().ineg(args[0])
                 } else {
-                    self.b.ins().fneg(x)
+                    self.b.ins().fneg(args[0])
                 }
             }
-            GExprKind::Unary(UnOp::Not, a) => {
-                let x = self.expr(a, vars);
-                self.b.ins().bxor_imm_u(x, 1)
-            }
-            GExprKind::Binary(op, a, c) => {
-                let x = self.expr(a, vars);
-                let y = self.expr(c, vars);
-                self.binary(*op, a.ty, x, y)
-            }
-            GExprKind::If(c, a, d) => {
-                let cond = self.expr(c, vars);
-                let x = self.expr(a, vars);
-                let y = self.expr(d, vars);
-                self.b.ins().select(cond, x, y)
-            }
-            GExprKind::Call(f, args) => {
-                let vals: Vec<Value> = args.iter().map(|a| self.expr(a, vars)).collect();
-                let int = args.first().is_some_and(|a| a.ty == Type::Int);
-                self.func(*f, int, &vals)
+            GExprKind::Unary(UnOp::Not, _) => self.b.ins().bxor_imm_u(args[0], 1),
+            GExprKind::Binary(op, a, _) => self.binary(*op, a.ty, args[0], args[1]),
+            GExprKind::If(..) => self.b.ins().select(args[0], args[1], args[2]),
+            GExprKind::Call(f, operands) => {
+                let int = operands.first().is_some_and(|a| a.ty == Type::Int);
+                self.func(*f, int, args)
             }
             // Condition terms appear only in behavior conditions (the checker sees to it),
-            // compiled with `cond` set; controls only under flows, which are not lowered yet.
-            // Constants keep any other code well formed.
-            GExprKind::Control(_) => self.fconst(0.0),
+            // compiled with `cond` set; controls only under flows, which lowering replaces by
+            // their levels; state variables are read by `expr` itself. Constants keep any
+            // other code well formed.
+            GExprKind::State(_) | GExprKind::Control(_) => self.fconst(0.0),
             GExprKind::Blocked => match self.cond {
                 Some(c) => c.blocked,
                 None => self.b.ins().iconst(types::I8, 0),
@@ -1089,10 +1009,14 @@ impl<'a> Gen<'a> {
         // Until a choice allowed everywhere has been seen, the best may still be "none".
         let mut maybe_none = true;
         let mut loaded = LoadedValues::default();
+        // The choices' guards are tested one after the other in one chain of blocks, so what
+        // a guard (or a choice allowed everywhere) computes serves every later choice.
+        self.memo = Some(Numbering::default());
         for ci in self.ir.modes[mi].choices.clone() {
             loaded.local.clear();
             maybe_none = self.bellman_choice(sw, mi, ci, s, vars, maybe_none, &mut loaded);
         }
+        self.memo = None;
         // Which choice failed is found by the interpreter (see `update_block`).
         let seen = self.b.use_var(sw.bad_var);
         let unknown = self.iconst(i64::from(NO_CHOICE));
@@ -1121,19 +1045,20 @@ impl<'a> Gen<'a> {
         // it shares with other choices are computed once.
         let guarded = c.guard.kind != GExprKind::Bool(true);
         let cnext = self.b.create_block();
-        self.memo = Some(CallMemo::default());
         if guarded {
             let g = self.expr(&c.guard, vars);
             let cbody = self.b.create_block();
             self.b.ins().brif(g, cbody, &[], cnext, &[]);
             self.b.switch_to_block(cbody);
             if let Some(m) = &mut self.memo {
-                m.in_body = true;
+                m.set_body(true);
             }
         }
         let (q, all_finite) = self.choice_q(sw, mi, c, s, vars, guarded, loaded);
         self.note_failure(sw, c, q, all_finite);
-        self.memo = None;
+        if let Some(m) = &mut self.memo {
+            m.set_body(false);
+        }
         let first_everywhere = maybe_none && !guarded && ci == self.ir.modes[mi].choices.start;
         self.take_if_better(sw, ci, q, maybe_none, first_everywhere);
         self.b.ins().jump(cnext, &[]);
@@ -1520,14 +1445,12 @@ impl<'a> Gen<'a> {
         let [not_allowed, failed] = exits;
         let s = params[0];
         let mem = MemFlagsData::trusted();
-        self.memo = Some(CallMemo::default());
+        // The guard's block dominates the body, so the choice's code is one scope.
+        self.memo = Some(Numbering::default());
         let g = self.expr(&c.guard, vars);
         let allowed = self.b.create_block();
         self.b.ins().brif(g, allowed, &[], not_allowed, &[]);
         self.b.switch_to_block(allowed);
-        if let Some(m) = &mut self.memo {
-            m.in_body = true;
-        }
         let cost = self.expr(&c.cost, vars);
         let mut ok = self.finite(cost);
         let mut acc = self.fconst(0.0);

@@ -16,6 +16,7 @@
 
 mod abi;
 mod codegen;
+mod numbering;
 
 pub use codegen::CodegenError;
 use hybridc_ir::interp::Interpreter;
@@ -31,9 +32,18 @@ pub struct CompiledKernel {
 }
 
 impl CompiledKernel {
-    /// Compiles the IR.
+    /// Compiles the IR (without keeping the CLIF text: [`CompiledKernel::clif`] is empty).
     pub fn compile(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
-        let (kernels, clif) = codegen::compile(&ir)?;
+        Self::build(ir, false)
+    }
+
+    /// Compiles the IR and keeps the CLIF text of its functions ([`CompiledKernel::clif`]).
+    pub fn compile_with_clif(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
+        Self::build(ir, true)
+    }
+
+    fn build(ir: KernelIr, text: bool) -> Result<CompiledKernel, CodegenError> {
+        let (kernels, clif) = codegen::compile(&ir, text)?;
         Ok(CompiledKernel {
             kernels,
             interp: Interpreter::new(ir),
@@ -124,7 +134,8 @@ impl CompiledKernel {
         }
     }
 
-    /// The CLIF text of the compiled functions, after cranelift's verifier accepted them.
+    /// The CLIF text of the compiled functions, after cranelift's verifier accepted them
+    /// (empty unless compiled by [`CompiledKernel::compile_with_clif`]).
     pub fn clif(&self) -> &str {
         &self.clif
     }

@@ -32,7 +32,7 @@ pub fn emit(stage: Stage, args: &ModelArgs) -> Result<(), Failure> {
         Stage::Kernel => hybridc_ir::print::print_kernel(&session.lower(model, model.solve.use_)?),
         Stage::Clif => {
             let ir = session.lower(model, model.solve.use_)?;
-            session.compile(ir)?.clif().to_string()
+            session.compile_with_clif(ir)?.clif().to_string()
         }
     };
     output::print(&text)

@@ -24,6 +24,7 @@
 //!   (`TABLE_BYTES_PER_STATE` + choices x (`TABLE_BYTES_PER_SLOT` + `TABLE_ENDS` x 16)),
 //!   assuming `TABLE_ENDS` ends per distribution on average.
 
+use crate::chains::Chain;
 use crate::diagnostic::{Diagnostic, codes};
 use crate::model::{
     BehaviorBody, ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Use,
@@ -37,9 +38,8 @@ pub const BYTES_PER_STATE: u128 = 8 + 8 + 4 + 8;
 /// Default memory budget: 8 GiB.
 pub const DEFAULT_BUDGET: u128 = 8 << 30;
 
-/// Most jumps one instant may chain after a flow step (the Zeno check rules out cycles at no
-/// cost; this bounds the rest). Lowering follows it (`lower::MAX_JUMP_CHAIN`).
-pub const MAX_JUMP_CHAIN: usize = 4;
+/// Most jumps one instant may chain after a flow step (see [`crate::chains`]).
+pub use crate::chains::MAX_JUMP_CHAIN;
 
 /// Most levels (or set members) one control may have.
 pub const MAX_CONTROL_LEVELS: u128 = 10_000;
@@ -131,23 +131,6 @@ pub fn control_levels(d: &ControlDomain) -> u128 {
     }
 }
 
-/// The number of jump sequences from mode `m` at `depth` (as `lower::jumps::jump_paths`):
-/// none, or a jump followed by the sequences from its target, at most `MAX_JUMP_CHAIN` deep.
-fn jump_paths(model: &Model, m: usize, depth: usize, memo: &mut [Vec<Option<u128>>]) -> u128 {
-    if depth >= MAX_JUMP_CHAIN {
-        return 1;
-    }
-    if let Some(v) = memo[m][depth] {
-        return v;
-    }
-    let mut n = 1u128;
-    for j in &model.modes[m].jumps {
-        n = n.saturating_add(jump_paths(model, j.target, depth + 1, memo));
-    }
-    memo[m][depth] = Some(n);
-    n
-}
-
 /// The destinations a switch (or urgent jump) expands into (as `lower::switches`).
 fn destinations(model: &Model, sw: &crate::model::Jump) -> u128 {
     sw.resets.iter().fold(1u128, |acc, (v, u)| {
@@ -231,7 +214,7 @@ fn end_point(scheme: Scheme, x: &[u128], rhs: &[Option<(u128, Vec<u128>)>]) -> V
 }
 
 /// The choices and kernel nodes of mode `mi` for planning with `use_`.
-fn mode_size(model: &Model, mi: usize, use_: Use, memo: &mut [Vec<Option<u128>>]) -> (u128, u128) {
+fn mode_size(model: &Model, mi: usize, use_: Use) -> (u128, u128) {
     let mode = &model.modes[mi];
     let n = model.states.len();
     let at = grid_values(model);
@@ -256,9 +239,10 @@ fn mode_size(model: &Model, mi: usize, use_: Use, memo: &mut [Vec<Option<u128>>]
         }
         total = total.saturating_add(k);
     }
-    // Flow steps: per control combination, per jump sequence.
-    let paths = jump_paths(model, mi, 0, memo);
+    // Flow steps: per control combination, per jump sequence that can happen.
     if !mode.flow.is_empty() {
+        let dt = crate::chains::time_step(model).unwrap_or(f64::INFINITY);
+        let chains = crate::chains::chains(model, mi, dt, MAX_CHOICES_PER_MODE);
         let mut used = vec![false; model.controls.len()];
         let mut mark = |e: &TExpr| {
             e.visit(&mut |x| {
@@ -283,7 +267,7 @@ fn mode_size(model: &Model, mi: usize, use_: Use, memo: &mut [Vec<Option<u128>>]
             .fold(1u128, |acc, (c, _)| {
                 acc.saturating_mul(control_levels(&c.domain))
             });
-        let steps = flow_step_nodes(model, mi, &at);
+        let steps = flow_step_nodes(model, mi, &chains.roots, &at);
         let mut kinds = combos;
         if use_ != Use::Actions {
             for b in &model.behaviors {
@@ -294,9 +278,8 @@ fn mode_size(model: &Model, mi: usize, use_: Use, memo: &mut [Vec<Option<u128>>]
                 }
             }
         }
-        let c = kinds.saturating_mul(paths);
-        choices = choices.saturating_add(c);
-        total = total.saturating_add(c.saturating_mul(steps));
+        choices = choices.saturating_add(kinds.saturating_mul(chains.count));
+        total = total.saturating_add(kinds.saturating_mul(steps));
     }
     // Switches, and the urgent jumps of a mode without a flow.
     let urgent: &[crate::model::Jump] = if mode.flow.is_empty() {
@@ -312,9 +295,12 @@ fn mode_size(model: &Model, mi: usize, use_: Use, memo: &mut [Vec<Option<u128>>]
     (choices, total)
 }
 
-/// Nodes of one flow step of mode `mi`: its end point read by the interpolation of each
-/// branch, the domain and invariant checks and the mode's jump guards, plus the running cost.
-fn flow_step_nodes(model: &Model, mi: usize, at: &[u128]) -> u128 {
+/// Nodes of the choices of one flow step of mode `mi`, one per jump sequence of `chains`:
+/// the end point of the integrator, then per sequence the guards, resets and costs of its
+/// jumps read at the points before them (each copies the point it reads, as lowering builds
+/// it), and at its landing point the other jumps' guards, the interpolation of each branch,
+/// the domain and invariant checks; plus the running cost.
+fn flow_step_nodes(model: &Model, mi: usize, chains: &[Chain], at: &[u128]) -> u128 {
     let mode = &model.modes[mi];
     let n = model.states.len();
     let mut rhs: Vec<Option<(u128, Vec<u128>)>> = vec![None; n];
@@ -324,29 +310,74 @@ fn flow_step_nodes(model: &Model, mi: usize, at: &[u128]) -> u128 {
         }
     }
     let end = end_point(model.solve.scheme, at, &rhs);
-    let moved = mode.flow.len() as u32;
-    let branches = 1u128 << moved.min(100);
-    let end_total: u128 = mode.flow.iter().fold(0u128, |acc, (v, _)| {
-        acc.saturating_add(end.get(*v).copied().unwrap_or(1))
+    let mut moved = vec![false; n];
+    for (v, _) in &mode.flow {
+        if let Some(m) = moved.get_mut(*v) {
+            *m = true;
+        }
+    }
+    let running = mode
+        .running
+        .as_ref()
+        .map_or(1, |e| substituted(&shape(e, n), at));
+    let landing = Landing {
+        mode: mi,
+        point: end,
+        moved,
+        prefix: running,
+    };
+    sequence_nodes(model, &landing, chains)
+}
+
+/// Where a jump sequence has got to: its mode, the nodes of each variable's value there and
+/// whether it moved, and the nodes of the sequence so far (guards, costs, the running cost).
+struct Landing {
+    mode: usize,
+    point: Vec<u128>,
+    moved: Vec<bool>,
+    prefix: u128,
+}
+
+/// The nodes of the choice of the sequence that ends at `here` plus those of the sequences
+/// that go on through `chains`.
+fn sequence_nodes(model: &Model, here: &Landing, chains: &[Chain]) -> u128 {
+    let n = model.states.len();
+    let mode = &model.modes[here.mode];
+    let sub = |e: &TExpr| substituted(&shape(e, n), &here.point);
+    let holds: Vec<u128> = mode
+        .jumps
+        .iter()
+        .map(|j| j.guard.as_ref().map_or(1, sub))
+        .collect();
+    let real_moved = |v: usize| here.moved[v] && matches!(model.states[v].domain, Domain::Real { .. });
+    let moved_total = (0..n).filter(|&v| here.moved[v]).fold(0u128, |acc, v| {
+        acc.saturating_add(here.point[v])
     });
-    let sub = |e: &TExpr| substituted(&shape(e, n), &end);
-    let mut k = end_total
-        .saturating_mul(branches.saturating_mul(3).saturating_add(3))
-        .saturating_add(branches.saturating_mul(n as u128 + 1));
-    k = k.saturating_add(mode.invariant.as_ref().map_or(1, sub));
-    k = k.saturating_add(
-        mode.running
-            .as_ref()
-            .map_or(1, |e| substituted(&shape(e, n), at)),
-    );
-    for j in &mode.jumps {
-        k = k.saturating_add(j.guard.as_ref().map_or(1, sub).saturating_mul(2));
-        k = k.saturating_add(j.cost.as_ref().map_or(1, sub));
-        for (_, u) in &j.resets {
+    let branches = 1u128 << (0..n).filter(|&v| real_moved(v)).count().min(100);
+    let mut k = here
+        .prefix
+        .saturating_add(holds.iter().fold(0u128, |a, h| a.saturating_add(h + 2)))
+        .saturating_add(moved_total.saturating_mul(branches.saturating_mul(3).saturating_add(3)))
+        .saturating_add(branches.saturating_mul(n as u128 + 1))
+        .saturating_add(mode.invariant.as_ref().map_or(1, sub));
+    for c in chains {
+        let j = &mode.jumps[c.jump];
+        let mut next = Landing {
+            mode: c.mode,
+            point: here.point.clone(),
+            moved: here.moved.clone(),
+            prefix: here
+                .prefix
+                .saturating_add(holds[c.jump].saturating_mul(2))
+                .saturating_add(j.cost.as_ref().map_or(1, sub)),
+        };
+        for (v, u) in &j.resets {
             if let Update::Expr(e) = u {
-                k = k.saturating_add(sub(e));
+                next.point[*v] = sub(e);
+                next.moved[*v] = true;
             }
         }
+        k = k.saturating_add(sequence_nodes(model, &next, &c.children));
     }
     k
 }
@@ -358,12 +389,11 @@ pub fn estimate(model: &Model, use_: Use) -> Estimate {
         .iter()
         .fold(1u128, |acc, s| acc.saturating_mul(s.domain.count()));
     let states = per_mode.saturating_mul(model.modes.len() as u128);
-    let mut memo = vec![vec![None; MAX_JUMP_CHAIN]; model.modes.len()];
     let mut choices = 0u128;
     let mut node_count = 0u128;
     let mut largest_mode = (0, 0);
     for mi in 0..model.modes.len() {
-        let (c, k) = mode_size(model, mi, use_, &mut memo);
+        let (c, k) = mode_size(model, mi, use_);
         choices = choices.saturating_add(c);
         node_count = node_count.saturating_add(k);
         if c > largest_mode.1 {

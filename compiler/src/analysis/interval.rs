@@ -99,7 +99,8 @@ impl Interval {
         }
     }
 
-    fn add(self, o: Interval) -> Interval {
+    /// The interval of sums.
+    pub fn add(self, o: Interval) -> Interval {
         Interval {
             lo: self.lo + o.lo,
             hi: self.hi + o.hi,
@@ -109,7 +110,8 @@ impl Interval {
         .sane()
     }
 
-    fn scale(self, k: f64) -> Interval {
+    /// The interval times the constant `k`.
+    pub fn scale(self, k: f64) -> Interval {
         if k == 0.0 {
             return Interval::closed(0.0, 0.0);
         }

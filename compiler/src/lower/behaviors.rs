@@ -89,7 +89,7 @@ pub(super) fn lower_behaviors(
                         first_jump_only: true,
                     };
                     let mut ids = Vec::new();
-                    for c in flow_step(model, mi, reals, values, dt, &setting) {
+                    for c in flow_step(model, mi, reals, values, dt, &setting)? {
                         ids.push(choices.len() + steps_out.len());
                         steps_out.push(c);
                     }

@@ -2,49 +2,10 @@
 //! step of length `dt` integrated by the model's scheme from each grid point and
 //! interpolated, one choice per sequence of jumps at the step's end; and the choice of `dt`.
 
-use super::jumps::jump_paths;
+use super::jumps;
 use super::*;
 
-/// The controls a mode's flow and running cost read, with their values.
-pub(super) fn mode_controls(model: &Model, mi: usize) -> Vec<(usize, Vec<f64>)> {
-    let mode = &model.modes[mi];
-    let mut used = vec![false; model.controls.len()];
-    let mut mark = |e: &TExpr| {
-        e.visit(&mut |x| {
-            if let TExprKind::Control(j) = x.kind {
-                used[j] = true
-            }
-        })
-    };
-    for (_, e) in &mode.flow {
-        mark(e);
-    }
-    if let Some(r) = &mode.running {
-        mark(r);
-    }
-    (0..model.controls.len())
-        .filter(|&j| used[j])
-        .map(|j| (j, model.controls[j].domain.values()))
-        .collect()
-}
-
-/// Every combination of the values of `controls` (the first varying slowest).
-pub(super) fn combinations(controls: &[(usize, Vec<f64>)], n: usize) -> Vec<Vec<Option<f64>>> {
-    let mut out = vec![vec![None; n]];
-    for (j, vals) in controls {
-        out = out
-            .into_iter()
-            .flat_map(|c| {
-                vals.iter().map(move |v| {
-                    let mut c = c.clone();
-                    c[*j] = Some(*v);
-                    c
-                })
-            })
-            .collect();
-    }
-    out
-}
+pub(super) use crate::chains::{combinations, mode_controls};
 
 /// One choice per combination of control levels: a flow step of length `dt`, interpolated.
 pub(super) fn flow_choices(
@@ -54,7 +15,7 @@ pub(super) fn flow_choices(
     values: &[GExpr],
     dt: f64,
     choices: &mut Vec<ChoiceIr>,
-) {
+) -> Result<(), LowerError> {
     let controls = mode_controls(model, mi);
     for levels in combinations(&controls, model.controls.len()) {
         let name = if controls.is_empty() {
@@ -72,8 +33,9 @@ pub(super) fn flow_choices(
             name,
             first_jump_only: false,
         };
-        choices.extend(flow_step(model, mi, reals, values, dt, &setting));
+        choices.extend(flow_step(model, mi, reals, values, dt, &setting)?);
     }
+    Ok(())
 }
 
 /// The controls of one flow step: fixed levels, and at most one control set by a feedback law
@@ -99,7 +61,7 @@ pub(super) fn flow_step(
     values: &[GExpr],
     dt: f64,
     setting: &ControlSetting,
-) -> Vec<ChoiceIr> {
+) -> Result<Vec<ChoiceIr>, LowerError> {
     let mode = &model.modes[mi];
     let ctl = &setting.levels;
     let held = |e: GExpr| match &setting.law {
@@ -147,7 +109,22 @@ pub(super) fn flow_step(
         or(acc, exprs::not_finite(&end[v]))
     });
     let mut out = Vec::new();
-    for path in jump_paths(model, mi, end, moved, 0, setting.first_jump_only) {
+    let sequences = crate::chains::chains(model, mi, dt, crate::estimate::MAX_CHOICES_PER_MODE);
+    if sequences.truncated {
+        return Err(LowerError {
+            message: format!(
+                "mode `{}` has more than {} sequences of jumps after a flow step",
+                mode.name,
+                crate::estimate::MAX_CHOICES_PER_MODE
+            ),
+            span: mode.span,
+        });
+    }
+    let step = jumps::Step {
+        model,
+        first_only: setting.first_jump_only,
+    };
+    for path in step.paths(mi, &sequences.roots, end, moved, 0) {
         let mut guard = path.guard;
         for (v, a) in reals
             .iter()
@@ -201,7 +178,7 @@ pub(super) fn flow_step(
             branches,
         });
     }
-    out
+    Ok(out)
 }
 
 /// Where a feedback law's value is one of its control's values: inside `[lo, hi]` for a real
@@ -222,41 +199,11 @@ pub(super) fn law_allowed(domain: &crate::model::ControlDomain, law: &GExpr) -> 
     }
 }
 
-/// The fastest speed of each real axis's flow over the state box, at any control level
-/// (infinite where interval arithmetic cannot bound it).
-pub(super) fn flow_speeds(model: &Model, reals: &[Option<RealAxis>]) -> Vec<f64> {
-    let domain = crate::interval::domain_box(model);
-    let mut fastest = vec![0.0f64; reals.len()];
-    for (mi, mode) in model.modes.iter().enumerate() {
-        for ctl in combinations(&mode_controls(model, mi), model.controls.len()) {
-            for (v, e) in &mode.flow {
-                let rate = crate::interval::eval(&grid::with_controls(e, &ctl), &domain);
-                fastest[*v] = fastest[*v].max(rate.lo.abs().max(rate.hi.abs()));
-            }
-        }
-    }
-    fastest
-}
-
 /// The time step: the `dt` setting, or one that lets the fastest flow cross two cells per
-/// step (bounded over the state box for every control level).
-pub(super) fn flow_dt(model: &Model, reals: &[Option<RealAxis>]) -> Result<f64, LowerError> {
-    if let Some(dt) = model.solve.dt {
-        return Ok(dt);
-    }
-    let best = flow_speeds(model, reals)
-        .iter()
-        .zip(reals)
-        .filter_map(|(speed, a)| a.map(|a| (speed, a)))
-        .filter(|(speed, _)| speed.is_finite() && **speed > 0.0)
-        .map(|(speed, a)| 2.0 * a.step / speed)
-        .fold(f64::INFINITY, f64::min);
-    if best.is_finite() {
-        Ok(best)
-    } else {
-        Err(LowerError {
-            message: "cannot bound the speed of the flows to choose a time step: set `dt` in the solve block".into(),
-            span: Span::default(),
-        })
-    }
+/// step (bounded over the state box for every control level; see [`crate::chains::time_step`]).
+pub(super) fn flow_dt(model: &Model) -> Result<f64, LowerError> {
+    crate::chains::time_step(model).ok_or_else(|| LowerError {
+        message: "cannot bound the speed of the flows to choose a time step: set `dt` in the solve block".into(),
+        span: Span::default(),
+    })
 }

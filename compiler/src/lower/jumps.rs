@@ -1,11 +1,13 @@
 //! Autonomous jumps: the sequences of jumps that can follow a flow step (each its own
-//! choice, at most [`MAX_JUMP_CHAIN`] deep) and, in a mode without a flow, urgent jumps.
+//! choice, at most [`MAX_JUMP_CHAIN`] deep, those of [`crate::chains`]: a sequence whose
+//! guards cannot hold together is not built) and, in a mode without a flow, urgent jumps.
 
 use super::*;
+use crate::chains::Chain;
 
 /// Most jumps one instant may chain (the Zeno check rules out cycles at no cost; this bounds
 /// the rest). The size estimate counts the sequences with the same bound.
-pub use crate::estimate::MAX_JUMP_CHAIN;
+pub use crate::chains::MAX_JUMP_CHAIN;
 
 /// A sequence of autonomous jumps from the end of a flow step.
 pub(super) struct JumpPath {
@@ -23,75 +25,79 @@ pub(super) struct JumpPath {
     pub(super) cost: GExpr,
 }
 
-/// Every sequence of jumps from `point` in mode `mi`: none (when no jump guard holds there) or
-/// a jump whose guard holds followed by the sequences from its landing point.
-pub(super) fn jump_paths(
-    model: &Model,
-    mi: usize,
-    point: Vec<GExpr>,
-    moved: Vec<bool>,
-    depth: usize,
-    first_only: bool,
-) -> Vec<JumpPath> {
-    let at = |e: &TExpr, p: &[GExpr]| grid::at_point(e, p, &[]);
-    let mode = &model.modes[mi];
-    let holds: Vec<GExpr> = mode
-        .jumps
-        .iter()
-        .map(|j| at(j.guard.as_ref().unwrap_or(&boolean(true)), &point))
-        .collect();
-    let none = holds
-        .iter()
-        .cloned()
-        .fold(boolean(true), |acc, h| and(acc, not(h)));
-    let mut out = vec![JumpPath {
-        suffix: String::new(),
-        guard: none,
-        mode: mi,
-        point: point.clone(),
-        moved: moved.clone(),
-        cost: real(0.0),
-    }];
-    if depth >= MAX_JUMP_CHAIN {
-        return out;
-    }
-    // Under `first_only`, a jump happens only where no jump declared before it holds.
-    let mut earlier_hold = boolean(false);
-    for (j, h) in mode.jumps.iter().zip(holds) {
-        let first = if first_only {
-            and(not(earlier_hold.clone()), h.clone())
-        } else {
-            h.clone()
-        };
-        earlier_hold = or(earlier_hold, h.clone());
-        let mut landing = point.clone();
-        let mut landed_moved = moved.clone();
-        for (v, u) in &j.resets {
-            if let Update::Expr(e) = u {
-                landing[*v] = at(e, &point);
-                landed_moved[*v] = true;
+/// The jump sequences of one flow step.
+pub(super) struct Step<'a> {
+    pub(super) model: &'a Model,
+    /// Where several jumps hold at once, only the first declared happens (a behavior's law).
+    pub(super) first_only: bool,
+}
+
+impl Step<'_> {
+    /// Every sequence of jumps from `point` in mode `mi` among `chains` (those that can
+    /// follow there): none (when no jump guard holds there) or a jump whose guard holds
+    /// followed by the sequences from its landing point.
+    pub(super) fn paths(
+        &self,
+        mi: usize,
+        chains: &[Chain],
+        point: Vec<GExpr>,
+        moved: Vec<bool>,
+        depth: usize,
+    ) -> Vec<JumpPath> {
+        let at = |e: &TExpr, p: &[GExpr]| grid::at_point(e, p, &[]);
+        let mode = &self.model.modes[mi];
+        let holds: Vec<GExpr> = mode
+            .jumps
+            .iter()
+            .map(|j| at(j.guard.as_ref().unwrap_or(&boolean(true)), &point))
+            .collect();
+        let none = holds
+            .iter()
+            .cloned()
+            .fold(boolean(true), |acc, h| and(acc, not(h)));
+        let mut out = vec![JumpPath {
+            suffix: String::new(),
+            guard: none,
+            mode: mi,
+            point: point.clone(),
+            moved: moved.clone(),
+            cost: real(0.0),
+        }];
+        if depth >= MAX_JUMP_CHAIN {
+            return out;
+        }
+        for chain in chains {
+            let j = &mode.jumps[chain.jump];
+            // Under `first_only`, a jump happens only where no jump declared before it holds.
+            let first = if self.first_only {
+                let earlier = holds[..chain.jump].iter().cloned().fold(boolean(false), or);
+                and(not(earlier), holds[chain.jump].clone())
+            } else {
+                holds[chain.jump].clone()
+            };
+            let mut landing = point.clone();
+            let mut landed_moved = moved.clone();
+            for (v, u) in &j.resets {
+                if let Update::Expr(e) = u {
+                    landing[*v] = at(e, &point);
+                    landed_moved[*v] = true;
+                }
+            }
+            let cost = j.cost.as_ref().map_or(real(0.0), |c| at(c, &point));
+            let subs = self.paths(j.target, &chain.children, landing, landed_moved, depth + 1);
+            for sub in subs {
+                out.push(JumpPath {
+                    suffix: format!(":jump:{}{}", j.name, sub.suffix),
+                    guard: and(first.clone(), sub.guard),
+                    mode: sub.mode,
+                    point: sub.point,
+                    moved: sub.moved,
+                    cost: add(cost.clone(), sub.cost),
+                });
             }
         }
-        let cost = j.cost.as_ref().map_or(real(0.0), |c| at(c, &point));
-        for sub in jump_paths(
-            model,
-            j.target,
-            landing,
-            landed_moved,
-            depth + 1,
-            first_only,
-        ) {
-            out.push(JumpPath {
-                suffix: format!(":jump:{}{}", j.name, sub.suffix),
-                guard: and(first.clone(), sub.guard),
-                mode: sub.mode,
-                point: sub.point,
-                moved: sub.moved,
-                cost: add(cost.clone(), sub.cost),
-            });
-        }
+        out
     }
-    out
 }
 
 /// The urgent jumps of mode `mi` (which has no flow): where one's guard holds it must be taken

@@ -90,7 +90,7 @@ pub fn lower(model: &Model, use_: Use) -> Result<KernelIr, LowerError> {
         })
         .collect();
     let dt = if model.has_flows() {
-        Some(flows::flow_dt(model, &reals)?)
+        Some(flows::flow_dt(model)?)
     } else {
         None
     };
@@ -205,7 +205,7 @@ fn lower_mode(g: &Lowering, mi: usize, choices: &mut Vec<ChoiceIr>) -> Result<Mo
     let first = choices.len();
     actions::lower_actions(g, mi, choices)?;
     if !mode.flow.is_empty() {
-        flows::flow_choices(model, mi, &g.reals, &g.values, g.dt.unwrap_or(1.0), choices);
+        flows::flow_choices(model, mi, &g.reals, &g.values, g.dt.unwrap_or(1.0), choices)?;
     }
     for sw in &mode.switches {
         switches::lower_switch(g, mi, sw, "switch", choices)?;

@@ -2,7 +2,7 @@
 //! flow step that leaps over a jump set), W0005 (a feedback law that may leave its control's
 //! values).
 
-use super::flows::flow_speeds;
+use crate::chains::flow_speeds;
 use super::*;
 use crate::diagnostic::{Diagnostic, codes};
 
@@ -70,8 +70,7 @@ fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
     let (Some(dt), Some(_)) = (ir.dt, model.solve.dt) else {
         return Vec::new();
     };
-    let reals: Vec<Option<RealAxis>> = ir.layout.axes.iter().map(|a| a.real).collect();
-    flow_speeds(model, &reals)
+    flow_speeds(model)
         .iter()
         .zip(&ir.layout.axes)
         .filter_map(|(speed, a)| {
