@@ -87,7 +87,7 @@ const BINARY_LIBCALLS: [(&str, extern "C" fn(f64, f64) -> f64); 4] = [
 /// otherwise: printing takes as long as a fifth of the compilation and as much memory as the
 /// functions).
 pub(crate) fn compile(ir: &KernelIr, text: bool) -> Result<(abi::Kernels, String), CodegenError> {
-    let mut module = jit_module()?;
+    let mut module = jit_module(large(ir))?;
     let libcalls = declare_libcalls(&mut module)?;
     let max_branches = ir
         .choices
@@ -149,10 +149,36 @@ fn err(x: &dyn std::fmt::Display) -> CodegenError {
     CodegenError(x.to_string())
 }
 
-/// A JIT module for the host, with the math functions the generated code calls.
-fn jit_module() -> Result<JITModule, CodegenError> {
+/// Kernels with more branches than this over all their choices are register-allocated in one
+/// pass. Each compiled function holds every choice, and the backtracking allocator's time
+/// and memory grow faster than the function: on a 41 x 41 model with six chained jumps (567
+/// choices, 2,268 branches) it took 2.0 s and 236 MB of the run's 2.9 s and 236 MB peak,
+/// the single-pass one 1.0 s and under 190 MB, for code that sweeps about 25% slower (the
+/// double integrator of `bench/`, measured side by side). Smaller kernels, whose sweeps
+/// dominate their run, keep the better code.
+const LARGE_KERNEL_BRANCHES: usize = 1000;
+
+/// Whether the IR's kernels are large (see [`LARGE_KERNEL_BRANCHES`]).
+fn large(ir: &KernelIr) -> bool {
+    let branches: usize = ir
+        .choices
+        .iter()
+        .chain(&ir.behavior_steps)
+        .map(|c| c.branches.len())
+        .sum();
+    branches > LARGE_KERNEL_BRANCHES
+}
+
+/// A JIT module for the host, with the math functions the generated code calls (allocating
+/// registers in a single pass when `large`).
+fn jit_module(large: bool) -> Result<JITModule, CodegenError> {
     let mut flags = settings::builder();
     flags.set("opt_level", "speed").map_err(|x| err(&x))?;
+    if large {
+        flags
+            .set("regalloc_algorithm", "single_pass")
+            .map_err(|x| err(&x))?;
+    }
     flags
         .set("use_colocated_libcalls", "false")
         .map_err(|x| err(&x))?;
@@ -663,7 +689,11 @@ impl<'a> Gen<'a> {
             {
                 continue;
             }
-            let off = self.b.ins().iadd_imm_s(new[i], -a.lo);
+            let off = if a.lo == 0 {
+                new[i]
+            } else {
+                self.b.ins().iadd_imm_s(new[i], -a.lo)
+            };
             let in_range = self
                 .b
                 .ins()
@@ -675,8 +705,10 @@ impl<'a> Gen<'a> {
             match constant_step(&updates[i], i) {
                 Some(c) => shift += c * a.stride as i64,
                 None => {
-                    let d = self.b.ins().isub(new[i], vars[i]);
-                    let d = self.b.ins().imul_imm_s(d, a.stride as i64);
+                    let mut d = self.b.ins().isub(new[i], vars[i]);
+                    if a.stride != 1 {
+                        d = self.b.ins().imul_imm_s(d, a.stride as i64);
+                    }
                     idx = self.b.ins().iadd(idx, d);
                 }
             }

@@ -28,13 +28,18 @@ pub struct Chain {
     pub jump: usize,
     /// The mode it lands in (whose jumps the children are).
     pub mode: usize,
-    /// The jumps that can follow it.
+    /// The jumps of that mode whose guards can hold where it lands, in declaration order
+    /// (the others are false there wherever the sequence so far can happen).
+    pub can_follow: Vec<usize>,
+    /// The sequences that continue with one of them (none at [`MAX_JUMP_CHAIN`] jumps).
     pub children: Vec<Chain>,
 }
 
 /// The jump sequences of one mode's flow step.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Chains {
+    /// The jumps whose guards can hold at the end of the flow step, in declaration order.
+    pub can_follow: Vec<usize>,
     /// The first jumps (each the root of its continuations).
     pub roots: Vec<Chain>,
     /// The sequences, the empty one included (the nodes of the tree plus one).
@@ -49,14 +54,17 @@ pub fn chains(model: &Model, mi: usize, dt: f64, cap: u128) -> Chains {
     let start = end_box(model, mi, dt);
     let mut left = cap;
     let mut truncated = false;
-    let roots = grow(model, mi, &start, 0, &mut left, &mut truncated);
+    let (can_follow, roots) = grow(model, mi, &start, 0, &mut left, &mut truncated);
     Chains {
+        can_follow,
         roots,
         count: cap - left + 1,
         truncated,
     }
 }
 
+/// The jumps of mode `mi` that can hold on the box `at`, and the sequences that start with
+/// one of them (none at `depth` [`MAX_JUMP_CHAIN`]).
 fn grow(
     model: &Model,
     mi: usize,
@@ -64,32 +72,35 @@ fn grow(
     depth: usize,
     left: &mut u128,
     truncated: &mut bool,
-) -> Vec<Chain> {
+) -> (Vec<usize>, Vec<Chain>) {
+    let mut can_follow = Vec::new();
     let mut out = Vec::new();
-    if depth >= MAX_JUMP_CHAIN {
-        return out;
-    }
     for (ji, j) in model.modes[mi].jumps.iter().enumerate() {
         let Some(held) = can_hold(j.guard.as_ref(), at) else {
             continue;
         };
+        can_follow.push(ji);
+        if depth >= MAX_JUMP_CHAIN || *truncated {
+            continue;
+        }
         if *left == 0 {
             *truncated = true;
-            return out;
+            continue;
         }
         *left -= 1;
         let landing: Vec<Interval> = interval::reset(&j.resets, &held)
             .into_iter()
             .map(widen)
             .collect();
-        let children = grow(model, j.target, &landing, depth + 1, left, truncated);
+        let (follow, children) = grow(model, j.target, &landing, depth + 1, left, truncated);
         out.push(Chain {
             jump: ji,
             mode: j.target,
+            can_follow: follow,
             children,
         });
     }
-    out
+    (can_follow, out)
 }
 
 /// The box `at` narrowed by `guard`, or `None` where the guard cannot hold on it.

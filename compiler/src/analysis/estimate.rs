@@ -24,7 +24,7 @@
 //!   (`TABLE_BYTES_PER_STATE` + choices x (`TABLE_BYTES_PER_SLOT` + `TABLE_ENDS` x 16)),
 //!   assuming `TABLE_ENDS` ends per distribution on average.
 
-use crate::chains::Chain;
+use crate::chains::{Chain, Chains};
 use crate::diagnostic::{Diagnostic, codes};
 use crate::model::{
     BehaviorBody, ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Use,
@@ -267,7 +267,7 @@ fn mode_size(model: &Model, mi: usize, use_: Use) -> (u128, u128) {
             .fold(1u128, |acc, (c, _)| {
                 acc.saturating_mul(control_levels(&c.domain))
             });
-        let steps = flow_step_nodes(model, mi, &chains.roots, &at);
+        let steps = flow_step_nodes(model, mi, &chains, &at);
         let mut kinds = combos;
         if use_ != Use::Actions {
             for b in &model.behaviors {
@@ -300,7 +300,7 @@ fn mode_size(model: &Model, mi: usize, use_: Use) -> (u128, u128) {
 /// jumps read at the points before them (each copies the point it reads, as lowering builds
 /// it), and at its landing point the other jumps' guards, the interpolation of each branch,
 /// the domain and invariant checks; plus the running cost.
-fn flow_step_nodes(model: &Model, mi: usize, chains: &[Chain], at: &[u128]) -> u128 {
+fn flow_step_nodes(model: &Model, mi: usize, chains: &Chains, at: &[u128]) -> u128 {
     let mode = &model.modes[mi];
     let n = model.states.len();
     let mut rhs: Vec<Option<(u128, Vec<u128>)>> = vec![None; n];
@@ -326,7 +326,7 @@ fn flow_step_nodes(model: &Model, mi: usize, chains: &[Chain], at: &[u128]) -> u
         moved,
         prefix: running,
     };
-    sequence_nodes(model, &landing, chains)
+    sequence_nodes(model, &landing, (&chains.can_follow, &chains.roots))
 }
 
 /// Where a jump sequence has got to: its mode, the nodes of each variable's value there and
@@ -339,15 +339,26 @@ struct Landing {
 }
 
 /// The nodes of the choice of the sequence that ends at `here` plus those of the sequences
-/// that go on through `chains`.
-fn sequence_nodes(model: &Model, here: &Landing, chains: &[Chain]) -> u128 {
+/// that go on through `chains`; the guards of the jumps in `can_follow` are read there.
+fn sequence_nodes(
+    model: &Model,
+    here: &Landing,
+    (can_follow, chains): (&[usize], &[Chain]),
+) -> u128 {
     let n = model.states.len();
     let mode = &model.modes[here.mode];
     let sub = |e: &TExpr| substituted(&shape(e, n), &here.point);
     let holds: Vec<u128> = mode
         .jumps
         .iter()
-        .map(|j| j.guard.as_ref().map_or(1, sub))
+        .enumerate()
+        .map(|(ji, j)| {
+            if can_follow.contains(&ji) {
+                j.guard.as_ref().map_or(1, sub)
+            } else {
+                0
+            }
+        })
         .collect();
     let real_moved = |v: usize| here.moved[v] && matches!(model.states[v].domain, Domain::Real { .. });
     let moved_total = (0..n).filter(|&v| here.moved[v]).fold(0u128, |acc, v| {
@@ -356,7 +367,7 @@ fn sequence_nodes(model: &Model, here: &Landing, chains: &[Chain]) -> u128 {
     let branches = 1u128 << (0..n).filter(|&v| real_moved(v)).count().min(100);
     let mut k = here
         .prefix
-        .saturating_add(holds.iter().fold(0u128, |a, h| a.saturating_add(h + 2)))
+        .saturating_add(holds.iter().filter(|h| **h > 0).fold(0u128, |a, h| a.saturating_add(h + 2)))
         .saturating_add(moved_total.saturating_mul(branches.saturating_mul(3).saturating_add(3)))
         .saturating_add(branches.saturating_mul(n as u128 + 1))
         .saturating_add(mode.invariant.as_ref().map_or(1, sub));
@@ -377,7 +388,7 @@ fn sequence_nodes(model: &Model, here: &Landing, chains: &[Chain]) -> u128 {
                 next.moved[*v] = true;
             }
         }
-        k = k.saturating_add(sequence_nodes(model, &next, &c.children));
+        k = k.saturating_add(sequence_nodes(model, &next, (&c.can_follow, &c.children)));
     }
     k
 }

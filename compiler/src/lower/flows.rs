@@ -124,7 +124,8 @@ pub(super) fn flow_step(
         model,
         first_only: setting.first_jump_only,
     };
-    for path in step.paths(mi, &sequences.roots, end, moved, 0) {
+    let first = (sequences.can_follow.as_slice(), sequences.roots.as_slice());
+    for path in step.paths(mi, first, end, moved, 0) {
         let mut guard = path.guard;
         for (v, a) in reals
             .iter()

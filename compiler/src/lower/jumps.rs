@@ -33,26 +33,33 @@ pub(super) struct Step<'a> {
 }
 
 impl Step<'_> {
-    /// Every sequence of jumps from `point` in mode `mi` among `chains` (those that can
-    /// follow there): none (when no jump guard holds there) or a jump whose guard holds
-    /// followed by the sequences from its landing point.
+    /// Every sequence of jumps from `point` in mode `mi` among `chains`: none (when no jump
+    /// guard holds there) or a jump whose guard holds followed by the sequences from its
+    /// landing point. Only the guards of the jumps in `can_follow` are tested (the others
+    /// are false wherever the sequence so far can happen).
     pub(super) fn paths(
         &self,
         mi: usize,
-        chains: &[Chain],
+        (can_follow, chains): (&[usize], &[Chain]),
         point: Vec<GExpr>,
         moved: Vec<bool>,
         depth: usize,
     ) -> Vec<JumpPath> {
         let at = |e: &TExpr, p: &[GExpr]| grid::at_point(e, p, &[]);
         let mode = &self.model.modes[mi];
-        let holds: Vec<GExpr> = mode
+        let holds: Vec<Option<GExpr>> = mode
             .jumps
             .iter()
-            .map(|j| at(j.guard.as_ref().unwrap_or(&boolean(true)), &point))
+            .enumerate()
+            .map(|(ji, j)| {
+                can_follow
+                    .contains(&ji)
+                    .then(|| at(j.guard.as_ref().unwrap_or(&boolean(true)), &point))
+            })
             .collect();
         let none = holds
             .iter()
+            .flatten()
             .cloned()
             .fold(boolean(true), |acc, h| and(acc, not(h)));
         let mut out = vec![JumpPath {
@@ -69,11 +76,16 @@ impl Step<'_> {
         for chain in chains {
             let j = &mode.jumps[chain.jump];
             // Under `first_only`, a jump happens only where no jump declared before it holds.
+            let holds_here = holds[chain.jump].clone().unwrap_or(boolean(false));
             let first = if self.first_only {
-                let earlier = holds[..chain.jump].iter().cloned().fold(boolean(false), or);
-                and(not(earlier), holds[chain.jump].clone())
+                let earlier = holds[..chain.jump]
+                    .iter()
+                    .flatten()
+                    .cloned()
+                    .fold(boolean(false), or);
+                and(not(earlier), holds_here)
             } else {
-                holds[chain.jump].clone()
+                holds_here
             };
             let mut landing = point.clone();
             let mut landed_moved = moved.clone();
@@ -84,7 +96,8 @@ impl Step<'_> {
                 }
             }
             let cost = j.cost.as_ref().map_or(real(0.0), |c| at(c, &point));
-            let subs = self.paths(j.target, &chain.children, landing, landed_moved, depth + 1);
+            let next = (chain.can_follow.as_slice(), chain.children.as_slice());
+            let subs = self.paths(j.target, next, landing, landed_moved, depth + 1);
             for sub in subs {
                 out.push(JumpPath {
                     suffix: format!(":jump:{}{}", j.name, sub.suffix),
