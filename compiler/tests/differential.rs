@@ -161,59 +161,75 @@ fn flows_jit_equals_interpreter() {
              mode b {{\n  flow {{ x' = v; v' = -0.5 * v }}\n  cost 1 + x^2\n  switch back -> a cost 0.2\n}}\n\
              solve {{ grid x: 9; grid v: 7; control u: 3; scheme {scheme}; dt 0.1 }}\n"
         );
-        let front = front_end(&source, &[], estimate::DEFAULT_BUDGET);
-        let model = front
-            .model
-            .unwrap_or_else(|| panic!("{:?}", front.diagnostics));
-        let ir = lower::lower(&model, Use::Actions).expect("lowers");
-        let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
-        let interp = Interpreter::new(ir);
-        let n = jit.num_states();
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        for s in 0..n {
-            for c in 0..jit.num_choices() as u32 {
-                let x = jit.successors_blocked(s, c, &mut a).expect("compiled");
-                let y = interp
-                    .successors_blocked(s, c, &mut b)
-                    .expect("interpreted");
-                assert_eq!(
-                    x.map(|st| (st.cost.to_bits(), st.discount.to_bits())),
-                    y.map(|st| (st.cost.to_bits(), st.discount.to_bits()))
-                );
-                assert_eq!(a, b, "{scheme}: state {s} choice {c}");
-            }
+        assert_agree(&source, scheme);
+    }
+}
+
+/// A mode with six autonomous jumps that chain after a flow step (`tests/models/chains.hyb`,
+/// on a 7 x 7 grid): compiled and interpreted kernels agree on every sequence's choice.
+#[test]
+fn jump_chains_jit_equals_interpreter() {
+    let source = include_str!("../../tests/models/chains.hyb")
+        .replace("grid x: 11", "grid x: 7")
+        .replace("grid y: 11", "grid y: 7");
+    assert_agree(&source, "chains");
+}
+
+/// Compiled and interpreted kernels of `source` (under `use actions`) agree bit for bit on
+/// the successors of every state and choice and on a Bellman update in each order.
+fn assert_agree(source: &str, what: &str) {
+    let front = front_end(source, &[], estimate::DEFAULT_BUDGET);
+    let model = front
+        .model
+        .unwrap_or_else(|| panic!("{:?}", front.diagnostics));
+    let ir = lower::lower(&model, Use::Actions).expect("lowers");
+    let jit = CompiledKernel::compile(ir.clone()).expect("compiles");
+    let interp = Interpreter::new(ir);
+    let n = jit.num_states();
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for s in 0..n {
+        for c in 0..jit.num_choices() as u32 {
+            let x = jit.successors_blocked(s, c, &mut a).expect("compiled");
+            let y = interp
+                .successors_blocked(s, c, &mut b)
+                .expect("interpreted");
+            assert_eq!(
+                x.map(|st| (st.cost.to_bits(), st.discount.to_bits())),
+                y.map(|st| (st.cost.to_bits(), st.discount.to_bits()))
+            );
+            assert_eq!(a, b, "{what}: state {s} choice {c}");
         }
-        let read: Vec<f64> = (0..n).map(|s| (s as f64 * 0.37).sin() * 5.0).collect();
+    }
+    let read: Vec<f64> = (0..n).map(|s| (s as f64 * 0.37).sin() * 5.0).collect();
+    let (mut va, mut vb) = (read.clone(), read.clone());
+    let (mut pa, mut pb) = (vec![0u32; n], vec![0u32; n]);
+    let ca = jit
+        .update_block(0, &read, &mut va, &mut pa, true, true)
+        .expect("compiled");
+    let cb = interp
+        .update_block(0, &read, &mut vb, &mut pb, true, true)
+        .expect("interpreted");
+    assert_eq!(ca.to_bits(), cb.to_bits());
+    assert_eq!(
+        va.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(pa, pb);
+    for rows_forward in [true, false] {
         let (mut va, mut vb) = (read.clone(), read.clone());
         let (mut pa, mut pb) = (vec![0u32; n], vec![0u32; n]);
         let ca = jit
-            .update_block(0, &read, &mut va, &mut pa, true, true)
+            .update_block_rows(0, &read, &mut va, &mut pa, true, rows_forward)
             .expect("compiled");
         let cb = interp
-            .update_block(0, &read, &mut vb, &mut pb, true, true)
+            .update_block_rows(0, &read, &mut vb, &mut pb, true, rows_forward)
             .expect("interpreted");
         assert_eq!(ca.to_bits(), cb.to_bits());
         assert_eq!(
             va.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-            vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            "{what}: row order {rows_forward}"
         );
         assert_eq!(pa, pb);
-        for rows_forward in [true, false] {
-            let (mut va, mut vb) = (read.clone(), read.clone());
-            let (mut pa, mut pb) = (vec![0u32; n], vec![0u32; n]);
-            let ca = jit
-                .update_block_rows(0, &read, &mut va, &mut pa, true, rows_forward)
-                .expect("compiled");
-            let cb = interp
-                .update_block_rows(0, &read, &mut vb, &mut pb, true, rows_forward)
-                .expect("interpreted");
-            assert_eq!(ca.to_bits(), cb.to_bits());
-            assert_eq!(
-                va.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                vb.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                "{scheme}: row order {rows_forward}"
-            );
-            assert_eq!(pa, pb);
-        }
     }
 }

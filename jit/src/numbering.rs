@@ -76,7 +76,13 @@ impl Numbering {
     pub(crate) fn get(&self, key: &NodeKey) -> Option<Value> {
         self.shared
             .get(key)
-            .or_else(|| if self.in_body { self.local.get(key) } else { None })
+            .or_else(|| {
+                if self.in_body {
+                    self.local.get(key)
+                } else {
+                    None
+                }
+            })
             .copied()
     }
 

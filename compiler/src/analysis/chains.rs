@@ -159,11 +159,10 @@ fn end_box(model: &Model, mi: usize, dt: f64) -> Vec<Interval> {
     let mut at = interval::domain_box(model);
     at.extend(model.controls.iter().map(|c| match &c.domain {
         ControlDomain::Real { lo, hi, .. } => Interval::closed(*lo, *hi),
-        ControlDomain::Set(vs) => vs
-            .iter()
-            .fold(Interval::closed(f64::INFINITY, f64::NEG_INFINITY), |acc, v| {
-                acc.join(Interval::closed(*v, *v))
-            }),
+        ControlDomain::Set(vs) => vs.iter().fold(
+            Interval::closed(f64::INFINITY, f64::NEG_INFINITY),
+            |acc, v| acc.join(Interval::closed(*v, *v)),
+        ),
     }));
     let rhs: Vec<(usize, TExpr)> = model.modes[mi]
         .flow
@@ -182,7 +181,7 @@ fn end_box(model: &Model, mi: usize, dt: f64) -> Vec<Interval> {
     let shift = |b: &[Interval], k: &[Interval], h: f64| -> Vec<Interval> {
         let mut out = b.to_vec();
         for ((v, _), k) in rhs.iter().zip(k) {
-            out[*v] = widen(b[*v].add(k.scale(h)));
+            out[*v] = widen(b[*v].plus(k.scale(h)));
         }
         out
     };

@@ -12,12 +12,15 @@
 //! What is counted (see `docs/language.md`, "Memory estimate"):
 //! - states = modes x the product of the variables' value counts; `BYTES_PER_STATE` each;
 //! - choices, per mode: the actions, plus (with a flow) the control-level combinations times
-//!   the jump sequences, plus per switch the product of its destination counts, plus
+//!   the jump sequences (those whose guards can hold together, [`crate::chains`], the tree
+//!   lowering builds from), plus per switch the product of its destination counts, plus
 //!   (without a flow) the same per urgent jump, plus (under `use behaviors`/`all`) the jump
 //!   sequences of each `hold` behavior's step;
 //! - kernel nodes, per choice = its branches x (variables + 1) + the nodes of its guard, cost
 //!   and end point (flow steps: the integrator's end point, counted exactly from the number of
-//!   variable occurrences, times the interpolated axes and the jump guards that read it);
+//!   variable occurrences, times the interpolated axes; per jump sequence the guards, costs
+//!   and resets of its jumps read at the points before them, each copying the point it
+//!   reads, and the guards that can hold at its landing point);
 //!   `BYTES_PER_NODE` each plus `BYTES_PER_CHOICE` per choice (the IR, its names and the
 //!   compiled code);
 //! - the behaviors' planning table (under `use behaviors`/`all` with behaviors) = states x
@@ -360,14 +363,20 @@ fn sequence_nodes(
             }
         })
         .collect();
-    let real_moved = |v: usize| here.moved[v] && matches!(model.states[v].domain, Domain::Real { .. });
-    let moved_total = (0..n).filter(|&v| here.moved[v]).fold(0u128, |acc, v| {
-        acc.saturating_add(here.point[v])
-    });
+    let real_moved =
+        |v: usize| here.moved[v] && matches!(model.states[v].domain, Domain::Real { .. });
+    let moved_total = (0..n)
+        .filter(|&v| here.moved[v])
+        .fold(0u128, |acc, v| acc.saturating_add(here.point[v]));
     let branches = 1u128 << (0..n).filter(|&v| real_moved(v)).count().min(100);
     let mut k = here
         .prefix
-        .saturating_add(holds.iter().filter(|h| **h > 0).fold(0u128, |a, h| a.saturating_add(h + 2)))
+        .saturating_add(
+            holds
+                .iter()
+                .filter(|h| **h > 0)
+                .fold(0u128, |a, h| a.saturating_add(h + 2)),
+        )
         .saturating_add(moved_total.saturating_mul(branches.saturating_mul(3).saturating_add(3)))
         .saturating_add(branches.saturating_mul(n as u128 + 1))
         .saturating_add(mode.invariant.as_ref().map_or(1, sub));

@@ -100,7 +100,7 @@ impl Interval {
     }
 
     /// The interval of sums.
-    pub fn add(self, o: Interval) -> Interval {
+    pub fn plus(self, o: Interval) -> Interval {
         Interval {
             lo: self.lo + o.lo,
             hi: self.hi + o.hi,
@@ -181,8 +181,8 @@ pub fn eval(e: &TExpr, b: &[Interval]) -> Interval {
         TExprKind::State(i) => b[*i],
         TExprKind::ToReal(a) => eval(a, b),
         TExprKind::Unary(UnOp::Neg, a) => eval(a, b).neg(),
-        TExprKind::Binary(BinOp::Add, x, y) => eval(x, b).add(eval(y, b)),
-        TExprKind::Binary(BinOp::Sub, x, y) => eval(x, b).add(eval(y, b).neg()),
+        TExprKind::Binary(BinOp::Add, x, y) => eval(x, b).plus(eval(y, b)),
+        TExprKind::Binary(BinOp::Sub, x, y) => eval(x, b).plus(eval(y, b).neg()),
         TExprKind::Binary(BinOp::Mul, x, y) => eval(x, b).mul(eval(y, b)),
         TExprKind::Binary(BinOp::Div, x, y) => {
             let d = eval(y, b);

@@ -204,7 +204,9 @@ pub(super) fn law_allowed(domain: &crate::model::ControlDomain, law: &GExpr) -> 
 /// step (bounded over the state box for every control level; see [`crate::chains::time_step`]).
 pub(super) fn flow_dt(model: &Model) -> Result<f64, LowerError> {
     crate::chains::time_step(model).ok_or_else(|| LowerError {
-        message: "cannot bound the speed of the flows to choose a time step: set `dt` in the solve block".into(),
+        message:
+            "cannot bound the speed of the flows to choose a time step: set `dt` in the solve block"
+                .into(),
         span: Span::default(),
     })
 }

@@ -2,8 +2,8 @@
 //! flow step that leaps over a jump set), W0005 (a feedback law that may leave its control's
 //! values).
 
-use crate::chains::flow_speeds;
 use super::*;
+use crate::chains::flow_speeds;
 use crate::diagnostic::{Diagnostic, codes};
 
 /// The warnings about a lowered model: a `dt` that moves less than a cell (at the model's
