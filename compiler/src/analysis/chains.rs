@@ -42,7 +42,9 @@ pub struct Chains {
     pub can_follow: Vec<usize>,
     /// The first jumps (each the root of its continuations).
     pub roots: Vec<Chain>,
-    /// The sequences, the empty one included (the nodes of the tree plus one).
+    /// The sequences, the empty one included (the nodes of the tree plus one); when
+    /// `truncated`, the number of sequences of up to [`MAX_JUMP_CHAIN`] jumps without pruning
+    /// (an upper bound, over the cap as the tree is).
     pub count: u128,
     /// True when building stopped at its cap: `roots` is incomplete.
     pub truncated: bool,
@@ -55,12 +57,34 @@ pub fn chains(model: &Model, mi: usize, dt: f64, cap: u128) -> Chains {
     let mut left = cap;
     let mut truncated = false;
     let (can_follow, roots) = grow(model, mi, &start, 0, &mut left, &mut truncated);
+    let count = if truncated {
+        let mut memo = vec![vec![None; MAX_JUMP_CHAIN]; model.modes.len()];
+        unpruned(model, mi, 0, &mut memo)
+    } else {
+        cap - left + 1
+    };
     Chains {
         can_follow,
         roots,
-        count: cap - left + 1,
+        count,
         truncated,
     }
+}
+
+/// The number of sequences from mode `m` at `depth` if every jump could follow every other.
+fn unpruned(model: &Model, m: usize, depth: usize, memo: &mut [Vec<Option<u128>>]) -> u128 {
+    if depth >= MAX_JUMP_CHAIN {
+        return 1;
+    }
+    if let Some(v) = memo[m][depth] {
+        return v;
+    }
+    let mut n = 1u128;
+    for j in &model.modes[m].jumps {
+        n = n.saturating_add(unpruned(model, j.target, depth + 1, memo));
+    }
+    memo[m][depth] = Some(n);
+    n
 }
 
 /// The jumps of mode `mi` that can hold on the box `at`, and the sequences that start with
@@ -155,7 +179,8 @@ fn widen(x: Interval) -> Interval {
 /// (the end is the start plus `dt` times a convex combination of the stages' slopes).
 fn end_box(model: &Model, mi: usize, dt: f64) -> Vec<Interval> {
     let n = model.states.len();
-    // Controls are read as extra variables `n + j`, bounded by their values.
+    // Controls are read as extra variables `n + j`, bounded by their values. Both boxes are
+    // widened: a grid point `lo + step * i` or a level may round past its interval's end.
     let mut at = interval::domain_box(model);
     at.extend(model.controls.iter().map(|c| match &c.domain {
         ControlDomain::Real { lo, hi, .. } => Interval::closed(*lo, *hi),
@@ -164,6 +189,7 @@ fn end_box(model: &Model, mi: usize, dt: f64) -> Vec<Interval> {
             |acc, v| acc.join(Interval::closed(*v, *v)),
         ),
     }));
+    let at: Vec<Interval> = at.into_iter().map(widen).collect();
     let rhs: Vec<(usize, TExpr)> = model.modes[mi]
         .flow
         .iter()
