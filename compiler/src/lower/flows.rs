@@ -109,23 +109,7 @@ pub(super) fn flow_step(
         or(acc, exprs::not_finite(&end[v]))
     });
     let mut out = Vec::new();
-    let sequences = crate::chains::chains(model, mi, dt, crate::estimate::MAX_CHOICES_PER_MODE);
-    if sequences.truncated {
-        return Err(LowerError {
-            message: format!(
-                "mode `{}` has more than {} sequences of jumps after a flow step",
-                mode.name,
-                crate::estimate::MAX_CHOICES_PER_MODE
-            ),
-            span: mode.span,
-        });
-    }
-    let step = jumps::Step {
-        model,
-        first_only: setting.first_jump_only,
-    };
-    let first = (sequences.can_follow.as_slice(), sequences.roots.as_slice());
-    for path in step.paths(mi, first, end, moved, 0) {
+    for path in jumps::sequences(model, mi, dt, setting.first_jump_only, end, moved)? {
         let mut guard = path.guard;
         for (v, a) in reals
             .iter()

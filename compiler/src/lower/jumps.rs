@@ -25,11 +25,39 @@ pub(super) struct JumpPath {
     pub(super) cost: GExpr,
 }
 
+/// The jump sequences that can follow a flow step of length `dt` in mode `mi` ending at
+/// `end` (the variables `moved` off the grid), those of [`crate::chains::chains`]; an error
+/// where there are more than a mode may have (the size estimate refuses such a model first).
+pub(super) fn sequences(
+    model: &Model,
+    mi: usize,
+    dt: f64,
+    first_only: bool,
+    end: Vec<GExpr>,
+    moved: Vec<bool>,
+) -> Result<Vec<JumpPath>, LowerError> {
+    let limit = crate::estimate::MAX_CHOICES_PER_MODE;
+    let tree = crate::chains::chains(model, mi, dt, limit);
+    if tree.truncated {
+        let mode = &model.modes[mi];
+        return Err(LowerError {
+            message: format!(
+                "mode `{}` has more than {limit} sequences of jumps after a flow step",
+                mode.name
+            ),
+            span: mode.span,
+        });
+    }
+    let step = Step { model, first_only };
+    let first = (tree.can_follow.as_slice(), tree.roots.as_slice());
+    Ok(step.paths(mi, first, end, moved, 0))
+}
+
 /// The jump sequences of one flow step.
-pub(super) struct Step<'a> {
-    pub(super) model: &'a Model,
+struct Step<'a> {
+    model: &'a Model,
     /// Where several jumps hold at once, only the first declared happens (a behavior's law).
-    pub(super) first_only: bool,
+    first_only: bool,
 }
 
 impl Step<'_> {
@@ -37,7 +65,7 @@ impl Step<'_> {
     /// guard holds there) or a jump whose guard holds followed by the sequences from its
     /// landing point. Only the guards of the jumps in `can_follow` are tested (the others
     /// are false wherever the sequence so far can happen).
-    pub(super) fn paths(
+    fn paths(
         &self,
         mi: usize,
         (can_follow, chains): (&[usize], &[Chain]),
