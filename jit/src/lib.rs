@@ -16,6 +16,7 @@
 
 mod abi;
 mod codegen;
+mod numbering;
 
 pub use codegen::CodegenError;
 use hybridc_ir::interp::Interpreter;
@@ -34,14 +35,24 @@ pub struct CompiledKernel {
 }
 
 impl CompiledKernel {
-    /// Compiles the IR (and, when it has interpolated choices, its stay-probability model).
+    /// Compiles the IR (without keeping the CLIF text: [`CompiledKernel::clif`] is empty), and,
+    /// when it has interpolated choices, its stay-probability model.
     pub fn compile(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
+        Self::build(ir, false)
+    }
+
+    /// Compiles the IR and keeps the CLIF text of its functions ([`CompiledKernel::clif`]).
+    pub fn compile_with_clif(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
+        Self::build(ir, true)
+    }
+
+    fn build(ir: KernelIr, text: bool) -> Result<CompiledKernel, CodegenError> {
         let stay = if ir.choices.iter().any(|c| c.renormalized) {
             Some(Box::new(CompiledKernel::compile(ir.stay_probability())?))
         } else {
             None
         };
-        let (kernels, clif) = codegen::compile(&ir)?;
+        let (kernels, clif) = codegen::compile(&ir, text)?;
         Ok(CompiledKernel {
             kernels,
             interp: Interpreter::new(ir),
@@ -133,7 +144,8 @@ impl CompiledKernel {
         }
     }
 
-    /// The CLIF text of the compiled functions, after cranelift's verifier accepted them.
+    /// The CLIF text of the compiled functions, after cranelift's verifier accepted them
+    /// (empty unless compiled by [`CompiledKernel::compile_with_clif`]).
     pub fn clif(&self) -> &str {
         &self.clif
     }

@@ -2,8 +2,8 @@
 //! flow step that leaps over a jump set), W0005 (a feedback law that may leave its control's
 //! values).
 
-use super::flows::flow_speeds;
 use super::*;
+use crate::chains::flow_speeds;
 use crate::diagnostic::{Diagnostic, codes};
 
 /// The warnings about a lowered model: a `dt` that moves less than a cell (at the model's
@@ -70,8 +70,7 @@ fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
     let (Some(dt), Some(_)) = (ir.dt, model.solve.dt) else {
         return Vec::new();
     };
-    let reals: Vec<Option<RealAxis>> = ir.layout.axes.iter().map(|a| a.real).collect();
-    flow_speeds(model, &reals)
+    flow_speeds(model)
         .iter()
         .zip(&ir.layout.axes)
         .filter_map(|(speed, a)| {
