@@ -58,7 +58,9 @@ struct Sim<'a> {
 }
 
 impl Sim<'_> {
-    /// The interpolated solved value at a point (`None` outside the grid or the domain).
+    /// The interpolated solved value at a point, over its feasible corners renormalized as
+    /// the kernels read an interpolated step (`None` outside the grid or where no corner with
+    /// a positive weight is feasible).
     fn value(&self, mode: usize, x: &[f64]) -> Option<f64> {
         let l = &self.ir.layout;
         let mut corners: Vec<(u64, f64)> = vec![(mode as u64 * l.per_mode, 1.0)];
@@ -97,18 +99,14 @@ impl Sim<'_> {
             }
             corners = next;
         }
-        let mut v = 0.0;
-        for (s, p) in corners {
-            if p == 0.0 {
-                continue;
-            }
-            let val = self.values[s as usize];
-            if !val.is_finite() {
-                return None;
-            }
-            v += p * val;
-        }
-        Some(v)
+        // As the kernels read an interpolated step: the feasible corners, renormalized.
+        let v = hybridc_runtime::renormalized_mean(
+            corners
+                .into_iter()
+                .map(|(s, p)| (p, self.values[s as usize])),
+            f64::INFINITY,
+        );
+        v.is_finite().then_some(v)
     }
 
     /// The terminal term of the first target whose guard holds at `x`, if any. As for start
