@@ -68,7 +68,6 @@ pub(crate) fn constrained_set(
     };
     let opts = SolveOptions {
         tolerance: STAY_TOLERANCE,
-        progress: None,
         ..options.clone()
     };
     let ctx = Ctx {
@@ -95,7 +94,7 @@ pub(crate) fn constrained_set(
         &mut policy,
         &mut read,
         Clamp::NoDecrease,
-        Phase::ValueIteration,
+        Phase::FeasibleSet,
         STAY_TOLERANCE,
     )?;
     Ok(Some(

@@ -115,6 +115,9 @@ pub enum Phase {
     PolicyImprovement,
     /// Interval-iteration sweeps (`residual` is the relative gap between the bounds).
     IntervalIteration,
+    /// Sweeps of the stay-probability model that decide the state-constrained feasible set
+    /// of a model with interpolated choices (`crate::feasible`), before the solve proper.
+    FeasibleSet,
 }
 
 /// One progress report: sent after every sweep or improvement step.
