@@ -10,7 +10,10 @@
 //! state; a branch that would leave a variable's range or land in a state that does not exist
 //! is blocked (stays put), encoded by splitting each choice into one command per pattern of
 //! blocked branches; a target state's only transition goes to the sink `hyb_done` and earns
-//! the terminal term, so the value of the first property equals hybridc's value function.
+//! the terminal term, so the value of the first property equals hybridc's value function
+//! wherever an interpolated step's corners are all feasible (the export writes the weights
+//! as they are; hybridc's solve renormalizes them over the feasible corners, see
+//! `docs/language.md`, "State constraints").
 
 use crate::ast::{BinOp, Sense, UnOp};
 use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
