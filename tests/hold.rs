@@ -271,3 +271,50 @@ fn learning_over_hold_behaviors_reaches_the_planned_values() {
     let rms = common::final_rms_error(&curve);
     assert!(rms < 1e-9, "final rms error {rms}");
 }
+
+/// A ring whose `hold` behavior ends on interpolation corners whose weights sum to
+/// 1.0000000000000002: without a discount every macro step's discount is 1 (to rounding, and
+/// never above), and the
+/// planning model used to be refused with "the discount 1.0000000000000002 is outside [0, 1]"
+/// at (mode=a, th=-pi, v=0.5).
+const RING: &str = "system ring
+const PI = 3.141592653589793
+state th: real in [-PI, PI]
+state v: real in [0, 2]
+control u in {-1, 0, 1}
+mode a {
+  flow { th' = v; v' = u }
+  cost 1
+  jump stop when v >= 2 -> b { v := v - 3; th := th + PI }
+  switch turn -> a { th := any in [th - 1, th + 1] } cost 0.5
+}
+mode b {
+  flow { th' = -1 }
+  cost 1
+}
+target abs(th) <= 0.2
+behavior spin = hold u = 1 until jumped || time >= 1
+solve { grid th: 12; grid v: 5; dt 0.3 }
+";
+
+#[test]
+fn an_undiscounted_macro_step_has_discount_one_despite_rounded_weights() {
+    let ir = lowered(RING, Use::All);
+    let jit = compiled(&ir);
+    let interp = Interpreter::new(ir.clone());
+    for sim in [&jit as &dyn behavior::Stepper, &interp] {
+        for s in 0..sim.num_states() {
+            if let Some(m) = behavior::macro_step(sim, &ir, 0, s, 10_000).expect("runs") {
+                let at = ir.layout.state_name(s as u64);
+                assert!(m.discount <= 1.0, "{} at {at}", m.discount);
+                assert!(1.0 - m.discount < 1e-12, "{} at {at}", m.discount);
+            }
+        }
+        behavior::planning_model(sim, &ir, 10_000).expect("a valid planning model");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("ring.hyb");
+    std::fs::write(&file, RING).unwrap();
+    let o = common::hybridc(&["run", file.to_str().unwrap()]);
+    assert_success(&o, "run ring.hyb");
+}

@@ -1,12 +1,12 @@
 //! `hybridc simulate`: the computed policy rolled through the true continuous dynamics.
 
-use crate::cli::{self, ModelArgs, bounds};
+use crate::cli::{self, ModelArgs, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{Out, outln};
-use crate::results::fmt_value;
+use crate::results::{self, fmt_value};
 use hybridc_compiler::dynamics::eval_at;
+use hybridc_compiler::model;
 use hybridc_compiler::model::Value;
-use hybridc_compiler::model::{self, Use};
 use hybridc_compiler::simulate::{Trajectory, simulate as roll};
 use hybridc_runtime::{self as runtime, SolveOptions};
 use std::io::Write;
@@ -28,6 +28,10 @@ pub struct SimulateArgs {
     /// Fine integration steps per decision, 1 to 10000.
     #[arg(long, default_value_t = 20, value_parser = bounds::fine, allow_negative_numbers = true)]
     fine: u32,
+    /// What the planner may choose from (default: the model's `use` setting); with
+    /// behaviors, a chosen behavior runs its law until its condition holds.
+    #[arg(long = "use", value_enum)]
+    use_: Option<UseArg>,
     /// Write trajectory.csv here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -39,14 +43,20 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let model = &checked.model;
     let (mode, x) = start_point(model, &opts.from)?;
     inside(model, mode, &x)?;
-    let ir = session.lower(model, Use::Actions)?;
+    let use_ = UseArg::or_model(opts.use_, model);
+    let ir = session.lower(model, use_)?;
     let kernel = session.compile(ir.clone())?;
+    let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
+    let planner: &dyn runtime::Model = match &planning {
+        Some(m) => m,
+        None => &kernel,
+    };
     let options = SolveOptions {
         tolerance: model.solve.tolerance,
         max_iterations: model.solve.max_iterations,
         ..SolveOptions::default()
     };
-    let solution = runtime::solve(&kernel, &options).map_err(|e| Failure::Model(e.to_string()))?;
+    let solution = runtime::solve(planner, &options).map_err(|e| Failure::Model(e.to_string()))?;
     let traj = roll(
         model,
         &ir,

@@ -23,6 +23,8 @@
 //! - with the compiled kernel both the steps (its successor function) and the termination
 //!   conditions (its `until` function) are compiled code; the interpreter gives the same
 //!   answers (tested);
+//! - the discount of a macro step is at most 1 (the summed mass of its ends, which rounding
+//!   of the interpolation weights can push a few ulps above 1, is clamped there);
 //! - a behavior still running after `max_steps` steps (with more mass than that) is a run-time
 //!   error naming the behavior and the state it started from.
 
@@ -113,7 +115,10 @@ pub fn macro_step(
             let ends = ends.into_iter().map(|(s, d)| (s, d / total)).collect();
             return Ok(Some(MacroStep {
                 cost,
-                discount: total,
+                // Each step's probabilities sum to 1 only up to rounding (interpolation
+                // weights such as 0.1 + 0.9), so the summed mass of the ends can exceed 1 by
+                // a few ulps where no step discounts; `E[beta^steps]` is at most 1.
+                discount: total.min(1.0),
                 ends,
                 steps,
             }));

@@ -15,6 +15,8 @@
 //! through [`dynamics::bounded`]); a periodic axis interpolates between its last point and
 //! point 0.
 
+mod laws;
+
 use crate::ast::Sense;
 use crate::dynamics::{self, control_levels, first_jump, inside, num, reset, truth};
 use crate::model::{Discount, Model, Update};
@@ -58,7 +60,9 @@ struct Sim<'a> {
 }
 
 impl Sim<'_> {
-    /// The interpolated solved value at a point (`None` outside the grid or the domain).
+    /// The interpolated solved value at a point, over its feasible corners renormalized as
+    /// the kernels read an interpolated step (`None` outside the grid or where no corner with
+    /// a positive weight is feasible).
     fn value(&self, mode: usize, x: &[f64]) -> Option<f64> {
         let l = &self.ir.layout;
         let mut corners: Vec<(u64, f64)> = vec![(mode as u64 * l.per_mode, 1.0)];
@@ -97,18 +101,14 @@ impl Sim<'_> {
             }
             corners = next;
         }
-        let mut v = 0.0;
-        for (s, p) in corners {
-            if p == 0.0 {
-                continue;
-            }
-            let val = self.values[s as usize];
-            if !val.is_finite() {
-                return None;
-            }
-            v += p * val;
-        }
-        Some(v)
+        // As the kernels read an interpolated step: the feasible corners, renormalized.
+        let v = hybridc_runtime::renormalized_mean(
+            corners
+                .into_iter()
+                .map(|(s, p)| (p, self.values[s as usize])),
+            f64::INFINITY,
+        );
+        v.is_finite().then_some(v)
     }
 
     /// The terminal term of the first target whose guard holds at `x`, if any. As for start
@@ -158,6 +158,25 @@ struct Run<'a> {
     rows: Vec<Row>,
     /// The interpolated value function at the start.
     value_at_start: f64,
+    /// The `hold` behaviors the planner chose among.
+    laws: Vec<laws::Law<'a>>,
+    /// Most steps of one behavior (the solve setting `max_steps`).
+    max_steps: u64,
+    /// Jumps taken so far (a behavior's step has `jumped` when it grew).
+    jumps: u64,
+    /// Under a behavior's law: a jump is the first declared whose guard holds, as in
+    /// planning (a fixed law makes no choice).
+    first_jump_only: bool,
+}
+
+/// What a decision chose.
+enum Decision {
+    /// The best control level became the controls, for one decision interval.
+    Flow,
+    /// A behavior, by its index among [`Run::laws`], runs until it ends.
+    Behavior(usize),
+    /// Nothing is left to do.
+    Stuck,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -174,18 +193,30 @@ pub fn simulate(
     fine: u32,
 ) -> Result<Trajectory, String> {
     let mut run = Run::start(model, ir, values, mode, x, dt)?;
-    for _ in 0..decisions {
+    let mut left = decisions;
+    while left > 0 {
         if let Some(term) = run.sim.is_target(&run.x)? {
             run.total += run.disc(run.t) * term;
             run.push("target".into());
             return Ok(run.finish());
         }
-        if !run.decide()? {
-            run.push("stuck".into());
-            return Ok(run.finish());
+        match run.decide()? {
+            Decision::Flow => {
+                run.integrate(fine)?;
+                run.push("step".into());
+                left -= 1;
+            }
+            Decision::Behavior(b) if run.hold(b, fine, &mut left)? > 0 => {}
+            Decision::Behavior(_) | Decision::Stuck => {
+                run.push("stuck".into());
+                return Ok(run.finish());
+            }
         }
-        run.integrate(fine)?;
-        run.push("step".into());
+    }
+    if let Some(term) = run.sim.is_target(&run.x)? {
+        run.total += run.disc(run.t) * term;
+        run.push("target".into());
+        return Ok(run.finish());
     }
     run.push("end".into());
     Ok(run.finish())
@@ -235,6 +266,10 @@ impl<'a> Run<'a> {
             cost: 0.0,
         }];
         Ok(Run {
+            laws: laws::hold_laws(model, ir),
+            max_steps: model.solve.max_steps,
+            jumps: 0,
+            first_jump_only: false,
             sim,
             dt,
             dt_plan,
@@ -277,21 +312,14 @@ impl<'a> Run<'a> {
     }
 
     /// A decision: instant switches first, each taken (at most 8 in a row) when it beats
-    /// every flow level, then the best flow level becomes the controls. False when nothing
-    /// is left to do (no flow level and no better switch: stuck).
-    fn decide(&mut self) -> Result<bool, String> {
+    /// every flow level and behavior, then the best of those. `Stuck` when nothing is left to
+    /// do (no flow level, behavior or better switch).
+    fn decide(&mut self) -> Result<Decision, String> {
         let mut switched = 0;
         loop {
-            let flow_best = best_flow(
-                &self.sim,
-                self.m,
-                &self.x,
-                &self.levels,
-                self.dt_plan,
-                self.lambda,
-            )?;
+            let stay = self.best_stay()?;
             let sign = self.sim.sign;
-            match (self.best_switch()?, &flow_best) {
+            match (self.best_switch()?, stay) {
                 (Some(sw), fb)
                     if fb.as_ref().is_none_or(|(fq, _)| sign * sw.q < sign * fq)
                         && switched < 8 =>
@@ -302,13 +330,77 @@ impl<'a> Run<'a> {
                     switched += 1;
                     self.push(format!("switch:{}", sw.name));
                 }
-                (_, Some((_, level))) => {
-                    self.u = level.clone();
-                    return Ok(true);
-                }
-                (_, None) => return Ok(false),
+                (_, Some((_, d))) => return Ok(d),
+                (_, None) => return Ok(Decision::Stuck),
             }
         }
+    }
+
+    /// The best choice that stays in the mode: a flow level (its controls then in force) or
+    /// a behavior, by its Q-value; ties go to the flow level.
+    fn best_stay(&mut self) -> Result<Option<(f64, Decision)>, String> {
+        let (m, dt, lambda) = (self.m, self.dt_plan, self.lambda);
+        let flow = best_flow(&self.sim, m, &self.x, &self.levels, dt, lambda)?;
+        let mut best = flow.map(|(q, level)| (q, None, level));
+        for (i, law) in self.laws.iter().enumerate() {
+            let Some(q) = law.q(&self.sim, m, &self.x, &self.u, dt, lambda, self.max_steps)? else {
+                continue;
+            };
+            if best
+                .as_ref()
+                .is_none_or(|(b, _, _)| self.sim.sign * q < self.sim.sign * b)
+            {
+                best = Some((q, Some(i), Vec::new()));
+            }
+        }
+        Ok(best.map(|(q, behavior, level)| match behavior {
+            Some(i) => (q, Decision::Behavior(i)),
+            None => {
+                self.u = level;
+                (q, Decision::Flow)
+            }
+        }))
+    }
+
+    /// Runs behavior `b` from the current point: each step sets its control by the law at
+    /// the step's start and holds it over one decision interval of the true dynamics (jumps
+    /// the first declared, as in planning), a row `behavior:NAME` after each, until its
+    /// condition holds, it has no step, a target is reached, `max_steps` steps are taken or
+    /// `left` decisions are spent. Returns the steps taken.
+    fn hold(&mut self, b: usize, fine: u32, left: &mut u64) -> Result<u64, String> {
+        let mut steps = 0;
+        while *left > 0 && steps < self.max_steps {
+            let law = &self.laws[b];
+            let Some(u) = law.controls(self.sim.model, self.m, &self.x, &self.u)? else {
+                break;
+            };
+            if plan_step(&self.sim, self.m, &self.x, &u, self.dt_plan)?.is_none() {
+                break;
+            }
+            self.u = u;
+            let jumps = self.jumps;
+            self.first_jump_only = true;
+            let done = self.integrate(fine);
+            self.first_jump_only = false;
+            done?;
+            steps += 1;
+            *left -= 1;
+            let name = self.laws[b].name;
+            self.push(format!("behavior:{name}"));
+            if self.sim.is_target(&self.x)?.is_some() {
+                break;
+            }
+            let terms = laws::Terms {
+                jumped: self.jumps > jumps,
+                steps,
+                time: steps as f64 * self.dt,
+                mode: self.m,
+            };
+            if self.laws[b].ends(self.sim.model, &self.x, &terms)? {
+                break;
+            }
+        }
+        Ok(steps)
     }
 
     /// The best allowed switch at the current point, by its cost plus the interpolated value
@@ -316,6 +408,9 @@ impl<'a> Run<'a> {
     fn best_switch(&self) -> Result<Option<SwitchPick>, String> {
         let (model, sim, x) = (self.sim.model, &self.sim, &self.x);
         let mut best: Option<SwitchPick> = None;
+        if !sim.ir.primitives {
+            return Ok(None);
+        }
         for sw in &model.modes[self.m].switches {
             if let Some(g) = &sw.guard
                 && !truth(model, g, x, &[])?
@@ -371,8 +466,12 @@ impl<'a> Run<'a> {
         self.total += 0.5 * tau * (self.disc(self.t) * g0 + self.disc(self.t + tau) * g1);
         self.t += tau;
         self.x = next;
-        if jump.is_some() {
-            let j = self.best_jump()?;
+        if let Some(first) = jump {
+            let j = if self.first_jump_only {
+                first
+            } else {
+                self.best_jump()?
+            };
             self.take_jump(j)?;
         }
         Ok(())
@@ -431,6 +530,7 @@ impl<'a> Run<'a> {
         self.total += self.disc(self.t) * c;
         self.x = reset(model, &jmp.resets, &self.x)?;
         self.m = jmp.target;
+        self.jumps += 1;
         self.push(format!("jump:{}", jmp.name));
         Ok(())
     }
@@ -482,6 +582,59 @@ fn switch_landings(
         .collect())
 }
 
+/// Where one planning step from `(m, x)` under the controls `u` ends: the flow step (the
+/// solver's integrator and `dt`) and then the jumps whose guards hold at its end, the first
+/// declared (at most 4 in a row), with the running cost at the start and the jumps' costs.
+struct PlanStep {
+    mode: usize,
+    point: Vec<f64>,
+    running: f64,
+    jump_cost: f64,
+    jumped: bool,
+}
+
+/// The planning step from `(m, x)` under `u`, `None` where it ends outside the state box or
+/// the destination's invariant.
+fn plan_step(
+    sim: &Sim<'_>,
+    m: usize,
+    x: &[f64],
+    u: &[f64],
+    dt: f64,
+) -> Result<Option<PlanStep>, String> {
+    let model = sim.model;
+    let end = dynamics::step(model, model.solve.scheme, m, x, u, dt)?;
+    let running = model.modes[m]
+        .running
+        .as_ref()
+        .map_or(Ok(0.0), |r| num(model, r, x, u))?;
+    let (mut to, mut point, mut jump_cost) = (m, end, 0.0);
+    let mut jumped = false;
+    for _ in 0..4 {
+        let Some(j) = first_jump(model, to, &point)? else {
+            break;
+        };
+        let jmp = &model.modes[to].jumps[j];
+        jump_cost += jmp
+            .cost
+            .as_ref()
+            .map_or(Ok(0.0), |c| num(model, c, &point, &[]))?;
+        point = reset(model, &jmp.resets, &point)?;
+        to = jmp.target;
+        jumped = true;
+    }
+    if !inside(model, to, &point)? {
+        return Ok(None);
+    }
+    Ok(Some(PlanStep {
+        mode: to,
+        point,
+        running,
+        jump_cost,
+        jumped,
+    }))
+}
+
 /// The best control level at a point: its Q-value by one planning step and interpolation.
 fn best_flow(
     sim: &Sim<'_>,
@@ -491,38 +644,18 @@ fn best_flow(
     dt: f64,
     lambda: f64,
 ) -> Result<Option<(f64, Vec<f64>)>, String> {
-    let model = sim.model;
-    let mode = &model.modes[m];
-    if mode.flow.is_empty() {
+    if sim.model.modes[m].flow.is_empty() || !sim.ir.primitives {
         return Ok(None);
     }
     let mut best: Option<(f64, Vec<f64>)> = None;
     for u in levels {
-        let end = dynamics::step(model, model.solve.scheme, m, x, u, dt)?;
-        let running = mode
-            .running
-            .as_ref()
-            .map_or(Ok(0.0), |r| num(model, r, x, u))?;
-        let (mut to, mut point, mut jump_cost) = (m, end, 0.0);
-        for _ in 0..4 {
-            let Some(j) = first_jump(model, to, &point)? else {
-                break;
-            };
-            let jmp = &model.modes[to].jumps[j];
-            jump_cost += jmp
-                .cost
-                .as_ref()
-                .map_or(Ok(0.0), |c| num(model, c, &point, &[]))?;
-            point = reset(model, &jmp.resets, &point)?;
-            to = jmp.target;
-        }
-        if !inside(model, to, &point)? {
-            continue;
-        }
-        let Some(v) = sim.value(to, &point) else {
+        let Some(step) = plan_step(sim, m, x, u, dt)? else {
             continue;
         };
-        let q = dt * running + jump_cost + (-lambda * dt).exp() * v;
+        let Some(v) = sim.value(step.mode, &step.point) else {
+            continue;
+        };
+        let q = dt * step.running + step.jump_cost + (-lambda * dt).exp() * v;
         if best.as_ref().is_none_or(|b| sim.sign * q < sim.sign * b.0) {
             best = Some((q, u.clone()));
         }
