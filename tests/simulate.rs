@@ -115,6 +115,14 @@ fn value_and_total(source: &str, starts: &[(&str, &[f64])]) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// A start: mode, point, and the measured (value at the start, simulated total).
+type Start = (&'static str, &'static [f64], (f64, f64));
+/// A start of a reference problem (a point of one or two variables, as its closed form
+/// takes it).
+type Start2 = (&'static str, [f64; 2], (f64, f64));
+/// Text replacements in a model file (`from`, `to`).
+type Edits = &'static [(&'static str, &'static str)];
+
 /// One start's agreement: the value and the simulated total within 10% of each other, and
 /// each as measured (to 1e-6 relative: the numbers in the tables below).
 fn assert_agrees(what: &str, got: (f64, f64), measured: (f64, f64)) {
@@ -150,7 +158,7 @@ fn source(path: &str, edits: &[(&str, &str)]) -> String {
 fn simulated_totals_agree_with_the_value_function_on_the_examples() {
     // Measured: model, start, value, simulated total, ratio. `peg_in_hole` and `slip_grid`
     // have no flow (nothing to simulate in continuous time).
-    let cases: [(&str, [(&str, &[f64], (f64, f64)); 3]); 4] = [
+    let cases: [(&str, [Start; 3]); 4] = [
         (
             "examples/bouncing_ball.hyb",
             [
@@ -223,9 +231,8 @@ fn simulated_totals_agree_with_the_value_function_on_the_reference_problems_with
     // comments. Where the model has no control (hysteresis, ball) the simulation is the true
     // motion and its total equals T to 2e-6 (asserted to 1e-5); elsewhere it follows the
     // computed policy, so its total is at least T and (measured) within 7% of it.
-    let ball161 = [("grid h: 41; grid v: 41", "grid h: 161; grid v: 161")];
-    type Start = (&'static str, [f64; 2], (f64, f64));
-    let cases: [(&str, &[(&str, &str)], [Start; 3]); 5] = [
+    let ball161: Edits = &[("grid h: 41; grid v: 41", "grid h: 161; grid v: 161")];
+    let cases: [(&str, Edits, [Start2; 3]); 5] = [
         // T = 1.070958, 1.277807, 1.194131: ratio 0.985, 0.972, 0.984.
         (
             "hysteresis",
@@ -243,7 +250,7 @@ fn simulated_totals_agree_with_the_value_function_on_the_reference_problems_with
         // simulation.
         (
             "ball",
-            &ball161,
+            ball161,
             [
                 ("main", [1.0, 0.0], (0.6563081476417177, 0.6115292943099643)),
                 ("main", [2.0, -1.0], (1.477490813711905, 1.42164317983891)),
