@@ -1,8 +1,10 @@
 //! Simulation of the computed policy through the true continuous dynamics.
 //!
-//! Input: the checked model, the kernel IR (layout, time step) and the solved values on the
-//! grid. Output: a [`Trajectory`]: one row per event (start, decision, jump, switch, target,
-//! end) with time, mode, state, controls and the discounted cost so far.
+//! Input: the checked model, the kernel IR (layout, time step, whether it plans with the
+//! primitive choices and with behaviors) and the solved values on the grid (with behaviors,
+//! the planning model's). Output: a [`Trajectory`]: one row per event (start, decision step,
+//! behavior step, jump, switch, target, stuck, end) with time, mode, state, controls and the
+//! discounted cost so far.
 //! Invariants and method: at each decision (every `dt` of the discretization) the choice is
 //! the Bellman minimization at the current off-grid point — every control level's flow step
 //! (the solver's integrator and `dt`, followed by the jumps whose guards hold at its end) and
@@ -10,6 +12,11 @@
 //! values; the chosen control is then applied to the continuous dynamics with fine RK4 steps,
 //! and a jump guard that becomes true inside a fine step is located by bisection before its
 //! reset is applied (the flows, integrators and jump location are [`crate::dynamics`]'s).
+//! Where the plan has `hold` behaviors, each that may start competes at a decision by its
+//! roll-out value (`simulate/laws.rs`); a chosen one runs its law (the control set at each step's start
+//! and held over the step, jumps the first declared) through the same fine steps until its
+//! condition holds, then the simulation chooses again. Under `use behaviors` no control
+//! level or switch is offered.
 //! Costs are integrated by the trapezoid rule and discounted continuously. The state is
 //! kept on `clamp` and `periodic` axes as the kernels keep it (every step's end and reset
 //! through [`dynamics::bounded`]); a periodic axis interpolates between its last point and
@@ -171,8 +178,8 @@ struct Run<'a> {
 
 /// What a decision chose.
 enum Decision {
-    /// The best control level became the controls, for one decision interval.
-    Flow,
+    /// The best control level, to be the controls for one decision interval.
+    Flow(Vec<f64>),
     /// A behavior, by its index among [`Run::laws`], runs until it ends.
     Behavior(usize),
     /// Nothing is left to do.
@@ -201,7 +208,8 @@ pub fn simulate(
             return Ok(run.finish());
         }
         match run.decide()? {
-            Decision::Flow => {
+            Decision::Flow(level) => {
+                run.u = level;
                 run.integrate(fine)?;
                 run.push("step".into());
                 left -= 1;
@@ -336,9 +344,9 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// The best choice that stays in the mode: a flow level (its controls then in force) or
-    /// a behavior, by its Q-value; ties go to the flow level.
-    fn best_stay(&mut self) -> Result<Option<(f64, Decision)>, String> {
+    /// The best choice that stays in the mode: a flow level or a behavior, by its Q-value;
+    /// ties go to the flow level.
+    fn best_stay(&self) -> Result<Option<(f64, Decision)>, String> {
         let (m, dt, lambda) = (self.m, self.dt_plan, self.lambda);
         let flow = best_flow(&self.sim, m, &self.x, &self.levels, dt, lambda)?;
         let mut best = flow.map(|(q, level)| (q, None, level));
@@ -355,10 +363,7 @@ impl<'a> Run<'a> {
         }
         Ok(best.map(|(q, behavior, level)| match behavior {
             Some(i) => (q, Decision::Behavior(i)),
-            None => {
-                self.u = level;
-                (q, Decision::Flow)
-            }
+            None => (q, Decision::Flow(level)),
         }))
     }
 

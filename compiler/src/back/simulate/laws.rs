@@ -132,15 +132,12 @@ impl Law<'_> {
         let (mut m, mut x) = (m, x.to_vec());
         let (mut q, mut disc) = (0.0, 1.0);
         for k in 1..=max_steps {
-            let Some(uk) = self.controls(model, m, &x, u)? else {
-                // No step here: the behavior ends before stepping (none at all: no start).
-                return Ok(if k == 1 {
-                    None
-                } else {
-                    sim.value(m, &x).map(|v| q + disc * v)
-                });
+            let step = match self.controls(model, m, &x, u)? {
+                Some(uk) => plan_step(sim, m, &x, &uk, dt)?,
+                None => None,
             };
-            let Some(step) = plan_step(sim, m, &x, &uk, dt)? else {
+            let Some(step) = step else {
+                // No step here: the behavior ends before stepping (none at all: no start).
                 return Ok(if k == 1 {
                     None
                 } else {
