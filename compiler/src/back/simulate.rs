@@ -13,10 +13,10 @@
 //! and a jump guard that becomes true inside a fine step is located by bisection before its
 //! reset is applied (the flows, integrators and jump location are [`crate::dynamics`]'s).
 //! Where the plan has `hold` behaviors, each that may start competes at a decision by its
-//! roll-out value (`simulate/laws.rs`); a chosen one runs its law (the control set at each step's start
-//! and held over the step, jumps the first declared) through the same fine steps until its
-//! condition holds, then the simulation chooses again. Under `use behaviors` no control
-//! level or switch is offered.
+//! roll-out value (`simulate/laws.rs`); a chosen one runs its law (the control set at each
+//! step's start and held over the step, jumps the first declared) through the same fine
+//! steps until its condition holds, then the simulation chooses again. Under `use behaviors`
+//! no control level or switch is offered.
 //! Costs are integrated by the trapezoid rule and discounted continuously. The state is
 //! kept on `clamp` and `periodic` axes as the kernels keep it (every step's end and reset
 //! through [`dynamics::bounded`]); a periodic axis interpolates between its last point and
