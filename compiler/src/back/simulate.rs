@@ -188,7 +188,8 @@ enum Decision {
 
 #[allow(clippy::too_many_arguments)]
 /// Simulates from `(mode, x)` for at most `decisions` decisions of length `dt` (the
-/// discretization's step unless given), integrating with `fine` RK4 steps per decision.
+/// discretization's step unless given; each step of a behavior is one), integrating with
+/// `fine` RK4 steps per decision.
 pub fn simulate(
     model: &Model,
     ir: &KernelIr,
@@ -201,10 +202,14 @@ pub fn simulate(
 ) -> Result<Trajectory, String> {
     let mut run = Run::start(model, ir, values, mode, x, dt)?;
     let mut left = decisions;
-    while left > 0 {
+    loop {
         if let Some(term) = run.sim.is_target(&run.x)? {
             run.total += run.disc(run.t) * term;
             run.push("target".into());
+            return Ok(run.finish());
+        }
+        if left == 0 {
+            run.push("end".into());
             return Ok(run.finish());
         }
         match run.decide()? {
@@ -221,13 +226,6 @@ pub fn simulate(
             }
         }
     }
-    if let Some(term) = run.sim.is_target(&run.x)? {
-        run.total += run.disc(run.t) * term;
-        run.push("target".into());
-        return Ok(run.finish());
-    }
-    run.push("end".into());
-    Ok(run.finish())
 }
 
 impl<'a> Run<'a> {
