@@ -3,16 +3,39 @@
 //!
 //! Input: the kernel IR, a compiled or interpreted kernel, values and a policy. Output: state
 //! lists, an explicit planning model, text of values. Invariant: a value is written the same
-//! way everywhere (full precision, `inf` and `-inf` for the infinities).
+//! way everywhere, through [`fmt_value`] and [`json_number`] in the process's one
+//! [`Precision`] (set once by the command line's `--precision`, before any output: 12
+//! significant digits, or the exact shortest round trip), `inf` and `-inf` for the infinities
+//! in text and `null` in JSON; a grid coordinate as its grid's decimal
+//! ([`hybridc_ir::num::grid_point`]).
 
 use crate::failure::Failure;
 use hybridc_compiler::behavior::{self, Stepper};
 use hybridc_compiler::lower::KernelIr;
 use hybridc_compiler::model;
+pub use hybridc_ir::num::Precision;
 use hybridc_runtime::explicit::ExplicitModel;
 use hybridc_runtime::{Model, NO_CHOICE};
 use std::io::Write;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Whether values are written in [`Precision::Full`] (set by `--precision full`).
+static FULL_PRECISION: AtomicBool = AtomicBool::new(false);
+
+/// Sets the precision every value of this process is written in.
+pub fn set_precision(p: Precision) {
+    FULL_PRECISION.store(p == Precision::Full, Ordering::Relaxed);
+}
+
+/// The precision values are written in.
+pub fn precision() -> Precision {
+    if FULL_PRECISION.load(Ordering::Relaxed) {
+        Precision::Full
+    } else {
+        Precision::Readable
+    }
+}
 
 /// The states that exist (not forbidden, inside their mode's invariant).
 pub fn existing_states(ir: &KernelIr) -> Vec<usize> {
@@ -40,28 +63,30 @@ pub fn planning_model(
         .map_err(|e| Failure::Model(e.to_string()))
 }
 
-/// A value as `values.csv` writes it: full precision, `inf` and `-inf` for infinities.
+/// A value as text (`values.csv`, the summaries) in the process's precision: `652.661`,
+/// `inf` and `-inf` for infinities, `NaN`.
 pub fn fmt_value(v: f64) -> String {
-    if v == f64::INFINITY {
-        "inf".into()
-    } else if v == f64::NEG_INFINITY {
-        "-inf".into()
+    precision().show(v)
+}
+
+/// A value as `summary.json` writes it: a JSON number in the process's precision, or `null`
+/// for an infinity or a NaN (JSON has neither; the fields beside it say why).
+pub fn json_number(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        serde_json::json!(precision().round(v))
     } else {
-        format!("{v}")
+        serde_json::Value::Null
     }
 }
 
-/// A value as `summary.json` writes it: a number, the text of an infinity (`"inf"`,
-/// `"-inf"`), or `null` for NaN (no value).
-pub fn json_number(v: f64) -> serde_json::Value {
-    if v.is_finite() {
-        serde_json::json!(v)
-    } else if v.is_nan() {
-        serde_json::Value::Null
-    } else {
-        serde_json::json!(fmt_value(v))
-    }
+/// A duration in seconds as `summary.json` writes it: rounded to the microsecond (a
+/// measurement, with no more digits than the clock justifies).
+pub fn json_seconds(s: f64) -> serde_json::Value {
+    json_number((s * 1e6).round() / 1e6)
 }
+
+/// Most values of an axis whose texts `values.csv` computes once.
+const MAX_LISTED_COORDINATES: u64 = 1 << 20;
 
 /// The rows of `values.csv`: `mode,<state vars>,value,action` (plus `lower,upper` when there
 /// are bounds), one per existing state.
@@ -93,19 +118,46 @@ impl ValueTable<'_> {
             write!(w, ",lower,upper")?;
         }
         writeln!(w)?;
+        let coords = self.coordinates();
         for &s in self.existing {
-            self.write_row(&mut w, s)?;
+            self.write_row(&mut w, s, &coords)?;
         }
         w.flush()
     }
 
-    fn write_row(&self, w: &mut impl Write, s: usize) -> std::io::Result<()> {
+    /// The text of every coordinate of each axis, computed once (an axis has far fewer
+    /// values than the table has rows); `None` for an axis too long to list.
+    fn coordinates(&self) -> Vec<Option<Vec<String>>> {
+        self.ir
+            .layout
+            .axes
+            .iter()
+            .map(|a| {
+                (a.count <= MAX_LISTED_COORDINATES)
+                    .then(|| (0..a.count as i64).map(|i| a.show(a.lo + i)).collect())
+            })
+            .collect()
+    }
+
+    fn write_row(
+        &self,
+        w: &mut impl Write,
+        s: usize,
+        coords: &[Option<Vec<String>>],
+    ) -> std::io::Result<()> {
         let layout = &self.ir.layout;
         let (mode, vars) = layout.decode(s as u64);
         let vars: Vec<String> = vars
             .iter()
             .zip(&layout.axes)
-            .map(|(v, a)| a.show(*v))
+            .zip(coords)
+            .map(|((v, a), listed)| {
+                listed
+                    .as_ref()
+                    .and_then(|texts| texts.get((*v - a.lo) as usize))
+                    .cloned()
+                    .unwrap_or_else(|| a.show(*v))
+            })
             .collect();
         let action = if self.policy[s] == NO_CHOICE {
             String::new()

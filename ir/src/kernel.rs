@@ -127,10 +127,11 @@ pub struct Axis {
 }
 
 impl Axis {
-    /// The value at (integer) coordinate `v` as text: the grid point for a real axis.
+    /// The value at (integer) coordinate `v` as text: for a real axis the grid point as the
+    /// grid's own decimal ([`crate::num::grid_point`]: `0.3`, not `0.30000000000000004`).
     pub fn show(&self, v: i64) -> String {
-        match self.real {
-            Some(r) => format!("{}", r.lo + r.step * v as f64),
+        match &self.real {
+            Some(r) => crate::num::grid_point(r, v),
             None => v.to_string(),
         }
     }

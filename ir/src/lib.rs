@@ -6,6 +6,7 @@
 //! - [`ops`], [`eval`], [`span`]: the operators, their one semantics on values, source spans;
 //! - [`kernel`]: the discretized model ([`kernel::KernelIr`]) that lowering builds;
 //! - [`interp`]: its reference interpreter (the oracle of the JIT, the explainer of failures);
+//! - [`num`]: how values and grid coordinates are written (readable or full precision);
 //! - [`stepper`]: the one-step interface behaviors and learning drive;
 //! - [`print`](mod@print): its text form.
 //!
@@ -19,6 +20,7 @@ pub mod eval;
 pub mod expr;
 pub mod interp;
 pub mod kernel;
+pub mod num;
 pub mod ops;
 pub mod print;
 pub mod span;

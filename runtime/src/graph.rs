@@ -120,7 +120,7 @@ fn check_step(
             ctx,
             s,
             Some(c),
-            format!("the cost is {}", step.cost),
+            format!("the cost is {}", crate::num::shortest(step.cost)),
         ));
     }
     if !(0.0..=1.0).contains(&step.discount) {
@@ -128,7 +128,10 @@ fn check_step(
             ctx,
             s,
             Some(c),
-            format!("the discount {} is outside [0, 1]", step.discount),
+            format!(
+                "the discount {} is outside [0, 1]",
+                crate::num::Precision::Readable.show(step.discount)
+            ),
         ));
     }
     if out.is_empty() {
@@ -197,7 +200,12 @@ fn scan_block(
     for s in first..last {
         if let Some(t) = ctx.model.terminal(s) {
             if !t.is_finite() {
-                return Err(invalid(ctx, s, None, format!("the terminal value is {t}")));
+                return Err(invalid(
+                    ctx,
+                    s,
+                    None,
+                    format!("the terminal value is {}", crate::num::shortest(t)),
+                ));
             }
             st.targets += 1;
             st.terminal_min = st.terminal_min.min(t);

@@ -211,10 +211,10 @@ fn bound_gap(
         .find_first(|&s| active[s] && lower[s] - upper[s] > 1e-9 * upper[s].abs().max(1.0));
     if let Some(s) = crossed {
         return Err(SolveError::Unsupported(format!(
-            "internal error: the interval bounds crossed at {} (lower {:e} > upper {:e})",
+            "internal error: the interval bounds crossed at {} (lower {} > upper {})",
             ctx.state(s),
-            lower[s],
-            upper[s]
+            crate::num::scientific(lower[s]),
+            crate::num::scientific(upper[s])
         )));
     }
     Ok((0..ctx.n)

@@ -41,6 +41,7 @@
 pub mod explicit;
 pub mod feasible;
 pub mod model;
+pub mod num;
 pub mod reference;
 pub mod solve;
 

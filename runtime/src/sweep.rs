@@ -74,9 +74,10 @@ pub(crate) fn diverged(ctx: &Ctx<'_>, s: usize, v: f64, sweeps: u64) -> SolveErr
     SolveError::Diverged {
         state: s,
         message: format!(
-            "the value at {} reached {v:e} after {sweeps} sweeps, beyond the limit {VALUE_LIMIT:e}: \
+            "the value at {} reached {} after {sweeps} sweeps, beyond the limit {VALUE_LIMIT:e}: \
              {reward} can be repeated forever, or the model has no discount",
-            ctx.state(s)
+            ctx.state(s),
+            crate::num::scientific(v)
         ),
     }
 }

@@ -220,10 +220,10 @@ fn check_final_policy(
             state: s,
             message: format!(
                 "under the best choices, {}{choice} never reaches a target and its value still \
-                 {direction} every sweep (it is {:e} after {sweeps} sweeps): {loop_kind} can be \
+                 {direction} every sweep (it is {} after {sweeps} sweeps): {loop_kind} can be \
                  repeated forever, and the model has no discount",
                 ctx.state(s),
-                values[s]
+                crate::num::scientific(values[s])
             ),
         });
     }

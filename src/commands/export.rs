@@ -39,7 +39,7 @@ pub fn export(format: ExportFormat, args: &ModelArgs, to: &ExportArgs) -> Result
         Use::Actions
     };
     let ir = session.lower(model, use_)?;
-    let export = prism::export(&ir)
+    let export = prism::export_with(&ir, crate::results::precision())
         .map_err(|e| Failure::Model(format!("cannot export {} to PRISM: {e}", session.name())))?;
     let model_path = match (&to.output, &to.out) {
         (Some(file), _) => file.clone(),

@@ -87,7 +87,7 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
     if options.alpha > 1.0 {
         output::warn(format!(
             "alpha {} is above 1: each update overshoots its target, and above 2 the values diverge",
-            options.alpha
+            fmt_value(options.alpha)
         ));
     }
     let t = Instant::now();
@@ -235,7 +235,11 @@ fn write_curve(path: &Path, curve: &[learn::EpisodeRecord]) -> std::io::Result<(
         writeln!(
             w,
             "{},{},{},{},{}",
-            r.episode, r.rms_error, r.max_error, r.ret, r.steps
+            r.episode,
+            fmt_value(r.rms_error),
+            fmt_value(r.max_error),
+            fmt_value(r.ret),
+            r.steps
         )?;
     }
     w.flush()

@@ -25,6 +25,17 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// How values are written: `readable` (12 significant digits, the default) or `full` (the
+    /// shortest text that reads back as the exact binary value). Grid coordinates are always
+    /// their grid's decimals.
+    #[arg(long, global = true, value_enum, default_value = "readable")]
+    precision: PrecisionArg,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PrecisionArg {
+    Readable,
+    Full,
 }
 
 #[derive(Subcommand)]
@@ -76,6 +87,10 @@ enum Command {
 /// Parses the command line and runs the command.
 pub fn main() -> Result<(), Failure> {
     let cli = Cli::try_parse().map_err(Failure::Args)?;
+    crate::results::set_precision(match cli.precision {
+        PrecisionArg::Readable => crate::results::Precision::Readable,
+        PrecisionArg::Full => crate::results::Precision::Full,
+    });
     match cli.command {
         Command::Check { model } => check::check(&model),
         Command::Emit { stage, model } => emit::emit(stage, &model),

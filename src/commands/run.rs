@@ -3,7 +3,7 @@
 use crate::cli::{self, ModelArgs, Session, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{self, Out, outln};
-use crate::results::{self, ValueTable, fmt_value, json_number};
+use crate::results::{self, ValueTable, fmt_value, json_number, json_seconds};
 use clap::ValueEnum;
 use hybridc_compiler::behavior::Stepper;
 use hybridc_compiler::lower::KernelIr;
@@ -375,7 +375,7 @@ impl<'a> Solved<'a> {
             } else {
                 " (chosen: the fastest flow crosses two cells per step)"
             };
-            outln!(out, "dt         {dt}{chosen}");
+            outln!(out, "dt         {}{chosen}", fmt_value(dt));
         }
         outln!(out, "iterations {} ({} sweeps)", sol.iterations, sol.sweeps);
         outln!(out, "residual   {:.3e}", sol.residual);
@@ -430,6 +430,8 @@ impl<'a> Solved<'a> {
         )
     }
 
+    /// `summary.json`: every number a JSON number in the process's precision, or `null` where
+    /// there is none (an infinite value: `"feasible": false` says why).
     fn summary_json(&self) -> serde_json::Value {
         let (sol, t) = (self.sol, &self.timings);
         // The start states listed by name, up to a bound (a model without a `start` line
@@ -438,20 +440,38 @@ impl<'a> Solved<'a> {
             .starts
             .iter()
             .take(SUMMARY_STARTS)
-            .map(|s| serde_json::json!({ "state": self.planner.state_name(*s), "value": json_number(sol.values[*s]) }))
+            .map(|s| {
+                let v = sol.values[*s];
+                serde_json::json!({
+                    "state": self.planner.state_name(*s),
+                    "value": json_number(v),
+                    "feasible": !v.is_infinite(),
+                })
+            })
             .collect();
+        let infinite = self
+            .starts
+            .iter()
+            .filter(|s| sol.values[**s].is_infinite())
+            .count();
         serde_json::json!({
             "model": self.model.name,
             "states": self.existing.len(),
             "choices": self.choices,
             "method": sol.method.to_string(),
             "iterations": sol.iterations,
-            "dt": self.ir.dt,
+            "dt": self.ir.dt.map_or(serde_json::Value::Null, json_number),
             "sweeps": sol.sweeps,
-            "residual": sol.residual,
+            "residual": json_number(sol.residual),
             "converged": sol.converged,
-            "seconds": { "parse": t.parse, "check": t.check, "compile": t.compile, "solve": t.solve },
+            "seconds": {
+                "parse": json_seconds(t.parse),
+                "check": json_seconds(t.check),
+                "compile": json_seconds(t.compile),
+                "solve": json_seconds(t.solve),
+            },
             "start_states": self.starts.len(),
+            "start_infeasible": infinite,
             "start_mean": self.start_mean.map_or(serde_json::Value::Null, json_number),
             "start": start_values,
         })

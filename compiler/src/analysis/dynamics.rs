@@ -307,8 +307,9 @@ fn leap_message(
         .controls
         .iter()
         .zip(u)
-        .map(|(c, v)| format!("{}={v}", c.name))
+        .map(|(c, v)| format!("{}={}", c.name, c.domain.show(*v)))
         .collect();
+    let dt = hybridc_ir::num::Precision::Readable.show(dt);
     let with = if controls.is_empty() {
         String::new()
     } else {

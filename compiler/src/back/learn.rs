@@ -329,10 +329,10 @@ impl Learner<'_> {
         self.q[i] += a * (target - self.q[i]);
         if self.q[i].is_nan() || self.q[i].abs() >= LEARN_LIMIT {
             return Err(LearnError::Diverged(format!(
-                "learning diverged in episode {episode}: the value of `{}` at {} reached {:e}; lower --alpha (or give it a decaying schedule with --alpha-decay)",
+                "learning diverged in episode {episode}: the value of `{}` at {} reached {}; lower --alpha (or give it a decaying schedule with --alpha-decay)",
                 self.choice_name(c),
                 self.ir.layout.state_name(s as u64),
-                self.q[i]
+                hybridc_ir::num::scientific(self.q[i])
             )));
         }
         Ok(())
@@ -651,9 +651,9 @@ impl Learner<'_> {
         self.v[s] += a * (target - self.v[s]);
         if self.v[s].is_nan() || self.v[s].abs() >= LEARN_LIMIT {
             return Err(LearnError::Diverged(format!(
-                "learning diverged in episode {episode}: the value at {} reached {:e}; lower --alpha",
+                "learning diverged in episode {episode}: the value at {} reached {}; lower --alpha",
                 self.ir.layout.state_name(s as u64),
-                self.v[s]
+                hybridc_ir::num::scientific(self.v[s])
             )));
         }
         Ok(())

@@ -3,8 +3,9 @@
 //! (a comment line per real axis says how to map an index back to its point) and the
 //! interpolation weights of flow steps and resets as the branch probabilities.
 //!
-//! Input: a [`KernelIr`]. Output: the text of a PRISM `mdp` and of its properties file, or a
-//! message naming what PRISM cannot express.
+//! Input: a [`KernelIr`] (and the precision of the comment lines' numbers). Output: the text
+//! of a PRISM `mdp` and of its properties file, or a message naming what PRISM cannot
+//! express.
 //! Invariants: the variables keep the model's names (plus `mode` when there are several modes
 //! and the Boolean sink `hyb_done`); every state is initial, so a model checker reports every
 //! state; a branch that would leave a variable's range or land in a state that does not exist
@@ -15,6 +16,7 @@
 use crate::ast::{BinOp, Sense, UnOp};
 use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
 use hybridc_ir::kernel::{ChoiceIr, KernelIr};
+use hybridc_ir::num::Precision;
 use std::fmt::Write;
 
 /// Most branches of one choice the export splits by blocked pattern (2^branches commands).
@@ -144,11 +146,17 @@ pub struct PrismExport {
     pub properties: String,
 }
 
-/// Exports the IR.
+/// Exports the IR, the comment lines' numbers in readable precision.
 pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
+    export_with(ir, Precision::Readable)
+}
+
+/// Exports the IR, the comment lines' numbers (each real axis's `lo` and `step`) written in
+/// `precision`; the numbers of the model itself are always exact.
+pub fn export_with(ir: &KernelIr, precision: Precision) -> Result<PrismExport, String> {
     let names: Vec<String> = ir.layout.axes.iter().map(|a| a.name.clone()).collect();
     let mut o = String::new();
-    header(&mut o, ir);
+    header(&mut o, ir, precision);
     declarations(&mut o, ir);
     let mut rewards = String::new();
     let beta = uniform_discount(ir)?;
@@ -169,7 +177,7 @@ pub fn export(ir: &KernelIr) -> Result<PrismExport, String> {
 
 /// The comment lines: the title, the modes' numbers and how to map each real axis's grid
 /// index back to its point.
-fn header(o: &mut String, ir: &KernelIr) {
+fn header(o: &mut String, ir: &KernelIr, precision: Precision) {
     let l = &ir.layout;
     let multi = l.modes.len() > 1;
     let _ = writeln!(
@@ -187,8 +195,11 @@ fn header(o: &mut String, ir: &KernelIr) {
             // A real variable is its grid index here; the line says how to map it back.
             let _ = writeln!(
                 o,
-                "// grid {} lo={:e} step={:e} points={}: the variable is the grid index i of the point lo + step * i",
-                a.name, r.lo, r.step, r.points
+                "// grid {} lo={} step={} points={}: the variable is the grid index i of the point lo + step * i",
+                a.name,
+                precision.show(r.lo),
+                precision.show(r.step),
+                r.points
             );
             if r.boundary != hybridc_ir::kernel::Boundary::Constrained {
                 // The wrap or the clamp is already in the update expressions.

@@ -111,6 +111,18 @@ impl ControlDomain {
             ControlDomain::Set(v) => v.clone(),
         }
     }
+
+    /// A value of the control as text: a level of a real control as its grid's decimal
+    /// (`u=0.3`, not `u=0.30000000000000004`), a listed value in readable precision.
+    pub fn show(&self, v: f64) -> String {
+        match self {
+            ControlDomain::Real { lo, hi, levels } => {
+                let n = (*levels).max(2);
+                hybridc_ir::num::point_on(v, *lo, *hi, (hi - lo) / (n - 1) as f64)
+            }
+            ControlDomain::Set(_) => hybridc_ir::num::Precision::Readable.show(v),
+        }
+    }
 }
 
 /// Minimize cost or maximize reward.

@@ -23,7 +23,10 @@ pub(super) fn flow_choices(
         } else {
             controls
                 .iter()
-                .map(|(j, _)| format!("{}={}", model.controls[*j].name, levels[*j].unwrap_or(0.0)))
+                .map(|(j, _)| {
+                    let c = &model.controls[*j];
+                    format!("{}={}", c.name, c.domain.show(levels[*j].unwrap_or(0.0)))
+                })
                 .collect::<Vec<_>>()
                 .join(",")
         };

@@ -172,7 +172,7 @@ fn switch_choice(
                 guard = and(guard, member.clone());
                 exact[i] = Some(*k);
                 let shown = match g.reals[i] {
-                    Some(ax) => format!("{}", ax.lo + ax.step * *k as f64),
+                    Some(ax) => hybridc_ir::num::grid_point(&ax, *k as i64),
                     None => format!("{}", model.states[i].domain_lo() + *k as i64),
                 };
                 label.push(format!("{}={shown}", model.states[i].name));

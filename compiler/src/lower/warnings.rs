@@ -76,6 +76,7 @@ fn dt_warnings(model: &Model, ir: &KernelIr) -> Vec<String> {
         .filter_map(|(speed, a)| {
             let r = a.real?;
             let cells = dt * speed / r.step;
+            let dt = hybridc_ir::num::Precision::Readable.show(dt);
             (speed.is_finite() && *speed > 0.0 && cells < 1.0).then(|| {
                 format!(
                     "dt {dt} moves the fastest flow of `{}` only {cells:.2} cells per step; a step of under a cell smears the value by interpolation (without `dt` the step crosses two cells)",
