@@ -365,8 +365,9 @@ fn values_csv_lists_the_points_of_a_periodic_axis() {
         .collect();
     let h = 2.0 * PI / 72.0;
     assert_eq!(th.len(), 72);
-    assert_eq!(th[0], -PI);
-    assert!((th[71] - (PI - h)).abs() < 1e-12, "{}", th[71]);
+    // The points as the grid's decimals: 12 significant digits of the axis's magnitude.
+    assert!((th[0] + PI).abs() < 5e-12, "{}", th[0]);
+    assert!((th[71] - (PI - h)).abs() < 5e-12, "{}", th[71]);
     assert!(!csv.contains("inf"), "{csv}");
 }
 

@@ -32,7 +32,7 @@ fn a_gridded_model_exports_with_grid_indices_and_identifier_labels() {
     let out = export(FALL).expect("exports");
     assert!(
         out.model
-            .contains("// grid h lo=0e0 step=2e-1 points=6: the variable is the grid index"),
+            .contains("// grid h lo=0 step=0.2 points=6: the variable is the grid index"),
         "{}",
         out.model
     );

@@ -38,9 +38,10 @@ fn summary(example: &str) -> String {
     if count <= 1000 {
         let values: Vec<f64> = starts.iter().filter_map(|s| s["value"].as_f64()).collect();
         let listed = values.iter().sum::<f64>() / values.len().max(1) as f64;
-        assert_eq!(
-            listed, mean,
-            "{example}: start_mean is the mean of the listed values"
+        // Each is rounded to 12 significant digits (summary.json's readable precision).
+        assert!(
+            (listed - mean).abs() <= 1e-11 * mean.abs().max(1.0),
+            "{example}: start_mean {mean} is the mean of the listed values, {listed}"
         );
     }
     text += &format!("start states {count}\nmean start value {mean:.6e}\n");

@@ -340,9 +340,10 @@ impl Interpreter {
                         state,
                         choice,
                         format!(
-                            "the probability `{}` of `{}` is {p} at {at}",
+                            "the probability `{}` of `{}` is {} at {at}",
                             print_expr(m, &b.probability),
-                            ch.name
+                            ch.name,
+                            crate::num::Precision::Readable.show(p)
                         ),
                     );
                 }
@@ -353,8 +354,9 @@ impl Interpreter {
                     state,
                     choice,
                     format!(
-                        "the probabilities of `{}` sum to {total}, not 1, at {at}",
-                        ch.name
+                        "the probabilities of `{}` sum to {}, not 1, at {at}",
+                        ch.name,
+                        crate::num::Precision::Readable.show(total)
                     ),
                 );
             }
