@@ -375,3 +375,31 @@ fn learn_and_export_write_readable_numbers() {
         assert!(noisy.is_empty(), "{what}: {noisy:?}");
     }
 }
+
+/// `simulate`'s trajectory of the bouncing ball (off-grid points of the continuous dynamics,
+/// bisected jump times) and its summary: no representation noise.
+#[test]
+fn no_output_of_simulate_has_representation_noise() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = format!("{}/examples/bouncing_ball.hyb", env!("CARGO_MANIFEST_DIR"));
+    let o = hybridc(&[
+        "simulate",
+        &file,
+        "--from",
+        "h=2,v=0",
+        "--steps",
+        "300",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let traj = std::fs::read_to_string(dir.path().join("trajectory.csv")).expect("trajectory");
+    assert!(traj.lines().count() > 100, "{traj}");
+    for (name, text) in [
+        ("stdout", String::from_utf8_lossy(&o.stdout).into_owned()),
+        ("trajectory.csv", traj),
+    ] {
+        let noisy = noisy_numbers(&text);
+        assert!(noisy.is_empty(), "simulate {name}: {noisy:?}");
+    }
+}

@@ -201,11 +201,12 @@ fn write_trajectory(dir: &Path, model: &model::Model, traj: &Trajectory) -> std:
     header.extend(["event", "cost"]);
     writeln!(w, "{}", header.join(","))?;
     for r in &traj.rows {
-        let mut cells = vec![format!("{}", r.t), model.modes[r.mode].name.clone()];
-        cells.extend(r.x.iter().map(|v| format!("{v}")));
-        cells.extend(r.u.iter().map(|v| format!("{v}")));
+        // Off-grid points of the continuous trajectory: values to the process's precision.
+        let mut cells = vec![fmt_value(r.t), model.modes[r.mode].name.clone()];
+        cells.extend(r.x.iter().map(|&v| fmt_value(v)));
+        cells.extend(r.u.iter().map(|&v| fmt_value(v)));
         cells.push(r.event.clone());
-        cells.push(format!("{}", r.cost));
+        cells.push(fmt_value(r.cost));
         writeln!(w, "{}", cells.join(","))?;
     }
     w.flush()
