@@ -4,7 +4,8 @@
 //! Input: the result of a command. Output: the exit code, after writing the failure's message.
 //! The contract (README, "Commands"): 0 success, warnings allowed, and also when the reader of
 //! stdout closes it early (`hybridc emit clif ... | head`); 1 the model is wrong or cannot be
-//! compiled, solved, learned or simulated; 2 usage or I/O error.
+//! compiled, solved, learned or simulated; 2 usage or I/O error; 3 `run` stopped by the
+//! iteration limit before the tolerance (its last iterate reported and written).
 //! Invariant: nothing else in the binary picks an exit code or prints an `error:` line.
 
 use crate::output;
@@ -22,6 +23,9 @@ pub enum Failure {
     Model(String),
     /// Reading or writing a file or standard output failed (the message names which).
     Io(String),
+    /// The solve reached its iteration limit first; its last iterate was reported and
+    /// written (`"converged": false`), and the message says how far it got.
+    Unconverged(String),
     /// The reader of standard output closed it: the command stops without a word.
     ClosedOutput,
 }
@@ -34,6 +38,7 @@ impl Failure {
             Failure::ClosedOutput => 0,
             Failure::Diagnosed | Failure::Model(_) => 1,
             Failure::Args(_) | Failure::Usage(_) | Failure::Io(_) => 2,
+            Failure::Unconverged(_) => 3,
         }
     }
 }
@@ -55,7 +60,7 @@ pub fn exit_code(result: Result<(), Failure>) -> i32 {
                 return exit_code(Err(output::stdout_failure(io)));
             }
         }
-        Failure::Usage(m) | Failure::Model(m) | Failure::Io(m) => {
+        Failure::Usage(m) | Failure::Model(m) | Failure::Io(m) | Failure::Unconverged(m) => {
             output::stderr(&format!("error: {m}\n"));
         }
         Failure::Diagnosed | Failure::ClosedOutput => {}

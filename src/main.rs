@@ -2,7 +2,8 @@
 //!
 //! Input: command-line arguments. Output: text on stdout/stderr, files under `--out`, and the
 //! exit code: 0 success (warnings allowed; also when the reader of stdout closes it early), 1
-//! the model is wrong (diagnostics printed), 2 usage or I/O error. All IO of the project
+//! the model is wrong (diagnostics printed), 2 usage or I/O error, 3 `run` stopped by its
+//! iteration limit (last iterate written). All IO of the project
 //! happens here; the compiler and runtime crates do none.
 //!
 //! Modules: `commands` (the command line and one module per command) uses the shared

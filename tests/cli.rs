@@ -788,7 +788,7 @@ fn run_takes_dt_and_max_steps_directly() {
 }
 
 /// A run stopped by `--max-iterations` loses nothing: the summary is printed and
-/// `values.csv` and `summary.json` (with `"converged": false`) are written, then it fails.
+/// `values.csv` and `summary.json` (with `"converged": false`) are written, then it exits 3.
 #[test]
 fn a_run_stopped_by_the_iteration_limit_writes_its_last_iterate() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -802,7 +802,7 @@ fn a_run_stopped_by_the_iteration_limit_writes_its_last_iterate() {
         out.to_str().unwrap(),
     ]);
     let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(err.contains("did not converge"), "{err}");
     assert!(stdout(&o).contains("iterations 3"), "{}", stdout(&o));
     let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");

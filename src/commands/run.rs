@@ -121,9 +121,9 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
     }
     printed?;
     // A run stopped by the iteration limit still reports and writes its last iterate
-    // (`"converged": false`), then fails.
+    // (`"converged": false`), then exits 3.
     match unconverged {
-        Some(message) => Err(Failure::Model(message)),
+        Some(message) => Err(Failure::Unconverged(message)),
         None => Ok(()),
     }
 }
