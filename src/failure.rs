@@ -5,7 +5,7 @@
 //! The contract (README, "Commands"): 0 success, warnings allowed, and also when the reader of
 //! stdout closes it early (`hybridc emit clif ... | head`); 1 the model is wrong or cannot be
 //! compiled, solved, learned or simulated; 2 usage or I/O error; 3 `run` stopped by the
-//! iteration limit before the tolerance (its last iterate reported and written).
+//! iteration limit before the tolerance, or by Ctrl-C (its last iterate reported and written).
 //! Invariant: nothing else in the binary picks an exit code or prints an `error:` line.
 
 use crate::output;
@@ -23,7 +23,8 @@ pub enum Failure {
     Model(String),
     /// Reading or writing a file or standard output failed (the message names which).
     Io(String),
-    /// The solve reached its iteration limit first; its last iterate was reported and
+    /// The solve reached its iteration limit first (or was interrupted by Ctrl-C); its last
+    /// iterate was reported and
     /// written (`"converged": false`), and the message says how far it got.
     Unconverged(String),
     /// The reader of standard output closed it: the command stops without a word.

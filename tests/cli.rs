@@ -810,3 +810,36 @@ fn a_run_stopped_by_the_iteration_limit_writes_its_last_iterate() {
     let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
     assert!(values.lines().count() > 100, "{values}");
 }
+
+/// Ctrl-C (SIGINT) during a long solve loses nothing: the solve stops after its sweep, the
+/// summary is printed, `values.csv` and `summary.json` (`"converged": false`) are written,
+/// and the exit code is 3, as for the iteration limit.
+#[test]
+fn ctrl_c_stops_the_solve_and_writes_its_last_iterate() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_hybridc"))
+        .args(["run", "examples/slip_grid.hyb", "--set", "N=1000"])
+        .args(["--tolerance", "1e-14", "--out", out.to_str().unwrap()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("hybridc starts");
+    // Long enough for the model to compile and the sweeps to start; the solve to 1e-14 of
+    // 10^6 states takes far longer.
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    let o = child.wait_with_output().expect("hybridc ends");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("interrupted (Ctrl-C)"), "{err}");
+    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    assert!(summary.contains("\"converged\": false"), "{summary}");
+    let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
+    assert_eq!(values.lines().count(), 1_000_001);
+}

@@ -137,7 +137,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let tolerance = ctx.opts.tolerance;
     let mut iterations = 0u64;
     let mut gap = bound_gap(ctx, &lower, &upper, &active)?;
-    while gap > tolerance && iterations < ctx.opts.max_iterations {
+    while gap > tolerance && iterations < ctx.opts.max_iterations && !ctx.stopped() {
         let order = Order::of_sweep(ctx, iterations);
         let (lower_policy, upper_policy) = if minimize {
             (&mut scratch, &mut policy)

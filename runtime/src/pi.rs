@@ -82,7 +82,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         iterations += 1;
         ctx.report(Phase::PolicyImprovement, iterations, residual);
         let done = changed == 0;
-        if done || iterations >= ctx.opts.max_iterations || !ev.converged {
+        if done || iterations >= ctx.opts.max_iterations || !ev.converged || ctx.stopped() {
             let solution = Solution {
                 method: Method::PolicyIteration,
                 values,

@@ -334,7 +334,7 @@ pub(crate) fn evaluate(
     let mut run = |x: &mut [f64], unit: bool| -> Result<(), SolveError> {
         let mut residual = f64::INFINITY;
         let mut sweeps = 0u64;
-        while residual > tolerance && sweeps < ctx.opts.max_iterations {
+        while residual > tolerance && sweeps < ctx.opts.max_iterations && !ctx.stopped() {
             residual = chain_sweep(
                 ctx,
                 chain,

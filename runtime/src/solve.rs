@@ -64,6 +64,7 @@
 
 use std::fmt;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 use crate::model::{Model, ModelError, Objective};
 
@@ -159,6 +160,10 @@ pub struct SolveOptions {
     pub exact_threshold: usize,
     /// Called after each sweep or improvement step.
     pub progress: Option<ProgressCallback>,
+    /// When set (to `true`, from another thread, e.g. on Ctrl-C), every iteration stops
+    /// after its current sweep, as if it had reached [`SolveOptions::max_iterations`]: the
+    /// solve then returns [`SolveError::NotConverged`] with its last iterate.
+    pub stop: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for SolveOptions {
@@ -172,6 +177,7 @@ impl Default for SolveOptions {
             block_size: 0,
             exact_threshold: 2000,
             progress: None,
+            stop: None,
         }
     }
 }
@@ -187,6 +193,10 @@ impl fmt::Debug for SolveOptions {
             .field("block_size", &self.block_size)
             .field("exact_threshold", &self.exact_threshold)
             .field("progress", &self.progress.as_ref().map(|_| "callback"))
+            .field(
+                "stop",
+                &self.stop.as_ref().map(|s| s.load(Ordering::Relaxed)),
+            )
             .finish()
     }
 }
@@ -336,6 +346,14 @@ impl Ctx<'_> {
                 tolerance: self.opts.tolerance,
             });
         }
+    }
+
+    /// Whether [`SolveOptions::stop`] asks the iterations to stop.
+    pub fn stopped(&self) -> bool {
+        self.opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
     }
 
     /// A state's display name.

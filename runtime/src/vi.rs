@@ -101,7 +101,7 @@ pub(crate) fn iterate(
     let in_place = ctx.opts.sweep == Sweep::GaussSeidel;
     let mut residual = f64::INFINITY;
     let mut sweeps = 0;
-    while sweeps < limit {
+    while sweeps < limit && !ctx.stopped() {
         residual = sweeper.sweep(
             values,
             policy,

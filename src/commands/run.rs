@@ -11,6 +11,7 @@ use hybridc_compiler::model::{self, Method as ModelMethod};
 use hybridc_runtime::{self as runtime, Model, Progress, Solution, SolveOptions};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Solver options of `hybridc run` (each overrides the model's `solve` block).
@@ -197,6 +198,8 @@ fn solve(
             bar.tick();
         }));
     }
+    let stop = stop_on_ctrl_c();
+    options.stop = Some(stop.clone());
     let start = Instant::now();
     let result = runtime::solve(planner, &options);
     if let Some(bar) = bar {
@@ -206,12 +209,40 @@ fn solve(
     match result {
         Ok(s) => Ok((s, seconds, None)),
         Err(e) => match &e {
-            runtime::SolveError::NotConverged { partial, .. } => {
-                Ok(((**partial).clone(), seconds, Some(e.to_string())))
+            runtime::SolveError::NotConverged {
+                partial,
+                iterations,
+                residual,
+                ..
+            } => {
+                let why = if stop.load(Ordering::Relaxed) {
+                    format!(
+                        "interrupted (Ctrl-C) after {iterations} iterations at residual {}: the last iterate \
+                         is reported and written, not converged",
+                        crate::results::fmt_value(*residual)
+                    )
+                } else {
+                    e.to_string()
+                };
+                Ok(((**partial).clone(), seconds, Some(why)))
             }
             _ => Err(session.solve_failure(&e)),
         },
     }
+}
+
+/// A flag that the first Ctrl-C sets, so that the solve stops after its current sweep and its
+/// last iterate is written; a second Ctrl-C ends the process at once (exit 130). Where no
+/// handler can be installed the flag is never set.
+fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let _ = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+    });
+    stop
 }
 
 fn progress_bar() -> Option<indicatif::ProgressBar> {
