@@ -487,7 +487,7 @@ impl Interpreter {
         let objective = self.objective();
         let n = values.len();
         let mut max_change: f64 = 0.0;
-        let held = self.ir.choices.iter().any(|c| c.renormalized);
+        let held = self.ir.has_interpolated();
         for k in 0..n {
             let k = order(k);
             let s = first + k;

@@ -338,6 +338,12 @@ impl KernelIr {
         }
     }
 
+    /// Whether some planner choice is interpolated ([`ChoiceIr::renormalized`]): the model
+    /// then has a state-constrained feasible set, found by its [`KernelIr::stay_probability`].
+    pub fn has_interpolated(&self) -> bool {
+        self.choices.iter().any(|c| c.renormalized)
+    }
+
     /// The choice with id `id`: one of `choices`, or one of `behavior_steps` after them.
     pub fn choice(&self, id: usize) -> Option<&ChoiceIr> {
         self.choices

@@ -971,12 +971,17 @@ impl<'a> Gen<'a> {
         (s_var, mode_var, axis_vars)
     }
 
-    /// A state's best value and choice before any choice is seen: infeasible, no choice.
-    fn start_state(&mut self, sw: &Sweep) {
-        let infeasible = self.fconst(match self.ir.sense {
+    /// The objective's infeasible value (`+inf` when minimizing, `-inf` when maximizing).
+    fn infeasible(&mut self) -> Value {
+        self.fconst(match self.ir.sense {
             Sense::Minimize => f64::INFINITY,
             Sense::Maximize => f64::NEG_INFINITY,
-        });
+        })
+    }
+
+    /// A state's best value and choice before any choice is seen: infeasible, no choice.
+    fn start_state(&mut self, sw: &Sweep) {
+        let infeasible = self.infeasible();
         let no_choice = self.b.ins().iconst(types::I32, i64::from(NO_CHOICE as i32));
         self.b.def_var(sw.new_var, infeasible);
         self.b.def_var(sw.arg_var, no_choice);
@@ -1030,7 +1035,7 @@ impl<'a> Gen<'a> {
         self.b.ins().jump(sw.store, &[]);
 
         self.b.switch_to_block(choices);
-        if ir.choices.iter().any(|c| c.renormalized) {
+        if ir.has_interpolated() {
             self.skip_held_infeasible(sw, s);
         }
         self.bellman_choices(sw, mi, s, vars);
@@ -1048,10 +1053,7 @@ impl<'a> Gen<'a> {
             .b
             .ins()
             .load(types::F64, MemFlagsData::trusted(), addr, 0);
-        let infeasible = self.fconst(match self.ir.sense {
-            Sense::Minimize => f64::INFINITY,
-            Sense::Maximize => f64::NEG_INFINITY,
-        });
+        let infeasible = self.infeasible();
         let held = self.b.ins().fcmp(FloatCC::Equal, old, infeasible);
         let live = self.b.create_block();
         self.b.ins().brif(held, sw.store, &[], live, &[]);
@@ -1258,10 +1260,7 @@ impl<'a> Gen<'a> {
             let w = self.b.ins().select(finite, p, zero);
             den = self.b.ins().fadd(den, w);
         }
-        let infeasible = self.fconst(match self.ir.sense {
-            Sense::Minimize => f64::INFINITY,
-            Sense::Maximize => f64::NEG_INFINITY,
-        });
+        let infeasible = self.infeasible();
         let enough = self.b.ins().fcmp(FloatCC::GreaterThan, den, zero);
         let ratio = self.b.ins().fdiv(num, den);
         let partial = self.b.ins().select(enough, ratio, infeasible);

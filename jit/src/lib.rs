@@ -29,14 +29,16 @@ pub struct CompiledKernel {
     kernels: abi::Kernels,
     interp: Interpreter,
     clif: String,
-    /// For a model with interpolated choices, its stay-probability model, compiled
-    /// ([`KernelIr::stay_probability`]), which the runtime solves for the feasible set.
-    stay: Option<Box<CompiledKernel>>,
+    /// For a model with interpolated choices, its stay-probability model
+    /// ([`KernelIr::stay_probability`]), which the runtime solves for the feasible set:
+    /// compiled on the first solve that asks for it, so that `emit` and `export` do not pay
+    /// for it (`None` inside when there is none, or when it does not compile: the runtime
+    /// then evaluates it through `successors`).
+    stay: std::sync::OnceLock<Option<Box<CompiledKernel>>>,
 }
 
 impl CompiledKernel {
-    /// Compiles the IR (without keeping the CLIF text: [`CompiledKernel::clif`] is empty), and,
-    /// when it has interpolated choices, its stay-probability model.
+    /// Compiles the IR (without keeping the CLIF text: [`CompiledKernel::clif`] is empty).
     pub fn compile(ir: KernelIr) -> Result<CompiledKernel, CodegenError> {
         Self::build(ir, false)
     }
@@ -47,17 +49,12 @@ impl CompiledKernel {
     }
 
     fn build(ir: KernelIr, text: bool) -> Result<CompiledKernel, CodegenError> {
-        let stay = if ir.choices.iter().any(|c| c.renormalized) {
-            Some(Box::new(CompiledKernel::compile(ir.stay_probability())?))
-        } else {
-            None
-        };
         let (kernels, clif) = codegen::compile(&ir, text)?;
         Ok(CompiledKernel {
             kernels,
             interp: Interpreter::new(ir),
             clif,
-            stay,
+            stay: std::sync::OnceLock::new(),
         })
     }
 
@@ -230,7 +227,16 @@ impl Model for CompiledKernel {
     }
 
     fn stay_probability(&self) -> Option<&dyn Model> {
-        self.stay.as_deref().map(|k| k as &dyn Model)
+        self.stay
+            .get_or_init(|| {
+                let ir = self.interp.ir();
+                ir.has_interpolated()
+                    .then(|| CompiledKernel::compile(ir.stay_probability()).ok())
+                    .flatten()
+                    .map(Box::new)
+            })
+            .as_deref()
+            .map(|k| k as &dyn Model)
     }
 
     fn choice_name(&self, choice: u32) -> String {

@@ -15,7 +15,7 @@
 
 use rayon::prelude::*;
 
-use crate::model::{NO_CHOICE, Step, within_feasible};
+use crate::model::{NO_CHOICE, Step};
 use crate::solve::{Ctx, SolveError};
 
 /// Slack allowed on the sum of a step's probabilities.
@@ -309,7 +309,7 @@ pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Graph), SolveEr
 /// The successors of choice `c` of `s` that stay within `u`: `Ok(Some(step))` with them in
 /// `buf` when the choice is allowed and its positive successors are all in `u` — for a
 /// renormalized choice, when some positive successor is in `u` (the others are then dropped,
-/// [`within_feasible`]).
+/// [`crate::model::within_feasible`]).
 fn step_within(
     ctx: &Ctx<'_>,
     buf: &mut Vec<(usize, f64)>,
@@ -317,14 +317,10 @@ fn step_within(
     c: u32,
     u: &[bool],
 ) -> Option<Step> {
-    let Ok(Some(step)) = ctx.model.successors(s, c, buf) else {
+    let Ok(Some(step)) = ctx.successors_within(s, c, buf, |t| u[t]) else {
         return None;
     };
-    let stays = if ctx.model.renormalized(c) {
-        within_feasible(buf, |t| u[t])
-    } else {
-        buf.iter().all(|e| e.1 <= 0.0 || u[e.0])
-    };
+    let stays = ctx.model.renormalized(c) || buf.iter().all(|e| e.1 <= 0.0 || u[e.0]);
     stays.then_some(step)
 }
 
