@@ -412,6 +412,12 @@ pub fn auto_block_size_rows(n: usize, row: usize) -> usize {
 /// options before any thread is started.
 pub const MAX_THREADS: usize = 1024;
 
+/// Stack of each solver thread. Work on the pool recurses over the model's expressions (the
+/// interpreter's evaluation, the stay-probability kernel compiled on first use), whose depth
+/// the front end bounds but which can exceed a default 2 MiB thread stack; the reservation
+/// is virtual, so only the pages a deep expression touches are ever committed.
+const WORKER_STACK: usize = 256 << 20;
+
 /// Solves `model` with `options`.
 ///
 /// # Errors
@@ -441,6 +447,7 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads)
+        .stack_size(WORKER_STACK)
         .build()
         .map_err(|e| SolveError::ThreadPool(e.to_string()))?;
     let block_size = if options.block_size == 0 {
