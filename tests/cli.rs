@@ -487,7 +487,9 @@ fn the_solve_overrides_leave_simulate_dt_and_learn_max_steps_alone() {
 #[test]
 fn check_refuses_the_methods_run_cannot_do() {
     let dir = tempfile::tempdir().expect("tempdir");
-    for method in ["linear_program", "fast_marching"] {
+    // `fast_marching` runs (tests/fast_marching.rs); `linear_program` is still refused.
+    let method = "linear_program";
+    {
         let model = format!(
             "system s\nstate x: int in 0..3\ntarget x == 3\naction up {{ x := x + 1 }} cost 1\nsolve {{ method {method} }}\n"
         );

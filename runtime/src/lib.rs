@@ -39,6 +39,7 @@
 #![forbid(unsafe_code)]
 
 pub mod explicit;
+pub mod fast_marching;
 pub mod feasible;
 pub mod model;
 pub mod num;

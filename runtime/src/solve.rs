@@ -31,6 +31,12 @@
 //!   sub- and super-solutions (`T L >= L`, `T U <= U`) are swept until the largest relative gap
 //!   `(U - L) / max(|U|, 1)` is at most the tolerance; the value is `(L + U) / 2`. See the
 //!   `interval` module docs for how the bounds are built.
+//! - [`Method::FastMarching`]: for minimization with non-negative step costs only (a model
+//!   that maximizes or has a negative cost is [`SolveError::Unsupported`]). After the
+//!   pre-pass, states are accepted in value order from a binary heap (Dijkstra's order, exact
+//!   on deterministic models), an accepted state whose value still drops is re-opened, and
+//!   Gauss-Seidel sweeps in acceptance order finish under value iteration's stopping rule.
+//!   `iterations` counts those sweeps. See [`crate::fast_marching`].
 //!
 //! # Sweeps and determinism
 //!
@@ -81,6 +87,9 @@ pub enum Method {
     PolicyIteration,
     /// Interval iteration: certified lower and upper bounds.
     IntervalIteration,
+    /// Fast marching: label setting in value order, then Gauss-Seidel sweeps in that order
+    /// (minimization with non-negative costs only; see [`crate::fast_marching`]).
+    FastMarching,
 }
 
 impl fmt::Display for Method {
@@ -89,6 +98,7 @@ impl fmt::Display for Method {
             Method::ValueIteration => "value iteration",
             Method::PolicyIteration => "policy iteration",
             Method::IntervalIteration => "interval iteration",
+            Method::FastMarching => "fast marching",
         })
     }
 }
@@ -119,6 +129,8 @@ pub enum Phase {
     /// Sweeps of the stay-probability model that decide the state-constrained feasible set
     /// of a model with interpolated choices (`crate::feasible`), before the solve proper.
     FeasibleSet,
+    /// The Gauss-Seidel sweeps, in acceptance order, that finish fast marching.
+    FastMarching,
 }
 
 /// One progress report: sent after every sweep or improvement step.
@@ -470,5 +482,6 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
         Method::ValueIteration => crate::vi::run(&ctx),
         Method::PolicyIteration => crate::pi::run(&ctx),
         Method::IntervalIteration => crate::interval::run(&ctx),
+        Method::FastMarching => crate::fast_marching::run(&ctx),
     })
 }

@@ -70,7 +70,7 @@ pub(crate) fn active_states(stats: &Stats, qual: &Qualitative) -> Vec<bool> {
 /// sweeps from zero, a few hundred from here). Value iteration of a stochastic shortest-path
 /// problem converges from any start, so the guess needs no proof; it only has to be finite
 /// and far from [`crate::solve::VALUE_LIMIT`].
-fn pessimistic_start(ctx: &Ctx<'_>, stats: &Stats, qual: &Qualitative) -> f64 {
+pub(crate) fn pessimistic_start(ctx: &Ctx<'_>, stats: &Stats, qual: &Qualitative) -> f64 {
     let cost = [stats.cost_min, stats.cost_max, 1.0]
         .into_iter()
         .filter(|c| c.is_finite())

@@ -69,6 +69,7 @@ enum MethodArg {
     ValueIteration,
     PolicyIteration,
     IntervalIteration,
+    FastMarching,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -142,6 +143,9 @@ fn solve_options(opts: &SolveArgs, model: &model::Model) -> Result<SolveOptions,
         }
         (Some(MethodArg::IntervalIteration), _) | (None, ModelMethod::IntervalIteration) => {
             runtime::Method::IntervalIteration
+        }
+        (Some(MethodArg::FastMarching), _) | (None, ModelMethod::FastMarching) => {
+            runtime::Method::FastMarching
         }
         (None, other) => {
             return Err(Failure::Usage(format!(
