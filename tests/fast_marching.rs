@@ -238,3 +238,29 @@ fn a_maximization_is_refused_with_exit_1_and_the_alternative() {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn the_benchmark_maze_has_its_closed_form_value() {
+    // `bench/maze.hyb` at N = 200: walls at x = 50 (gap at y >= 190) and x = 150 (gap at
+    // y <= 9), so the shortest path from (0, 0) to (199, 0) climbs 190, crosses, descends
+    // 181 to y = 9, crosses, descends the last 9: 190 + 181 + 9 = 380 moves along y and 199
+    // along x, 579 in all.
+    for method in ["fast_marching", "value_iteration"] {
+        let o = hybridc(&[
+            "run",
+            "bench/maze.hyb",
+            "--set",
+            "N=200",
+            "--method",
+            method,
+        ]);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(stdout.contains("(x=0, y=0) = 579\n"), "{method}: {stdout}");
+    }
+}

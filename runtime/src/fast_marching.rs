@@ -14,19 +14,21 @@
 //!    that maximizes, or has a negative step cost, is refused ([`SolveError::Unsupported`],
 //!    naming `--method value_iteration`), since no value order exists there.
 //! 2. **The march.** Every value starts at `+inf` (unknown) but the targets' terminal values.
-//!    A binary heap hands out the unknown state of least tentative value; it is *accepted*,
-//!    and each feasible non-target predecessor (from the reverse graph) is re-evaluated: the
-//!    least, over its allowed choices, of the choice's value when every successor other than
-//!    the state itself has a finite value, the self-loop solved exactly
-//!    (`q = (cost + d * sum_{t != s} p_t V_t) / (1 - d * p_s)`; a choice with an unknown
-//!    successor is not usable yet). Interpolated choices read their corners within the
-//!    feasible set (`Ctx::successors_within`, the rule value iteration's kernels apply). A
-//!    smaller value is taken and the state queued; an accepted state whose value drops by more
-//!    than the tolerance (relative) is re-opened (label correcting). Every value assigned is
-//!    the value of an actual choice evaluated at values that are themselves upper bounds, so
-//!    every value stays an upper bound of the solution (the Bellman operator is monotone). On a
-//!    deterministic model with non-negative costs and no discount this is Dijkstra's
-//!    algorithm, and every accepted value is exact.
+//!    A binary heap hands out the state of least tentative value; it is *accepted*, and each
+//!    feasible non-target predecessor (from the reverse graph) is re-evaluated: the least,
+//!    over its allowed choices, of the choice's value at the current values, its self-loop
+//!    solved exactly (`q = (cost + d * sum_{t != s} p_t V_t) / (1 - d * p_s)`). Interpolated
+//!    choices read their corners within the feasible set (`Ctx::successors_within`, the rule
+//!    value iteration's kernels apply) and count only once every corner other than the state
+//!    is known, so their values are upper bounds of the solution (the Bellman operator is
+//!    monotone). A discrete stochastic choice with some successors still unknown is
+//!    estimated from the known ones, their weights scaled up to the whole (without this, a
+//!    stochastic cycle such as the slip grid's is never reached). A new value is taken and
+//!    queued; an accepted state whose value moves by more than the tolerance (relative) is
+//!    re-opened, once at most (label correcting; what remains is the sweeps' work). While no
+//!    stochastic choice has shown up, a model without interpolated choices is re-evaluated
+//!    by its own compiled update of the one state. On a deterministic model with non-negative
+//!    costs and no discount this is Dijkstra's algorithm: every accepted value is exact.
 //! 3. **The finish.** Feasible states the march never reached (a stochastic cycle none of
 //!    whose choices is usable before the others are known, or a discounted model without a
 //!    target) get value iteration's starting value. Then Gauss-Seidel sweeps visit the
@@ -58,11 +60,6 @@ use crate::relative_change;
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::check_value;
 use crate::vi::{check_stoppable, pessimistic_start};
-
-/// Pops allowed in the march per feasible state (first acceptances and re-openings
-/// together) before the rest is left to the finishing sweeps: a bound on label correcting
-/// where re-openings shrink geometrically (stochastic or discounted cycles).
-const POPS_PER_STATE: usize = 4;
 
 /// How many pops pass between two looks at [`crate::SolveOptions::stop`].
 const STOP_POLL: usize = 1 << 14;
@@ -186,6 +183,15 @@ struct March<'a> {
     order: Vec<u32>,
     heap: BinaryHeap<Entry>,
     buf: Vec<(usize, f64)>,
+    /// Whether a state is re-evaluated by [`crate::Model::update_block`] on a block of one
+    /// (the compiled kernel evaluates every choice in one call): exact on a deterministic
+    /// model, where a predecessor of an accepted state always has a choice with a value.
+    /// Starts true for a model without interpolated choices and turns false for good at the
+    /// first predecessor without one (a stochastic choice), after which
+    /// [`choice_estimate`] (self-loops solved, unknown successors estimated) is used.
+    whole_state: bool,
+    /// Whether a state was re-opened once already (it is not re-opened again).
+    reopened: Vec<bool>,
 }
 
 impl<'a> March<'a> {
@@ -216,14 +222,13 @@ impl<'a> March<'a> {
             order: Vec::new(),
             heap,
             buf: Vec::new(),
+            whole_state: ctx.constraint.is_none(),
+            reopened: vec![false; ctx.n],
         }
     }
 
-    /// Accepts states in value order until the heap is empty, the pop budget is spent or a
-    /// stop is requested.
+    /// Accepts states in value order until the heap is empty or a stop is requested.
     fn run(&mut self) -> Result<(), SolveError> {
-        let feasible = self.feasible.iter().filter(|&&f| f).count();
-        let budget = POPS_PER_STATE.saturating_mul(feasible).max(1);
         let mut pops = 0usize;
         while let Some(Entry { value, state }) = self.heap.pop() {
             let s = state as usize;
@@ -231,7 +236,7 @@ impl<'a> March<'a> {
                 continue; // A stale entry: the state was accepted or improved since.
             }
             pops += 1;
-            if pops > budget || (pops.is_multiple_of(STOP_POLL) && self.ctx.stopped()) {
+            if pops.is_multiple_of(STOP_POLL) && self.ctx.stopped() {
                 break;
             }
             self.accepted[s] = true;
@@ -246,7 +251,7 @@ impl<'a> March<'a> {
 
     /// Re-evaluates the feasible non-target predecessors of the state just accepted: a new
     /// value is taken and queued; an accepted state is re-opened when its value moved by
-    /// more than the tolerance (relative).
+    /// more than the tolerance (relative) and it was not re-opened before.
     fn relax_predecessors(&mut self, s: usize) -> Result<(), SolveError> {
         let g = self.graph;
         let (lo, hi) = (g.rev_start[s] as usize, g.rev_start[s + 1] as usize);
@@ -263,9 +268,10 @@ impl<'a> March<'a> {
             check_value(self.ctx, p, new, 0)?;
             self.values[p] = new;
             if self.accepted[p] {
-                if relative_change(new, old) <= self.ctx.opts.tolerance {
-                    continue; // Too small to re-open: the finishing sweeps see it.
+                if self.reopened[p] || relative_change(new, old) <= self.ctx.opts.tolerance {
+                    continue; // Left to the finishing sweeps.
                 }
+                self.reopened[p] = true;
                 self.accepted[p] = false;
             }
             self.heap.push(Entry {
@@ -277,8 +283,22 @@ impl<'a> March<'a> {
     }
 
     /// The least value of `p` over its usable choices (`+inf` when none is usable); see
-    /// [`choice_estimate`].
+    /// [`choice_estimate`]. While [`March::whole_state`] holds, the model's own update of
+    /// the one state gives it instead (see there).
     fn estimate(&mut self, p: usize) -> Result<f64, SolveError> {
+        if self.whole_state {
+            let mut value = [self.values[p]];
+            let mut choice = [NO_CHOICE];
+            self.ctx
+                .model
+                .update_block(p, &self.values, &mut value, &mut choice, false, true)?;
+            if value[0] < f64::INFINITY {
+                return Ok(value[0]);
+            }
+            // `p` can move to the state just accepted, yet no choice has a value: that
+            // choice has another successor still unknown, so the model is not deterministic.
+            self.whole_state = false;
+        }
         let mut best = f64::INFINITY;
         let feasible = self.feasible;
         for c in 0..self.ctx.k as u32 {
@@ -288,7 +308,8 @@ impl<'a> March<'a> {
             else {
                 continue;
             };
-            let q = choice_estimate(p, step, &self.buf, &self.values);
+            let estimate = !self.ctx.model.renormalized(c);
+            let q = choice_estimate(p, step, &self.buf, &self.values, estimate);
             if q < best {
                 best = q;
             }
@@ -315,11 +336,18 @@ impl<'a> March<'a> {
 
 /// The value of one choice of `p` (cost `step`, successors `succ`) at the current `values`,
 /// its self-loop solved exactly: `q = (cost + d * sum_{t != p} w_t V_t) / (1 - d * w_p)`.
-/// Successors whose value is still unknown (`+inf`) are left out and the known ones'
-/// weights scaled up to the whole weight off `p` (an estimate, exact once every successor is
-/// known; a deterministic choice is never estimated). `+inf` when no successor other than
-/// `p` is known, or when the choice only loops undiscounted.
-fn choice_estimate(p: usize, step: Step, succ: &[(usize, f64)], values: &[f64]) -> f64 {
+/// When `estimate` is true, successors whose value is still unknown (`+inf`) are left out and
+/// the known ones' weights scaled up to the whole weight off `p` (an estimate, exact once
+/// every successor is known; a deterministic choice is never estimated); when it is false
+/// the choice needs every successor known. `+inf` when it is not usable so, when no
+/// successor other than `p` is known, or when the choice only loops undiscounted.
+fn choice_estimate(
+    p: usize,
+    step: Step,
+    succ: &[(usize, f64)],
+    values: &[f64],
+    estimate: bool,
+) -> f64 {
     let (mut acc, mut stay, mut known, mut unknown) = (0.0, 0.0, 0.0, 0.0);
     for &(t, w) in succ {
         if w == 0.0 {
@@ -335,7 +363,7 @@ fn choice_estimate(p: usize, step: Step, succ: &[(usize, f64)], values: &[f64]) 
         }
     }
     let loops = step.discount * stay;
-    if loops >= 1.0 || (unknown > 0.0 && known == 0.0) {
+    if loops >= 1.0 || (unknown > 0.0 && (known == 0.0 || !estimate)) {
         return f64::INFINITY;
     }
     let mean = if unknown > 0.0 {
