@@ -511,6 +511,32 @@ mod tests {
     }
 
     #[test]
+    fn an_interpolated_choice_reads_only_feasible_corners() {
+        // State 1's interpolated step has corners the target (weight 3/4) and the dead end 2
+        // (no choice, so infeasible); its stay probability is 3/4 >= 1/2, so it is feasible
+        // and the step is renormalized onto the target: V(1) = 1. State 3 steps onto 1 and
+        // itself, 1/4 and 3/4, at cost 1 (stay probability also 3/4): V(3) = (1 + V(1) / 4)
+        // / (1 - 3/4) = 5.
+        let mut m = ExplicitModel::new(4, 1, Objective::Minimize);
+        m.set_renormalized(0, true);
+        m.set_target(0, 0.0);
+        m.add_choice(1, 0, 1.0, 1.0, &[(0, 0.75), (2, 0.25)]);
+        m.add_choice(3, 0, 1.0, 1.0, &[(1, 0.25), (3, 0.75)]);
+        let sol = marched(&m);
+        assert_eq!(sol.values, vec![0.0, 1.0, f64::INFINITY, 5.0]);
+        assert_eq!(sol.policy, vec![NO_CHOICE, 0, NO_CHOICE, 0]);
+        let vi = solve(
+            &m,
+            &SolveOptions {
+                tolerance: 1e-12,
+                ..SolveOptions::default()
+            },
+        );
+        let vi = vi.expect("value iteration solves it");
+        assert!((vi.values[3] - 5.0).abs() < 1e-9 && vi.values[2] == f64::INFINITY);
+    }
+
+    #[test]
     fn maximizing_and_negative_costs_are_refused_with_the_alternative() {
         let mut max = ExplicitModel::new(2, 1, Objective::Maximize);
         max.set_target(0, 0.0);
