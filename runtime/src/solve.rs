@@ -34,7 +34,7 @@
 //! - [`Method::FastMarching`]: for minimization with non-negative step costs only (a model
 //!   that maximizes or has a negative cost is [`SolveError::Unsupported`]). After the
 //!   pre-pass, states are accepted in value order from a binary heap (Dijkstra's order, exact
-//!   on deterministic models), an accepted state whose value still drops is re-opened, and
+//!   on deterministic models), an accepted state whose value still moves is re-opened once, and
 //!   Gauss-Seidel sweeps in acceptance order finish under value iteration's stopping rule.
 //!   `iterations` counts those sweeps. See [`crate::fast_marching`].
 //!
