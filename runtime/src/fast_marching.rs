@@ -1,10 +1,11 @@
 //! Fast marching: a label-setting (Dijkstra-order) solver of the hybrid Bellman equation, with a
 //! label-correcting fallback and a Gauss-Seidel finish.
 //!
-//! Input: a model (through the solver context) that minimizes non-negative step costs, undiscounted or
-//! discounted. Output: the same [`Solution`] value iteration gives, within the tolerance: the
-//! values after the finishing sweeps met value iteration's stopping rule, and the greedy
-//! policy of the last sweep (so ties go to the lowest choice, as in value iteration).
+//! Input: a model (through the solver context) that minimizes non-negative step costs,
+//! undiscounted or discounted. Output: the same [`Solution`] value iteration gives, within
+//! the tolerance: the values after the finishing sweeps met value iteration's stopping rule,
+//! and the greedy policy of the last sweep (so ties go to the lowest choice, as in value
+//! iteration).
 //!
 //! # The three phases
 //!
