@@ -264,3 +264,21 @@ fn the_benchmark_maze_has_its_closed_form_value() {
         assert!(stdout.contains("(x=0, y=0) = 579\n"), "{method}: {stdout}");
     }
 }
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    // The slip grid takes the estimated (stochastic) path of the march and many sweeps.
+    let jit = compiled(&lowered_as_declared(&example("slip_grid")));
+    let with = |threads| {
+        let options = SolveOptions {
+            method: Method::FastMarching,
+            threads,
+            ..SolveOptions::default()
+        };
+        hybridc_runtime::solve(&jit, &options).expect("solves")
+    };
+    let (one, two) = (with(1), with(2));
+    assert_eq!(one.values, two.values);
+    assert_eq!(one.policy, two.policy);
+    assert_eq!(one.sweeps, two.sweeps);
+}
