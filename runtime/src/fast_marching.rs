@@ -89,7 +89,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     };
     let (order, mut values) = march.into_order(start);
     let mut policy = vec![NO_CHOICE; ctx.n];
-    let (sweeps, residual) = finish(ctx, &order, &mut values, &mut policy)?;
+    let (sweeps, residual) = finish(ctx, &graph, &order, &mut values, &mut policy)?;
     for (p, v) in policy.iter_mut().zip(&values) {
         if *v == f64::INFINITY {
             *p = NO_CHOICE;
@@ -379,12 +379,19 @@ fn choice_estimate(
     }
 }
 
-/// Gauss-Seidel sweeps over `order` by the model's own update of one state, until the
-/// largest relative change of a sweep is at most the tolerance (at least one sweep), the
-/// iteration limit or a stop request. Returns the sweeps run and the last residual (infinite
-/// when none ran).
+/// Gauss-Seidel sweeps over `order` (alternately forwards and backwards) by the model's own
+/// update of one state, until the largest relative change of a sweep is at most the
+/// tolerance (at least one sweep), the iteration limit or a stop request. Returns the sweeps
+/// run and the last residual (infinite when none ran).
+///
+/// A sweep skips the states none of whose successors (nor the state itself) changed since
+/// the state's last update: the update is a function of those values only, so it would give
+/// the same value and choice again. The sweeps, their values and residuals are those of full
+/// sweeps; `graph` (every positive successor of every allowed choice, reversed) says whom a
+/// change concerns.
 fn finish(
     ctx: &Ctx<'_>,
+    graph: &Graph,
     order: &[u32],
     values: &mut [f64],
     policy: &mut [u32],
@@ -394,19 +401,32 @@ fn finish(
     if order.is_empty() {
         return Ok((0, 0.0));
     }
+    let mut stale = vec![true; ctx.n];
     while sweeps < ctx.opts.max_iterations && !ctx.stopped() {
         residual = 0.0f64;
         let backward = sweeps % 2 == 1;
         for i in 0..order.len() {
             let s = order[if backward { order.len() - 1 - i } else { i }] as usize;
+            if !stale[s] {
+                continue;
+            }
+            stale[s] = false;
             let mut value = [values[s]];
             let mut choice = [policy[s]];
             ctx.model
                 .update_block(s, values, &mut value, &mut choice, false, true)?;
             check_value(ctx, s, value[0], sweeps + 1)?;
+            policy[s] = choice[0];
+            if value[0] == values[s] {
+                continue;
+            }
             residual = residual.max(relative_change(value[0], values[s]));
             values[s] = value[0];
-            policy[s] = choice[0];
+            stale[s] = true;
+            let (lo, hi) = (graph.rev_start[s] as usize, graph.rev_start[s + 1] as usize);
+            for &p in &graph.rev[lo..hi] {
+                stale[p as usize] = true;
+            }
         }
         sweeps += 1;
         ctx.report(Phase::FastMarching, sweeps, residual);
