@@ -222,7 +222,7 @@ fn the_command_line_runs_it_from_the_flag_and_the_solve_block() {
 }
 
 #[test]
-fn a_maximization_is_refused_with_exit_1_and_the_alternative() {
+fn a_maximization_and_a_negative_cost_are_refused_with_exit_1_and_the_alternative() {
     let o = hybridc(&[
         "run",
         "examples/peg_in_hole.hyb",
@@ -237,6 +237,31 @@ fn a_maximization_is_refused_with_exit_1_and_the_alternative() {
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
+    // A negative cost under `minimize` (value iteration solves it: -3 from x = 0) is refused
+    // when the scan finds it, naming the first such choice and state.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("neg.hyb");
+    std::fs::write(
+        &path,
+        "system neg\nstate x: int in 0..3\ntarget x == 3\naction up { x := x + 1 } cost -1\n",
+    )
+    .expect("writable");
+    let path = path.to_string_lossy().to_string();
+    let o = hybridc(&["run", &path, "--method", "fast_marching"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("fast marching needs non-negative step costs, and choice `up` at (x=0) costs -1: use --method value_iteration"),
+        "{stderr}"
+    );
+    let o = hybridc(&["run", &path]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(x=0) = -3\n"));
 }
 
 #[test]
