@@ -211,8 +211,8 @@ fn simulated_totals_agree_with_the_value_function_on_the_examples() {
             [
                 // ratio 0.955, 0.983, 0.990.
                 ("on", &[11.0], (203.02393547730583, 193.87760998083496)),
-                ("off", &[18.0], (43.09707910316094, 42.374259721004904)),
-                ("on", &[21.0], (37.337452616593026, 36.94693733985085)),
+                ("off", &[18.0], (43.09702560834677, 42.374259721004904)),
+                ("on", &[21.0], (37.33739850985283, 36.94693733985085)),
             ],
         ),
     ];
@@ -228,7 +228,10 @@ fn simulated_totals_agree_with_the_value_function_on_the_examples() {
 #[test]
 fn simulated_totals_agree_with_the_value_function_on_the_reference_problems_with_jumps() {
     // Measured: start, value, simulated total; the closed form T of docs/accuracy.md in the
-    // comments. Where the model has no control (hysteresis, ball) the simulation is the true
+    // comments. The values were re-measured when `run` began to stop on a proven error bound
+    // (the ball's at 161 x 161 had been 1.9e-4 off the exact discrete solution, which
+    // interval iteration gives as 0.6564337194 at (1, 0); the new one is within 2.2e-7).
+    // Where the model has no control (hysteresis, ball) the simulation is the true
     // motion and its total equals T to 2e-6 (asserted to 1e-5); elsewhere it follows the
     // computed policy, so its total is at least T and (measured) within 7% of it.
     let ball161: Edits = &[("grid h: 41; grid v: 41", "grid h: 161; grid v: 161")];
@@ -238,9 +241,9 @@ fn simulated_totals_agree_with_the_value_function_on_the_reference_problems_with
             "hysteresis",
             &[],
             [
-                ("off", [1.0, 0.0], (1.0875469633848378, 1.070959941217455)),
-                ("on", [1.0, 0.0], (1.3148156439356422, 1.2778090237909079)),
-                ("off", [0.8, 0.0], (1.2132334305057597, 1.1941332038466006)),
+                ("off", [1.0, 0.0], (1.0875543833644046, 1.070959941217455)),
+                ("on", [1.0, 0.0], (1.3148224936352322, 1.2778090237909079)),
+                ("off", [0.8, 0.0], (1.21324094412443, 1.1941332038466006)),
             ],
         ),
         // T = 0.611529, 1.421643, 0.723218: ratio 0.932, 0.962, 0.943 at 161 x 161. At the
@@ -252,9 +255,9 @@ fn simulated_totals_agree_with_the_value_function_on_the_reference_problems_with
             "ball",
             ball161,
             [
-                ("main", [1.0, 0.0], (0.6563081476417177, 0.6115292943099643)),
-                ("main", [2.0, -1.0], (1.477490813711905, 1.42164317983891)),
-                ("main", [0.5, 3.0], (0.766741623170292, 0.7232182870486378)),
+                ("main", [1.0, 0.0], (0.6564335791557797, 0.6115292943099643)),
+                ("main", [2.0, -1.0], (1.4775666779813699, 1.42164317983891)),
+                ("main", [0.5, 3.0], (0.7668633894362369, 0.7232182870486378)),
             ],
         ),
         // T = 1.224196, 0.610860, 1.032408: ratio 1.006, 1.012, 1.007.

@@ -113,6 +113,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
                 iterations: 0,
                 sweeps,
                 residual: ev.residual,
+                error_bound: None,
                 converged: false,
                 infeasible_states: qual.infeasible,
             };
@@ -182,6 +183,9 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         iterations,
         sweeps,
         residual: gap,
+        // The midpoint is within half the gap of both bounds; the gap is relative to
+        // `max(|U|, 1)`, so the gap itself bounds the error relative to the midpoint.
+        error_bound: converged.then_some(gap),
         converged,
         infeasible_states: qual.infeasible,
     };

@@ -38,6 +38,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod error_bound;
 pub mod explicit;
 pub mod feasible;
 pub mod model;

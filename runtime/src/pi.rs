@@ -10,6 +10,7 @@
 //! loop whose repetition does not worsen the value, so the optimum is unbounded or the loop
 //! costs exactly 0) is reported as [`SolveError::Diverged`] rather than evaluated.
 
+use crate::error_bound::of_values;
 use crate::graph::{prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{build_chain, evaluate, improper_states, improve, make_proper};
@@ -83,6 +84,11 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         ctx.report(Phase::PolicyImprovement, iterations, residual);
         let done = changed == 0;
         if done || iterations >= ctx.opts.max_iterations || !ev.converged || ctx.stopped() {
+            let error_bound = if done {
+                of_values(ctx, &sweeper, &stats, &active, &values, ctx.opts.tolerance)?
+            } else {
+                None
+            };
             let solution = Solution {
                 method: Method::PolicyIteration,
                 values,
@@ -92,6 +98,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
                 iterations,
                 sweeps,
                 residual,
+                error_bound,
                 converged: done,
                 infeasible_states: qual.infeasible,
             };

@@ -223,6 +223,11 @@ pub struct Solution {
     /// Bellman residual of the final values (policy iteration), or the relative gap between
     /// the bounds (interval iteration).
     pub residual: f64,
+    /// A proven bound `e` on the relative error of [`Solution::values`] against the exact
+    /// solution of the model: `|V(s) - V*(s)| <= e * max(|V(s)|, 1)` at every state (see
+    /// [`crate::error_bound`]); `None` where none was proven (the values then only have a
+    /// small last residual).
+    pub error_bound: Option<f64>,
     /// Whether the residual reached the tolerance (always true in an `Ok` result).
     pub converged: bool,
     /// Number of states whose value is infeasible because of the qualitative pre-pass.

@@ -8,6 +8,7 @@
 //! infeasible states, and elsewhere at 0 (discounted models) or at a pessimistic guess
 //! (models with undiscounted steps, see `pessimistic_start`); infeasible states never change.
 
+use crate::error_bound;
 use crate::graph::{Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{build_structure, improper_states};
@@ -97,10 +98,29 @@ pub(crate) fn iterate(
     phase: Phase,
     tolerance: f64,
 ) -> Result<(u64, f64), SolveError> {
+    iterate_from(
+        ctx, sweeper, values, policy, read, clamp, phase, tolerance, 0,
+    )
+}
+
+/// [`iterate`] going on after `from` sweeps already run (they count towards the limit, the
+/// sweep orders and the progress reports); returns the sweeps run in all.
+#[allow(clippy::too_many_arguments)]
+fn iterate_from(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    values: &mut [f64],
+    policy: &mut [u32],
+    read: &mut [f64],
+    clamp: Clamp,
+    phase: Phase,
+    tolerance: f64,
+    from: u64,
+) -> Result<(u64, f64), SolveError> {
     let limit = ctx.opts.max_iterations;
     let in_place = ctx.opts.sweep == Sweep::GaussSeidel;
     let mut residual = f64::INFINITY;
-    let mut sweeps = 0;
+    let mut sweeps = from;
     while sweeps < limit && !ctx.stopped() {
         residual = sweeper.sweep(
             values,
@@ -140,16 +160,45 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let mut policy = vec![NO_CHOICE; ctx.n];
     let mut read = vec![0.0; ctx.n];
     let sweeper = Sweeper::new(ctx, feasible);
-    let (sweeps, residual) = iterate(
-        ctx,
-        &sweeper,
-        &mut values,
-        &mut policy,
-        &mut read,
-        Clamp::None,
-        Phase::ValueIteration,
-        ctx.opts.tolerance,
-    )?;
+    let active = match &qual {
+        Some(q) => active_states(&stats, q),
+        None => stats.is_target.iter().map(|&t| !t).collect(),
+    };
+    // Sweep to the tolerance, then on to smaller residuals until the error is proven within
+    // the tolerance (the honest stopping rule, `crate::error_bound`).
+    let (mut sweeps, mut residual) = (0, f64::INFINITY);
+    let mut error_bound = None;
+    let mut stop_at = ctx.opts.tolerance;
+    loop {
+        let before = sweeps;
+        let (now, last) = iterate_from(
+            ctx,
+            &sweeper,
+            &mut values,
+            &mut policy,
+            &mut read,
+            Clamp::None,
+            Phase::ValueIteration,
+            stop_at,
+            sweeps,
+        )?;
+        if now == before {
+            break;
+        }
+        (sweeps, residual) = (now, last);
+        if residual > stop_at {
+            break;
+        }
+        let (bound, next) = certify(ctx, &sweeper, &stats, &active, &values, &read, stop_at)?;
+        if bound.is_some() {
+            error_bound = bound;
+            break;
+        }
+        match next {
+            Some(next) => stop_at = next,
+            None => break,
+        }
+    }
     if let Some(q) = &qual
         && sweeps > 0
     {
@@ -173,6 +222,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         iterations: sweeps,
         sweeps,
         residual: if sweeps == 0 { 0.0 } else { residual },
+        error_bound: if sweeps == 0 { Some(0.0) } else { error_bound },
         converged: converged || ctx.n == 0,
         infeasible_states: qual.as_ref().map_or(0, |q| q.infeasible),
     };
@@ -187,6 +237,43 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             partial: Box::new(solution),
         })
     }
+}
+
+/// The smallest residual value iteration is driven to in search of an error bound, as a
+/// fraction of the tolerance (and never below 1e-14, where the sweeps' own rounding
+/// dominates): below it the values are reported without a bound.
+const SMALLEST_STOP: f64 = 1e-6;
+
+/// Tries to bound the error of `values` (swept to the residual `stop_at`; `previous` holds
+/// them before the last sweep) by the tolerance: returns the proven relative bound when it is
+/// within the tolerance, and otherwise the residual to sweep to before trying again (`None`
+/// when there is no smaller one worth trying). See [`crate::error_bound`].
+fn certify(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    stats: &Stats,
+    active: &[bool],
+    values: &[f64],
+    previous: &[f64],
+    stop_at: f64,
+) -> Result<(Option<f64>, Option<f64>), SolveError> {
+    let tolerance = ctx.opts.tolerance;
+    let floor = (tolerance * SMALLEST_STOP).max(1e-14);
+    let next = (stop_at > floor).then(|| (stop_at / 10.0).max(floor));
+    if stats.discount_max < 1.0 {
+        let bound = error_bound::contraction_bound(active, values, previous, stats.discount_max);
+        if bound <= tolerance {
+            return Ok((Some(bound), None));
+        }
+        // The bound shrinks in proportion to the last change: aim for half the tolerance.
+        let aim = stop_at * (0.5 * tolerance / bound);
+        let next = next.map(|n| n.min(aim).max(floor));
+        return Ok((None, next));
+    }
+    if error_bound::shift_certified(ctx, sweeper, stats, active, values, tolerance)? {
+        return Ok((Some(tolerance), None));
+    }
+    Ok((None, next))
 }
 
 /// Divergence check of the final greedy policy: a state that never reaches a target under it,

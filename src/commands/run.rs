@@ -410,6 +410,17 @@ impl<'a> Solved<'a> {
         }
         outln!(out, "iterations {} ({} sweeps)", sol.iterations, sol.sweeps);
         outln!(out, "residual   {:.3e}", sol.residual);
+        match sol.error_bound {
+            Some(e) => outln!(
+                out,
+                "error      <= {e:.1e} relative (proven: |V - V*| <= {e:.1e} * max(|V|, 1))"
+            ),
+            None => outln!(
+                out,
+                "error      not proven (the last residual is small, but no bound on the \
+                 distance to the solution holds; --method interval_iteration proves one)"
+            ),
+        }
         outln!(
             out,
             "seconds    parse {:.3}, check {:.3}, compile {:.3}, solve {:.3}",
@@ -494,6 +505,7 @@ impl<'a> Solved<'a> {
             "dt": self.ir.dt.map_or(serde_json::Value::Null, json_number),
             "sweeps": sol.sweeps,
             "residual": json_number(sol.residual),
+            "error_bound": sol.error_bound.map_or(serde_json::Value::Null, json_number),
             "converged": sol.converged,
             "seconds": {
                 "parse": json_seconds(t.parse),

@@ -1,0 +1,161 @@
+//! The honest stopping rule: a certified bound on how far values are from the solution of the
+//! model, so that value iteration stops when its values are within the tolerance of the true
+//! fixed point, not when the last sweep moved them little.
+//!
+//! Input: the context, the model's [`Stats`], the active (feasible non-target) states, the
+//! values and (for value iteration) the values before the last sweep. Output: a relative error
+//! bound `e` such that `|V(s) - V*(s)| <= e * max(|V(s)|, 1)` at every active state, where `V*`
+//! is the exact solution of the model's Bellman equation (targets and infeasible states are
+//! exact by construction), or `None` where no bound could be proven.
+//!
+//! Two proofs, chosen by the model:
+//!
+//! - **Every step discounted** (largest discount `b < 1`): each sweep, Gauss-Seidel in any
+//!   order or Jacobi, applies a `b`-contraction in the sup norm whose fixed point is `V*`, so
+//!   `|V_k+1 - V*| <= b / (1 - b) * |V_k+1 - V_k|` (sup norms). The bound costs nothing: it is
+//!   read off the last sweep.
+//! - **Some step undiscounted** (no contraction): the candidates `L = V - e m` and
+//!   `U = V + e m`, with `m(s) = (|V(s)| + 1) / 2` (at most `max(|V(s)|, 1)`), are checked by one Jacobi Bellman step `T`.
+//!   When minimizing, `T L >= L` makes `L` a lower bound (`L <= T L <= T_pi* L`, and iterating
+//!   the optimal proper policy's operator from `L` converges to `V*`), and `T U <= U` with a
+//!   greedy policy of `U` that is proper makes `U` an upper bound (`V* <= V_pi <= U`). When
+//!   maximizing, the roles swap (the greedy policy of `L` must be proper). The check passes
+//!   once the residual is small against the step costs (a cost `g > 0` per step gives the
+//!   margin `e g`), so value iteration goes on sweeping until it does; on a model whose
+//!   undiscounted loops cost nothing the margin is zero and no bound is found.
+//!
+//! Invariants: nothing here changes the values or the policy it is given.
+
+use crate::graph::Stats;
+use crate::model::{NO_CHOICE, Objective};
+use crate::policy::{build_structure, improper_states};
+use crate::solve::{Ctx, SolveError};
+use crate::sweep::{Clamp, Order, Sweeper};
+
+/// The bound of a model whose every step is discounted (`discount_max < 1`), read off the last
+/// sweep: `previous` holds the values before it.
+pub(crate) fn contraction_bound(
+    active: &[bool],
+    values: &[f64],
+    previous: &[f64],
+    discount_max: f64,
+) -> f64 {
+    discount_max / (1.0 - discount_max) * relative_change(active, values, previous)
+}
+
+/// `max |a - b|` over the active states, divided by the smallest `max(|a(s)|, 1)` among them
+/// (0 where they agree).
+fn relative_change(active: &[bool], a: &[f64], b: &[f64]) -> f64 {
+    let (mut change, mut smallest) = (0.0f64, f64::INFINITY);
+    for s in (0..a.len()).filter(|&s| active[s]) {
+        change = change.max((a[s] - b[s]).abs());
+        smallest = smallest.min(a[s].abs().max(1.0));
+    }
+    if change == 0.0 {
+        0.0
+    } else {
+        change / smallest
+    }
+}
+
+/// Whether `e` is a proven relative bound of `values` on a model with undiscounted steps: the
+/// shifted candidates pass one Bellman step each (see the module docs).
+pub(crate) fn shift_certified(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    stats: &Stats,
+    active: &[bool],
+    values: &[f64],
+    e: f64,
+) -> Result<bool, SolveError> {
+    let minimize = ctx.objective == Objective::Minimize;
+    let shifted = |sign: f64| -> Vec<f64> {
+        values
+            .iter()
+            .zip(active)
+            .map(|(&v, &a)| {
+                if a {
+                    v + sign * e * 0.5 * (v.abs() + 1.0)
+                } else {
+                    v
+                }
+            })
+            .collect()
+    };
+    let (lower, upper) = (shifted(-1.0), shifted(1.0));
+    let mut read = vec![0.0; ctx.n];
+    let mut policy = vec![NO_CHOICE; ctx.n];
+    let step = |candidate: &[f64], policy: &mut [u32], read: &mut [f64]| {
+        let mut next = candidate.to_vec();
+        sweeper
+            .sweep(
+                &mut next,
+                policy,
+                read,
+                false,
+                Order::Forward,
+                Clamp::None,
+                0,
+            )
+            .map(|_| next)
+    };
+    let next_lower = step(&lower, &mut policy, &mut read)?;
+    let holds = |a: &[f64], b: &[f64]| (0..ctx.n).all(|s| !active[s] || a[s] >= b[s]);
+    if !holds(&next_lower, &lower) {
+        return Ok(false);
+    }
+    if !minimize && !proper(ctx, stats, active, &policy)? {
+        return Ok(false);
+    }
+    let next_upper = step(&upper, &mut policy, &mut read)?;
+    if !holds(&upper, &next_upper) {
+        return Ok(false);
+    }
+    if minimize && !proper(ctx, stats, active, &policy)? {
+        return Ok(false);
+    }
+    Ok(true)
+}
+
+/// The bound of `values` from scratch (no previous sweep at hand, as after policy iteration):
+/// one Jacobi step `T` gives the change `d = |T V - V|`, and with every step discounted
+/// `|V - V*| <= d / (1 - b)`; with an undiscounted step, the shifted candidates at the
+/// tolerance are checked. `None` when neither proves a bound within `tolerance`.
+pub(crate) fn of_values(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    stats: &Stats,
+    active: &[bool],
+    values: &[f64],
+    tolerance: f64,
+) -> Result<Option<f64>, SolveError> {
+    if stats.discount_max < 1.0 {
+        let mut next = values.to_vec();
+        let mut read = vec![0.0; ctx.n];
+        let mut policy = vec![NO_CHOICE; ctx.n];
+        sweeper.sweep(
+            &mut next,
+            &mut policy,
+            &mut read,
+            false,
+            Order::Forward,
+            Clamp::None,
+            0,
+        )?;
+        let bound = relative_change(active, values, &next) / (1.0 - stats.discount_max);
+        return Ok((bound <= tolerance).then_some(bound));
+    }
+    Ok(shift_certified(ctx, sweeper, stats, active, values, tolerance)?.then_some(tolerance))
+}
+
+/// Whether `policy` reaches a target or a discounted step from every active state.
+fn proper(
+    ctx: &Ctx<'_>,
+    stats: &Stats,
+    active: &[bool],
+    policy: &[u32],
+) -> Result<bool, SolveError> {
+    let chain = build_structure(ctx, policy, active)?;
+    let improper = improper_states(&chain, active, &stats.is_target);
+    Ok(!improper.iter().any(|&b| b))
+}
