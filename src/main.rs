@@ -8,8 +8,8 @@
 //!
 //! Modules: `commands` (the command line and one module per command) uses the shared
 //! modules `cli` (model arguments, opening a model through the compiler's pipeline),
-//! `results` (state sets, `values.csv`), `output` (stdout and stderr) and `failure` (the one
-//! mapping from failures to exit codes).
+//! `results` (state sets, `values.csv`), `output` (stdout and stderr), `failure` (the one
+//! mapping from failures to exit codes) and `plot` (the views of a solution: tables).
 
 #![forbid(unsafe_code)]
 
@@ -17,6 +17,7 @@ mod cli;
 mod commands;
 mod failure;
 mod output;
+mod plot;
 mod results;
 
 fn main() {

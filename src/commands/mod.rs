@@ -3,7 +3,7 @@
 //!
 //! Input: the process arguments. Output: the command's result, which `failure::exit_code`
 //! turns into the exit code. Invariant: the command modules import only the shared modules
-//! (`cli`, `output`, `results`, `failure`), never one another.
+//! (`cli`, `output`, `results`, `failure`, `plot`), never one another.
 
 mod check;
 mod emit;
@@ -11,6 +11,7 @@ mod export;
 mod learn;
 mod run;
 mod simulate;
+mod table;
 
 use crate::cli::ModelArgs;
 use crate::failure::Failure;
@@ -75,6 +76,14 @@ enum Command {
         #[command(flatten)]
         output: export::ExportArgs,
     },
+    /// Print a two-variable discrete model's values (or policy) as a grid: rows from the
+    /// highest value of the second variable down, `*` forbidden, `G` target.
+    Table {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        table: table::TableArgs,
+    },
     /// Print one stage's output as stable text.
     Emit {
         /// The stage.
@@ -97,6 +106,7 @@ pub fn main() -> Result<(), Failure> {
         Command::Run { model, solve } => run::run(&model, &solve),
         Command::Learn { model, learn } => learn::learn(&model, &learn),
         Command::Simulate { model, simulate } => simulate::simulate(&model, &simulate),
+        Command::Table { model, table } => table::table(&model, &table),
         Command::Export {
             format,
             model,

@@ -1,0 +1,114 @@
+//! A model solved the way `hybridc run` solves it, kept whole for the views (`table`, `plot`):
+//! the checked model, its kernel IR, the planner (the compiled kernel, or the planning model
+//! over behaviors) and the solution.
+//!
+//! Input: the model arguments and `--use`. Output: a [`Solved`] model, or the [`Failure`] that
+//! stops the command (diagnostics already written). Invariant: the solve uses the model's own
+//! `solve` block (method, tolerance, iteration limit), so the values are those `run` prints;
+//! a solve stopped by its iteration limit keeps its last iterate and says so in
+//! [`Solved::unconverged`].
+
+use crate::cli::{self, ModelArgs, UseArg};
+use crate::failure::Failure;
+use crate::results;
+use hybridc_compiler::lower::KernelIr;
+use hybridc_compiler::model::{self, Method as ModelMethod, Use};
+use hybridc_jit::CompiledKernel;
+use hybridc_runtime::explicit::ExplicitModel;
+use hybridc_runtime::{self as runtime, Model, Solution, SolveOptions};
+
+/// A solved model.
+pub struct Solved {
+    /// The checked model.
+    pub model: model::Model,
+    /// Its kernel IR for the choice set planned with.
+    pub ir: KernelIr,
+    /// The choice set planned with.
+    pub use_: Use,
+    kernel: CompiledKernel,
+    planning: Option<ExplicitModel>,
+    /// The values and the policy.
+    pub solution: Solution,
+    /// Why the solve stopped before its tolerance, when it did (the solution is then its last
+    /// iterate).
+    pub unconverged: Option<String>,
+    /// The existing states, sorted.
+    pub existing: Vec<usize>,
+}
+
+impl Solved {
+    /// The model the policy's choices index: the planning model over behaviors, or the
+    /// kernel.
+    pub fn planner(&self) -> &dyn Model {
+        match &self.planning {
+            Some(m) => m,
+            None => &self.kernel,
+        }
+    }
+
+    /// Whether `s` is a target state.
+    pub fn is_target(&self, s: usize) -> bool {
+        self.planner().terminal(s).is_some()
+    }
+}
+
+/// Opens, lowers, compiles and solves the model with the `solve` block's settings; `fits`
+/// refuses, before any work past the front end, a model the view cannot show.
+pub fn solve(
+    args: &ModelArgs,
+    use_arg: Option<UseArg>,
+    fits: &dyn Fn(&model::Model) -> Result<(), Failure>,
+) -> Result<Solved, Failure> {
+    let (mut session, checked) = cli::open(args)?;
+    let model = checked.model;
+    fits(&model)?;
+    let use_ = UseArg::or_model(use_arg, &model);
+    let ir = session.lower(&model, use_)?;
+    let kernel = session.compile(ir.clone())?;
+    let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
+    let options = SolveOptions {
+        method: method(&model)?,
+        tolerance: model.solve.tolerance,
+        max_iterations: model.solve.max_iterations,
+        ..SolveOptions::default()
+    };
+    let planner: &dyn Model = match &planning {
+        Some(m) => m,
+        None => &kernel,
+    };
+    let (solution, unconverged) = match runtime::solve(planner, &options) {
+        Ok(s) => (s, None),
+        Err(e) => match &e {
+            runtime::SolveError::NotConverged { partial, .. } => {
+                ((**partial).clone(), Some(e.to_string()))
+            }
+            _ => return Err(session.solve_failure(&e)),
+        },
+    };
+    let mut existing = results::existing_states(&ir);
+    existing.sort_unstable();
+    Ok(Solved {
+        model,
+        ir,
+        use_,
+        kernel,
+        planning,
+        solution,
+        unconverged,
+        existing,
+    })
+}
+
+/// The runtime's method for the `solve` block's (the checker refuses, as H0039, those that do
+/// not run; this says so again rather than solve with another).
+fn method(model: &model::Model) -> Result<runtime::Method, Failure> {
+    match model.solve.method {
+        ModelMethod::ValueIteration => Ok(runtime::Method::ValueIteration),
+        ModelMethod::PolicyIteration => Ok(runtime::Method::PolicyIteration),
+        ModelMethod::IntervalIteration => Ok(runtime::Method::IntervalIteration),
+        other => Err(Failure::Usage(format!(
+            "the method `{}` is not implemented yet; use value_iteration, policy_iteration or interval_iteration",
+            other.name()
+        ))),
+    }
+}
