@@ -4,8 +4,8 @@
 //! Input: the result of a command. Output: the exit code, after writing the failure's message.
 //! The contract (README, "Commands"): 0 success, warnings allowed, and also when the reader of
 //! stdout closes it early (`hybridc emit clif ... | head`); 1 the model is wrong or cannot be
-//! compiled, solved, learned or simulated; 2 usage or I/O error (also a view, `table`, that
-//! does not apply to the model); 3 `run` (or a view) stopped by the iteration limit before the
+//! compiled, solved, learned or simulated; 2 usage or I/O error (also a view, `table` or `plot`,
+//! that does not apply to the model); 3 `run` (or a view) stopped by the iteration limit before the
 //! tolerance, or `run` by Ctrl-C (its last iterate reported and written).
 //! Invariant: nothing else in the binary picks an exit code or prints an `error:` line.
 

@@ -9,6 +9,7 @@ mod check;
 mod emit;
 mod export;
 mod learn;
+mod plot;
 mod run;
 mod simulate;
 mod table;
@@ -84,6 +85,14 @@ enum Command {
         #[command(flatten)]
         table: table::TableArgs,
     },
+    /// Draw the value and the policy (per mode, PNG and SVG), a trajectory over the value map,
+    /// learning curves.
+    Plot {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        plot: plot::PlotArgs,
+    },
     /// Print one stage's output as stable text.
     Emit {
         /// The stage.
@@ -107,6 +116,7 @@ pub fn main() -> Result<(), Failure> {
         Command::Learn { model, learn } => learn::learn(&model, &learn),
         Command::Simulate { model, simulate } => simulate::simulate(&model, &simulate),
         Command::Table { model, table } => table::table(&model, &table),
+        Command::Plot { model, plot } => plot::plot(&model, &plot),
         Command::Export {
             format,
             model,

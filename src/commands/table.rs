@@ -33,7 +33,7 @@ pub struct TableArgs {
 
 /// Runs `hybridc table`.
 pub fn table(args: &ModelArgs, opts: &TableArgs) -> Result<(), Failure> {
-    let solved = solved::solve(args, opts.use_, &|m| tabular(m, opts.mode.as_deref()))?;
+    let solved = solved::solve(args, opts.use_, &|m, _| tabular(m, opts.mode.as_deref()))?;
     let spec = ViewSpec {
         mode: opts.mode.clone(),
         ..ViewSpec::default()

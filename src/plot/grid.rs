@@ -18,8 +18,9 @@ use hybridc_ir::kernel::Axis;
 pub enum Cell {
     /// The state does not exist (forbidden, or outside its mode's invariant).
     Missing,
-    /// The state exists but cannot reach a target under any policy (value `inf` or `-inf`).
-    Infinite,
+    /// The state exists but cannot reach a target under any policy: its value, `inf` or
+    /// `-inf`.
+    Infinite(f64),
     /// A target state, with its terminal value.
     Target(f64),
     /// A state with a finite value.
@@ -75,6 +76,9 @@ pub struct ViewSpec {
     pub axes: Option<(String, Option<String>)>,
     /// `NAME=VALUE` slices of the other variables.
     pub slices: Vec<String>,
+    /// Whether a variable without a slice is held at its middle grid point (the report)
+    /// rather than refused.
+    pub middle: bool,
 }
 
 /// The mode a view shows among `modes`: the one named, or the only one.
@@ -150,6 +154,7 @@ fn slice_coordinates(
     ir: &KernelIr,
     axes: &[usize],
     slices: &[String],
+    middle: bool,
 ) -> Result<Vec<Option<i64>>, Failure> {
     let layout = &ir.layout;
     let mut fixed: Vec<Option<i64>> = vec![None; layout.axes.len()];
@@ -178,8 +183,8 @@ fn slice_coordinates(
     }
     for (i, a) in layout.axes.iter().enumerate() {
         if !axes.contains(&i) && fixed[i].is_none() {
-            if a.count == 1 {
-                fixed[i] = Some(a.lo);
+            if a.count == 1 || middle {
+                fixed[i] = Some(a.lo + (a.count as i64 - 1) / 2);
             } else {
                 return Err(Failure::Usage(format!(
                     "the view shows {}; give the other state variable `{}` a value with --slice {}=VALUE ({} to {})",
@@ -228,6 +233,16 @@ fn axes_of(ir: &KernelIr, spec: &ViewSpec) -> Result<(usize, Option<usize>), Fai
     }
 }
 
+/// Checks the view's axes and slices against the layout (before a solve).
+pub fn check(ir: &KernelIr, spec: &ViewSpec) -> Result<(), Failure> {
+    if let Some(m) = &spec.mode {
+        mode_index(&ir.layout.modes, Some(m))?;
+    }
+    let (xi, yi) = axes_of(ir, spec)?;
+    let axes: Vec<usize> = std::iter::once(xi).chain(yi).collect();
+    slice_coordinates(ir, &axes, &spec.slices, spec.middle).map(|_| ())
+}
+
 /// Most cells of one view: a larger grid is refused (a plot or table of it would not be read).
 pub const MAX_CELLS: u64 = 1 << 22;
 
@@ -237,7 +252,7 @@ pub fn grid(solved: &Solved, spec: &ViewSpec) -> Result<Grid, Failure> {
     let mode = mode_index(&ir.layout.modes, spec.mode.as_deref())?;
     let (xi, yi) = axes_of(ir, spec)?;
     let axes: Vec<usize> = std::iter::once(xi).chain(yi).collect();
-    let fixed = slice_coordinates(ir, &axes, &spec.slices)?;
+    let fixed = slice_coordinates(ir, &axes, &spec.slices, spec.middle)?;
     let layout = &ir.layout;
     let x = view_axis(ir, xi);
     let y = yi.map(|k| view_axis(ir, k));
@@ -293,6 +308,6 @@ fn cell(solved: &Solved, s: usize) -> Cell {
     } else if v.is_finite() {
         Cell::Value(v)
     } else {
-        Cell::Infinite
+        Cell::Infinite(v)
     }
 }

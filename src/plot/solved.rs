@@ -53,17 +53,18 @@ impl Solved {
 }
 
 /// Opens, lowers, compiles and solves the model with the `solve` block's settings; `fits`
-/// refuses, before any work past the front end, a model the view cannot show.
+/// refuses, after lowering and before the compile and the solve, a model the view cannot
+/// show.
 pub fn solve(
     args: &ModelArgs,
     use_arg: Option<UseArg>,
-    fits: &dyn Fn(&model::Model) -> Result<(), Failure>,
+    fits: &dyn Fn(&model::Model, &KernelIr) -> Result<(), Failure>,
 ) -> Result<Solved, Failure> {
     let (mut session, checked) = cli::open(args)?;
     let model = checked.model;
-    fits(&model)?;
     let use_ = UseArg::or_model(use_arg, &model);
     let ir = session.lower(&model, use_)?;
+    fits(&model, &ir)?;
     let kernel = session.compile(ir.clone())?;
     let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
     let options = SolveOptions {

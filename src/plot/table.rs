@@ -50,7 +50,7 @@ pub fn texts(grid: &Grid, show: Show, name: &dyn Fn(u32) -> String) -> Texts {
                 .map(|i| {
                     let k = j * grid.width() + i;
                     match (grid.cells[k], show) {
-                        (Cell::Missing | Cell::Infinite, _) => FORBIDDEN.to_string(),
+                        (Cell::Missing | Cell::Infinite(_), _) => FORBIDDEN.to_string(),
                         (Cell::Target(_), _) => TARGET.to_string(),
                         (Cell::Value(v), Show::Value) => fmt_value(v),
                         (Cell::Value(_), Show::Policy) => {
