@@ -140,6 +140,15 @@ impl Session {
         self.pipeline.warnings()
     }
 
+    /// Every diagnostic so far, rendered without colour (for a report).
+    pub fn diagnostics_text(&self) -> String {
+        let all = self.pipeline.diagnostics();
+        if all.is_empty() {
+            return String::new();
+        }
+        hybridc_compiler::render::render(all, self.pipeline.name(), self.pipeline.text(), false)
+    }
+
     /// Seconds spent in each stage so far.
     pub fn seconds(&self) -> Seconds {
         self.pipeline.seconds()

@@ -65,6 +65,11 @@ impl Out {
         self.0.push_str(text);
     }
 
+    /// The text so far (a report repeats it).
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
     /// Writes the text to standard output.
     pub fn print(self) -> Result<(), Failure> {
         print(&self.0)

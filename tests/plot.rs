@@ -143,8 +143,9 @@ fn inf_cells_are_drawn_in_the_inf_colour_and_named_in_the_legend() {
         assert_ne!(low, INF, "lower row at x pixel {px}");
     }
     let svg = std::fs::read_to_string(dir.path().join("value.svg")).expect("reads");
-    // Four inf cells and the legend's swatch.
-    assert_eq!(svg.matches("fill=\"#DC1E1E\"").count(), 5, "inf rectangles");
+    // The four inf cells of the upper row (drawn as one run of one colour) and the legend's
+    // swatch.
+    assert_eq!(svg.matches("fill=\"#DC1E1E\"").count(), 2, "inf rectangles");
     let texts = svg_texts(&dir.path().join("value.svg"));
     assert!(
         texts.iter().any(|t| t == "inf: no target reachable"),

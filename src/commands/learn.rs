@@ -4,6 +4,7 @@
 use crate::cli::{self, ModelArgs, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{self, Out, outln};
+use crate::plot;
 use crate::results::{self, ValueTable, fmt_value};
 use clap::ValueEnum;
 use hybridc_compiler::learn::{self, LearnOptions, Learned};
@@ -48,6 +49,11 @@ pub struct LearnArgs {
     /// Write curve.csv and values.csv here.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write a self-contained report.html here: the summary, the warnings, the learned value
+    /// and greedy policy (the figures of `hybridc plot`, inline SVG), the learning curve and,
+    /// for a two-variable discrete model, the tables.
+    #[arg(long, value_name = "DIR")]
+    report: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -84,11 +90,13 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
     }
     let reference = reference_values(planner)?;
     let options = learn_options(opts, model);
+    let mut warnings = Vec::new();
     if options.alpha > 1.0 {
-        output::warn(format!(
+        warnings.push(format!(
             "alpha {} is above 1: each update overshoots its target, and above 2 the values diverge",
             fmt_value(options.alpha)
         ));
+        output::warn(&warnings[0]);
     }
     let t = Instant::now();
     let learned = learn::learn(
@@ -109,14 +117,52 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
         learned: &learned,
         reference: &reference,
     };
+    let summary = report.summary(session.name(), &starts, seconds);
+    if let Some(dir) = &opts.report {
+        let html = plot::report::Report {
+            command: command_line(),
+            summary: summary.as_str().to_string(),
+            warnings,
+            diagnostics: session.diagnostics_text(),
+            view: plot::solved::View {
+                name: &model.name,
+                ir: &ir,
+                use_,
+                planner,
+                values: &learned.values,
+                policy: &learned.policy,
+                existing: &existing,
+                learned: true,
+            },
+            extras: plot::Extras {
+                trajectory: None,
+                curves: vec![(
+                    format!("{} over {}", options.algorithm.name(), use_.name()),
+                    learned
+                        .curve
+                        .iter()
+                        .map(|r| (r.episode as f64, r.rms_error))
+                        .collect(),
+                )],
+            },
+        };
+        plot::report::write(dir, &html)?;
+    }
     // The files are written even when the reader of stdout has gone.
-    let printed = report.summary(session.name(), &starts, seconds).print();
+    let printed = summary.print();
     if let Some(dir) = &opts.out {
         report
             .write(dir, planner, &existing)
             .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
     }
     printed
+}
+
+/// The command line as typed (for a report's heading).
+fn command_line() -> String {
+    let mut words = vec!["hybridc".to_string()];
+    words.extend(std::env::args().skip(1));
+    words.join(" ")
 }
 
 /// The planner's values for the learner's choice set, solved tightly.

@@ -122,7 +122,7 @@ pub fn plot(args: &ModelArgs, opts: &PlotArgs) -> Result<(), Failure> {
         trajectory: trajectory_rows.into_inner(),
         curves,
     };
-    let figures = plot::figures(&solved, &spec, &extras)?;
+    let figures = plot::figures(&solved.view(), &spec, &extras)?;
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| Failure::Io(format!("cannot create {}: {e}", opts.out.display())))?;
     let mut out = Out::new();

@@ -3,6 +3,7 @@
 use crate::cli::{self, ModelArgs, Session, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{self, Out, outln};
+use crate::plot;
 use crate::results::{self, ValueTable, fmt_value, json_number, json_seconds};
 use clap::ValueEnum;
 use hybridc_compiler::behavior::Stepper;
@@ -55,6 +56,10 @@ pub struct SolveArgs {
     /// Write values.csv and summary.json here.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write a self-contained report.html here: the summary, the warnings, the figures of
+    /// `hybridc plot` (inline SVG) and, for a two-variable discrete model, the tables.
+    #[arg(long, value_name = "DIR")]
+    report: Option<PathBuf>,
     /// Evaluate with the reference interpreter instead of the compiled kernel (slow; for
     /// explaining and cross-checking).
     #[arg(long)]
@@ -112,9 +117,23 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
         compile,
         solve: solve_s,
     };
-    let solved = Solved::new(model, &ir, planner, &solution, timings)?;
+    let solved = Solved::new(model, &ir, planner, &solution, timings, use_)?;
+    let summary = solved.summary(session.name(), opts.interpret);
+    if let Some(dir) = &opts.report {
+        let mut warnings = solved.warnings.clone();
+        warnings.extend(unconverged.clone());
+        let report = plot::report::Report {
+            command: command_line(),
+            summary: summary.as_str().to_string(),
+            warnings,
+            diagnostics: session.diagnostics_text(),
+            view: solved.view(),
+            extras: plot::Extras::default(),
+        };
+        plot::report::write(dir, &report)?;
+    }
     // The files are written even when the reader of stdout has gone.
-    let printed = solved.summary(session.name(), opts.interpret).print();
+    let printed = summary.print();
     if let Some(dir) = &opts.out {
         solved
             .write(dir)
@@ -127,6 +146,13 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
         Some(message) => Err(Failure::Unconverged(message)),
         None => Ok(()),
     }
+}
+
+/// The command line as typed (for a report's heading).
+fn command_line() -> String {
+    let mut words = vec!["hybridc".to_string()];
+    words.extend(std::env::args().skip(1));
+    words.join(" ")
 }
 
 /// The solver's options: the command line's, else the model's `solve` block.
@@ -268,6 +294,10 @@ struct Solved<'a> {
     /// Allowed state-choice pairs.
     choices: usize,
     timings: Timings,
+    /// The choice set planned with.
+    use_: model::Use,
+    /// The warnings written about the solution (a report repeats them).
+    warnings: Vec<String>,
 }
 
 /// Share of existing states above which `run` warns that many states have an infinite value.
@@ -334,6 +364,7 @@ impl<'a> Solved<'a> {
         planner: &'a dyn Model,
         sol: &'a Solution,
         timings: Timings,
+        use_: model::Use,
     ) -> Result<Solved<'a>, Failure> {
         let existing = results::existing_states(ir);
         let choices = count_choices(planner, &existing);
@@ -346,20 +377,27 @@ impl<'a> Solved<'a> {
             )));
         }
         let starts = results::start_states(ir, &existing);
+        let mut warnings = Vec::new();
         if let Some(w) = infeasible_share(ir, &existing, &sol.values) {
-            output::warn(w);
+            warnings.push(w);
         }
         if let Some(&s) = starts.iter().find(|s| sol.values[**s].is_infinite()) {
-            output::warn(format!(
+            warnings.push(format!(
                 "the start state {} cannot reach a target with probability 1 under any policy: its value is {}",
                 planner.state_name(s),
                 fmt_value(sol.values[s])
             ));
         }
-        let start_mean = if starts.is_empty() {
-            output::warn(
-                "the `start` condition selects no state: there is no expected value to report",
+        if starts.is_empty() {
+            warnings.push(
+                "the `start` condition selects no state: there is no expected value to report"
+                    .to_string(),
             );
+        }
+        for w in &warnings {
+            output::warn(w);
+        }
+        let start_mean = if starts.is_empty() {
             None
         } else {
             Some(starts.iter().map(|s| sol.values[*s]).sum::<f64>() / starts.len() as f64)
@@ -374,7 +412,23 @@ impl<'a> Solved<'a> {
             start_mean,
             choices,
             timings,
+            use_,
+            warnings,
         })
+    }
+
+    /// What a report draws of the solution.
+    fn view(&self) -> plot::solved::View<'_> {
+        plot::solved::View {
+            name: &self.model.name,
+            ir: self.ir,
+            use_: self.use_,
+            planner: self.planner,
+            values: &self.sol.values,
+            policy: &self.sol.policy,
+            existing: &self.existing,
+            learned: false,
+        }
     }
 
     /// The summary printed on stdout.

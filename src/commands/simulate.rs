@@ -3,6 +3,7 @@
 use crate::cli::{self, ModelArgs, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{Out, outln};
+use crate::plot;
 use crate::results::{self, fmt_value};
 use hybridc_compiler::dynamics::eval_at;
 use hybridc_compiler::model;
@@ -35,6 +36,10 @@ pub struct SimulateArgs {
     /// Write trajectory.csv here.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write a self-contained report.html here: the summary, the warnings, the trajectory
+    /// over the value map and the policy (the figures of `hybridc plot`, inline SVG).
+    #[arg(long, value_name = "DIR")]
+    report: Option<PathBuf>,
 }
 
 /// Runs `hybridc simulate`: the summary on stdout, `trajectory.csv` under `--out`.
@@ -82,6 +87,39 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
         "value        {} (the value function interpolated at the start)",
         fmt_value(traj.value_at_start)
     );
+    if let Some(dir) = &opts.report {
+        let existing = results::existing_states(&ir);
+        let report = plot::report::Report {
+            command: command_line(),
+            summary: out.as_str().to_string(),
+            warnings: Vec::new(),
+            diagnostics: session.diagnostics_text(),
+            view: plot::solved::View {
+                name: &model.name,
+                ir: &ir,
+                use_,
+                planner,
+                values: &solution.values,
+                policy: &solution.policy,
+                existing: &existing,
+                learned: false,
+            },
+            extras: plot::Extras {
+                trajectory: Some(
+                    traj.rows
+                        .iter()
+                        .map(|r| plot::csv::TrajectoryRow {
+                            t: r.t,
+                            mode: r.mode,
+                            x: r.x.clone(),
+                        })
+                        .collect(),
+                ),
+                curves: Vec::new(),
+            },
+        };
+        plot::report::write(dir, &report)?;
+    }
     // The file is written even when the reader of stdout has gone.
     let printed = out.print();
     if let Some(dir) = &opts.out {
@@ -89,6 +127,13 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
             .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
     }
     printed
+}
+
+/// The command line as typed (for a report's heading).
+fn command_line() -> String {
+    let mut words = vec!["hybridc".to_string()];
+    words.extend(std::env::args().skip(1));
+    words.join(" ")
 }
 
 /// The mode and the point `--from` names: every state variable, and the mode unless there is

@@ -38,7 +38,7 @@ pub fn table(args: &ModelArgs, opts: &TableArgs) -> Result<(), Failure> {
         mode: opts.mode.clone(),
         ..ViewSpec::default()
     };
-    let grid = grid::grid(&solved, &spec)?;
+    let grid = grid::grid(&solved.view(), &spec)?;
     let show = if opts.policy {
         Show::Policy
     } else {

@@ -146,7 +146,15 @@ pub fn svg(figure: &Figure) -> Result<String, String> {
         draw(figure, &root)?;
         root.present().map_err(|e| e.to_string())?;
     }
-    Ok(text)
+    // Rectangles with crisp edges: a browser anti-aliases the seams between neighbouring
+    // cells into faint lines otherwise.
+    let crisp = "<style>rect{shape-rendering:crispEdges}</style>";
+    Ok(match text.find('>') {
+        Some(end) if text.starts_with("<svg") => {
+            format!("{}{crisp}{}", &text[..=end], &text[end + 1..])
+        }
+        _ => text,
+    })
 }
 
 fn draw<DB: DrawingBackend>(figure: &Figure, root: &DrawingArea<DB, Shift>) -> Result<(), String>
@@ -233,12 +241,11 @@ fn raster<DB: DrawingBackend>(r: &Raster, root: &DrawingArea<DB, Shift>) -> Draw
         mesh.y_labels(r.ys.len());
     }
     mesh.draw()?;
-    let w = r.xs.len();
-    chart.draw_series(r.cells.iter().enumerate().map(|(k, c)| {
-        let (x, y) = (r.xs[k % w], r.ys[k / w]);
+    chart.draw_series(runs(r).into_iter().map(|(j, i0, i1, c)| {
+        let (y, xa, xb) = (r.ys[j], r.xs[i0], r.xs[i1]);
         Rectangle::new(
-            [(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)],
-            rgb(*c).filled(),
+            [(xa - dx / 2.0, y - dy / 2.0), (xb + dx / 2.0, y + dy / 2.0)],
+            rgb(c).filled(),
         )
     }))?;
     if let Some(labels) = &r.labels {
@@ -266,6 +273,23 @@ fn raster<DB: DrawingBackend>(r: &Raster, root: &DrawingArea<DB, Shift>) -> Draw
         } => colour_bar(&side, *lo, *hi, label, extra),
         Side::Legend(entries) => legend(&side, entries, 60),
     }
+}
+
+/// The raster's cells as runs of one colour along each row, `(row, first column, last column,
+/// colour)`: one rectangle per run keeps an SVG of a large grid small.
+fn runs(r: &Raster) -> Vec<(usize, usize, usize, Rgb)> {
+    let w = r.xs.len();
+    let mut out = Vec::new();
+    for (j, row) in r.cells.chunks(w).enumerate() {
+        let mut start = 0;
+        for i in 1..=row.len() {
+            if i == row.len() || row[i] != row[start] {
+                out.push((j, start, i - 1, row[start]));
+                start = i;
+            }
+        }
+    }
+    out
 }
 
 /// A tick label, or none between the integers of an integer axis.

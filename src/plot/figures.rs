@@ -3,7 +3,7 @@
 //! value of every mode as lines and the policy with the modes as rows), a trajectory over the
 //! value map, learning curves.
 //!
-//! Input: a [`Solved`] model, grids of it, trajectories and curves read from CSV. Output:
+//! Input: a [`View`] of a solved model, grids of it, trajectories and curves read from CSV. Output:
 //! [`Figure`]s for [`super::draw`]. Invariants: a value cell's colour is its place between the
 //! least and the greatest finite value of the figure; an infinite value is
 //! [`colours::INFINITE`], a grid point that is not a state [`colours::MISSING`], each named in
@@ -13,7 +13,7 @@
 use super::colours;
 use super::draw::{Chart, Entry, Figure, Line, Raster, Rgb, Side};
 use super::grid::{Cell, Grid};
-use super::solved::Solved;
+use super::solved::View;
 use crate::results::fmt_value;
 
 /// The legend's name of the infinite cells, with their value (`inf` or `-inf`).
@@ -32,9 +32,9 @@ fn missing_entry() -> Entry {
 }
 
 /// The title of a figure of `what` in `grid`'s mode and slices.
-fn title(solved: &Solved, what: &str, grid: &Grid) -> String {
-    let mut t = format!("{}: {what}", solved.model.name);
-    if solved.ir.layout.modes.len() > 1 {
+fn title(view: &View, what: &str, grid: &Grid) -> String {
+    let mut t = format!("{}: {what}", view.name);
+    if view.ir.layout.modes.len() > 1 {
         t.push_str(&format!(", mode {}", grid.mode_name));
     }
     if !grid.slices.is_empty() {
@@ -44,8 +44,8 @@ fn title(solved: &Solved, what: &str, grid: &Grid) -> String {
 }
 
 /// Whether each axis of the grid is an int variable.
-fn integer_axes(solved: &Solved, grid: &Grid) -> (bool, bool) {
-    let axes = &solved.ir.layout.axes;
+fn integer_axes(view: &View, grid: &Grid) -> (bool, bool) {
+    let axes = &view.ir.layout.axes;
     let int = |name: &str| axes.iter().any(|a| a.name == name && a.real.is_none());
     (
         int(&grid.x.name),
@@ -67,7 +67,7 @@ fn value_range<'a>(cells: impl Iterator<Item = &'a Cell>) -> Option<(f64, f64)> 
 }
 
 /// The value heatmap of a two-axis grid, with `path` drawn over it.
-pub fn value_map(solved: &Solved, grid: &Grid, path: Vec<Vec<(f64, f64)>>) -> Figure {
+pub fn value_map(view: &View, grid: &Grid, path: Vec<Vec<(f64, f64)>>) -> Figure {
     let (lo, hi) = value_range(grid.cells.iter()).unwrap_or((0.0, 1.0));
     let span = if hi > lo { hi - lo } else { 1.0 };
     let mut infinite = None;
@@ -101,13 +101,17 @@ pub fn value_map(solved: &Solved, grid: &Grid, path: Vec<Vec<(f64, f64)>>) -> Fi
         })
         .collect();
     Figure::Raster(Raster {
-        title: title(solved, &format!("value (use {})", solved.use_.name()), grid),
+        title: title(
+            view,
+            &format!("{} (use {})", view.value_word(), view.use_.name()),
+            grid,
+        ),
         x_name: grid.x.name.clone(),
         xs: grid.x.values.clone(),
         y_name: y.name.clone(),
         ys: y.values.clone(),
         y_labels: None,
-        integer: integer_axes(solved, grid),
+        integer: integer_axes(view, grid),
         cells,
         labels: Some(labels),
         side: Side::ColourBar {
@@ -124,8 +128,8 @@ pub fn value_map(solved: &Solved, grid: &Grid, path: Vec<Vec<(f64, f64)>>) -> Fi
 /// present (the same name in several modes, `u=0.5`, is one entry), in the order of the
 /// planner's choice indices, then the marks of targets, infinite values and missing states
 /// where present.
-fn policy_cells(solved: &Solved, grids: &[&Grid]) -> (Vec<Vec<Rgb>>, Vec<Entry>) {
-    let planner = solved.planner();
+fn policy_cells(view: &View, grids: &[&Grid]) -> (Vec<Vec<Rgb>>, Vec<Entry>) {
+    let planner = view.planner;
     let mut present: Vec<u32> = grids
         .iter()
         .flat_map(|g| g.cells.iter().zip(&g.choices))
@@ -191,13 +195,13 @@ fn policy_cells(solved: &Solved, grids: &[&Grid]) -> (Vec<Vec<Rgb>>, Vec<Entry>)
 }
 
 /// The policy map of a two-axis grid.
-pub fn policy_map(solved: &Solved, grid: &Grid) -> Figure {
-    let (mut cells, legend) = policy_cells(solved, &[grid]);
+pub fn policy_map(view: &View, grid: &Grid) -> Figure {
+    let (mut cells, legend) = policy_cells(view, &[grid]);
     let y = grid.y.as_ref().expect("a policy map has two axes");
     Figure::Raster(Raster {
         title: title(
-            solved,
-            &format!("policy (use {})", solved.use_.name()),
+            view,
+            &format!("{} (use {})", view.policy_word(), view.use_.name()),
             grid,
         ),
         x_name: grid.x.name.clone(),
@@ -205,7 +209,7 @@ pub fn policy_map(solved: &Solved, grid: &Grid) -> Figure {
         y_name: y.name.clone(),
         ys: y.values.clone(),
         y_labels: None,
-        integer: integer_axes(solved, grid),
+        integer: integer_axes(view, grid),
         cells: cells.remove(0),
         labels: None,
         side: Side::Legend(legend),
@@ -214,18 +218,23 @@ pub fn policy_map(solved: &Solved, grid: &Grid) -> Figure {
 }
 
 /// The policy of a one-variable model: one row per mode (one grid per mode, in mode order).
-pub fn policy_rows(solved: &Solved, grids: &[Grid]) -> Figure {
+pub fn policy_rows(view: &View, grids: &[Grid]) -> Figure {
     let refs: Vec<&Grid> = grids.iter().collect();
-    let (cells, legend) = policy_cells(solved, &refs);
+    let (cells, legend) = policy_cells(view, &refs);
     let x = &grids[0].x;
     Figure::Raster(Raster {
-        title: format!("{}: policy (use {})", solved.model.name, solved.use_.name()),
+        title: format!(
+            "{}: {} (use {})",
+            view.name,
+            view.policy_word(),
+            view.use_.name()
+        ),
         x_name: x.name.clone(),
         xs: x.values.clone(),
         y_name: "mode".into(),
         ys: (0..grids.len()).map(|k| k as f64).collect(),
         y_labels: Some(grids.iter().map(|g| g.mode_name.clone()).collect()),
-        integer: (integer_axes(solved, &grids[0]).0, true),
+        integer: (integer_axes(view, &grids[0]).0, true),
         cells: cells.concat(),
         labels: None,
         side: Side::Legend(legend),
@@ -248,7 +257,7 @@ fn pieces(points: impl Iterator<Item = (f64, Option<f64>)>) -> Vec<Vec<(f64, f64
 }
 
 /// The value of a one-variable model: one line per mode; infinite values marked on the axis.
-pub fn value_lines(solved: &Solved, grids: &[Grid]) -> Figure {
+pub fn value_lines(view: &View, grids: &[Grid]) -> Figure {
     let mut marks = Vec::new();
     let lines = grids
         .iter()
@@ -271,9 +280,14 @@ pub fn value_lines(solved: &Solved, grids: &[Grid]) -> Figure {
         })
         .collect();
     Figure::Chart(Chart {
-        title: format!("{}: value (use {})", solved.model.name, solved.use_.name()),
+        title: format!(
+            "{}: {} (use {})",
+            view.name,
+            view.value_word(),
+            view.use_.name()
+        ),
         x_name: grids[0].x.name.clone(),
-        x_integer: integer_axes(solved, &grids[0]).0,
+        x_integer: integer_axes(view, &grids[0]).0,
         y_name: "value".into(),
         log_y: false,
         lines,
@@ -282,8 +296,8 @@ pub fn value_lines(solved: &Solved, grids: &[Grid]) -> Figure {
 }
 
 /// A trajectory of a one-variable model: the variable over time, one colour per mode.
-pub fn trajectory_over_time(solved: &Solved, var: &str, rows: &[(f64, usize, f64)]) -> Figure {
-    let modes = &solved.ir.layout.modes;
+pub fn trajectory_over_time(view: &View, var: &str, rows: &[(f64, usize, f64)]) -> Figure {
+    let modes = &view.ir.layout.modes;
     let mut lines: Vec<Line> = Vec::new();
     let mut k = 0;
     while k < rows.len() {
@@ -305,7 +319,7 @@ pub fn trajectory_over_time(solved: &Solved, var: &str, rows: &[(f64, usize, f64
         }
     }
     Figure::Chart(Chart {
-        title: format!("{}: trajectory", solved.model.name),
+        title: format!("{}: trajectory", view.name),
         x_name: "t".into(),
         x_integer: false,
         y_name: var.into(),

@@ -1,14 +1,14 @@
 //! A two-dimensional view of a solved model: the cells of one mode over two state variables
 //! (or one, for a one-variable model), every other variable held at a slice (`--slice th=0`).
 //!
-//! Input: a [`Solved`] model and the view's choices (mode, axes, slices). Output: a [`Grid`] of
+//! Input: a [`View`] of a solved model and the view's choices (mode, axes, slices). Output: a [`Grid`] of
 //! [`Cell`]s with the coordinates as text and as numbers, and the policy's choice per cell.
 //! Invariants: a slice names a state variable and a grid point of it exactly (an off-grid value
 //! is refused with the nearest points); every variable that is not an axis has a slice (a
 //! variable of one value needs none); cells are stored row by row from the lowest value of the
 //! second axis up.
 
-use super::solved::Solved;
+use super::solved::View;
 use crate::failure::Failure;
 use hybridc_compiler::lower::KernelIr;
 use hybridc_ir::kernel::Axis;
@@ -247,8 +247,8 @@ pub fn check(ir: &KernelIr, spec: &ViewSpec) -> Result<(), Failure> {
 pub const MAX_CELLS: u64 = 1 << 22;
 
 /// The grid of a view of the solved model.
-pub fn grid(solved: &Solved, spec: &ViewSpec) -> Result<Grid, Failure> {
-    let ir = &solved.ir;
+pub fn grid(view: &View, spec: &ViewSpec) -> Result<Grid, Failure> {
+    let ir = &view.ir;
     let mode = mode_index(&ir.layout.modes, spec.mode.as_deref())?;
     let (xi, yi) = axes_of(ir, spec)?;
     let axes: Vec<usize> = std::iter::once(xi).chain(yi).collect();
@@ -272,8 +272,8 @@ pub fn grid(solved: &Solved, spec: &ViewSpec) -> Result<Grid, Failure> {
             }
             // Every coordinate is inside its axis, so the state exists in the index space.
             let s = layout.encode(mode, &coords).unwrap_or(0) as usize;
-            cells.push(cell(solved, s));
-            choices.push(match solved.solution.policy[s] {
+            cells.push(cell(view, s));
+            choices.push(match view.policy[s] {
                 hybridc_runtime::NO_CHOICE => None,
                 c => Some(c),
             });
@@ -298,12 +298,12 @@ pub fn grid(solved: &Solved, spec: &ViewSpec) -> Result<Grid, Failure> {
     })
 }
 
-fn cell(solved: &Solved, s: usize) -> Cell {
-    if solved.existing.binary_search(&s).is_err() {
+fn cell(view: &View, s: usize) -> Cell {
+    if view.existing.binary_search(&s).is_err() {
         return Cell::Missing;
     }
-    let v = solved.solution.values[s];
-    if solved.is_target(s) {
+    let v = view.values[s];
+    if view.is_target(s) {
         Cell::Target(v)
     } else if v.is_finite() {
         Cell::Value(v)

@@ -3,7 +3,8 @@
 //!
 //! Input: the model arguments (a model solved as `run` solves it: [`solved`]), the view's
 //! choices (mode, axes, slices: [`grid`]), trajectories and learning curves ([`csv`]). Output:
-//! text tables ([`table`]), figures ([`figures`](mod@figures)) drawn as PNG and SVG ([`draw`]).
+//! text tables ([`table`]), figures ([`figures`](mod@figures)) drawn as PNG and SVG ([`draw`]),
+//! the HTML report ([`report`]).
 //! Invariant: every view reads one [`grid::Grid`], so a table and a plot of the same view show
 //! the same cells.
 
@@ -12,13 +13,14 @@ pub mod csv;
 pub mod draw;
 pub mod figures;
 pub mod grid;
+pub mod report;
 pub mod solved;
 pub mod table;
 
 use crate::failure::Failure;
 use draw::Figure;
 use grid::{Grid, ViewSpec};
-use solved::Solved;
+use solved::View;
 
 /// What to draw beside the value and the policy.
 #[derive(Default)]
@@ -34,13 +36,13 @@ pub struct Extras {
 /// one-variable model has one `value` and one `policy` over all its modes), `trajectory` for a
 /// one-variable model's trajectory (a two-axis one is drawn over the value maps), `curve`.
 pub fn figures(
-    solved: &Solved,
+    view: &View,
     spec: &ViewSpec,
     extras: &Extras,
 ) -> Result<Vec<(String, Figure)>, Failure> {
     let modes: Vec<String> = match &spec.mode {
         Some(m) => vec![m.clone()],
-        None => solved.ir.layout.modes.clone(),
+        None => view.ir.layout.modes.clone(),
     };
     let grids = modes
         .iter()
@@ -49,16 +51,16 @@ pub fn figures(
                 mode: Some(m.clone()),
                 ..spec.clone()
             };
-            grid::grid(solved, &spec)
+            grid::grid(view, &spec)
         })
         .collect::<Result<Vec<Grid>, Failure>>()?;
     let mut out = Vec::new();
     if grids[0].y.is_none() {
-        out.push(("value".to_string(), figures::value_lines(solved, &grids)));
-        out.push(("policy".to_string(), figures::policy_rows(solved, &grids)));
+        out.push(("value".to_string(), figures::value_lines(view, &grids)));
+        out.push(("policy".to_string(), figures::policy_rows(view, &grids)));
         if let Some(rows) = &extras.trajectory {
             let var = grids[0].x.name.clone();
-            let k = solved
+            let k = view
                 .ir
                 .layout
                 .axes
@@ -69,11 +71,11 @@ pub fn figures(
                 rows.iter().map(|r| (r.t, r.mode, r.x[k])).collect();
             out.push((
                 "trajectory".to_string(),
-                figures::trajectory_over_time(solved, &var, &points),
+                figures::trajectory_over_time(view, &var, &points),
             ));
         }
     } else {
-        let one = solved.ir.layout.modes.len() == 1;
+        let one = view.ir.layout.modes.len() == 1;
         for g in &grids {
             let suffix = if one {
                 String::new()
@@ -83,13 +85,10 @@ pub fn figures(
             let path = extras
                 .trajectory
                 .as_ref()
-                .map(|rows| trajectory_path(solved, g, rows))
+                .map(|rows| trajectory_path(view, g, rows))
                 .unwrap_or_default();
-            out.push((
-                format!("value{suffix}"),
-                figures::value_map(solved, g, path),
-            ));
-            out.push((format!("policy{suffix}"), figures::policy_map(solved, g)));
+            out.push((format!("value{suffix}"), figures::value_map(view, g, path)));
+            out.push((format!("policy{suffix}"), figures::policy_map(view, g)));
         }
     }
     if !extras.curves.is_empty() {
@@ -99,14 +98,14 @@ pub fn figures(
 }
 
 /// The pieces of a trajectory in the grid's mode, projected on its two axes.
-fn trajectory_path(solved: &Solved, g: &Grid, rows: &[csv::TrajectoryRow]) -> Vec<Vec<(f64, f64)>> {
-    let axes = &solved.ir.layout.axes;
+fn trajectory_path(view: &View, g: &Grid, rows: &[csv::TrajectoryRow]) -> Vec<Vec<(f64, f64)>> {
+    let axes = &view.ir.layout.axes;
     let k = |name: &str| axes.iter().position(|a| a.name == name).unwrap_or(0);
     let (xk, yk) = (
         k(&g.x.name),
         k(g.y.as_ref().map_or("", |y| y.name.as_str())),
     );
-    let mode = solved
+    let mode = view
         .ir
         .layout
         .modes

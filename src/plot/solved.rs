@@ -46,9 +46,65 @@ impl Solved {
         }
     }
 
+    /// What the views read of it.
+    pub fn view(&self) -> View<'_> {
+        View {
+            name: &self.model.name,
+            ir: &self.ir,
+            use_: self.use_,
+            planner: self.planner(),
+            values: &self.solution.values,
+            policy: &self.solution.policy,
+            existing: &self.existing,
+            learned: false,
+        }
+    }
+}
+
+/// What the views read of a solved model, borrowed, so that `run`, `learn` and `simulate`
+/// show their own values and policy (`learn`: the learned ones) through the same code.
+pub struct View<'a> {
+    /// The model's name.
+    pub name: &'a str,
+    /// Its kernel IR (the layout).
+    pub ir: &'a KernelIr,
+    /// The choice set planned with.
+    pub use_: Use,
+    /// The model whose choices the policy indexes (it names them and knows the targets).
+    pub planner: &'a dyn Model,
+    /// One value per state.
+    pub values: &'a [f64],
+    /// One choice per state (`NO_CHOICE` for none).
+    pub policy: &'a [u32],
+    /// The existing states, sorted.
+    pub existing: &'a [usize],
+    /// Whether the values were learned (`learn`: the titles say "learned value" and "greedy
+    /// policy") rather than planned.
+    pub learned: bool,
+}
+
+impl View<'_> {
+    /// What the figures call the values.
+    pub fn value_word(&self) -> &'static str {
+        if self.learned {
+            "learned value"
+        } else {
+            "value"
+        }
+    }
+
+    /// What the figures call the policy.
+    pub fn policy_word(&self) -> &'static str {
+        if self.learned {
+            "greedy policy"
+        } else {
+            "policy"
+        }
+    }
+
     /// Whether `s` is a target state.
     pub fn is_target(&self, s: usize) -> bool {
-        self.planner().terminal(s).is_some()
+        self.planner.terminal(s).is_some()
     }
 }
 

@@ -4,7 +4,7 @@
 //! infinite), `G` for a target.
 //!
 //! Input: a [`Grid`] of two axes and what each cell shows (its value or the policy's choice).
-//! Output: the table as aligned text or as Markdown. Invariant: values
+//! Output: the table as aligned text, as Markdown, or as an HTML `<table>` (the report). Invariant: values
 //! are written through [`crate::results::fmt_value`], like every other output.
 
 use super::grid::{Cell, Grid};
@@ -126,5 +126,32 @@ pub fn markdown(t: &Texts) -> String {
         }
         out.push('\n');
     }
+    out
+}
+
+/// Escapes text for HTML.
+pub fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// The table as an HTML `<table>`, the row and column heads as `<th>`.
+pub fn html(t: &Texts) -> String {
+    let mut out = String::from("<table>\n<tr>");
+    out.push_str(&format!("<th>{}</th>", html_escape(&t.corner)));
+    for c in &t.columns {
+        out.push_str(&format!("<th>{}</th>", html_escape(c)));
+    }
+    out.push_str("</tr>\n");
+    for (head, cells) in &t.rows {
+        out.push_str(&format!("<tr><th>{}</th>", html_escape(head)));
+        for c in cells {
+            out.push_str(&format!("<td>{}</td>", html_escape(c)));
+        }
+        out.push_str("</tr>\n");
+    }
+    out.push_str("</table>\n");
     out
 }
