@@ -219,3 +219,28 @@ fn the_report_renders_in_headless_chromium() {
         assert!(n > 1000, "{what} covers {n} pixels");
     }
 }
+
+#[test]
+fn a_model_of_three_variables_is_reported_at_the_middle_of_the_third() {
+    // th has 11 grid points on [0, 1]; the middle one (index 5) is 0.5.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let model = dir.path().join("three.hyb");
+    std::fs::write(
+        &model,
+        "system three\nstate x: int in 0..2\nstate y: int in 0..1\nstate th: real in [0, 1]\n\
+         target x == 2\naction right { x := x + 1 } cost 1\nsolve { grid th: 11 }\n",
+    )
+    .expect("writes");
+    let html = report(
+        &["run", model.to_str().expect("utf-8")],
+        &dir.path().join("r"),
+    );
+    assert!(
+        html.contains("three: value (use all) at th=0.5"),
+        "the slice in the title"
+    );
+    assert!(
+        !html.contains("<h2>Tables</h2>"),
+        "no seed table for three variables"
+    );
+}

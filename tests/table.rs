@@ -208,3 +208,24 @@ fn refused_with_code(source: &str, code: i32) {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+#[test]
+fn a_solve_stopped_by_its_iteration_limit_prints_its_last_iterate_and_exits_3() {
+    // One sweep of value iteration on a 3-cell line (x = 0, 1, 2; target 2; cost 1 a move,
+    // undiscounted) does not converge from the pessimistic start; the table is still printed.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("m.hyb");
+    std::fs::write(
+        &path,
+        "system slow\nstate x: int in 0..2\nstate y: int in 0..0\ntarget x == 2\n\
+         action right { x := x + 1 } cost 1\nsolve { max_iterations 1 }\n",
+    )
+    .expect("writes");
+    let o = hybridc(&["table", path.to_str().expect("utf-8")]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    let (header, body) = rows(&o.stdout);
+    assert_eq!(header, ["y", "\\", "x", "0", "1", "2"]);
+    assert_eq!(body.len(), 1);
+    assert_eq!(body[0].1[2], "G", "the target cell");
+}

@@ -397,7 +397,7 @@ fn legend<DB: DrawingBackend>(
             [(12, y), (32, y + 18)],
             BLACK.stroke_width(1),
         ))?;
-        area.draw(&Text::new(e.name.clone(), (40, y + 2), style.clone()))?;
+        area.draw(&Text::new(fit(&e.name), (40, y + 2), style.clone()))?;
     }
     if shown < entries.len() {
         let y = top + shown as i32 * line;
@@ -405,6 +405,19 @@ fn legend<DB: DrawingBackend>(
         area.draw(&Text::new(more, (12, y + 2), style))?;
     }
     Ok(())
+}
+
+/// Most characters of a legend entry that fit beside its swatch.
+const LEGEND_CHARS: usize = 24;
+
+/// A legend entry's name, cut to [`LEGEND_CHARS`] with an ellipsis.
+fn fit(name: &str) -> String {
+    if name.chars().count() <= LEGEND_CHARS {
+        name.to_string()
+    } else {
+        let cut: String = name.chars().take(LEGEND_CHARS - 1).collect();
+        format!("{cut}…")
+    }
 }
 
 /// The range of the lines' finite values, widened when it is one point.

@@ -7,8 +7,9 @@
 //! [`Figure`]s for [`super::draw`]. Invariants: a value cell's colour is its place between the
 //! least and the greatest finite value of the figure; an infinite value is
 //! [`colours::INFINITE`], a grid point that is not a state [`colours::MISSING`], each named in
-//! the legend when the figure has one; a policy map gives each choice present one colour, in
-//! the order of the planner's choice indices.
+//! the legend when the figure has one; a policy map gives each choice name one colour, the same
+//! in every map of the model, and its legend lists the names present in the order of the
+//! planner's choice indices.
 
 use super::colours;
 use super::draw::{Chart, Entry, Figure, Line, Raster, Rgb, Side};
@@ -124,51 +125,63 @@ pub fn value_map(view: &View, grid: &Grid, path: Vec<Vec<(f64, f64)>>) -> Figure
     })
 }
 
-/// The colours of the policy's choices in `grids` and the legend: one colour per choice name
-/// present (the same name in several modes, `u=0.5`, is one entry), in the order of the
-/// planner's choice indices, then the marks of targets, infinite values and missing states
-/// where present.
-fn policy_cells(view: &View, grids: &[&Grid]) -> (Vec<Vec<Rgb>>, Vec<Entry>) {
-    let planner = view.planner;
-    let mut present: Vec<u32> = grids
-        .iter()
-        .flat_map(|g| g.cells.iter().zip(&g.choices))
-        .filter_map(|(c, ch)| matches!(c, Cell::Value(_)).then_some(*ch).flatten())
-        .collect();
-    present.sort_unstable();
-    present.dedup();
+/// The names of the planner's choices, each once, in the order of the choice indices: a
+/// name's place is its colour in every policy map of the model (`u=1` has one colour in every
+/// mode).
+fn choice_names(view: &View) -> Vec<String> {
     let mut names: Vec<String> = Vec::new();
-    for c in &present {
-        let name = planner.choice_name(*c);
+    for c in 0..view.planner.num_choices() as u32 {
+        let name = view.planner.choice_name(c);
         if !names.contains(&name) {
             names.push(name);
         }
     }
+    names
+}
+
+/// The colour of one cell of a policy map, noting in `marks` (target, infinite value, missing
+/// state) what the legend must name.
+fn policy_colour(cell: Cell, rank: Option<usize>, marks: &mut (bool, Option<f64>, bool)) -> Rgb {
+    match (cell, rank) {
+        (Cell::Value(_), Some(k)) => colours::category(k),
+        (Cell::Target(_), _) => {
+            marks.0 = true;
+            colours::TARGET
+        }
+        (Cell::Infinite(v), _) | (Cell::Value(v), None) => {
+            marks.1 = Some(v);
+            colours::INFINITE
+        }
+        (Cell::Missing, _) => {
+            marks.2 = true;
+            colours::MISSING
+        }
+    }
+}
+
+/// The colours of the policy's choices in `grids` and the legend: the choices present, in the
+/// order of [`choice_names`], then the marks of targets, infinite values and missing states
+/// where present.
+fn policy_cells(view: &View, grids: &[&Grid]) -> (Vec<Vec<Rgb>>, Vec<Entry>) {
+    let names = choice_names(view);
     let rank = |ch: u32| {
-        let name = planner.choice_name(ch);
+        let name = view.planner.choice_name(ch);
         names.iter().position(|n| *n == name).unwrap_or(0)
     };
-    let (mut target, mut infinite, mut missing) = (false, None, false);
+    let mut present = vec![false; names.len()];
+    let mut marks = (false, None, false);
     let cells = grids
         .iter()
         .map(|g| {
             g.cells
                 .iter()
                 .zip(&g.choices)
-                .map(|(c, ch)| match (c, ch) {
-                    (Cell::Value(_), Some(ch)) => colours::category(rank(*ch)),
-                    (Cell::Target(_), _) => {
-                        target = true;
-                        colours::TARGET
+                .map(|(c, ch)| {
+                    let k = ch.map(rank);
+                    if let (Cell::Value(_), Some(k)) = (c, k) {
+                        present[k] = true;
                     }
-                    (Cell::Infinite(v), _) | (Cell::Value(v), None) => {
-                        infinite = Some(*v);
-                        colours::INFINITE
-                    }
-                    (Cell::Missing, _) => {
-                        missing = true;
-                        colours::MISSING
-                    }
+                    policy_colour(*c, k, &mut marks)
                 })
                 .collect()
         })
@@ -176,19 +189,20 @@ fn policy_cells(view: &View, grids: &[&Grid]) -> (Vec<Vec<Rgb>>, Vec<Entry>) {
     let mut legend: Vec<Entry> = names
         .into_iter()
         .enumerate()
+        .filter(|(k, _)| present[*k])
         .map(|(k, name)| Entry {
             colour: colours::category(k),
             name,
         })
         .collect();
-    if target {
+    if marks.0 {
         legend.push(Entry {
             colour: colours::TARGET,
             name: "target".into(),
         });
     }
-    legend.extend(infinite.map(infinite_entry));
-    if missing {
+    legend.extend(marks.1.map(infinite_entry));
+    if marks.2 {
         legend.push(missing_entry());
     }
     (cells, legend)
