@@ -438,3 +438,49 @@ fn a_one_variable_model_gets_its_value_as_lines_and_its_policy_by_mode() {
         );
     }
 }
+
+#[test]
+fn every_example_is_plotted_with_a_value_and_a_policy_figure_per_mode() {
+    // The figures' stems follow docs/outputs.md: one `value` and one `policy` for a model of
+    // one variable; per mode `value_MODE` and `policy_MODE` for two variables and several
+    // modes; `value` and `policy` for one mode.
+    let expected: [(&str, &[&str]); 6] = [
+        ("peg_in_hole", &["value", "policy"]),
+        ("slip_grid", &["value", "policy"]),
+        ("thermostat", &["value", "policy"]),
+        ("bouncing_ball", &["value", "policy"]),
+        (
+            "gearbox",
+            &[
+                "value_gear1",
+                "policy_gear1",
+                "value_gear2",
+                "policy_gear2",
+                "value_gear3",
+                "policy_gear3",
+            ],
+        ),
+        ("stairs", &["value", "policy"]),
+    ];
+    for (name, stems) in expected {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let o = plot(
+            &[&format!("examples/{name}.hyb"), "--format", "png"],
+            dir.path(),
+        );
+        assert_success(&o, name);
+        let mut written: Vec<String> = std::fs::read_dir(dir.path())
+            .expect("lists")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        written.sort();
+        let mut want: Vec<String> = stems.iter().map(|s| format!("{s}.png")).collect();
+        want.sort();
+        assert_eq!(written, want, "{name}");
+        for f in &written {
+            let png = decode(&dir.path().join(f));
+            let distinct: std::collections::HashSet<[u8; 3]> = png.rgb.iter().copied().collect();
+            assert!(distinct.len() > 10, "{name}/{f} is nearly one colour");
+        }
+    }
+}
