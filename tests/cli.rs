@@ -487,7 +487,8 @@ fn the_solve_overrides_leave_simulate_dt_and_learn_max_steps_alone() {
 #[test]
 fn check_refuses_the_methods_run_cannot_do() {
     let dir = tempfile::tempdir().expect("tempdir");
-    for method in ["linear_program", "fast_marching"] {
+    {
+        let method = "fast_marching";
         let model = format!(
             "system s\nstate x: int in 0..3\ntarget x == 3\naction up {{ x := x + 1 }} cost 1\nsolve {{ method {method} }}\n"
         );
@@ -514,6 +515,21 @@ fn check_refuses_the_methods_run_cannot_do() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(
         stdout(&o).contains("method     interval iteration"),
+        "{}",
+        stdout(&o)
+    );
+    // `method linear_program` in the file is checked and run.
+    let p = write(
+        dir.path(),
+        "method.hyb",
+        b"system s\nstate x: int in 0..3\ntarget x == 3\naction up { x := x + 1 } cost 1\nsolve { method linear_program }\n",
+    );
+    let o = hybridc(&["check", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = hybridc(&["run", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("method     linear program") && stdout(&o).contains("value 3"),
         "{}",
         stdout(&o)
     );

@@ -1,4 +1,5 @@
-//! The solver runtime of hybridc: value, policy and interval iteration over a kernel interface.
+//! The solver runtime of hybridc: value, policy and interval iteration and linear programming
+//! over a kernel interface.
 //!
 //! Input: a discretized (semi-)Markov decision problem behind the [`Model`] trait (compiled by
 //! `hybridc-compiler` into JIT kernels, hand-written such as [`reference::SlipGrid`], or
@@ -40,6 +41,7 @@
 
 pub mod explicit;
 pub mod feasible;
+pub mod linear_program;
 pub mod model;
 pub mod num;
 pub mod reference;

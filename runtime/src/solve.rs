@@ -31,6 +31,12 @@
 //!   sub- and super-solutions (`T L >= L`, `T U <= U`) are swept until the largest relative gap
 //!   `(U - L) / max(|U|, 1)` is at most the tolerance; the value is `(L + U) / 2`. See the
 //!   `interval` module docs for how the bounds are built.
+//! - [`Method::LinearProgram`]: after the same pre-pass as policy iteration, the Bellman
+//!   equation over the feasible non-target states as one linear program (maximize the sum
+//!   of the values subject to `V <= T_c V` for every allowed choice when minimizing, the
+//!   mirror when maximizing), solved by a simplex (microlp); the policy is one Bellman step from
+//!   its values. Models above [`crate::linear_program::MAX_LP_ENTRIES`] (state, choice,
+//!   successor) entries are refused. See the [`crate::linear_program`] docs.
 //!
 //! # Sweeps and determinism
 //!
@@ -81,6 +87,9 @@ pub enum Method {
     PolicyIteration,
     /// Interval iteration: certified lower and upper bounds.
     IntervalIteration,
+    /// The Bellman equation as one linear program (microlp's simplex), for models of at most
+    /// [`crate::linear_program::MAX_LP_ENTRIES`] entries.
+    LinearProgram,
 }
 
 impl fmt::Display for Method {
@@ -89,6 +98,7 @@ impl fmt::Display for Method {
             Method::ValueIteration => "value iteration",
             Method::PolicyIteration => "policy iteration",
             Method::IntervalIteration => "interval iteration",
+            Method::LinearProgram => "linear program",
         })
     }
 }
@@ -470,5 +480,6 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
         Method::ValueIteration => crate::vi::run(&ctx),
         Method::PolicyIteration => crate::pi::run(&ctx),
         Method::IntervalIteration => crate::interval::run(&ctx),
+        Method::LinearProgram => crate::linear_program::run(&ctx),
     })
 }

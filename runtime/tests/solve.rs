@@ -23,10 +23,11 @@ fn run(model: &dyn Model, method: Method) -> Solution {
     solve(model, &options(method)).unwrap_or_else(|e| panic!("{method}: {e}"))
 }
 
-const ALL: [Method; 3] = [
+const ALL: [Method; 4] = [
     Method::ValueIteration,
     Method::PolicyIteration,
     Method::IntervalIteration,
+    Method::LinearProgram,
 ];
 
 fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
@@ -166,6 +167,7 @@ fn slip_grid_methods_agree() {
     )
     .unwrap();
     let ii = run(&grid, Method::IntervalIteration);
+    let lp = run(&grid, Method::LinearProgram);
     for (name, sol) in [
         ("jacobi", &jacobi),
         ("pi", &pi),
@@ -174,6 +176,8 @@ fn slip_grid_methods_agree() {
     ] {
         assert_close(&vi.values, &sol.values, 1e-6, name);
     }
+    // The linear program's vertex and policy iteration's dense solve are both exact.
+    assert_close(&lp.values, &pi.values, 1e-10, "linear program");
     assert_bounds(&ii, &pi.values);
     assert_eq!(pi.policy, pi_iterative.policy);
     // Value iteration agrees with policy iteration on the policy wherever the best choice is
@@ -519,7 +523,11 @@ impl Model for NanModel {
 
 #[test]
 fn nan_is_reported_with_the_state() {
-    for method in ALL {
+    // The linear program reads the model through `successors` only, which computes no NaN
+    // here: it solves (z=1) to its cost, 1.
+    let lp = run(&NanModel, Method::LinearProgram);
+    assert_eq!(lp.values, vec![0.0, 1.0]);
+    for method in ALL.into_iter().filter(|&m| m != Method::LinearProgram) {
         let err = solve(&NanModel, &options(method)).unwrap_err();
         let SolveError::NotANumber { state, message } = &err else {
             panic!("{method}: {err}");
@@ -644,10 +652,12 @@ proptest! {
         let pi = run(&m, Method::PolicyIteration);
         let vi = run(&m, Method::ValueIteration);
         let ii = run(&m, Method::IntervalIteration);
+        let lp = run(&m, Method::LinearProgram);
         let opts = SolveOptions { exact_threshold: 0, block_size: 3, ..options(Method::PolicyIteration) };
         let pi_it = solve(&m, &opts).unwrap();
         assert_close(&vi.values, &pi.values, 1e-7, "vi");
         assert_close(&ii.values, &pi.values, 1e-7, "interval");
+        assert_close(&lp.values, &pi.values, 1e-9, "linear program");
         assert_close(&pi_it.values, &pi.values, 1e-7, "pi iterative");
         assert_bounds(&ii, &pi.values);
         for s in 0..n {

@@ -69,6 +69,7 @@ enum MethodArg {
     ValueIteration,
     PolicyIteration,
     IntervalIteration,
+    LinearProgram,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -142,6 +143,9 @@ fn solve_options(opts: &SolveArgs, model: &model::Model) -> Result<SolveOptions,
         }
         (Some(MethodArg::IntervalIteration), _) | (None, ModelMethod::IntervalIteration) => {
             runtime::Method::IntervalIteration
+        }
+        (Some(MethodArg::LinearProgram), _) | (None, ModelMethod::LinearProgram) => {
+            runtime::Method::LinearProgram
         }
         (None, other) => {
             return Err(Failure::Usage(format!(

@@ -433,7 +433,7 @@ impl Checker<'_> {
                         Method::IntervalIteration,
                         Method::FastMarching,
                     ][i];
-                    if matches!(solve.method, Method::LinearProgram | Method::FastMarching) {
+                    if matches!(solve.method, Method::FastMarching) {
                         self.unsupported_method(st, names[i]);
                     }
                 }
