@@ -518,7 +518,8 @@ fn check_refuses_the_methods_run_cannot_do() {
         "{}",
         stdout(&o)
     );
-    // `method linear_program` in the file is checked and run.
+    // `method linear_program` in the file is checked and run (no `start`: every state
+    // starts, (3 + 2 + 1 + 0) / 4 = 1.5).
     let p = write(
         dir.path(),
         "method.hyb",
@@ -529,7 +530,8 @@ fn check_refuses_the_methods_run_cannot_do() {
     let o = hybridc(&["run", &p]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(
-        stdout(&o).contains("method     linear program") && stdout(&o).contains("value 3"),
+        stdout(&o).contains("method     linear program")
+            && stdout(&o).contains("expected value 1.5"),
         "{}",
         stdout(&o)
     );
