@@ -16,14 +16,16 @@ use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, Solution, Solve
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
-/// The examples under `examples/`, by name, in the order of PROBLEMS.md.
-pub const EXAMPLES: [&str; 6] = [
+/// The examples under `examples/`, by name, in the order of PROBLEMS.md (the inventory,
+/// an impulse-control problem, last).
+pub const EXAMPLES: [&str; 7] = [
     "peg_in_hole",
     "slip_grid",
     "thermostat",
     "bouncing_ball",
     "gearbox",
     "stairs",
+    "inventory",
 ];
 
 /// Every solver method, for the tests that pin values under each.
