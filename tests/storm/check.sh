@@ -42,13 +42,14 @@ echo "== building hybridc (cargo build --release)"
 HC="$ROOT/target/release/hybridc"
 
 status=0
-run_case() {  # name file [--set ...]
+run_case() {  # name file [--set ...]; RUN_ARGS (e.g. a --method) goes to `run` only
   local name="$1" file="$2"; shift 2
   local dir="$TMP/$name"
   mkdir -p "$dir"
   echo "== $name: $file $*"
   "$HC" export prism "$ROOT/$file" "$@" -o "$dir/x.prism"
-  "$HC" run "$ROOT/$file" "$@" --tolerance 1e-10 --out "$dir/run" >"$dir/run.log"
+  # shellcheck disable=SC2086 # RUN_ARGS is a list of words
+  "$HC" run "$ROOT/$file" "$@" ${RUN_ARGS:-} --tolerance 1e-10 --out "$dir/run" >"$dir/run.log"
   if ! check --prism "$dir/x.prism" --props "$dir/x.props" --values "$dir/run/values.csv"; then
     status=1
     echo "!! $name: FAILED (files kept in $dir)"
@@ -68,6 +69,11 @@ run_case stairs examples/stairs.hyb
 # clamped speed.
 run_case heading_periodic tests/storm/heading_periodic.hyb
 run_case speed_clamp tests/storm/speed_clamp.hyb
+# The linear program (`--method linear_program`) on models within its size limit: a
+# maximizing discrete model, an undiscounted probabilistic one, a gridded hybrid one.
+RUN_ARGS="--method linear_program" run_case peg_in_hole_lp examples/peg_in_hole.hyb
+RUN_ARGS="--method linear_program" run_case slip_grid_30_lp examples/slip_grid.hyb --set N=30
+RUN_ARGS="--method linear_program" run_case gearbox_lp examples/gearbox.hyb --grid x=16 --grid v=11
 
 if [ "$status" -eq 0 ]; then echo "== all Storm cross-checks passed"; else echo "== Storm cross-check FAILED"; fi
 exit "$status"
