@@ -225,13 +225,14 @@ pub struct Solution {
     pub lower: Option<Vec<f64>>,
     /// Certified upper bounds (interval iteration only).
     pub upper: Option<Vec<f64>>,
-    /// Sweeps (value and interval iteration) or improvement steps (policy iteration).
+    /// Sweeps (value and interval iteration), improvement steps (policy iteration) or
+    /// simplex pivots (linear program).
     pub iterations: u64,
     /// Every sweep run, warm-start and evaluation sweeps included.
     pub sweeps: u64,
     /// The final residual: the last sweep's relative change (value iteration), the relative
-    /// Bellman residual of the final values (policy iteration), or the relative gap between
-    /// the bounds (interval iteration).
+    /// Bellman residual of the final values (policy iteration and the linear program), or
+    /// the relative gap between the bounds (interval iteration).
     pub residual: f64,
     /// Whether the residual reached the tolerance (always true in an `Ok` result).
     pub converged: bool,
