@@ -320,6 +320,15 @@ fn negative_loop_without_discount_diverges() {
     let err = solve(&m, &options(Method::IntervalIteration)).unwrap_err();
     assert!(matches!(err, SolveError::Unsupported(_)), "{err}");
     assert!(err.to_string().contains("nonnegative costs"), "{err}");
+
+    // The linear program's rows V(1) <= -1 + V(2) and V(2) <= -1 + V(1) have no solution.
+    let err = solve(&m, &options(Method::LinearProgram)).unwrap_err();
+    assert!(matches!(err, SolveError::Diverged { .. }), "{err}");
+    assert!(
+        err.to_string()
+            .contains("the linear program has no solution: a loop with negative cost"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -430,6 +439,14 @@ fn positive_reward_loop_diverges_when_maximizing() {
     };
     let err = solve(&m, &opts).unwrap_err();
     assert!(err.to_string().contains("positive reward"), "{err}");
+    // The linear program finds the certain self-loop while it builds its rows.
+    let err = solve(&m, &options(Method::LinearProgram)).unwrap_err();
+    assert!(matches!(err, SolveError::Diverged { .. }), "{err}");
+    assert!(
+        err.to_string()
+            .contains("choice `choice 0` at state 1 stays there with positive reward"),
+        "{err}"
+    );
 }
 
 #[test]
