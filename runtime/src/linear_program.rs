@@ -1,7 +1,8 @@
 //! Linear programming: the Bellman equation as one linear program, solved by microlp's simplex.
 //!
-//! Input: the model and options (through [`Ctx`]). Output: a [`Solution`] whose values are the
-//! LP's optimum and whose policy is one Bellman step from them, or a [`SolveError`].
+//! Input: the model and options (through the solver's context). Output: a [`Solution`]
+//! whose values are the LP's optimum and whose policy is one Bellman step from them, or a
+//! [`SolveError`].
 //!
 //! # The program
 //!
