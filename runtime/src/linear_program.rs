@@ -513,6 +513,33 @@ mod tests {
     }
 
     #[test]
+    fn a_bellman_residual_above_the_tolerance_is_not_converged() {
+        // The slip grid's LP values are exact to round-off: their residual is a few ulps.
+        // Asked for half of it, the solve returns them as the last iterate.
+        let grid = SlipGrid { n: 5 };
+        let sol = solve(&grid, &lp()).expect("solves");
+        assert!(
+            sol.residual > 0.0 && sol.residual < 1e-14,
+            "{}",
+            sol.residual
+        );
+        let tight = SolveOptions {
+            tolerance: sol.residual / 2.0,
+            ..lp()
+        };
+        let err = solve(&grid, &tight).unwrap_err();
+        let SolveError::NotConverged { partial, .. } = &err else {
+            panic!("{err}");
+        };
+        assert!(!partial.converged);
+        assert_eq!(partial.values, sol.values);
+        assert!(
+            err.to_string().contains("the linear program's values"),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn ties_go_to_the_lowest_choice() {
         // Two identical choices to the target: the first wins.
         assert_eq!(
