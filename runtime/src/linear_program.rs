@@ -38,16 +38,18 @@
 //!
 //! # Policy and residual
 //!
-//! The simplex ends at a vertex, whose values are the exact solution of its basis (one tight
-//! row per active state: the evaluation of a policy) up to round-off, every row holding to
-//! within `1e-10`. The policy
-//! is one Bellman step from those values, as policy iteration improves: at each active state
-//! the lowest choice whose Q-value is within [`TIE`] (relative) of the best. Where that
-//! policy is improper (only possible through zero-cost loops that tie with a proper choice),
-//! each state of the improper set switches to a tied choice that leaves it, until it is
-//! empty. The residual is the relative Bellman residual `max |T V - V| / max(|T V|, 1)`; it
-//! must be within the tolerance, else the result is [`SolveError::NotConverged`] with the
-//! LP's values as the last iterate.
+//! The simplex ends at a vertex: one tight row per active state, the equations of a policy,
+//! each row holding to within [`FEASIBILITY`] (absolute). The policy is one Bellman step
+//! from those values, as policy iteration improves: at each active state the lowest choice
+//! whose Q-value is within [`TIE`] (relative) of the best. Where that policy is improper
+//! (only possible through zero-cost loops that tie with a proper choice), each state of the
+//! improper set switches to a tied choice that leaves it, until it is empty. That policy is
+//! then evaluated (a dense LU up to [`crate::SolveOptions::exact_threshold`] states, else
+//! Gauss-Seidel to `tolerance / 10`), which takes the values from the simplex's tolerance to
+//! round-off, and the Bellman step is taken again from the evaluated values (which are kept
+//! where their residual is not larger). The residual is the relative Bellman residual
+//! `max |T V - V| / max(|T V|, 1)` of the final values; it must be within the tolerance,
+//! else the result is [`SolveError::NotConverged`] with those values as the last iterate.
 //!
 //! Invariants: the program is built sequentially in state order and the simplex is
 //! sequential and deterministic, so results do not depend on the thread count.
@@ -58,7 +60,7 @@ use rayon::prelude::*;
 
 use crate::graph::{Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
-use crate::policy::{build_structure, improper_states};
+use crate::policy::{build_chain, build_structure, evaluate, improper_states};
 use crate::relative_change;
 use crate::solve::{Ctx, Method, Solution, SolveError, VALUE_LIMIT};
 use crate::vi::{active_states, check_stoppable, initial_values};
@@ -68,7 +70,7 @@ pub const MAX_LP_ENTRIES: usize = 20_000;
 
 /// The LP solver's absolute feasibility tolerance: every row holds to within it at the
 /// vertex the simplex returns (microlp's smallest; its default is `1e-7`).
-const FEASIBILITY: f64 = 1e-10;
+pub const FEASIBILITY: f64 = 1e-10;
 
 /// Relative gap within which two Q-values tie when the policy is extracted from the LP's
 /// values (the lower choice index wins).
@@ -105,9 +107,20 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         }
         values[s] = v;
     }
-    let (mut policy, residual) = extract_policy(ctx, &values, &active)?;
+    let (mut policy, mut residual) = extract_policy(ctx, &values, &active)?;
     if stats.any_undiscounted() {
         make_proper(ctx, &values, &mut policy, &active, &stats.is_target)?;
+    }
+    let mut sweeps = 0;
+    if let Some((polished, evaluation_sweeps)) = polish(ctx, &values, &policy, &active, &stats)? {
+        sweeps = evaluation_sweeps;
+        let (mut new_policy, new_residual) = extract_policy(ctx, &polished, &active)?;
+        if new_residual <= residual {
+            if stats.any_undiscounted() {
+                make_proper(ctx, &polished, &mut new_policy, &active, &stats.is_target)?;
+            }
+            (values, policy, residual) = (polished, new_policy, new_residual);
+        }
     }
     let converged = residual <= ctx.opts.tolerance;
     let solution = Solution {
@@ -117,7 +130,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         lower: None,
         upper: None,
         iterations: pivots,
-        sweeps: 0,
+        sweeps,
         residual,
         converged,
         infeasible_states: qual.infeasible,
@@ -323,6 +336,39 @@ fn no_solution(ctx: &Ctx<'_>, lp: &BellmanLp) -> SolveError {
              repeated forever, and the model has no discount"
         ),
     }
+}
+
+/// The values of `policy` (proper, else `None`) recomputed from the LP's `values` by policy
+/// evaluation: the equations of the vertex's tight rows, solved by a dense LU (at most
+/// [`crate::SolveOptions::exact_threshold`] states) or by Gauss-Seidel to `tolerance / 10`.
+/// The simplex holds its rows only to within [`FEASIBILITY`]; this takes its values to
+/// round-off. Also returns the evaluation's sweeps (0 for the LU).
+fn polish(
+    ctx: &Ctx<'_>,
+    values: &[f64],
+    policy: &[u32],
+    active: &[bool],
+    stats: &Stats,
+) -> Result<Option<(Vec<f64>, u64)>, SolveError> {
+    let chain = build_chain(ctx, policy, active)?;
+    if improper_states(&chain, active, &stats.is_target)
+        .iter()
+        .any(|&b| b)
+    {
+        return Ok(None);
+    }
+    let mut polished = values.to_vec();
+    let evaluation = evaluate(
+        ctx,
+        &chain,
+        active,
+        &mut polished,
+        None,
+        ctx.opts.tolerance / 10.0,
+    )?;
+    Ok(evaluation
+        .converged
+        .then_some((polished, evaluation.sweeps)))
 }
 
 /// The Q-values of every allowed choice of `s` that reads only finite values, in choice
