@@ -46,8 +46,10 @@
 //! improper set switches to a tied choice that leaves it, until it is empty. That policy is
 //! then evaluated (a dense LU up to [`crate::SolveOptions::exact_threshold`] states, else
 //! Gauss-Seidel to `tolerance / 10`), which takes the values from the simplex's tolerance to
-//! round-off, and the Bellman step is taken again from the evaluated values (which are kept
-//! where their residual is not larger). The residual is the relative Bellman residual
+//! round-off, and the Bellman step is taken again from the evaluated values, now with the
+//! tie [`EXACT_TIE`] (a choice less than 1e-9 worse may have been taken from the LP's
+//! values): steps of policy iteration from the LP's policy, at most [`POLISH_ROUNDS`], until
+//! the residual is within the tolerance (a step whose residual is larger is not taken). The residual is the relative Bellman residual
 //! `max |T V - V| / max(|T V|, 1)` of the final values; it must be within the tolerance,
 //! else the result is [`SolveError::NotConverged`] with those values as the last iterate.
 //!
@@ -73,8 +75,15 @@ pub const MAX_LP_ENTRIES: usize = 20_000;
 pub const FEASIBILITY: f64 = 1e-10;
 
 /// Relative gap within which two Q-values tie when the policy is extracted from the LP's
-/// values (the lower choice index wins).
+/// values (the lower choice index wins): ten times the simplex's row tolerance.
 pub const TIE: f64 = 1e-9;
+
+/// The tie of the extractions from evaluated values, exact to round-off (policy
+/// iteration's).
+pub const EXACT_TIE: f64 = 1e-12;
+
+/// Most evaluations of an extracted policy (policy-iteration steps from the LP's policy).
+pub const POLISH_ROUNDS: usize = 10;
 
 /// The Bellman LP in row form over the active states.
 struct BellmanLp {
@@ -107,20 +116,35 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         }
         values[s] = v;
     }
-    let (mut policy, mut residual) = extract_policy(ctx, &values, &active)?;
+    let (mut policy, mut residual) = extract_policy(ctx, &values, &active, TIE)?;
     if stats.any_undiscounted() {
-        make_proper(ctx, &values, &mut policy, &active, &stats.is_target)?;
+        make_proper(ctx, &values, &mut policy, &active, &stats.is_target, TIE)?;
     }
     let mut sweeps = 0;
-    if let Some((polished, evaluation_sweeps)) = polish(ctx, &values, &policy, &active, &stats)? {
-        sweeps = evaluation_sweeps;
-        let (mut new_policy, new_residual) = extract_policy(ctx, &polished, &active)?;
-        if new_residual <= residual {
-            if stats.any_undiscounted() {
-                make_proper(ctx, &polished, &mut new_policy, &active, &stats.is_target)?;
-            }
-            (values, policy, residual) = (polished, new_policy, new_residual);
+    for round in 0..POLISH_ROUNDS {
+        if round > 0 && residual <= ctx.opts.tolerance {
+            break;
         }
+        let Some((polished, evaluation_sweeps)) = polish(ctx, &values, &policy, &active, &stats)?
+        else {
+            break;
+        };
+        sweeps += evaluation_sweeps;
+        let (mut new_policy, new_residual) = extract_policy(ctx, &polished, &active, EXACT_TIE)?;
+        if new_residual > residual {
+            break;
+        }
+        if stats.any_undiscounted() {
+            make_proper(
+                ctx,
+                &polished,
+                &mut new_policy,
+                &active,
+                &stats.is_target,
+                EXACT_TIE,
+            )?;
+        }
+        (values, policy, residual) = (polished, new_policy, new_residual);
     }
     let converged = residual <= ctx.opts.tolerance;
     let solution = Solution {
@@ -407,13 +431,13 @@ fn q_values(
     Ok(())
 }
 
-/// The best Q-value of `qs` and the lowest choice within [`TIE`] of it.
-fn best_choice(obj: Objective, qs: &[(u32, f64)]) -> Option<(u32, f64)> {
+/// The best Q-value of `qs` and the lowest choice within `tie` (relative) of it.
+fn best_choice(obj: Objective, qs: &[(u32, f64)], tie: f64) -> Option<(u32, f64)> {
     let best = qs
         .iter()
         .map(|e| e.1)
         .reduce(|a, b| if obj.better(b, a) { b } else { a })?;
-    let tied = |q: f64| (q - best).abs() <= TIE * best.abs().max(1.0);
+    let tied = |q: f64| (q - best).abs() <= tie * best.abs().max(1.0);
     qs.iter().find(|e| tied(e.1)).map(|e| (e.0, best))
 }
 
@@ -423,13 +447,14 @@ fn extract_policy(
     ctx: &Ctx<'_>,
     values: &[f64],
     active: &[bool],
+    tie: f64,
 ) -> Result<(Vec<u32>, f64), SolveError> {
     let mut policy = vec![NO_CHOICE; ctx.n];
     let mut residual = 0.0f64;
     let (mut buf, mut qs) = (Vec::new(), Vec::new());
     for s in (0..ctx.n).filter(|&s| active[s]) {
         q_values(ctx, values, s, &mut buf, &mut qs)?;
-        match best_choice(ctx.objective, &qs) {
+        match best_choice(ctx.objective, &qs, tie) {
             Some((c, best)) => {
                 policy[s] = c;
                 residual = residual.max(relative_change(best, values[s]));
@@ -450,6 +475,7 @@ fn make_proper(
     policy: &mut [u32],
     active: &[bool],
     is_target: &[bool],
+    tie: f64,
 ) -> Result<(), SolveError> {
     let (mut buf, mut qs) = (Vec::new(), Vec::new());
     let mut left = usize::MAX;
@@ -465,11 +491,11 @@ fn make_proper(
         let mut switched = false;
         for s in (0..ctx.n).filter(|&s| improper[s]) {
             q_values(ctx, values, s, &mut buf, &mut qs)?;
-            let Some((_, best)) = best_choice(ctx.objective, &qs) else {
+            let Some((_, best)) = best_choice(ctx.objective, &qs, tie) else {
                 continue;
             };
             for &(c, q) in &qs {
-                if (q - best).abs() > TIE * best.abs().max(1.0) {
+                if (q - best).abs() > tie * best.abs().max(1.0) {
                     continue;
                 }
                 let leaves = ctx
@@ -587,15 +613,28 @@ mod tests {
 
     #[test]
     fn ties_go_to_the_lowest_choice() {
-        // Two identical choices to the target: the first wins.
+        // Within 1e-9 (relative) of the best, the lowest choice in the list wins.
         assert_eq!(
-            best_choice(Objective::Minimize, &[(0, 2.0), (1, 1.0), (2, 1.0 + 1e-12)]),
+            best_choice(
+                Objective::Minimize,
+                &[(0, 2.0), (1, 1.0), (2, 1.0 + 1e-12)],
+                TIE
+            ),
             Some((1, 1.0))
         );
         assert_eq!(
-            best_choice(Objective::Maximize, &[(3, 2.0), (5, 2.0 - 1e-10)]),
+            best_choice(Objective::Maximize, &[(3, 2.0), (5, 2.0 - 1e-10)], TIE),
             Some((3, 2.0))
         );
-        assert_eq!(best_choice(Objective::Maximize, &[]), None);
+        assert_eq!(best_choice(Objective::Maximize, &[], TIE), None);
+        // Under the exact tie of evaluated values, 1e-10 apart is not a tie.
+        assert_eq!(
+            best_choice(
+                Objective::Maximize,
+                &[(5, 2.0 - 1e-10), (3, 2.0)],
+                EXACT_TIE
+            ),
+            Some((3, 2.0))
+        );
     }
 }
