@@ -46,10 +46,11 @@
 //! improper set switches to a tied choice that leaves it, until it is empty. That policy is
 //! then evaluated (a dense LU up to [`crate::SolveOptions::exact_threshold`] states, else
 //! Gauss-Seidel to `tolerance / 10`), which takes the values from the simplex's tolerance to
-//! round-off, and the Bellman step is taken again from the evaluated values, now with the
+//! that of a linear solve, and the Bellman step is taken again from the evaluated values, now with the
 //! tie [`EXACT_TIE`] (a choice less than 1e-9 worse may have been taken from the LP's
 //! values): steps of policy iteration from the LP's policy, at most [`POLISH_ROUNDS`], until
-//! the residual is within the tolerance (a step whose residual is larger is not taken). The residual is the relative Bellman residual
+//! the policy is stable or the residual within the tolerance. The result is the values and
+//! greedy policy of the step (or of the LP itself) with the smallest residual. The residual is the relative Bellman residual
 //! `max |T V - V| / max(|T V|, 1)` of the final values; it must be within the tolerance,
 //! else the result is [`SolveError::NotConverged`] with those values as the last iterate.
 //!
@@ -120,31 +121,34 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     if stats.any_undiscounted() {
         make_proper(ctx, &values, &mut policy, &active, &stats.is_target, TIE)?;
     }
+    // Policy iteration from the LP's policy: evaluate, improve; keep the best residual.
     let mut sweeps = 0;
-    for round in 0..POLISH_ROUNDS {
-        if round > 0 && residual <= ctx.opts.tolerance {
-            break;
-        }
-        let Some((polished, evaluation_sweeps)) = polish(ctx, &values, &policy, &active, &stats)?
+    let mut trial = policy.clone();
+    for _ in 0..POLISH_ROUNDS {
+        let Some((evaluated, evaluation_sweeps)) = polish(ctx, &values, &trial, &active, &stats)?
         else {
             break;
         };
         sweeps += evaluation_sweeps;
-        let (mut new_policy, new_residual) = extract_policy(ctx, &polished, &active, EXACT_TIE)?;
-        if new_residual > residual {
-            break;
-        }
+        let (mut next, next_residual) = extract_policy(ctx, &evaluated, &active, EXACT_TIE)?;
         if stats.any_undiscounted() {
             make_proper(
                 ctx,
-                &polished,
-                &mut new_policy,
+                &evaluated,
+                &mut next,
                 &active,
                 &stats.is_target,
                 EXACT_TIE,
             )?;
         }
-        (values, policy, residual) = (polished, new_policy, new_residual);
+        let stable = next == trial;
+        if next_residual <= residual {
+            (values, policy, residual) = (evaluated, next.clone(), next_residual);
+        }
+        if stable || residual <= ctx.opts.tolerance {
+            break;
+        }
+        trial = next;
     }
     let converged = residual <= ctx.opts.tolerance;
     let solution = Solution {
@@ -365,8 +369,8 @@ fn no_solution(ctx: &Ctx<'_>, lp: &BellmanLp) -> SolveError {
 /// The values of `policy` (proper, else `None`) recomputed from the LP's `values` by policy
 /// evaluation: the equations of the vertex's tight rows, solved by a dense LU (at most
 /// [`crate::SolveOptions::exact_threshold`] states) or by Gauss-Seidel to `tolerance / 10`.
-/// The simplex holds its rows only to within [`FEASIBILITY`]; this takes its values to
-/// round-off. Also returns the evaluation's sweeps (0 for the LU).
+/// The simplex holds its rows only to within [`FEASIBILITY`]; this takes its values to the
+/// accuracy of a linear solve. Also returns the evaluation's sweeps (0 for the LU).
 fn polish(
     ctx: &Ctx<'_>,
     values: &[f64],
