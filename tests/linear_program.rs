@@ -9,7 +9,7 @@
 //! - the inventory example's (s, S) band and values are those of
 //!   `tests/inventory/reference.py` (value iteration in numpy and an exhaustive search over
 //!   the (s, S) policies, each evaluated by a linear solve), under value iteration, policy
-//!   iteration and the linear program;
+//!   iteration and the linear program; at a discount of 0.999 the LP matches its exact V(0);
 //! - a model above the size limit is refused by `run` with exit 1 and a message that names
 //!   the limit and the alternatives.
 
@@ -231,6 +231,24 @@ fn the_inventory_policy_is_the_s_s_band() {
             assert_eq!(action, band, "{method}: at x = {x}");
         }
     }
+}
+
+#[test]
+fn the_inventory_near_a_discount_of_one_is_exact() {
+    // `python3 tests/inventory/reference.py 0.999`: the best (s, S) policy, (1, 7) again,
+    // evaluated by a linear solve: V(0) = 6466.069669547826. Value iteration's sweep
+    // tolerance allows an error of up to tolerance / (1 - 0.999) here; the LP has none.
+    let ir = lowered_with("inventory", &[Override::constant("BETA", "0.999")]);
+    let kernel = compiled(&ir);
+    let lp = solved_to(&kernel, Method::LinearProgram, 1e-12);
+    let s = ir.layout.encode(0, &[0]).expect("in range") as usize;
+    let want = 6466.069669547826;
+    assert!(
+        (lp.values[s] - want).abs() <= 1e-12 * want,
+        "V(0) = {} (want {want})",
+        lp.values[s]
+    );
+    assert_eq!(kernel.choice_name(lp.policy[s]), "switch:order[x=7]");
 }
 
 #[test]

@@ -11,12 +11,16 @@ discount BETA) or orders up to y in x+1..M at the fixed cost K (instant, undisco
 1. Value iteration on that equation (numpy) to a residual of 1e-13.
 2. Every (s, S) policy (order up to S when x <= s) evaluated exactly by a linear solve;
    the best pair (by the sum of its values) and its values.
-Both must give the same band and values; prints `s S` and the value at x = 0.
+Both must give the same band and values; prints `s S`, the value at x = 0 and every value.
+`python3 reference.py 0.999` takes another discount (the example's `--set BETA=0.999`).
 """
+import sys
+
 import numpy as np
 
 B, M = 10, 20
-H, P, K, BETA = 1.0, 9.0, 12.0, 0.95
+H, P, K = 1.0, 9.0, 12.0
+BETA = float(sys.argv[1]) if len(sys.argv) > 1 else 0.95
 PD = [0.1, 0.3, 0.4, 0.2]
 xs = np.arange(-B, M + 1)
 n = len(xs)
@@ -46,7 +50,7 @@ def bellman(v):
 
 
 v = np.zeros(n)
-for it in range(100000):
+for it in range(10000000):
     new, run, order = bellman(v)
     if np.max(np.abs(new - v)) < 1e-13:
         v = new
@@ -84,5 +88,5 @@ _, s_ss, S_ss, w = best
 assert (s_ss, S_ss) == (s_vi, S_vi), (s_ss, S_ss, s_vi, S_vi)
 assert np.max(np.abs(w - v)) < 1e-9, np.max(np.abs(w - v))
 print(s_vi, S_vi)
-print("V(0) = %.12g" % v[idx(0)])
+print("V(0) = %.12g (exactly, from the (s, S) solve: %r)" % (v[idx(0)], float(w[idx(0)])))
 print("V =", " ".join("%d:%.12g" % (x, v[idx(x)]) for x in xs))
