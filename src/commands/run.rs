@@ -74,6 +74,7 @@ enum MethodArg {
     ValueIteration,
     PolicyIteration,
     IntervalIteration,
+    LinearProgram,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -168,6 +169,9 @@ fn solve_options(opts: &SolveArgs, model: &model::Model) -> Result<SolveOptions,
         }
         (Some(MethodArg::IntervalIteration), _) | (None, ModelMethod::IntervalIteration) => {
             runtime::Method::IntervalIteration
+        }
+        (Some(MethodArg::LinearProgram), _) | (None, ModelMethod::LinearProgram) => {
+            runtime::Method::LinearProgram
         }
         (None, other) => {
             return Err(Failure::Usage(format!(
