@@ -540,11 +540,10 @@ impl Model for NanModel {
 
 #[test]
 fn nan_is_reported_with_the_state() {
-    // The linear program reads the model through `successors` only, which computes no NaN
-    // here: it solves (z=1) to its cost, 1.
-    let lp = run(&NanModel, Method::LinearProgram);
-    assert_eq!(lp.values, vec![0.0, 1.0]);
-    for method in ALL.into_iter().filter(|&m| m != Method::LinearProgram) {
+    // The linear program builds its rows through `successors`, which computes no NaN here,
+    // but proving its values' error bound takes one Bellman step through `update_block`,
+    // which does: it reports the NaN like every other method.
+    for method in ALL {
         let err = solve(&NanModel, &options(method)).unwrap_err();
         let SolveError::NotANumber { state, message } = &err else {
             panic!("{method}: {err}");
