@@ -10,11 +10,11 @@
 //! ([`hybridc_ir::num::grid_point`]).
 
 use crate::failure::Failure;
+use hybridc_compiler::behavior::PlanningModel;
 use hybridc_compiler::behavior::{self, Stepper};
 use hybridc_compiler::lower::KernelIr;
 use hybridc_compiler::model;
 pub use hybridc_ir::num::Precision;
-use hybridc_runtime::explicit::ExplicitModel;
 use hybridc_runtime::{Model, NO_CHOICE};
 use std::io::Write;
 use std::path::Path;
@@ -54,7 +54,7 @@ pub fn planning_model(
     kernel: &dyn Stepper,
     ir: &KernelIr,
     max_steps: u64,
-) -> Result<Option<ExplicitModel>, Failure> {
+) -> Result<Option<PlanningModel>, Failure> {
     if ir.behaviors.is_empty() {
         return Ok(None);
     }

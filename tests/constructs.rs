@@ -14,7 +14,7 @@ use hybridc_ir::interp::Interpreter;
 use hybridc_ir::kernel::KernelIr;
 use hybridc_ir::print::print_kernel;
 use hybridc_jit::CompiledKernel;
-use hybridc_runtime::explicit::ExplicitModel;
+
 use hybridc_runtime::{Method, Model, Solution};
 
 /// The kernel IR of `source` (planning over `use_`), its print snapshotted as `name` with
@@ -44,7 +44,7 @@ fn solve(ir: &KernelIr) -> (CompiledKernel, Solution) {
 
 /// The macro step of behavior 0 from the state at `at` (mode 0), by the compiled kernels, and
 /// the planning model over the behaviors with its solution.
-fn plan_behaviors(ir: &KernelIr, at: &[i64]) -> (MacroStep, ExplicitModel, Solution) {
+fn plan_behaviors(ir: &KernelIr, at: &[i64]) -> (MacroStep, behavior::PlanningModel, Solution) {
     let jit = compiled(ir);
     let m = behavior::macro_step(&jit, ir, 0, state(ir, 0, at), 10_000)
         .expect("runs")

@@ -312,9 +312,13 @@ fn an_undiscounted_macro_step_has_discount_one_despite_rounded_weights() {
         }
         behavior::planning_model(sim, &ir, 10_000).expect("a valid planning model");
     }
+    // No grid point of th (2 pi / 11 apart, the nearest to 0 at +-0.286) lies in the target
+    // |th| <= 0.2, and nothing discounts: planning needs a target on the grid (with the
+    // macro discounts exactly 1 the solver says so; the ends' mass lacking a few ulps used to
+    // pass for a discount). With |th| <= 0.3 the two nearest points are targets.
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("ring.hyb");
-    std::fs::write(&file, RING).unwrap();
+    std::fs::write(&file, RING.replace("abs(th) <= 0.2", "abs(th) <= 0.3")).unwrap();
     let o = common::hybridc(&["run", file.to_str().unwrap()]);
     assert_success(&o, "run ring.hyb");
 }

@@ -21,6 +21,7 @@ use hybridc_compiler::behavior::{self, MacroStep, Runs, Stepper};
 use hybridc_compiler::model::Use;
 use hybridc_ir::interp::Interpreter;
 use hybridc_ir::kernel::KernelIr;
+use hybridc_runtime::Model;
 use std::collections::BTreeMap;
 
 /// `a` and `b` agree to 1e-12 relative (with an absolute floor of 1e-14 for near-zero values).
@@ -270,4 +271,66 @@ fn the_programme_equals_the_enumeration_on_random_models() {
         started += compare_all(&interp, &ir, 10_000, &format!("case {case}:\n{source}"));
     }
     assert!(started > 300, "{started} starts compared");
+}
+
+/// Plans `source` both ways — every behavior by its macro models (no budget) and every one it
+/// can step by step (budget 0) — and asserts the values at the kernel's states agree: the
+/// step-by-step model has the semi-MDP's fixed point (both solved to 1e-12 by value
+/// iteration, compared to 1e-8 relative). Returns the running states the second one added.
+fn stepwise_agrees(source: &str, name: &str) -> usize {
+    let ir = lowered(source, Use::All);
+    let jit = compiled(&ir);
+    let n = jit.num_states();
+    let macros = behavior::planning_model_with(&jit, &ir, 10_000, usize::MAX).expect("plans");
+    let steps = behavior::planning_model_with(&jit, &ir, 10_000, 0).expect("plans");
+    assert_eq!(macros.num_states(), n, "{name}");
+    let a = common::solved_exactly(&macros, hybridc_runtime::Method::ValueIteration);
+    let b = common::solved_exactly(&steps, hybridc_runtime::Method::ValueIteration);
+    for s in 0..n {
+        let (x, y) = (a.values[s], b.values[s]);
+        assert!(
+            x == y || (x - y).abs() <= 1e-8 * x.abs().max(1.0),
+            "{name}: V{} = {x} by macro models, {y} step by step",
+            ir.layout.state_name(s as u64)
+        );
+    }
+    steps.num_states() - n
+}
+
+#[test]
+fn planning_step_by_step_gives_the_values_of_the_macro_models() {
+    assert!(stepwise_agrees(&common::example("peg_in_hole"), "peg") > 0);
+    assert!(stepwise_agrees(&slip_behaviors(12), "slip 12") > 100);
+    let undiscounted = slip_behaviors(10).replace("discount 0.99", "");
+    assert!(stepwise_agrees(&undiscounted, "slip 10 undiscounted") > 50);
+    let mut rng = Lcg(7);
+    for case in 0..30 {
+        let source = random_model(&mut rng);
+        let ir = lowered(&source, Use::All);
+        let interp = Interpreter::new(ir.clone());
+        // Behaviors that never end somewhere are an error for macro models; skip those.
+        if behavior::planning_model_with(&interp, &ir, 10_000, usize::MAX).is_ok() {
+            stepwise_agrees(&source, &format!("case {case}:\n{source}"));
+        }
+    }
+}
+
+/// The default budget: macro models where they are small (the peg, whose runs end in one
+/// place), step by step where each start's ends spread over a wall (the slip grid at 50 x 50).
+#[test]
+fn the_default_budget_picks_macro_models_for_the_peg_and_steps_for_the_wide_slip_grid() {
+    for (source, stepwise) in [
+        (common::example("peg_in_hole"), false),
+        (slip_behaviors(50), true),
+    ] {
+        let ir = lowered(&source, Use::Behaviors);
+        let jit = compiled(&ir);
+        let m = behavior::planning_model(&jit, &ir, 10_000).expect("plans");
+        assert_eq!(
+            m.num_states() > jit.num_states(),
+            stepwise,
+            "{}",
+            ir.layout.modes[0]
+        );
+    }
 }

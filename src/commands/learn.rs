@@ -82,7 +82,11 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
             "the `start` condition selects no state: there is no start state to begin episodes from".into(),
         ));
     }
-    let reference = reference_values(planner)?;
+    let mut reference = reference_values(planner)?;
+    // A planning model over behaviors may have running states after the kernel's: the
+    // learner compares the kernel's states only.
+    reference.values.truncate(kernel.num_states());
+    reference.policy.truncate(kernel.num_states());
     let options = learn_options(opts, model);
     if options.alpha > 1.0 {
         output::warn(format!(

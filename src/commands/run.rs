@@ -387,7 +387,9 @@ impl<'a> Solved<'a> {
             "states     {} ({} modes; {} in the index space)",
             self.existing.len(),
             ir.layout.modes.len(),
-            self.planner.num_states()
+            // The kernel's index space (a planning model over behaviors may add running
+            // states after it).
+            ir.layout.num_states
         );
         outln!(
             out,

@@ -39,6 +39,7 @@ pub fn enumerated_macro_step(
     let mut running: BTreeMap<usize, f64> = BTreeMap::from([(start, 1.0)]);
     let mut ends: BTreeMap<usize, f64> = BTreeMap::new();
     let (mut cost, mut steps, mut weight) = (0.0, 0.0, 1.0);
+    let mut discounted = false;
     for k in 1..=max_steps {
         let mut next: BTreeMap<usize, f64> = BTreeMap::new();
         let mut step_discount = 1.0;
@@ -50,6 +51,7 @@ pub fn enumerated_macro_step(
             };
             let jumped = ir.choice(c).is_some_and(|c| c.jumped);
             step_discount = step.discount;
+            discounted |= step.discount != 1.0;
             cost += weight * mass * step.cost;
             steps += mass;
             for &(u, p, blocked) in &buf {
@@ -73,6 +75,7 @@ pub fn enumerated_macro_step(
                 cost,
                 ends.into_iter(),
                 steps,
+                discounted,
             )));
         }
         running = next;

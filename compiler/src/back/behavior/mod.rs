@@ -33,21 +33,25 @@
 //!   conditions (its `until` function) are compiled code; the interpreter gives the same
 //!   answers (tested);
 //! - the discount of a macro step is at most 1 (the summed mass of its ends, which rounding
-//!   of the interpolation weights can push a few ulps above 1, is clamped there);
+//!   of the interpolation weights can push a few ulps above 1, is clamped there), and exactly
+//!   1 where no step of the run discounts; its end probabilities sum to 1 to rounding;
 //! - a behavior still running after `max_steps` steps (with more mass than that) is a run-time
 //!   error naming the behavior and the state it started from.
 
 pub mod enumerate;
 pub mod runs;
+pub mod stepwise;
+pub mod table;
 
 pub use enumerate::enumerated_macro_step;
 use hybridc_ir::expr::{ExprKind, Value};
 use hybridc_ir::interp::eval_expr;
 use hybridc_ir::kernel::KernelIr;
 pub use hybridc_ir::stepper::{LastStep, Sample, Stepper, behavior_step, holds, pick};
-use hybridc_runtime::ModelError;
-use hybridc_runtime::explicit::ExplicitModel;
+use hybridc_runtime::{ModelError, Step};
 pub use runs::Runs;
+pub use stepwise::Running;
+pub use table::PlanningModel;
 
 /// Mass below which a probabilistic behavior counts as ended.
 pub const NEGLIGIBLE_MASS: f64 = 1e-15;
@@ -69,16 +73,26 @@ pub struct MacroStep {
 
 impl MacroStep {
     /// The macro step whose ends carry the discount-weighted masses `weighted` (in increasing
-    /// state order): its discount is their sum, its ends the masses divided by it.
-    fn from_weighted(cost: f64, weighted: impl Iterator<Item = (usize, f64)>, steps: f64) -> Self {
+    /// state order): its discount is their sum, its ends the masses divided by it. Where no
+    /// step of the run discounts (`discounted` false), the discount is exactly 1.
+    fn from_weighted(
+        cost: f64,
+        weighted: impl Iterator<Item = (usize, f64)>,
+        steps: f64,
+        discounted: bool,
+    ) -> Self {
         let weighted: Vec<(usize, f64)> = weighted.collect();
         let total: f64 = weighted.iter().map(|e| e.1).sum();
+        // Without a discount `E[beta^steps]` is 1: what the ends' mass lacks (the runs
+        // dropped below NEGLIGIBLE_MASS, rounding of the interpolation weights such as
+        // 0.1 + 0.9) is not a discount, and read as one it would make a state that can never
+        // reach a target look as if it did (a discount below 1 ends every cycle). With a
+        // discount the mass is `E[beta^steps]`, which rounding can push a few ulps above 1;
+        // it is clamped there.
+        let discount = if discounted { total.min(1.0) } else { 1.0 };
         MacroStep {
             cost,
-            // Each step's probabilities sum to 1 only up to rounding (interpolation weights
-            // such as 0.1 + 0.9), so the summed mass of the ends can exceed 1 by a few ulps
-            // where no step discounts; `E[beta^steps]` is at most 1.
-            discount: total.min(1.0),
+            discount,
             ends: weighted.into_iter().map(|(s, d)| (s, d / total)).collect(),
             steps,
         }
@@ -158,8 +172,13 @@ pub fn macro_step(
     }
 }
 
+/// How many end entries per kernel state a behavior's macro models may hold before it is
+/// planned step by step instead (see [`planning_model_with`]).
+pub const MACRO_ENTRIES_PER_STATE: usize = 16;
+
 /// The planning model: the primitive choices (when `ir.primitives`) followed by one choice per
-/// behavior, as an explicit model every solver method accepts.
+/// behavior, as an explicit model every solver method accepts; [`planning_model_with`] with
+/// the budget of [`MACRO_ENTRIES_PER_STATE`] end entries per state.
 ///
 /// # Errors
 ///
@@ -168,72 +187,190 @@ pub fn planning_model(
     sim: &dyn Stepper,
     ir: &KernelIr,
     max_steps: u64,
-) -> Result<ExplicitModel, ModelError> {
+) -> Result<PlanningModel, ModelError> {
+    let budget = MACRO_ENTRIES_PER_STATE.saturating_mul(sim.num_states());
+    planning_model_with(sim, ir, max_steps, budget)
+}
+
+/// How one behavior enters the planning model.
+enum Plan {
+    /// Its macro step from each start (in increasing start order).
+    Macro(Vec<(usize, MacroStep)>),
+    /// Step by step, through its running states.
+    Stepwise(Running),
+}
+
+/// The planning model with each behavior's macro models (the semi-MDP) where computing them
+/// takes at most `budget` end entries (see [`Runs::with_budget`]), and where it would take
+/// more (runs that spread over many ends from each start), the behavior planned step by step
+/// through its running states ([`stepwise`]: the same values at the kernel's states, with the
+/// running states after them). Behaviors whose conditions read `steps` or `time`, or whose
+/// steps are interpolated, always get macro models.
+///
+/// # Errors
+///
+/// A failure of the stepper, or a behavior's run still going after `max_steps` steps.
+pub fn planning_model_with(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    max_steps: u64,
+    budget: usize,
+) -> Result<PlanningModel, ModelError> {
     let n = sim.num_states();
     let k_prim = if ir.primitives { sim.num_choices() } else { 0 };
-    let k = k_prim + ir.behaviors.len();
-    let mut m = ExplicitModel::new(n, k, sim.objective());
-    let mut buf = Vec::new();
-    let mut existing = Vec::new();
-    for s in 0..n {
-        m.set_state_name(s, ir.layout.state_name(s as u64));
-        if let Some(t) = sim.terminal(s) {
-            m.set_target(s, t);
-            continue;
+    let existing: Vec<bool> = (0..n)
+        .map(|s| {
+            let (mode, vars) = ir.layout.decode(s as u64);
+            sim.terminal(s).is_none()
+                && matches!(
+                    eval_expr(&ir.modes[mode].exists, &vars),
+                    Ok(Value::Bool(true))
+                )
+        })
+        .collect();
+    let plans = (0..ir.behaviors.len())
+        .map(|i| plan_behavior(sim, ir, i, &existing, max_steps, budget))
+        .collect::<Result<Vec<Plan>, ModelError>>()?;
+    let (names, renormalized) = choice_names(sim, ir, k_prim);
+    let mut m = PlanningModel::new(sim.objective(), ir.layout.clone(), names, renormalized);
+    // Where each plan's next start is, and where each behavior's running states begin.
+    let mut next = vec![0usize; plans.len()];
+    let mut offsets = Vec::with_capacity(plans.len());
+    let mut offset = n;
+    for plan in &plans {
+        offsets.push(offset);
+        if let Plan::Stepwise(r) = plan {
+            offset += r.running.len();
         }
-        let (mode, vars) = ir.layout.decode(s as u64);
-        let exists = matches!(
-            eval_expr(&ir.modes[mode].exists, &vars),
-            Ok(Value::Bool(true))
-        );
+    }
+    let (mut buf, mut succ) = (Vec::new(), Vec::new());
+    for (s, &exists) in existing.iter().enumerate() {
+        m.push_state(sim.terminal(s), None);
         if !exists {
             continue;
         }
-        existing.push(s);
         for c in 0..k_prim as u32 {
             if let Some(step) = sim.successors(s, c, &mut buf)? {
-                m.add_choice(s, c, step.cost, step.discount, &buf);
+                m.push_choice(c, step, &buf);
+            }
+        }
+        for (i, plan) in plans.iter().enumerate() {
+            let c = (k_prim + i) as u32;
+            match plan {
+                Plan::Macro(steps) => {
+                    if let Some((_, ms)) = steps.get(next[i]).filter(|(t, _)| *t == s) {
+                        let step = Step {
+                            cost: ms.cost,
+                            discount: ms.discount,
+                        };
+                        m.push_choice(c, step, &ms.ends);
+                        next[i] += 1;
+                    }
+                }
+                Plan::Stepwise(r) => {
+                    if let Some((_, step, branches)) = r.starts.get(next[i]).filter(|e| e.0 == s) {
+                        r.successors(branches, offsets[i], &mut succ);
+                        m.push_choice(c, *step, &succ);
+                        next[i] += 1;
+                    }
+                }
             }
         }
     }
-    for i in 0..ir.behaviors.len() {
-        let c = (k_prim + i) as u32;
-        let mut add = |s: usize, ms: Option<MacroStep>| {
-            if let Some(ms) = ms {
-                m.add_choice(s, c, ms.cost, ms.discount, &ms.ends);
-            }
-        };
-        if reads_counters(ir, i) {
-            for &s in &existing {
-                add(s, enumerated_macro_step(sim, ir, i, s, max_steps)?);
-            }
-        } else {
-            let mut runs = Runs::new(sim, ir, i, max_steps);
-            for &s in &existing {
-                add(s, runs.macro_step(s)?);
-            }
-        }
-    }
-    name_choices(&mut m, sim, ir, k_prim);
+    push_running(&mut m, &plans, &offsets, k_prim);
     Ok(m)
 }
 
-/// Names the planning model's choices and marks the interpolated ones.
-fn name_choices(m: &mut ExplicitModel, sim: &dyn Stepper, ir: &KernelIr, k_prim: usize) {
-    for c in 0..k_prim as u32 {
-        m.set_choice_name(c, sim.choice_name(c));
-        m.set_renormalized(c, sim.renormalized(c));
-    }
-    for (i, b) in ir.behaviors.iter().enumerate() {
+/// Appends the running states of the behaviors planned step by step (behavior `i`'s from
+/// `offsets[i]` on), each with its behavior's step.
+fn push_running(m: &mut PlanningModel, plans: &[Plan], offsets: &[usize], k_prim: usize) {
+    let mut succ = Vec::new();
+    for (i, plan) in plans.iter().enumerate() {
+        let Plan::Stepwise(r) = plan else { continue };
         let c = (k_prim + i) as u32;
-        m.set_choice_name(c, b.name.clone());
+        for (u, step, branches) in &r.running {
+            m.push_state(None, Some((*u, c as usize)));
+            match step {
+                Some(step) => {
+                    r.successors(branches, offsets[i], &mut succ);
+                    m.push_choice(c, *step, &succ);
+                }
+                // The run ended here: the planner decides at the kernel's state.
+                None => m.push_choice(
+                    c,
+                    Step {
+                        cost: 0.0,
+                        discount: 1.0,
+                    },
+                    &[(*u, 1.0)],
+                ),
+            }
+        }
+    }
+}
+
+/// Behavior `which`'s macro steps from the `existing` states, or [`Plan::Stepwise`] where
+/// the dynamic programme outgrows `budget`.
+fn plan_behavior(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    which: usize,
+    existing: &[bool],
+    max_steps: u64,
+    budget: usize,
+) -> Result<Plan, ModelError> {
+    let existing: Vec<usize> = (0..existing.len()).filter(|&s| existing[s]).collect();
+    let mut steps = Vec::new();
+    if reads_counters(ir, which) {
+        for &s in &existing {
+            if let Some(ms) = enumerated_macro_step(sim, ir, which, s, max_steps)? {
+                steps.push((s, ms));
+            }
+        }
+        return Ok(Plan::Macro(steps));
+    }
+    let interpolated = interpolated(ir, which);
+    let budget = if interpolated { usize::MAX } else { budget };
+    let mut runs = Runs::new(sim, ir, which, max_steps).with_budget(budget);
+    for &s in &existing {
+        if let Some(ms) = runs.macro_step(s)? {
+            steps.push((s, ms));
+        }
+        if runs.over_budget() {
+            drop(steps);
+            let mut buf = Vec::new();
+            let mut starts = Vec::new();
+            for &s in &existing {
+                if can_start(sim, ir, which, s, &mut buf)? {
+                    starts.push(s);
+                }
+            }
+            return Ok(Plan::Stepwise(Running::find(sim, ir, which, &starts)?));
+        }
+    }
+    Ok(Plan::Macro(steps))
+}
+
+/// Whether behavior `which` steps by interpolated choices (its ends are interpolation
+/// corners, read with infeasible ones dropped and the rest renormalized).
+fn interpolated(ir: &KernelIr, which: usize) -> bool {
+    let b = &ir.behaviors[which];
+    b.steps
+        .iter()
+        .flatten()
+        .all(|&s| ir.choice(s).is_some_and(|c| c.renormalized))
+        && b.steps.iter().any(|s| !s.is_empty())
+}
+
+/// The planning model's choice names and which are interpolated (renormalized).
+fn choice_names(sim: &dyn Stepper, ir: &KernelIr, k_prim: usize) -> (Vec<String>, Vec<bool>) {
+    let mut names: Vec<String> = (0..k_prim as u32).map(|c| sim.choice_name(c)).collect();
+    let mut renormalized: Vec<bool> = (0..k_prim as u32).map(|c| sim.renormalized(c)).collect();
+    for (i, b) in ir.behaviors.iter().enumerate() {
+        names.push(b.name.clone());
         // A behavior made of interpolated steps ends on interpolation corners: its end
         // distribution is read like theirs, infeasible ends dropped and the rest renormalized.
-        let interpolated = b
-            .steps
-            .iter()
-            .flatten()
-            .all(|&s| ir.choice(s).is_some_and(|c| c.renormalized));
-        m.set_renormalized(c, interpolated && b.steps.iter().any(|s| !s.is_empty()));
+        renormalized.push(interpolated(ir, i));
     }
+    (names, renormalized)
 }

@@ -72,6 +72,8 @@ struct Macro {
     running: f64,
     /// Longest chain of steps to an end, each cycle among running states counted once.
     depth: u64,
+    /// Whether some step of a run from here discounts.
+    discounted: bool,
     /// Discount-weighted end masses, in increasing state order.
     ends: Vec<(usize, f64)>,
 }
@@ -98,6 +100,10 @@ pub struct Runs<'a> {
     acc: Vec<f64>,
     touched: Vec<usize>,
     buf: Vec<(usize, f64, bool)>,
+    /// End entries computed so far (those of every sweep included: the work done), and the
+    /// most the programme may compute.
+    work: usize,
+    budget: usize,
 }
 
 impl<'a> Runs<'a> {
@@ -121,7 +127,22 @@ impl<'a> Runs<'a> {
             acc: vec![0.0; n],
             touched: Vec::new(),
             buf: Vec::new(),
+            work: 0,
+            budget: usize::MAX,
         }
+    }
+
+    /// Stops the programme once it has computed more than `budget` end entries in all (the
+    /// macro models' and those of the sweeps over cycles): from then on [`Runs::macro_step`]
+    /// answers `None` and [`Runs::over_budget`] is true.
+    pub fn with_budget(mut self, budget: usize) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    /// Whether the macro models outgrew the budget (see [`Runs::with_budget`]).
+    pub fn over_budget(&self) -> bool {
+        self.work > self.budget
     }
 
     /// The macro step from `start`, or `None` where the behavior cannot start there.
@@ -130,10 +151,13 @@ impl<'a> Runs<'a> {
     ///
     /// A failure of the stepper, or a run that has not ended (see the module docs).
     pub fn macro_step(&mut self, start: usize) -> Result<Option<MacroStep>, ModelError> {
-        if !can_start(self.sim, self.ir, self.which, start, &mut self.buf)? {
+        if self.over_budget() || !can_start(self.sim, self.ir, self.which, start, &mut self.buf)? {
             return Ok(None);
         }
         let node = self.search(start)?;
+        if self.over_budget() {
+            return Ok(None);
+        }
         let m = self.solved[node as usize]
             .as_ref()
             .expect("the search solves every node it finds");
@@ -144,6 +168,7 @@ impl<'a> Runs<'a> {
             m.cost,
             m.ends.iter().copied(),
             m.steps,
+            m.discounted,
         )))
     }
 
@@ -190,6 +215,10 @@ impl<'a> Runs<'a> {
                     self.on_stack[w as usize] = false;
                 }
                 self.solve_component(&members, start)?;
+                if self.over_budget() {
+                    // Abandoned: the caller plans this behavior another way.
+                    return Ok(root);
+                }
             }
         }
         Ok(root)
@@ -271,6 +300,9 @@ impl<'a> Runs<'a> {
                 estimates[i] = estimate;
             }
             sweeps += 1;
+            if self.over_budget() {
+                return Ok(());
+            }
         }
         for (&v, mut m) in members.iter().zip(estimates) {
             m.running = 0.0;
@@ -304,6 +336,7 @@ impl<'a> Runs<'a> {
             };
         };
         let (mut cost, mut steps, mut running, mut depth) = (0.0, 0.0, 0.0, 0);
+        let mut discounted = step.discount != 1.0;
         for branch in &self.branches[node.branches.clone()] {
             if branch.ends {
                 add(&mut self.acc, &mut self.touched, branch.to, branch.p);
@@ -317,6 +350,7 @@ impl<'a> Runs<'a> {
             cost += branch.p * next.cost;
             steps += branch.p * next.steps;
             running += branch.p * next.running;
+            discounted |= next.discounted;
             if self.solved[w as usize].is_some() {
                 depth = depth.max(next.depth);
             }
@@ -324,6 +358,7 @@ impl<'a> Runs<'a> {
                 add(&mut self.acc, &mut self.touched, s, branch.p * mass);
             }
         }
+        self.work += self.touched.len();
         self.touched.sort_unstable();
         let ends = self
             .touched
@@ -335,6 +370,7 @@ impl<'a> Runs<'a> {
             steps: 1.0 + steps,
             running,
             depth: depth + 1,
+            discounted,
             ends,
         }
     }
