@@ -20,6 +20,7 @@ mod common;
 use common::{METHODS, assert_success, chosen, compiled, lowered, solved_exactly};
 use hybridc_compiler::{behavior, lower, model::Use};
 use hybridc_ir::interp::Interpreter;
+use hybridc_runtime::Model;
 
 const LINE: &str = "system hold_line
 state x: real in [0, 2]
@@ -321,4 +322,115 @@ fn an_undiscounted_macro_step_has_discount_one_despite_rounded_weights() {
     std::fs::write(&file, RING.replace("abs(th) <= 0.2", "abs(th) <= 0.3")).unwrap();
     let o = common::hybridc(&["run", file.to_str().unwrap()]);
     assert_success(&o, "run ring.hyb");
+}
+
+/// A minimum-time double integrator: no discount, cost 1 per unit of time, a target box, a
+/// PD law (ending on `time`, so enumerated) and two bang laws (by the dynamic programme),
+/// every step interpolated. Issue 14 found such models refused ("the discount
+/// 1.0000000000000002 is outside [0, 1]").
+const MIN_TIME: &str = "system min_time
+state x: real in [-2, 2]
+state v: real in [-2, 2]
+control u: real in [-1, 1]
+flow { x' = v; v' = u }
+cost 1
+target abs(x) <= 0.25 && abs(v) <= 0.25
+start x == 1 && v == 0
+behavior pd = hold u = clamp(-x - 1.5 * v, -1, 1) until abs(v) <= 0.1 || time >= 2
+behavior push = hold u = 1 until v >= 1
+behavior pull = hold u = -1 until v <= -1
+solve { grid x: 21; grid v: 21; control u: 3; dt 0.2; use behaviors }
+";
+
+/// Without a discount every macro step's discount is exactly 1 and its end probabilities sum
+/// to 1 within 1e-12 (the documented epsilon: rounding of the interpolation weights); the
+/// model plans, and planning over actions and behaviors together is at least as good as over
+/// either alone (a minimum over more choices) at every state where both are finite.
+#[test]
+fn a_minimum_time_model_with_hold_laws_plans_with_unit_discounts() {
+    let ir = lowered(MIN_TIME, Use::All);
+    let jit = compiled(&ir);
+    let interp = Interpreter::new(ir.clone());
+    for sim in [&jit as &dyn behavior::Stepper, &interp] {
+        let mut started = 0;
+        for b in 0..ir.behaviors.len() {
+            for s in 0..sim.num_states() {
+                let Some(m) = behavior::macro_step(sim, &ir, b, s, 10_000).expect("runs") else {
+                    continue;
+                };
+                started += 1;
+                let at = ir.layout.state_name(s as u64);
+                assert_eq!(m.discount, 1.0, "`{}` at {at}", ir.behaviors[b].name);
+                let total: f64 = m.ends.iter().map(|e| e.1).sum();
+                assert!((total - 1.0).abs() <= 1e-12, "{total} at {at}");
+                assert!(m.ends.iter().all(|e| e.1 >= 0.0), "at {at}");
+            }
+        }
+        assert!(started > 300, "{started} starts");
+    }
+    let all = behavior::planning_model(&jit, &ir, 10_000).expect("plans");
+    let only = lowered(MIN_TIME, Use::Behaviors);
+    let only_jit = compiled(&only);
+    let behaviors = behavior::planning_model(&only_jit, &only, 10_000).expect("plans");
+    let actions_ir = lowered(MIN_TIME, Use::Actions);
+    let actions = compiled(&actions_ir);
+    let method = hybridc_runtime::Method::ValueIteration;
+    let v_all = common::solved_to(&all, method, 1e-10).values;
+    let v_beh = common::solved_to(&behaviors, method, 1e-10).values;
+    let v_act = common::solved_to(&actions, method, 1e-10).values;
+    let start = state2(&ir, 15, 10);
+    assert!(
+        v_beh[start].is_finite() && v_beh[start] > 0.0,
+        "{}",
+        v_beh[start]
+    );
+    let mut compared = 0;
+    for s in 0..jit.num_states() {
+        for (other, name) in [(&v_beh, "behaviors"), (&v_act, "actions")] {
+            if v_all[s].is_finite() && other[s].is_finite() {
+                compared += 1;
+                assert!(
+                    v_all[s] <= other[s] + 1e-7 * other[s].abs().max(1.0),
+                    "{}: all {} > {name} {}",
+                    ir.layout.state_name(s as u64),
+                    v_all[s],
+                    other[s]
+                );
+            }
+        }
+    }
+    assert!(compared > 400, "{compared}");
+}
+
+/// The same model learns: SMDP Q-learning over the behaviors runs to its end and reports a
+/// finite error against the planned values.
+#[test]
+fn a_minimum_time_model_with_hold_laws_learns() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("min_time.hyb");
+    std::fs::write(&file, MIN_TIME).expect("write");
+    let out = dir.path().join("out");
+    let (file, out) = (file.display().to_string(), out.display().to_string());
+    for algorithm in ["smdp_q", "q_learning"] {
+        let r = common::hybridc(&[
+            "learn",
+            &file,
+            "--algorithm",
+            algorithm,
+            "--episodes",
+            "500",
+            "--seed",
+            "5",
+            "--out",
+            &out,
+        ]);
+        assert_success(&r, algorithm);
+        let curve = std::fs::read_to_string(std::path::Path::new(&out).join("curve.csv"))
+            .expect("curve.csv");
+        assert!(common::final_rms_error(&curve).is_finite(), "{algorithm}");
+    }
+}
+
+fn state2(ir: &lower::KernelIr, i: i64, j: i64) -> usize {
+    ir.layout.encode(0, &[i, j]).expect("in range") as usize
 }

@@ -243,7 +243,7 @@ pub fn planning_model_with(
             offset += r.running.len();
         }
     }
-    let (mut buf, mut succ) = (Vec::new(), Vec::new());
+    let mut buf = Vec::new();
     for (s, &exists) in existing.iter().enumerate() {
         m.push_state(sim.terminal(s), None);
         if !exists {
@@ -268,9 +268,17 @@ pub fn planning_model_with(
                     }
                 }
                 Plan::Stepwise(r) => {
-                    if let Some((_, step, branches)) = r.starts.get(next[i]).filter(|e| e.0 == s) {
-                        r.successors(branches, offsets[i], &mut succ);
-                        m.push_choice(c, *step, &succ);
+                    if r.starts.get(next[i]) == Some(&s) {
+                        // To the running state where the behavior started here runs.
+                        let to = r.running_state(s, offsets[i]);
+                        m.push_choice(
+                            c,
+                            Step {
+                                cost: 0.0,
+                                discount: 1.0,
+                            },
+                            &[(to, 1.0)],
+                        );
                         next[i] += 1;
                     }
                 }

@@ -11,15 +11,16 @@
 //! `(u, b)` (numbered from `n` on) has one choice, `b`'s step: its cost and discount, and each
 //! branch going to the kernel's state where the run ends there, to the running state `(u', b)`
 //! where it goes on; where `b` has no step at `u`, the choice goes to the kernel's state `u`
-//! at no cost and without discount (the run ended there). Choosing `b` at a start `s` takes
-//! the same first step. The value of `(u, b)` is then the cost of running `b` from `u` plus
+//! at no cost and without discount (the run ended there). Every start `s` is a running state
+//! too, and choosing `b` at `s` goes to `(s, b)` at no cost and without discount. The value of `(u, b)` is then the cost of running `b` from `u` plus
 //! the discounted value where it ends, so the values at the kernel's states are those of the
 //! semi-MDP over the exact macro models (the same fixed point), with a model as large as the
 //! runs' steps rather than the macro models' end distributions. A solver sweeps over the
 //! running states too, so it needs as many sweeps as over primitive actions, not fewer.
 //!
-//! Invariants: running states are numbered per behavior in the order a breadth-first search
-//! from the starts (in increasing order) finds them; the kernel's states keep their indices.
+//! Invariants: running states are numbered per behavior, the starts first (in increasing
+//! order), then in the order a breadth-first search from them finds the others; the kernel's
+//! states keep their indices.
 
 use hybridc_ir::kernel::KernelIr;
 use hybridc_ir::stepper::{LastStep, Stepper, behavior_step};
@@ -34,18 +35,18 @@ pub type Branches = Vec<(usize, f64, bool)>;
 
 /// One behavior's starts and running states; see the module docs.
 pub struct Running {
-    /// Its starts (increasing) and their first steps.
-    pub starts: Vec<(usize, Step, Branches)>,
-    /// Per running state: the kernel state, its step (`None`: the run ends there) and its
-    /// branches.
+    /// Its starts, increasing.
+    pub starts: Vec<usize>,
+    /// Per running state (the starts first, in their order): the kernel state, its step
+    /// (`None`: the run ends there) and its branches.
     pub running: Vec<(usize, Option<Step>, Branches)>,
     /// Per kernel state, its running state, or [`NONE`].
     index: Vec<u32>,
 }
 
 impl Running {
-    /// Finds the running states of behavior `which` from `starts` (increasing), by a
-    /// breadth-first search.
+    /// Finds the running states of behavior `which` from `starts` (increasing, each where
+    /// the behavior can start), by a breadth-first search.
     ///
     /// # Errors
     ///
@@ -57,16 +58,15 @@ impl Running {
         starts: &[usize],
     ) -> Result<Running, ModelError> {
         let mut b = Running {
-            starts: Vec::new(),
+            starts: starts.to_vec(),
             running: Vec::new(),
             index: vec![NONE; sim.num_states()],
         };
         let mut queue = VecDeque::new();
         for &s in starts {
-            let (step, branches) = step_of(sim, ir, which, s)?;
-            let step = step.expect("a start has a step");
-            enqueue(&mut b, &mut queue, &branches);
-            b.starts.push((s, step, branches));
+            b.index[s] = b.running.len() as u32;
+            b.running.push((s, None, Vec::new()));
+            queue.push_back(s);
         }
         while let Some(u) = queue.pop_front() {
             let (step, branches) = step_of(sim, ir, which, u)?;
@@ -74,6 +74,12 @@ impl Running {
             b.running[b.index[u] as usize] = (u, step, branches);
         }
         Ok(b)
+    }
+
+    /// The running state of kernel state `state` (numbered from `offset`), where the
+    /// behavior started there runs.
+    pub fn running_state(&self, state: usize, offset: usize) -> usize {
+        offset + self.index[state] as usize
     }
 
     /// The planning model's successors of `branches`: the kernel's state where the run ends,

@@ -43,6 +43,8 @@ pub struct PlanningModel {
     running: Vec<(u32, u32)>,
     choice_names: Vec<String>,
     renormalized: Vec<bool>,
+    /// Whether some choice is renormalized (the runtime then holds infeasible states).
+    held: bool,
 }
 
 impl PlanningModel {
@@ -68,6 +70,7 @@ impl PlanningModel {
             probability: Vec::new(),
             running: Vec::new(),
             choice_names,
+            held: renormalized.iter().any(|&r| r),
             renormalized,
         }
     }
@@ -197,7 +200,7 @@ impl Model for PlanningModel {
     ) -> Result<f64, ModelError> {
         let len = values.len();
         let mut residual = 0.0f64;
-        let held = self.renormalized.iter().any(|&r| r);
+        let held = self.held;
         for step in 0..len {
             let i = if forward { step } else { len - 1 - step };
             let s = first + i;
