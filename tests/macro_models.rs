@@ -9,10 +9,12 @@
 //! each end probability to 1e-12 relative plus 1e-14 absolute (an end reached only through
 //! such dropped runs has a probability below 1e-15 on one side and none on the other).
 //!
-//! Models: every example with behaviors, the `hold` models of tests/hold.rs, the slip grid
-//! over behaviors (tests/models/slip_behaviors.hyb, at 12 x 12 and with a `when` guard), the
-//! models of tests/constructs.rs and tests/learn.rs that use behaviors, and 60 seeded random
-//! grid models with stochastic actions, forbidden cells, targets and varied conditions.
+//! Models: the peg (the one example with behaviors), the `hold` models of tests/hold.rs and
+//! tests/constructs.rs, the thermostat example with the laws of tests/simulate.rs, the slip
+//! grid over behaviors (tests/models/slip_behaviors.hyb, at 12 x 12 and with a `when` guard),
+//! and 60 seeded random grid models with stochastic actions, forbidden cells, targets and
+//! varied conditions. Then the values of planning step by step against planning over macro
+//! models.
 
 mod common;
 
@@ -173,6 +175,35 @@ behavior creep = hold u = 0.25 until x >= 1.5
 solve { grid x: 21; control u: 3; dt 0.2; use behaviors }
 ";
     assert!(compare_compiled_and_interpreted(slow, "slow") > 10);
+}
+
+/// The behavior models of tests/constructs.rs (a discounted `repeat`, a `hold` moving one cell
+/// a step) and the thermostat example with the two laws of tests/simulate.rs, once as there
+/// (conditions on `time`: enumerated) and once with conditions on the temperature only (by
+/// the programme, through interpolated steps that spread over cells).
+#[test]
+fn the_programme_equals_the_enumeration_on_the_constructs_and_the_thermostat() {
+    let walk = "system walk\nstate x: int in 0..5\ntarget x == 5\ndiscount 0.9\n\
+                action right { x := x + 1 } cost 1\nbehavior run = repeat right until x == 3\n";
+    assert_eq!(compare_compiled_and_interpreted(walk, "walk"), 5);
+    let glide = "system glide\nstate x: real in [0, 1]\ncontrol u: real in [0, 1]\n\
+                 target x >= 1\nflow { x' = u }\ncost 1\n\
+                 behavior go = hold u = 1 until x >= 0.5\n\
+                 solve { grid x: 11; control u: 2; dt 0.1; scheme euler; use behaviors }\n";
+    assert_eq!(compare_compiled_and_interpreted(glide, "glide"), 10);
+    let laws = [
+        "behavior warm = hold P = clamp(0.5 * (20 - T), 0, 1) in on until T >= 19.5 || time >= 30\n\
+         behavior coast = hold P = 0 until time >= 2\nsolve {",
+        "behavior warm = hold P = clamp(0.5 * (20 - T), 0, 1) in on until T >= 19.5\n\
+         behavior coast = hold P = 0 until T <= 18 || jumped\nsolve {",
+    ];
+    for (i, law) in laws.iter().enumerate() {
+        let source = common::example("thermostat").replace("solve {", law);
+        let ir = lowered(&source, Use::All);
+        let jit = compiled(&ir);
+        let started = compare_all(&jit, &ir, 10_000, &format!("thermostat {i}"));
+        assert!(started > 100, "thermostat {i}: {started}");
+    }
 }
 
 /// A small deterministic generator (64-bit LCG, Knuth's constants) so the cases are fixed.

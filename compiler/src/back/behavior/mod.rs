@@ -5,9 +5,13 @@
 //! Input: a [`KernelIr`] with its behaviors and a [`Stepper`] (the compiled kernel, or the
 //! interpreter) that enumerates one step's successors with their blocked flags. Output: for a
 //! behavior and a start state, its [`MacroStep`] — the accumulated discounted cost, the
-//! discount of its duration and the distribution of where it ends — and an explicit
-//! `runtime::Model` over primitive choices and behaviors that every solver method can plan
-//! with (a semi-MDP: `Q(s, b) = C(s, b) + D(s, b) * sum p(s'|s, b) V(s')`).
+//! discount of its duration and the distribution of where it ends — and a tabulated
+//! `runtime::Model` ([`PlanningModel`], compressed rows in [`table`]) over primitive choices
+//! and behaviors that every solver method can plan with (a semi-MDP: `Q(s, b) = C(s, b) +
+//! D(s, b) * sum p(s'|s, b) V(s')`). A behavior whose macro models would take more than
+//! [`MACRO_ENTRIES_PER_STATE`] end entries per state to compute is planned step by step
+//! instead ([`stepwise`]: its running states become states of the planning model after the
+//! kernel's, with the same values at the kernel's states).
 //!
 //! How the macro steps are computed:
 //! - where the condition reads neither `steps` nor `time` (whether a run ends after a step
@@ -36,7 +40,9 @@
 //!   of the interpolation weights can push a few ulps above 1, is clamped there), and exactly
 //!   1 where no step of the run discounts; its end probabilities sum to 1 to rounding;
 //! - a behavior still running after `max_steps` steps (with more mass than that) is a run-time
-//!   error naming the behavior and the state it started from.
+//!   error naming the behavior and the state it started from (how each way counts the steps:
+//!   [`runs`]); a behavior planned step by step is not checked (a run that never ends leaves
+//!   its states without a finite value instead).
 
 pub mod enumerate;
 pub mod runs;

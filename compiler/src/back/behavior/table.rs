@@ -7,9 +7,9 @@
 //! first (named by the layout), then the running states of behaviors planned step by step
 //! (named after their kernel state and behavior). Output: a `runtime::Model`.
 //!
-//! Memory: per state 4 bytes (row start) and 16 (target value); per allowed pair 28 (choice
+//! Memory: per state 8 bytes (row start) and 16 (target value); per allowed pair 28 (choice
 //! id, cost, discount, successor start); per successor 12 (a `u32` state and an `f64`
-//! probability, never an `f32`).
+//! probability, never an `f32`). Names are made on demand from the layout.
 //!
 //! Invariants: the same arithmetic as `runtime::explicit::ExplicitModel` (`q = cost +
 //! discount * sum p V(s')` summed from 0 in the order given, zero-probability successors
@@ -29,7 +29,7 @@ pub struct PlanningModel {
     layout: Layout,
     terminal: Vec<Option<f64>>,
     /// Per state, the first of its pairs (one more entry at the end).
-    row: Vec<u32>,
+    row: Vec<usize>,
     /// Per pair: choice id, cost, discount, first successor (one more entry at the end).
     choice: Vec<u32>,
     cost: Vec<f64>,
@@ -95,7 +95,7 @@ impl PlanningModel {
         assert!((choice as usize) < self.num_choices, "choice {choice}");
         let last = self.row.len() - 1;
         assert!(last > 0, "a state is pushed first");
-        let start = self.row[last - 1] as usize;
+        let start = self.row[last - 1];
         assert!(
             self.choice.len() == start || *self.choice.last().expect("a pair") < choice,
             "choices in increasing order"
@@ -114,7 +114,7 @@ impl PlanningModel {
 
     /// The pairs of `state`.
     fn pairs(&self, state: usize) -> std::ops::Range<usize> {
-        self.row[state] as usize..self.row[state + 1] as usize
+        self.row[state]..self.row[state + 1]
     }
 
     /// The best choice at `state` and its value, successors read through `value`.
