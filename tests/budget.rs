@@ -183,7 +183,8 @@ mode m {\n  flow { x' = 0.1 }\n  cost 1\n",
 
 #[test]
 fn the_behaviors_planning_table_counts() {
-    // 1,000,000 states: 27 MiB of solver arrays, but a planning table of about 150 MiB.
+    // 1,000,000 states: 27 MiB of solver arrays, but a planning table of about 840 MiB
+    // (language.md, "Memory estimate": 24 + 2 x 76 + 704 bytes a state).
     let dir = tempfile::tempdir().expect("tempdir");
     let text = "system table\nstate x: int in 0..999\nstate y: int in 0..999\n\
 discount 0.9\ntarget x == 999\n\

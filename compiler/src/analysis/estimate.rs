@@ -24,8 +24,11 @@
 //!   `BYTES_PER_NODE` each plus `BYTES_PER_CHOICE` per choice (the IR, its names and the
 //!   compiled code);
 //! - the behaviors' planning table (under `use behaviors`/`all` with behaviors) = states x
-//!   (`TABLE_BYTES_PER_STATE` + choices x (`TABLE_BYTES_PER_SLOT` + `TABLE_ENDS` x 16)),
-//!   assuming `TABLE_ENDS` ends per distribution on average.
+//!   (`TABLE_BYTES_PER_STATE` + primitive choices x (`TABLE_BYTES_PER_SLOT` + `TABLE_ENDS` x
+//!   12) + behaviors x `TABLE_BYTES_PER_BEHAVIOR`), assuming `TABLE_ENDS` successors per
+//!   primitive choice and each behavior at the most its macro models may take
+//!   (`behavior::MACRO_ENTRIES_PER_STATE` end entries per state) before it is planned step by
+//!   step (which takes less).
 
 use crate::chains::{Chain, Chains};
 use crate::diagnostic::{Diagnostic, codes};
@@ -61,14 +64,22 @@ pub const BYTES_PER_NODE: u128 = 1200;
 /// Bytes per choice beyond its nodes: its name, compiled function and tables.
 pub const BYTES_PER_CHOICE: u128 = 4096;
 
-/// Bytes per state of the planning table: the terminal value and the state's name.
-pub const TABLE_BYTES_PER_STATE: u128 = 16 + 40;
+/// Bytes per state of the planning table (`behavior::PlanningModel`): the terminal value and
+/// the start of its row.
+pub const TABLE_BYTES_PER_STATE: u128 = 16 + 8;
 
-/// Bytes per (state, choice) slot of the planning table.
-pub const TABLE_BYTES_PER_SLOT: u128 = 40;
+/// Bytes per allowed (state, choice) pair of the planning table: choice, cost, discount and
+/// the start of its successors (each successor 12 more: a `u32` state, an `f64`).
+pub const TABLE_BYTES_PER_SLOT: u128 = 28;
 
-/// The assumed average number of ends in one end distribution of the planning table.
+/// The assumed average number of successors of a primitive choice in the planning table.
 pub const TABLE_ENDS: u128 = 4;
+
+/// Bytes per state and behavior: at most 16 end entries per state (the budget of macro
+/// models) of 44 bytes each while they are built (the programme's entry, the macro step's and
+/// the table's); planning step by step takes about 230 (a running state with its pair and
+/// three successors, the hop to it, and the search's lists).
+pub const TABLE_BYTES_PER_BEHAVIOR: u128 = 16 * 44;
 
 /// The discretization's size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -437,10 +448,13 @@ pub fn estimate(model: &Model, use_: Use) -> Estimate {
         .saturating_mul(BYTES_PER_NODE)
         .saturating_add(choices.saturating_mul(BYTES_PER_CHOICE));
     let table_bytes = if use_ != Use::Actions && !model.behaviors.is_empty() {
-        let k = if use_ == Use::Behaviors { 0 } else { choices }
-            .saturating_add(model.behaviors.len() as u128);
-        let slot = TABLE_BYTES_PER_SLOT + TABLE_ENDS * 16;
-        states.saturating_mul(TABLE_BYTES_PER_STATE.saturating_add(k.saturating_mul(slot)))
+        let k = if use_ == Use::Behaviors { 0 } else { choices };
+        let slot = TABLE_BYTES_PER_SLOT + TABLE_ENDS * 12;
+        let behaviors = (model.behaviors.len() as u128).saturating_mul(TABLE_BYTES_PER_BEHAVIOR);
+        let per_state = TABLE_BYTES_PER_STATE
+            .saturating_add(k.saturating_mul(slot))
+            .saturating_add(behaviors);
+        states.saturating_mul(per_state)
     } else {
         0
     };
