@@ -485,28 +485,25 @@ fn the_solve_overrides_leave_simulate_dt_and_learn_max_steps_alone() {
 }
 
 #[test]
-fn check_refuses_the_methods_run_cannot_do() {
+fn every_method_of_the_language_is_checked_and_run() {
     let dir = tempfile::tempdir().expect("tempdir");
-    // `fast_marching` runs (tests/fast_marching.rs); `linear_program` is still refused.
-    let method = "linear_program";
-    {
-        let model = format!(
-            "system s\nstate x: int in 0..3\ntarget x == 3\naction up {{ x := x + 1 }} cost 1\nsolve {{ method {method} }}\n"
-        );
-        let p = write(dir.path(), "method.hyb", model.as_bytes());
-        let o = hybridc(&["check", &p]);
-        let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(1), "{err}");
-        assert!(err.contains("[H0039]"), "{err}");
-        assert!(
-            err.contains(&format!("the method `{method}` is not implemented yet")),
-            "{err}"
-        );
-        assert!(
-            err.contains("use value_iteration, policy_iteration or interval_iteration"),
-            "{err}"
-        );
-    }
+    // `fast_marching` (x = 0..3, one move up at cost 1: every state starts, (3 + 2 + 1 + 0) / 4
+    // = 1.5), through the `solve` block.
+    let p = write(
+        dir.path(),
+        "method.hyb",
+        b"system s\nstate x: int in 0..3\ntarget x == 3\naction up { x := x + 1 } cost 1\nsolve { method fast_marching }\n",
+    );
+    let o = hybridc(&["check", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = hybridc(&["run", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("method     fast marching")
+            && stdout(&o).contains("expected value 1.5"),
+        "{}",
+        stdout(&o)
+    );
     let p = write(
         dir.path(),
         "method.hyb",
@@ -516,6 +513,23 @@ fn check_refuses_the_methods_run_cannot_do() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(
         stdout(&o).contains("method     interval iteration"),
+        "{}",
+        stdout(&o)
+    );
+    // `method linear_program` in the file is checked and run (no `start`: every state
+    // starts, (3 + 2 + 1 + 0) / 4 = 1.5).
+    let p = write(
+        dir.path(),
+        "method.hyb",
+        b"system s\nstate x: int in 0..3\ntarget x == 3\naction up { x := x + 1 } cost 1\nsolve { method linear_program }\n",
+    );
+    let o = hybridc(&["check", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = hybridc(&["run", &p]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("method     linear program")
+            && stdout(&o).contains("expected value 1.5"),
         "{}",
         stdout(&o)
     );

@@ -55,12 +55,13 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::error_bound::of_values;
 use crate::graph::{Graph, Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective, Step};
 use crate::relative_change;
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
-use crate::sweep::check_value;
-use crate::vi::{check_stoppable, pessimistic_start};
+use crate::sweep::{Sweeper, check_value};
+use crate::vi::{active_states, check_stoppable, pessimistic_start};
 
 /// How many pops pass between two looks at [`crate::SolveOptions::stop`].
 const STOP_POLL: usize = 1 << 14;
@@ -89,7 +90,37 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     };
     let (order, mut values) = march.into_order(start);
     let mut policy = vec![NO_CHOICE; ctx.n];
-    let (sweeps, residual) = finish(ctx, &graph, &order, &mut values, &mut policy)?;
+    // Finish under value iteration's stopping rule: sweep to the tolerance, then to smaller
+    // residuals until the error is proven within it (`crate::error_bound`).
+    let sweeper = Sweeper::new(ctx, Some(&qual.feasible));
+    let active = active_states(&stats, &qual);
+    let floor = (ctx.opts.tolerance * 1e-6).max(1e-14);
+    let (mut stop_at, mut sweeps, mut residual, mut error_bound) =
+        (ctx.opts.tolerance, 0, f64::INFINITY, None);
+    loop {
+        let before = sweeps;
+        let (now, last) = finish(
+            ctx,
+            &graph,
+            &order,
+            &mut values,
+            &mut policy,
+            stop_at,
+            sweeps,
+        )?;
+        if now == before && now > 0 {
+            break;
+        }
+        (sweeps, residual) = (now, last);
+        if residual > stop_at || order.is_empty() {
+            break;
+        }
+        error_bound = of_values(ctx, &sweeper, &stats, &active, &values, ctx.opts.tolerance)?;
+        if error_bound.is_some() || stop_at <= floor {
+            break;
+        }
+        stop_at = (stop_at / 10.0).max(floor);
+    }
     for (p, v) in policy.iter_mut().zip(&values) {
         if *v == f64::INFINITY {
             *p = NO_CHOICE;
@@ -105,6 +136,11 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         iterations: sweeps,
         sweeps,
         residual: if sweeps == 0 { 0.0 } else { residual },
+        error_bound: if order.is_empty() {
+            Some(0.0)
+        } else {
+            error_bound
+        },
         converged,
         infeasible_states: qual.infeasible,
     };
@@ -380,9 +416,10 @@ fn choice_estimate(
 }
 
 /// Gauss-Seidel sweeps over `order` (alternately forwards and backwards) by the model's own
-/// update of one state, until the largest relative change of a sweep is at most the
-/// tolerance (at least one sweep), the iteration limit or a stop request. Returns the sweeps
-/// run and the last residual (infinite when none ran).
+/// update of one state, until the largest relative change of a sweep is at most `stop_at`
+/// (at least one sweep), the iteration limit or a stop request; `from` sweeps ran before
+/// (they count towards the limit). Returns the sweeps run in all and the last residual
+/// (infinite when none ran).
 ///
 /// A sweep skips the states none of whose successors (nor the state itself) changed since
 /// the state's last update: the update is a function of those values only, so it would give
@@ -395,9 +432,11 @@ fn finish(
     order: &[u32],
     values: &mut [f64],
     policy: &mut [u32],
+    stop_at: f64,
+    from: u64,
 ) -> Result<(u64, f64), SolveError> {
     let mut residual = f64::INFINITY;
-    let mut sweeps = 0u64;
+    let mut sweeps = from;
     if order.is_empty() {
         return Ok((0, 0.0));
     }
@@ -430,7 +469,7 @@ fn finish(
         }
         sweeps += 1;
         ctx.report(Phase::FastMarching, sweeps, residual);
-        if residual <= ctx.opts.tolerance {
+        if residual <= stop_at {
             break;
         }
     }

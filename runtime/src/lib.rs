@@ -1,5 +1,5 @@
-//! The solver runtime of hybridc: value, policy and interval iteration and fast marching over a
-//! kernel interface.
+//! The solver runtime of hybridc: value, policy and interval iteration, linear programming
+//! and fast marching over a kernel interface.
 //!
 //! Input: a discretized (semi-)Markov decision problem behind the [`Model`] trait (compiled by
 //! `hybridc-compiler` into JIT kernels, hand-written such as [`reference::SlipGrid`], or
@@ -39,9 +39,11 @@
 
 #![forbid(unsafe_code)]
 
+pub mod error_bound;
 pub mod explicit;
 pub mod fast_marching;
 pub mod feasible;
+pub mod linear_program;
 pub mod model;
 pub mod num;
 pub mod reference;

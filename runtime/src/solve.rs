@@ -31,6 +31,12 @@
 //!   sub- and super-solutions (`T L >= L`, `T U <= U`) are swept until the largest relative gap
 //!   `(U - L) / max(|U|, 1)` is at most the tolerance; the value is `(L + U) / 2`. See the
 //!   `interval` module docs for how the bounds are built.
+//! - [`Method::LinearProgram`]: after the same pre-pass as policy iteration, the Bellman
+//!   equation over the feasible non-target states as one linear program (maximize the sum
+//!   of the values subject to `V <= T_c V` for every allowed choice when minimizing, the
+//!   mirror when maximizing), solved by a simplex (microlp); the policy is one Bellman step from
+//!   its values. Models above [`crate::linear_program::MAX_LP_ENTRIES`] (state, choice,
+//!   successor) entries are refused. See the [`crate::linear_program`] docs.
 //! - [`Method::FastMarching`]: for minimization with non-negative step costs only (a model
 //!   that maximizes or has a negative cost is [`SolveError::Unsupported`]). After the
 //!   pre-pass, states are accepted in value order from a binary heap (Dijkstra's order, exact
@@ -87,6 +93,9 @@ pub enum Method {
     PolicyIteration,
     /// Interval iteration: certified lower and upper bounds.
     IntervalIteration,
+    /// The Bellman equation as one linear program (microlp's simplex), for models of at most
+    /// [`crate::linear_program::MAX_LP_ENTRIES`] entries.
+    LinearProgram,
     /// Fast marching: label setting in value order, then Gauss-Seidel sweeps in that order
     /// (minimization with non-negative costs only; see [`crate::fast_marching`]).
     FastMarching,
@@ -98,6 +107,7 @@ impl fmt::Display for Method {
             Method::ValueIteration => "value iteration",
             Method::PolicyIteration => "policy iteration",
             Method::IntervalIteration => "interval iteration",
+            Method::LinearProgram => "linear program",
             Method::FastMarching => "fast marching",
         })
     }
@@ -227,14 +237,20 @@ pub struct Solution {
     pub lower: Option<Vec<f64>>,
     /// Certified upper bounds (interval iteration only).
     pub upper: Option<Vec<f64>>,
-    /// Sweeps (value and interval iteration) or improvement steps (policy iteration).
+    /// Sweeps (value and interval iteration), improvement steps (policy iteration) or
+    /// simplex pivots (linear program).
     pub iterations: u64,
     /// Every sweep run, warm-start and evaluation sweeps included.
     pub sweeps: u64,
     /// The final residual: the last sweep's relative change (value iteration), the relative
-    /// Bellman residual of the final values (policy iteration), or the relative gap between
-    /// the bounds (interval iteration).
+    /// Bellman residual of the final values (policy iteration and the linear program), or
+    /// the relative gap between the bounds (interval iteration).
     pub residual: f64,
+    /// A proven bound `e` on the relative error of [`Solution::values`] against the exact
+    /// solution of the model: `|V(s) - V*(s)| <= e * max(|V(s)|, 1)` at every state (see
+    /// [`crate::error_bound`]); `None` where none was proven (the values then only have a
+    /// small last residual).
+    pub error_bound: Option<f64>,
     /// Whether the residual reached the tolerance (always true in an `Ok` result).
     pub converged: bool,
     /// Number of states whose value is infeasible because of the qualitative pre-pass.
@@ -482,6 +498,7 @@ pub fn solve(model: &dyn Model, options: &SolveOptions) -> Result<Solution, Solv
         Method::ValueIteration => crate::vi::run(&ctx),
         Method::PolicyIteration => crate::pi::run(&ctx),
         Method::IntervalIteration => crate::interval::run(&ctx),
+        Method::LinearProgram => crate::linear_program::run(&ctx),
         Method::FastMarching => crate::fast_marching::run(&ctx),
     })
 }

@@ -23,10 +23,11 @@ fn run(model: &dyn Model, method: Method) -> Solution {
     solve(model, &options(method)).unwrap_or_else(|e| panic!("{method}: {e}"))
 }
 
-const ALL: [Method; 3] = [
+const ALL: [Method; 4] = [
     Method::ValueIteration,
     Method::PolicyIteration,
     Method::IntervalIteration,
+    Method::LinearProgram,
 ];
 
 fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
@@ -166,6 +167,7 @@ fn slip_grid_methods_agree() {
     )
     .unwrap();
     let ii = run(&grid, Method::IntervalIteration);
+    let lp = run(&grid, Method::LinearProgram);
     for (name, sol) in [
         ("jacobi", &jacobi),
         ("pi", &pi),
@@ -174,6 +176,8 @@ fn slip_grid_methods_agree() {
     ] {
         assert_close(&vi.values, &sol.values, 1e-6, name);
     }
+    // The linear program's vertex and policy iteration's dense solve are both exact.
+    assert_close(&lp.values, &pi.values, 1e-10, "linear program");
     assert_bounds(&ii, &pi.values);
     assert_eq!(pi.policy, pi_iterative.policy);
     // Value iteration agrees with policy iteration on the policy wherever the best choice is
@@ -316,6 +320,15 @@ fn negative_loop_without_discount_diverges() {
     let err = solve(&m, &options(Method::IntervalIteration)).unwrap_err();
     assert!(matches!(err, SolveError::Unsupported(_)), "{err}");
     assert!(err.to_string().contains("nonnegative costs"), "{err}");
+
+    // The linear program's rows V(1) <= -1 + V(2) and V(2) <= -1 + V(1) have no solution.
+    let err = solve(&m, &options(Method::LinearProgram)).unwrap_err();
+    assert!(matches!(err, SolveError::Diverged { .. }), "{err}");
+    assert!(
+        err.to_string()
+            .contains("the linear program has no solution: a loop with negative cost"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -426,6 +439,14 @@ fn positive_reward_loop_diverges_when_maximizing() {
     };
     let err = solve(&m, &opts).unwrap_err();
     assert!(err.to_string().contains("positive reward"), "{err}");
+    // The linear program finds the certain self-loop while it builds its rows.
+    let err = solve(&m, &options(Method::LinearProgram)).unwrap_err();
+    assert!(matches!(err, SolveError::Diverged { .. }), "{err}");
+    assert!(
+        err.to_string()
+            .contains("choice `choice 0` at state 1 stays there with positive reward"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -519,6 +540,9 @@ impl Model for NanModel {
 
 #[test]
 fn nan_is_reported_with_the_state() {
+    // The linear program builds its rows through `successors`, which computes no NaN here,
+    // but proving its values' error bound takes one Bellman step through `update_block`,
+    // which does: it reports the NaN like every other method.
     for method in ALL {
         let err = solve(&NanModel, &options(method)).unwrap_err();
         let SolveError::NotANumber { state, message } = &err else {
@@ -644,10 +668,12 @@ proptest! {
         let pi = run(&m, Method::PolicyIteration);
         let vi = run(&m, Method::ValueIteration);
         let ii = run(&m, Method::IntervalIteration);
+        let lp = run(&m, Method::LinearProgram);
         let opts = SolveOptions { exact_threshold: 0, block_size: 3, ..options(Method::PolicyIteration) };
         let pi_it = solve(&m, &opts).unwrap();
         assert_close(&vi.values, &pi.values, 1e-7, "vi");
         assert_close(&ii.values, &pi.values, 1e-7, "interval");
+        assert_close(&lp.values, &pi.values, 1e-9, "linear program");
         assert_close(&pi_it.values, &pi.values, 1e-7, "pi iterative");
         assert_bounds(&ii, &pi.values);
         for s in 0..n {

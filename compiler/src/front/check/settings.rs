@@ -433,9 +433,6 @@ impl Checker<'_> {
                         Method::IntervalIteration,
                         Method::FastMarching,
                     ][i];
-                    if solve.method == Method::LinearProgram {
-                        self.unsupported_method(st, names[i]);
-                    }
                 }
             }
             "tolerance" => {
@@ -460,24 +457,6 @@ impl Checker<'_> {
             }
             _ => {}
         }
-    }
-
-    /// A method the language names but the solver does not implement yet (`hybridc run`
-    /// would refuse it): H0039 at the method's word.
-    fn unsupported_method(&mut self, st: &ast::Setting, method: &str) {
-        let span = match &st.value {
-            ast::SettingValue::Word(w) => w.span,
-            _ => st.span,
-        };
-        self.err(
-            Diagnostic::error(
-                codes::UNSUPPORTED,
-                format!("the method `{method}` is not implemented yet"),
-                span,
-            )
-            .with_label("not supported yet")
-            .with_help("use value_iteration, policy_iteration or interval_iteration"),
-        );
     }
 
     /// A `learn` setting.
