@@ -1,5 +1,6 @@
 //! `hybridc learn`: reinforcement learning on the compiled model, with its learning curve
-//! measured against the planner's values for the same choice set.
+//! measured against the planner's values for the same choice set; `--compare` (in
+//! [`compare`]) runs several choice sets over several seeds against the optimal values.
 
 use crate::cli::{self, ModelArgs, UseArg, bounds};
 use crate::failure::Failure;
@@ -14,6 +15,8 @@ use hybridc_runtime::{self as runtime, Model, Solution, SolveOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+mod compare;
 
 /// Options of `hybridc learn` (each overrides the model's `learn` block).
 #[derive(clap::Args, Clone)]
@@ -46,9 +49,17 @@ pub struct LearnArgs {
     /// Most primitive steps of one episode, at least 1.
     #[arg(long, value_parser = bounds::max_steps, allow_negative_numbers = true)]
     max_steps: Option<u64>,
-    /// Write curve.csv and values.csv here.
+    /// Write curve.csv and values.csv here (with --compare: compare.csv and figure3.png and
+    /// .svg; default `compare`).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Compare learning over these choice sets (e.g. `actions,behaviors`), each measured
+    /// against the optimal values (the actions' plan) and its own plan: the seed's Figure 3.
+    #[arg(long, value_name = "SETS", conflicts_with_all = ["use_", "seed", "report"])]
+    compare: Option<String>,
+    /// With --compare: learn with the seeds 0 to N-1 (1 to 1000; default 10).
+    #[arg(long, value_name = "N", requires = "compare", value_parser = seeds)]
+    seeds: Option<u64>,
     /// Write a self-contained report.html here: the summary, the warnings, the learned value
     /// and greedy policy (the figures of `hybridc plot`, inline SVG), the learning curve and,
     /// for a two-variable discrete model, the tables.
@@ -66,8 +77,23 @@ enum AlgorithmArg {
     IntraOption,
 }
 
-/// Runs `hybridc learn`: the summary on stdout, `curve.csv` and `values.csv` under `--out`.
+/// `--seeds`: 1 to [`compare::MAX_SEEDS`].
+fn seeds(s: &str) -> Result<u64, String> {
+    match s.parse::<u64>() {
+        Ok(n) if (1..=compare::MAX_SEEDS).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "must be a whole number from 1 to {} (the seeds are 0 to N-1)",
+            compare::MAX_SEEDS
+        )),
+    }
+}
+
+/// Runs `hybridc learn`: the summary on stdout, `curve.csv` and `values.csv` under `--out`
+/// (with `--compare`, the comparison of [`compare`]).
 pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
+    if let Some(list) = &opts.compare {
+        return compare::compare(args, opts, list);
+    }
     let (mut session, checked) = cli::open(args)?;
     let model = &checked.model;
     let use_ = UseArg::or_model(opts.use_, model);

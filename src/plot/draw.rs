@@ -100,6 +100,25 @@ pub struct Line {
     pub pieces: Vec<Vec<(f64, f64)>>,
 }
 
+/// A shaded band between two curves over the same horizontal points (the spread of runs
+/// around their mean), drawn translucent under the lines.
+#[derive(Clone, Debug)]
+pub struct Band {
+    /// Its colour (that of its line).
+    pub colour: Rgb,
+    /// `(x, low, high)` at each point, in increasing `x`.
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+impl Band {
+    /// The band's outline: along the low side, then back along the high side.
+    fn outline(&self) -> Vec<(f64, f64)> {
+        let low = self.points.iter().map(|p| (p.0, p.1));
+        let high = self.points.iter().rev().map(|p| (p.0, p.2));
+        low.chain(high).collect()
+    }
+}
+
 /// Lines over two numeric axes.
 #[derive(Clone, Debug)]
 pub struct Chart {
@@ -115,6 +134,8 @@ pub struct Chart {
     pub log_y: bool,
     /// The lines.
     pub lines: Vec<Line>,
+    /// Bands drawn under the lines (not in the legend).
+    pub bands: Vec<Band>,
     /// Points marked on the horizontal axis with a colour and a legend entry (the cells of a
     /// one-variable value whose value is infinite).
     pub marks: Vec<(f64, Entry)>,
@@ -425,7 +446,12 @@ fn y_range(c: &Chart) -> (f64, f64) {
     let values = c
         .lines
         .iter()
-        .flat_map(|l| l.pieces.iter().flatten().map(|p| p.1));
+        .flat_map(|l| l.pieces.iter().flatten().map(|p| p.1))
+        .chain(
+            c.bands
+                .iter()
+                .flat_map(|b| b.points.iter().flat_map(|p| [p.1, p.2])),
+        );
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
         (lo.min(v), hi.max(v))
     });
@@ -482,6 +508,12 @@ where
             .x_label_formatter(&x_fmt)
             .y_label_formatter(&|v| tick(*v))
             .draw()?;
+        for b in &c.bands {
+            chart.draw_series(std::iter::once(Polygon::new(
+                b.outline(),
+                rgb(b.colour).mix(0.25).filled(),
+            )))?;
+        }
         for l in &c.lines {
             for p in &l.pieces {
                 chart.draw_series(LineSeries::new(
@@ -501,6 +533,12 @@ where
             .x_label_formatter(&x_fmt)
             .y_label_formatter(&|v| tick(*v))
             .draw()?;
+        for b in &c.bands {
+            chart.draw_series(std::iter::once(Polygon::new(
+                b.outline(),
+                rgb(b.colour).mix(0.25).filled(),
+            )))?;
+        }
         for l in &c.lines {
             for p in &l.pieces {
                 chart.draw_series(LineSeries::new(

@@ -12,7 +12,7 @@
 //! planner's choice indices.
 
 use super::colours;
-use super::draw::{Chart, Entry, Figure, Line, Raster, Rgb, Side};
+use super::draw::{Band, Chart, Entry, Figure, Line, Raster, Rgb, Side};
 use super::grid::{Cell, Grid};
 use super::solved::View;
 use crate::results::fmt_value;
@@ -305,6 +305,7 @@ pub fn value_lines(view: &View, grids: &[Grid]) -> Figure {
         y_name: "value".into(),
         log_y: false,
         lines,
+        bands: Vec::new(),
         marks,
     })
 }
@@ -339,6 +340,7 @@ pub fn trajectory_over_time(view: &View, var: &str, rows: &[(f64, usize, f64)]) 
         y_name: var.into(),
         log_y: false,
         lines,
+        bands: Vec::new(),
         marks: Vec::new(),
     })
 }
@@ -377,6 +379,49 @@ pub fn curves(curves: &[(String, Vec<(f64, f64)>)]) -> Figure {
         y_name: "rms error (relative to the planner's values)".into(),
         log_y,
         lines,
+        bands: Vec::new(),
+        marks: Vec::new(),
+    })
+}
+
+/// The smallest error a comparison figure draws: smaller errors (an exact 0 included) sit on
+/// this floor of its logarithmic axis.
+pub const COMPARE_FLOOR: f64 = 1e-6;
+
+/// One choice set's curve of a comparison: its name and, per measured episode, `(episode,
+/// mean, low, high)` of the error over the seeds.
+pub type SpreadCurve = (String, Vec<(f64, f64, f64, f64)>);
+
+/// Figure 3 of the seed: each choice set's error against the optimal values over the
+/// episodes, the mean over the seeds as a line and the band from the least to the greatest
+/// seed, on a logarithmic axis whose floor is [`COMPARE_FLOOR`] (the title says so).
+pub fn compare_curves(title: &str, curves: &[SpreadCurve]) -> Figure {
+    let floor = |v: f64| v.max(COMPARE_FLOOR);
+    let mut lines = Vec::new();
+    let mut bands = Vec::new();
+    for (k, (name, points)) in curves.iter().enumerate() {
+        let colour = colours::category(k);
+        lines.push(Line {
+            name: name.clone(),
+            colour,
+            pieces: vec![points.iter().map(|p| (p.0, floor(p.1))).collect()],
+        });
+        bands.push(Band {
+            colour,
+            points: points
+                .iter()
+                .map(|p| (p.0, floor(p.2), floor(p.3)))
+                .collect(),
+        });
+    }
+    Figure::Chart(Chart {
+        title: title.into(),
+        x_name: "episode".into(),
+        x_integer: true,
+        y_name: "rms relative error vs the optimal values".into(),
+        log_y: true,
+        lines,
+        bands,
         marks: Vec::new(),
     })
 }

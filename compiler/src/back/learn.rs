@@ -69,6 +69,11 @@ pub struct EpisodeRecord {
     pub rms_error: f64,
     /// Largest relative error.
     pub max_error: f64,
+    /// Root-mean-square relative error against the optimal values of [`learn_against`]
+    /// (NaN without them, or when errors are not recorded).
+    pub rms_vs_optimal: f64,
+    /// Largest relative error against the optimal values (NaN without them).
+    pub max_vs_optimal: f64,
     /// Discounted return of the episode (terminal term included).
     pub ret: f64,
     /// Primitive steps taken.
@@ -357,7 +362,28 @@ pub fn learn(
     policy: &[u32],
     opts: &LearnOptions,
 ) -> Result<Learned, LearnError> {
+    learn_against(sim, ir, starts, reference, None, policy, opts)
+}
+
+/// [`learn`], measuring each episode's values also against `optimal` (the optimal values
+/// of the same state space, the primitive actions' planned solution; one per state), with
+/// the same relative errors over the existing non-target states whose optimal value is
+/// finite: the records' `rms_vs_optimal` and `max_vs_optimal`.
+pub fn learn_against(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    starts: &[usize],
+    reference: &[f64],
+    optimal: Option<&[f64]>,
+    policy: &[u32],
+    opts: &LearnOptions,
+) -> Result<Learned, LearnError> {
     check_setup(ir, starts, opts)?;
+    if optimal.is_some_and(|o| o.len() != sim.num_states()) {
+        return Err(LearnError::Setup(
+            "the optimal values are not over the learner's states".into(),
+        ));
+    }
     let mut l = Learner::new(sim, ir, opts)?;
     let every = opts.episodes.div_ceil(MAX_CURVE_POINTS).max(1);
     let mut curve = Vec::with_capacity(opts.episodes.min(MAX_CURVE_POINTS + 1) as usize);
@@ -371,10 +397,16 @@ pub fn learn(
         } else {
             (f64::NAN, f64::NAN)
         };
+        let (rms_vs_optimal, max_vs_optimal) = match optimal {
+            Some(o) if opts.record_errors => l.curve_errors(o),
+            _ => (f64::NAN, f64::NAN),
+        };
         let record = EpisodeRecord {
             episode,
             rms_error,
             max_error,
+            rms_vs_optimal,
+            max_vs_optimal,
             ret,
             steps,
         };
