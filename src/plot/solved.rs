@@ -11,10 +11,10 @@
 use crate::cli::{self, ModelArgs, UseArg};
 use crate::failure::Failure;
 use crate::results;
+use hybridc_compiler::behavior::PlanningModel;
 use hybridc_compiler::lower::KernelIr;
 use hybridc_compiler::model::{self, Method as ModelMethod, Use};
 use hybridc_jit::CompiledKernel;
-use hybridc_runtime::explicit::ExplicitModel;
 use hybridc_runtime::{self as runtime, Model, Solution, SolveOptions};
 
 /// A solved model.
@@ -26,7 +26,7 @@ pub struct Solved {
     /// The choice set planned with.
     pub use_: Use,
     kernel: CompiledKernel,
-    planning: Option<ExplicitModel>,
+    planning: Option<PlanningModel>,
     /// The values and the policy.
     pub solution: Solution,
     /// Why the solve stopped before its tolerance, when it did (the solution is then its last
