@@ -2,11 +2,11 @@
 //! model, so that value iteration stops when its values are within the tolerance of the true
 //! fixed point, not when the last sweep moved them little.
 //!
-//! Input: the context, the model's `Stats` (`graph.rs`), the active (feasible non-target)
-//! states, the values and (for value iteration) the values before the last sweep. Output: a
-//! relative error bound `e` such that `|V(s) - V*(s)| <= e * max(|V(s)|, 1)` at every active state, where `V*`
-//! is the exact solution of the model's Bellman equation (targets and infeasible states are
-//! exact by construction), or `None` where no bound could be proven.
+//! Input: the context, the model's `Stats` (`graph.rs`), the active (feasible non-target) states,
+//! the values and (for value iteration) the values before the last sweep. Output: a relative error
+//! bound `e` such that `|V(s) - V*(s)| <= e * max(|V(s)|, 1)` at every active state, where `V*` is
+//! the exact solution of the model's Bellman equation (targets and infeasible states are exact by
+//! construction), or `None` where no bound could be proven.
 //!
 //! Two proofs, chosen by the model:
 //!
