@@ -274,7 +274,7 @@ fn bad_comparisons_are_usage_errors() {
                 "--seeds",
                 "0",
             ],
-            "from 1 to 1000",
+            "from 1 to 100",
         ),
         (&["examples/peg_in_hole.hyb", "--seeds", "3"], "--compare"),
         (

@@ -57,7 +57,7 @@ pub struct LearnArgs {
     /// against the optimal values (the actions' plan) and its own plan: the seed's Figure 3.
     #[arg(long, value_name = "SETS", conflicts_with_all = ["use_", "seed", "report"])]
     compare: Option<String>,
-    /// With --compare: learn with the seeds 0 to N-1 (1 to 1000; default 10).
+    /// With --compare: learn with the seeds 0 to N-1 (1 to 100; default 10).
     #[arg(long, value_name = "N", requires = "compare", value_parser = seeds)]
     seeds: Option<u64>,
     /// Write a self-contained report.html here: the summary, the warnings, the learned value

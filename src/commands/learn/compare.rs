@@ -28,8 +28,8 @@ use hybridc_runtime::{Model, Solution};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Most seeds of `--seeds`.
-pub const MAX_SEEDS: u64 = 1000;
+/// Most seeds of `--seeds` (the curves kept: at most 10001 records per set and seed).
+pub const MAX_SEEDS: u64 = 100;
 
 /// The choice sets `--compare` names: known names, at least two, none twice.
 fn parse_sets(list: &str) -> Result<Vec<Use>, Failure> {
@@ -272,10 +272,14 @@ fn summary(
     outln!(out, "model      {} ({})", model.name, file);
     outln!(
         out,
-        "compare    {} seeds (0..{}), {} episodes each, errors after every episode",
+        "compare    {} seeds (0..{}), {} episodes each, errors after {}",
         all[0].runs.len(),
         all[0].runs.len(),
-        options.episodes
+        options.episodes,
+        match options.episodes.div_ceil(learn::MAX_CURVE_POINTS) {
+            0 | 1 => "every episode".to_string(),
+            k => format!("every {k} episodes and the last"),
+        }
     );
     outln!(out, "optimal    the values planned over actions");
     for s in all {
