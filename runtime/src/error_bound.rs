@@ -69,50 +69,44 @@ pub(crate) fn shift_certified(
     e: f64,
 ) -> Result<bool, SolveError> {
     let minimize = ctx.objective == Objective::Minimize;
-    let shifted = |sign: f64| -> Vec<f64> {
-        values
-            .iter()
-            .zip(active)
-            .map(|(&v, &a)| {
-                if a {
-                    v + sign * e * 0.5 * (v.abs() + 1.0)
-                } else {
-                    v
-                }
-            })
-            .collect()
-    };
-    let (lower, upper) = (shifted(-1.0), shifted(1.0));
+    // Three vectors of values at a time: the candidate, its Bellman step, the sweep's read.
+    let mut candidate = vec![0.0; ctx.n];
+    let mut next = vec![0.0; ctx.n];
     let mut read = vec![0.0; ctx.n];
     let mut policy = vec![NO_CHOICE; ctx.n];
-    let step = |candidate: &[f64], policy: &mut [u32], read: &mut [f64]| {
-        let mut next = candidate.to_vec();
-        sweeper
-            .sweep(
-                &mut next,
-                policy,
-                read,
-                false,
-                Order::Forward,
-                Clamp::None,
-                0,
-            )
-            .map(|_| next)
-    };
-    let next_lower = step(&lower, &mut policy, &mut read)?;
-    let holds = |a: &[f64], b: &[f64]| (0..ctx.n).all(|s| !active[s] || a[s] >= b[s]);
-    if !holds(&next_lower, &lower) {
-        return Ok(false);
-    }
-    if !minimize && !proper(ctx, stats, active, &policy)? {
-        return Ok(false);
-    }
-    let next_upper = step(&upper, &mut policy, &mut read)?;
-    if !holds(&upper, &next_upper) {
-        return Ok(false);
-    }
-    if minimize && !proper(ctx, stats, active, &policy)? {
-        return Ok(false);
+    for sign in [-1.0, 1.0] {
+        for (c, (&v, &a)) in candidate.iter_mut().zip(values.iter().zip(active)) {
+            *c = if a {
+                v + sign * e * 0.5 * (v.abs() + 1.0)
+            } else {
+                v
+            };
+        }
+        next.copy_from_slice(&candidate);
+        let order = Order::Forward;
+        sweeper.sweep(
+            &mut next,
+            &mut policy,
+            &mut read,
+            false,
+            order,
+            Clamp::None,
+            0,
+        )?;
+        // The lower candidate must not rise above its step, the upper not fall below it.
+        let (low, high) = if sign < 0.0 {
+            (&candidate, &next)
+        } else {
+            (&next, &candidate)
+        };
+        if (0..ctx.n).any(|s| active[s] && low[s] > high[s]) {
+            return Ok(false);
+        }
+        // The greedy policy of the pessimistic candidate must reach a target.
+        let pessimistic = (sign > 0.0) == minimize;
+        if pessimistic && !proper(ctx, stats, active, &policy)? {
+            return Ok(false);
+        }
     }
     Ok(true)
 }
