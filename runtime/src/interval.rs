@@ -35,6 +35,9 @@
 //! - **Some step undiscounted, maximizing**: the mirror image (rewards `<= 0`,
 //!   `U = max(0, t_max)`, `L = v - eta N`).
 //!
+//! The error bound reported is the gap: the midpoint is within half the gap of both bounds,
+//! and the gap is relative to `max(|U|, 1)`.
+//!
 //! Mixed-sign costs in a model with an undiscounted step have no sound bound here, and give
 //! [`SolveError::Unsupported`].
 
@@ -183,9 +186,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         iterations,
         sweeps,
         residual: gap,
-        // The midpoint is within half the gap of both bounds; the gap is relative to
-        // `max(|U|, 1)`, so the gap itself bounds the error relative to the midpoint.
-        error_bound: converged.then_some(gap),
+        error_bound: converged.then_some(gap), // bounds the midpoint's error (module docs)
         converged,
         infeasible_states: qual.infeasible,
     };
