@@ -8,6 +8,7 @@
 mod check;
 mod emit;
 mod export;
+mod fmt;
 mod learn;
 mod plot;
 mod run;
@@ -47,6 +48,8 @@ enum Command {
         #[command(flatten)]
         model: ModelArgs,
     },
+    /// Rewrite models in the canonical layout (comments kept; `--check` for CI).
+    Fmt(fmt::FmtArgs),
     /// Compile and solve a model; print a summary.
     Run {
         #[command(flatten)]
@@ -111,6 +114,7 @@ pub fn main() -> Result<(), Failure> {
     });
     match cli.command {
         Command::Check { model } => check::check(&model),
+        Command::Fmt(args) => fmt::fmt(&args),
         Command::Emit { stage, model } => emit::emit(stage, &model),
         Command::Run { model, solve } => run::run(&model, &solve),
         Command::Learn { model, learn } => learn::learn(&model, &learn),

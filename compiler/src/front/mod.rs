@@ -7,5 +7,6 @@
 
 pub mod ast;
 pub mod check;
+pub mod format;
 pub mod model;
 pub mod parser;
