@@ -52,7 +52,10 @@ fn the_extension_files_are_json_and_name_the_grammar() {
     let package = json("editors/vscode/package.json");
     let grammar = &package["contributes"]["grammars"][0];
     assert_eq!(grammar["scopeName"], "source.hyb");
-    assert_eq!(package["contributes"]["languages"][0]["extensions"][0], ".hyb");
+    assert_eq!(
+        package["contributes"]["languages"][0]["extensions"][0],
+        ".hyb"
+    );
     let config = json("editors/vscode/language-configuration.json");
     assert_eq!(config["comments"]["lineComment"], "//");
     let path = grammar["path"].as_str().expect("a grammar path");
@@ -66,7 +69,11 @@ fn every_reserved_word_and_function_is_highlighted() {
     let mut keywords = Vec::new();
     alternatives(&tm["repository"]["keywords"], &mut keywords);
     let words = reserved_words();
-    assert!(words.len() >= 40, "the keyword rule has {} words", words.len());
+    assert!(
+        words.len() >= 40,
+        "the keyword rule has {} words",
+        words.len()
+    );
     let contextual = ["any", "one", "of", "periodic", "clamp"];
     for w in words.iter().map(String::as_str).chain(contextual) {
         assert!(keywords.iter().any(|k| k == w), "`{w}` is not highlighted");
@@ -74,7 +81,14 @@ fn every_reserved_word_and_function_is_highlighted() {
     let mut functions = Vec::new();
     alternatives(&tm["repository"]["functions"], &mut functions);
     for (_, name, _) in Func::ALL {
-        assert!(functions.iter().any(|f| f == name), "function `{name}` is not highlighted");
+        assert!(
+            functions.iter().any(|f| f == name),
+            "function `{name}` is not highlighted"
+        );
     }
-    assert_eq!(functions.len(), Func::ALL.len(), "functions that do not exist: {functions:?}");
+    assert_eq!(
+        functions.len(),
+        Func::ALL.len(),
+        "functions that do not exist: {functions:?}"
+    );
 }
