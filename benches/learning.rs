@@ -44,6 +44,7 @@ fn bench(
         max_steps,
         behavior_max_steps: 10_000,
         record_errors: false,
+        progress: None,
     };
     let t = Instant::now();
     let learned = learn(&kernel, &ir, &starts, &reference, &policy, &options).expect("learns");

@@ -18,6 +18,7 @@ mod commands;
 mod failure;
 mod output;
 mod plot;
+mod progress;
 mod results;
 
 fn main() {

@@ -6,6 +6,7 @@ use crate::cli::{self, ModelArgs, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{self, Out, outln};
 use crate::plot;
+use crate::progress::{ProgressArgs, Reporter};
 use crate::results::{self, ValueTable, fmt_value};
 use clap::ValueEnum;
 use hybridc_compiler::learn::{self, LearnOptions, Learned};
@@ -65,6 +66,8 @@ pub struct LearnArgs {
     /// for a two-variable discrete model, the tables.
     #[arg(long, value_name = "DIR")]
     report: Option<PathBuf>,
+    #[command(flatten)]
+    progress: ProgressArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -97,10 +100,13 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
     let (mut session, checked) = cli::open(args)?;
     let model = &checked.model;
     let use_ = UseArg::or_model(opts.use_, model);
-    let ir = session.lower(model, use_)?;
-    let kernel = session.compile(ir.clone())?;
+    let reporter = opts.progress.reporter();
+    let ir = reporter.stage("lowering", || session.lower(model, use_))?;
+    let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
     // The yardstick: the planner's values and policy for the same choice set.
-    let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
+    let planning = reporter.stage("planning model", || {
+        results::planning_model(&kernel, &ir, model.solve.max_steps)
+    })?;
     let planner: &dyn Model = match &planning {
         Some(m) => m,
         None => &kernel,
@@ -114,12 +120,16 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
             "the `start` condition selects no state: there is no start state to begin episodes from".into(),
         ));
     }
-    let mut reference = reference_values(planner)?;
+    let mut reference = reference_values(planner, &reporter)?;
     // A planning model over behaviors may have running states after the kernel's: the
     // learner compares the kernel's states only.
     reference.values.truncate(kernel.num_states());
     reference.policy.truncate(kernel.num_states());
-    let options = learn_options(opts, model);
+    let mut options = learn_options(opts, model);
+    let episodes = reporter.clone();
+    options.progress = Some(learn::EpisodeProgress(std::sync::Arc::new(move |d, t| {
+        episodes.episode(d, t)
+    })));
     let mut warnings = Vec::new();
     if options.alpha > 1.0 {
         warnings.push(format!(
@@ -137,7 +147,9 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
         &reference.policy,
         &options,
     )
-    .map_err(|e| Failure::Model(e.to_string()))?;
+    .map_err(|e| Failure::Model(e.to_string()));
+    reporter.close();
+    let learned = learned?;
     let seconds = t.elapsed().as_secs_f64();
     let report = Report {
         model,
@@ -196,13 +208,15 @@ fn command_line() -> String {
 }
 
 /// The planner's values for the learner's choice set, solved tightly.
-fn reference_values(planner: &dyn Model) -> Result<Solution, Failure> {
+fn reference_values(planner: &dyn Model, reporter: &Reporter) -> Result<Solution, Failure> {
     let options = SolveOptions {
         tolerance: 1e-10,
+        progress: reporter.solve_callback(),
         ..SolveOptions::default()
     };
-    runtime::solve(planner, &options)
-        .map_err(|e| Failure::Model(format!("planning the reference values failed: {e}")))
+    let solved = runtime::solve(planner, &options);
+    reporter.finish();
+    solved.map_err(|e| Failure::Model(format!("planning the reference values failed: {e}")))
 }
 
 /// The learner's options: the command line's, else the model's `learn` block.
@@ -226,6 +240,7 @@ fn learn_options(opts: &LearnArgs, model: &model::Model) -> LearnOptions {
         max_steps: opts.max_steps.unwrap_or(model.learn.max_steps),
         behavior_max_steps: model.solve.max_steps,
         record_errors: true,
+        progress: None,
     }
 }
 

@@ -4,12 +4,13 @@ use crate::cli::{self, ModelArgs, Session, UseArg, bounds};
 use crate::failure::Failure;
 use crate::output::{self, Out, outln};
 use crate::plot;
+use crate::progress::{ProgressArgs, Reporter};
 use crate::results::{self, ValueTable, fmt_value, json_number, json_seconds};
 use clap::ValueEnum;
 use hybridc_compiler::behavior::Stepper;
 use hybridc_compiler::lower::KernelIr;
 use hybridc_compiler::model::{self, Method as ModelMethod};
-use hybridc_runtime::{self as runtime, Model, Progress, Solution, SolveOptions};
+use hybridc_runtime::{self as runtime, Model, Solution, SolveOptions};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -64,6 +65,8 @@ pub struct SolveArgs {
     /// explaining and cross-checking).
     #[arg(long)]
     interpret: bool,
+    #[command(flatten)]
+    progress: ProgressArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -103,15 +106,19 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
     let use_ = UseArg::or_model(opts.use_, model);
     let options = solve_options(opts, model)?;
     let t1 = Instant::now();
-    let ir = session.lower(model, use_)?;
-    let kernel = stepper(&mut session, &ir, opts.interpret)?;
-    let planning = results::planning_model(kernel.as_ref(), &ir, model.solve.max_steps)?;
+    let reporter = opts.progress.reporter();
+    let ir = reporter.stage("lowering", || session.lower(model, use_))?;
+    let kernel = reporter.stage("compilation", || stepper(&mut session, &ir, opts.interpret))?;
+    let planning = reporter.stage("planning model", || {
+        results::planning_model(kernel.as_ref(), &ir, model.solve.max_steps)
+    })?;
     let planner: &dyn Model = match &planning {
         Some(m) => m,
         None => kernel.as_ref(),
     };
     let compile = t1.elapsed().as_secs_f64();
-    let (solution, solve_s, unconverged) = solve(&mut session, planner, options)?;
+    let (solution, solve_s, unconverged) = solve(&mut session, planner, options, &reporter)?;
+    reporter.close();
     let seconds = session.seconds();
     let timings = Timings {
         parse: seconds.parse,
@@ -206,33 +213,20 @@ fn stepper(
     }
 }
 
-/// Solves the planner's model (with a progress bar on a terminal); the solution and the
-/// seconds it took.
 /// Solves; the solution, the seconds, and, where the iteration limit stopped it first, the
 /// message (the solution is then the last iterate).
 fn solve(
     session: &mut cli::Session,
     planner: &dyn Model,
     mut options: SolveOptions,
+    reporter: &Reporter,
 ) -> Result<(Solution, f64, Option<String>), Failure> {
-    let bar = progress_bar();
-    if let Some(bar) = &bar {
-        let bar = bar.clone();
-        options.progress = Some(Arc::new(move |p: &Progress| {
-            bar.set_message(format!(
-                "{:?} iteration {} residual {:.3e}",
-                p.phase, p.iteration, p.residual
-            ));
-            bar.tick();
-        }));
-    }
+    options.progress = reporter.solve_callback();
     let stop = stop_on_ctrl_c();
     options.stop = Some(stop.clone());
     let start = Instant::now();
     let result = runtime::solve(planner, &options);
-    if let Some(bar) = bar {
-        bar.finish_and_clear();
-    }
+    reporter.finish();
     let seconds = start.elapsed().as_secs_f64();
     match result {
         Ok(s) => Ok((s, seconds, None)),
@@ -271,16 +265,6 @@ fn stop_on_ctrl_c() -> Arc<AtomicBool> {
         }
     });
     stop
-}
-
-fn progress_bar() -> Option<indicatif::ProgressBar> {
-    if !output::stderr_is_terminal() {
-        return None;
-    }
-    let bar = indicatif::ProgressBar::new_spinner();
-    // Shown only when the solve lasts long enough to be worth a bar.
-    bar.enable_steady_tick(std::time::Duration::from_millis(1000));
-    Some(bar)
 }
 
 /// A solved model with what its report says about it.

@@ -40,6 +40,8 @@ pub struct SimulateArgs {
     /// over the value map and the policy (the figures of `hybridc plot`, inline SVG).
     #[arg(long, value_name = "DIR")]
     report: Option<PathBuf>,
+    #[command(flatten)]
+    progress: crate::progress::ProgressArgs,
 }
 
 /// Runs `hybridc simulate`: the summary on stdout, `trajectory.csv` under `--out`.
@@ -49,9 +51,12 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let (mode, x) = start_point(model, &opts.from)?;
     inside(model, mode, &x)?;
     let use_ = UseArg::or_model(opts.use_, model);
-    let ir = session.lower(model, use_)?;
-    let kernel = session.compile(ir.clone())?;
-    let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
+    let reporter = opts.progress.reporter();
+    let ir = reporter.stage("lowering", || session.lower(model, use_))?;
+    let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
+    let planning = reporter.stage("planning model", || {
+        results::planning_model(&kernel, &ir, model.solve.max_steps)
+    })?;
     let planner: &dyn runtime::Model = match &planning {
         Some(m) => m,
         None => &kernel,
@@ -59,9 +64,12 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let options = SolveOptions {
         tolerance: model.solve.tolerance,
         max_iterations: model.solve.max_iterations,
+        progress: reporter.solve_callback(),
         ..SolveOptions::default()
     };
-    let solution = runtime::solve(planner, &options).map_err(|e| Failure::Model(e.to_string()))?;
+    let solution = runtime::solve(planner, &options);
+    reporter.close();
+    let solution = solution.map_err(|e| Failure::Model(e.to_string()))?;
     let traj = roll(
         model,
         &ir,

@@ -55,6 +55,26 @@ pub struct LearnOptions {
     /// Whether to measure the errors after every episode (the learning curve); without it the
     /// curve's error columns are NaN (used to time the simulator alone).
     pub record_errors: bool,
+    /// Called after every episode with the episodes done and the total (progress reports;
+    /// the callback does the IO, the learner none).
+    pub progress: Option<EpisodeProgress>,
+}
+
+/// A callback of [`LearnOptions::progress`]: `(episodes done, episodes in all)`. Two are
+/// always equal, so that options compare by their settings alone.
+#[derive(Clone)]
+pub struct EpisodeProgress(pub std::sync::Arc<dyn Fn(u64, u64) + Send + Sync>);
+
+impl std::fmt::Debug for EpisodeProgress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("EpisodeProgress")
+    }
+}
+
+impl PartialEq for EpisodeProgress {
+    fn eq(&self, _: &EpisodeProgress) -> bool {
+        true
+    }
 }
 
 /// Most rows the learning curve keeps.
@@ -392,6 +412,9 @@ pub fn learn_against(
     for episode in 1..=opts.episodes {
         let (ret, steps) = l.episode(episode, starts, policy)?;
         total_steps += steps;
+        if let Some(EpisodeProgress(cb)) = &opts.progress {
+            cb(episode, opts.episodes);
+        }
         let (rms_error, max_error) = if opts.record_errors {
             l.curve_errors(reference)
         } else {

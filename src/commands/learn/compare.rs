@@ -156,7 +156,7 @@ fn planned(
         Some(m) => m,
         None => &kernel,
     };
-    let solution = reference_values(planner)?;
+    let solution = reference_values(planner, &crate::progress::Reporter::off())?;
     Ok((solution, ir, kernel))
 }
 
