@@ -8,7 +8,7 @@
 //!
 //! Modules: `commands` (the command line and one module per command) uses the shared
 //! modules `cli` (model arguments, opening a model through the compiler's pipeline),
-//! `results` (state sets, `values.csv`), `output` (stdout and stderr), `failure` (the one
+//! `results` (state sets, `values.csv`), `output` (stdout and stderr), `progress` (`--progress`/`--quiet`: progress on stderr), `failure` (the one
 //! mapping from failures to exit codes) and `plot` (the views of a solution: tables, figures).
 
 #![forbid(unsafe_code)]
