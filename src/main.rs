@@ -8,8 +8,9 @@
 //!
 //! Modules: `commands` (the command line and one module per command) uses the shared
 //! modules `cli` (model arguments, opening a model through the compiler's pipeline),
-//! `results` (state sets, `values.csv`), `output` (stdout and stderr), `progress` (`--progress`/`--quiet`: progress on stderr), `failure` (the one
-//! mapping from failures to exit codes) and `plot` (the views of a solution: tables, figures).
+//! `results` (state sets, `values.csv`), `output` (stdout and stderr), `progress`
+//! (`--progress`, `--quiet`: the progress of long work on stderr), `failure` (the one mapping
+//! from failures to exit codes) and `plot` (the views of a solution: tables, figures).
 
 #![forbid(unsafe_code)]
 

@@ -109,6 +109,19 @@ fn quiet_writes_no_progress() {
     }
 }
 
+/// `table` solves too, and reports it when asked.
+#[test]
+fn table_progress_reports_the_solve() {
+    let plain = hybridc(&["table", "examples/peg_in_hole.hyb"]);
+    let with = hybridc(&["table", "examples/peg_in_hole.hyb", "--progress"]);
+    assert_ok(&plain);
+    assert_ok(&with);
+    assert_eq!(plain.stdout, with.stdout);
+    let all = progress_lines(&with).join("\n");
+    assert!(all.contains("progress: compilation started"), "{all}");
+    assert!(all.contains(" sweep 1, residual"), "{all}");
+}
+
 #[test]
 fn learn_progress_reports_episodes_done_of_the_total() {
     let args = [
@@ -141,7 +154,7 @@ fn learn_progress_reports_episodes_done_of_the_total() {
 
 #[test]
 fn progress_and_quiet_together_are_a_usage_error() {
-    for cmd in ["run", "learn", "simulate"] {
+    for cmd in ["run", "learn", "simulate", "table", "plot"] {
         let o = hybridc(&[cmd, "examples/thermostat.hyb", "--progress", "--quiet"]);
         assert_eq!(o.status.code(), Some(2), "{cmd}: {}", text(&o.stderr));
         assert!(text(&o.stderr).contains("cannot be used with"), "{cmd}");

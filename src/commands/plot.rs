@@ -45,6 +45,8 @@ pub struct PlotArgs {
     /// Write the figures here (created when missing).
     #[arg(long, default_value = "plots")]
     out: PathBuf,
+    #[command(flatten)]
+    progress: crate::progress::ProgressArgs,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -117,7 +119,7 @@ pub fn plot(args: &ModelArgs, opts: &PlotArgs) -> Result<(), Failure> {
         }
         Ok(())
     };
-    let solved = solved::solve(args, opts.use_, &fits)?;
+    let solved = solved::solve(args, opts.use_, &fits, opts.progress)?;
     let extras = Extras {
         trajectory: trajectory_rows.into_inner(),
         curves,

@@ -29,11 +29,18 @@ pub struct TableArgs {
     /// Write the table as Markdown (a pipe table) instead of aligned text.
     #[arg(long)]
     markdown: bool,
+    #[command(flatten)]
+    progress: crate::progress::ProgressArgs,
 }
 
 /// Runs `hybridc table`.
 pub fn table(args: &ModelArgs, opts: &TableArgs) -> Result<(), Failure> {
-    let solved = solved::solve(args, opts.use_, &|m, _| tabular(m, opts.mode.as_deref()))?;
+    let solved = solved::solve(
+        args,
+        opts.use_,
+        &|m, _| tabular(m, opts.mode.as_deref()),
+        opts.progress,
+    )?;
     let spec = ViewSpec {
         mode: opts.mode.clone(),
         ..ViewSpec::default()

@@ -110,30 +110,37 @@ impl View<'_> {
 
 /// Opens, lowers, compiles and solves the model with the `solve` block's settings; `fits`
 /// refuses, after lowering and before the compile and the solve, a model the view cannot
-/// show.
+/// show. Progress goes to stderr as `progress` asks (`crate::progress`).
 pub fn solve(
     args: &ModelArgs,
     use_arg: Option<UseArg>,
     fits: &dyn Fn(&model::Model, &KernelIr) -> Result<(), Failure>,
+    progress: crate::progress::ProgressArgs,
 ) -> Result<Solved, Failure> {
     let (mut session, checked) = cli::open(args)?;
     let model = checked.model;
     let use_ = UseArg::or_model(use_arg, &model);
-    let ir = session.lower(&model, use_)?;
+    let reporter = progress.reporter();
+    let ir = reporter.stage("lowering", || session.lower(&model, use_))?;
     fits(&model, &ir)?;
-    let kernel = session.compile(ir.clone())?;
-    let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
+    let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
+    let planning = reporter.stage("planning model", || {
+        results::planning_model(&kernel, &ir, model.solve.max_steps)
+    })?;
     let options = SolveOptions {
         method: method(&model)?,
         tolerance: model.solve.tolerance,
         max_iterations: model.solve.max_iterations,
+        progress: reporter.solve_callback(),
         ..SolveOptions::default()
     };
     let planner: &dyn Model = match &planning {
         Some(m) => m,
         None => &kernel,
     };
-    let (solution, unconverged) = match runtime::solve(planner, &options) {
+    let solved = runtime::solve(planner, &options);
+    reporter.close();
+    let (solution, unconverged) = match solved {
         Ok(s) => (s, None),
         Err(e) => match &e {
             runtime::SolveError::NotConverged { partial, .. } => {
