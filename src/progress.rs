@@ -82,6 +82,8 @@ struct State {
     last: String,
     pending: bool,
     written: Option<Instant>,
+    /// The solver's phase of the last report and the residuals of its recent sweeps.
+    solver_phase: Option<Phase>,
     residuals: Vec<f64>,
 }
 
@@ -106,6 +108,15 @@ impl Reporter {
     /// Runs one stage of the work (`lowering`, `compilation`), with a line at its start and
     /// one at its end with its seconds.
     pub fn stage<T>(&self, name: &str, work: impl FnOnce() -> T) -> T {
+        self.stage_when(true, name, work)
+    }
+
+    /// [`Reporter::stage`] when `when` holds; else the work alone, unreported (a stage that
+    /// does nothing for this model, as the behaviors' macro models of a model without any).
+    pub fn stage_when<T>(&self, when: bool, name: &str, work: impl FnOnce() -> T) -> T {
+        if !when {
+            return work();
+        }
         self.finish();
         self.message(&format!("{name} started"));
         let t = Instant::now();
@@ -163,11 +174,11 @@ impl Reporter {
     }
 
     fn solver(&self, p: &Progress) {
-        let phase = phase_name(p.phase);
         let left = {
             let mut st = self.lock();
-            if st.phase.as_deref() != Some(phase) {
+            if st.solver_phase != Some(p.phase) {
                 st.residuals.clear();
+                st.solver_phase = Some(p.phase);
             }
             st.residuals.push(p.residual);
             let n = st.residuals.len();
@@ -182,13 +193,22 @@ impl Reporter {
             "sweep"
         };
         let mut line = format!(
-            "{phase} {step} {}, residual {:.1e}",
-            p.iteration, p.residual
+            "{} {step} {}, residual {:.1e}",
+            phase_name(p.phase),
+            p.iteration,
+            p.residual
         );
-        if let Some(left) = left {
+        if let Some(left) = left.filter(|_| p.phase != Phase::PolicyImprovement) {
             line.push_str(&format!(", ~{left} sweeps left"));
         }
-        self.phase_report(phase, line, p.iteration, false);
+        // Policy iteration alternates evaluation and improvement: one phase of the lines (a
+        // line at each improvement step would be one per alternation).
+        let (key, count) = match p.phase {
+            Phase::PolicyEvaluation => ("policy iteration", 0),
+            Phase::PolicyImprovement => ("policy iteration", p.iteration),
+            _ => (phase_name(p.phase), p.iteration),
+        };
+        self.phase_report(key, line, count, false);
     }
 
     /// The `count`-th report of a phase: written in plain mode when the phase is new, when

@@ -104,9 +104,10 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
     let ir = reporter.stage("lowering", || session.lower(model, use_))?;
     let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
     // The yardstick: the planner's values and policy for the same choice set.
-    let planning = reporter.stage("planning model", || {
-        results::planning_model(&kernel, &ir, model.solve.max_steps)
-    })?;
+    let planning =
+        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
+            results::planning_model(&kernel, &ir, model.solve.max_steps)
+        })?;
     let planner: &dyn Model = match &planning {
         Some(m) => m,
         None => &kernel,

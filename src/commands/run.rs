@@ -109,9 +109,10 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
     let reporter = opts.progress.reporter();
     let ir = reporter.stage("lowering", || session.lower(model, use_))?;
     let kernel = reporter.stage("compilation", || stepper(&mut session, &ir, opts.interpret))?;
-    let planning = reporter.stage("planning model", || {
-        results::planning_model(kernel.as_ref(), &ir, model.solve.max_steps)
-    })?;
+    let planning =
+        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
+            results::planning_model(kernel.as_ref(), &ir, model.solve.max_steps)
+        })?;
     let planner: &dyn Model = match &planning {
         Some(m) => m,
         None => kernel.as_ref(),

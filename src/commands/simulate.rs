@@ -54,9 +54,10 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let reporter = opts.progress.reporter();
     let ir = reporter.stage("lowering", || session.lower(model, use_))?;
     let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
-    let planning = reporter.stage("planning model", || {
-        results::planning_model(&kernel, &ir, model.solve.max_steps)
-    })?;
+    let planning =
+        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
+            results::planning_model(&kernel, &ir, model.solve.max_steps)
+        })?;
     let planner: &dyn runtime::Model = match &planning {
         Some(m) => m,
         None => &kernel,

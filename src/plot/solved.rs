@@ -124,9 +124,10 @@ pub fn solve(
     let ir = reporter.stage("lowering", || session.lower(&model, use_))?;
     fits(&model, &ir)?;
     let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
-    let planning = reporter.stage("planning model", || {
-        results::planning_model(&kernel, &ir, model.solve.max_steps)
-    })?;
+    let planning =
+        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
+            results::planning_model(&kernel, &ir, model.solve.max_steps)
+        })?;
     let options = SolveOptions {
         method: method(&model)?,
         tolerance: model.solve.tolerance,
