@@ -108,6 +108,7 @@ enum Command {
 /// Parses the command line and runs the command.
 pub fn main() -> Result<(), Failure> {
     let cli = Cli::try_parse().map_err(Failure::Args)?;
+    hybridc_ir::ops::set_exact_reals(matches!(cli.precision, PrecisionArg::Full));
     crate::results::set_precision(match cli.precision {
         PrecisionArg::Readable => crate::results::Precision::Readable,
         PrecisionArg::Full => crate::results::Precision::Full,
