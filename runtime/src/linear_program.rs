@@ -64,7 +64,7 @@ use rayon::prelude::*;
 use crate::error_bound::of_values;
 use crate::graph::{Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
-use crate::policy::{build_chain, build_structure, evaluate, improper_states};
+use crate::policy::{build_chain, build_structure, choice_value, evaluate, improper_states};
 use crate::relative_change;
 use crate::solve::{Ctx, Method, Solution, SolveError, VALUE_LIMIT};
 use crate::sweep::Sweeper;
@@ -419,24 +419,9 @@ fn q_values(
 ) -> Result<(), SolveError> {
     out.clear();
     for c in 0..ctx.k as u32 {
-        let Some(step) = ctx.successors_within(s, c, buf, |t| values[t].is_finite())? else {
+        let Some(q) = choice_value(ctx, values, s, c, buf)? else {
             continue;
         };
-        let mut acc = 0.0;
-        for &(t, p) in buf.iter().filter(|e| e.1 != 0.0) {
-            acc += p * values[t];
-        }
-        let q = step.cost + step.discount * acc;
-        if q.is_nan() {
-            return Err(SolveError::NotANumber {
-                state: s,
-                message: format!(
-                    "the model computed NaN (not a number) for choice `{}` at {}",
-                    ctx.choice(c),
-                    ctx.state(s)
-                ),
-            });
-        }
         if q.is_finite() {
             out.push((c, q));
         }

@@ -556,27 +556,9 @@ pub(crate) fn improve(
                 let mut best = (NO_CHOICE, obj.infeasible());
                 let mut q_old = None;
                 for c in 0..ctx.k as u32 {
-                    let Some(step) = ctx.successors_within(s, c, buf, |t| values[t].is_finite())?
-                    else {
+                    let Some(q) = choice_value(ctx, values, s, c, buf)? else {
                         continue;
                     };
-                    let mut acc = 0.0;
-                    for &(t, pr) in buf.iter() {
-                        if pr != 0.0 {
-                            acc += pr * values[t];
-                        }
-                    }
-                    let q = step.cost + step.discount * acc;
-                    if q.is_nan() {
-                        return Err(SolveError::NotANumber {
-                            state: s,
-                            message: format!(
-                                "the model computed NaN (not a number) for choice `{}` at {}",
-                                ctx.choice(c),
-                                ctx.state(s)
-                            ),
-                        });
-                    }
                     if best.0 == NO_CHOICE || obj.better(q, best.1) {
                         best = (c, q);
                     }
@@ -604,4 +586,36 @@ pub(crate) fn improve(
         residual = residual.max(res);
     }
     Ok((changed, residual))
+}
+
+/// The value `cost + discount * sum p V(t)` of choice `c` at `s`, reading only the successors
+/// whose value is finite (renormalized where the choice is interpolated); `None` where the
+/// choice is not allowed there or reaches no finite value. A NaN is an error naming the
+/// choice and the state.
+pub(crate) fn choice_value(
+    ctx: &Ctx<'_>,
+    values: &[f64],
+    s: usize,
+    c: u32,
+    buf: &mut Vec<(usize, f64)>,
+) -> Result<Option<f64>, SolveError> {
+    let Some(step) = ctx.successors_within(s, c, buf, |t| values[t].is_finite())? else {
+        return Ok(None);
+    };
+    let mut acc = 0.0;
+    for &(t, p) in buf.iter().filter(|e| e.1 != 0.0) {
+        acc += p * values[t];
+    }
+    let q = step.cost + step.discount * acc;
+    if q.is_nan() {
+        return Err(SolveError::NotANumber {
+            state: s,
+            message: format!(
+                "the model computed NaN (not a number) for choice `{}` at {}",
+                ctx.choice(c),
+                ctx.state(s)
+            ),
+        });
+    }
+    Ok(Some(q))
 }
