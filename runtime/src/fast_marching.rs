@@ -61,7 +61,7 @@ use crate::model::{NO_CHOICE, Objective, Step};
 use crate::relative_change;
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::{Sweeper, check_value};
-use crate::vi::{active_states, check_stoppable, pessimistic_start};
+use crate::vi::{active_states, check_stoppable, pessimistic_start, smallest_stop};
 
 /// How many pops pass between two looks at [`crate::SolveOptions::stop`].
 const STOP_POLL: usize = 1 << 14;
@@ -94,7 +94,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     // residuals until the error is proven within it (`crate::error_bound`).
     let sweeper = Sweeper::new(ctx, Some(&qual.feasible));
     let active = active_states(&stats, &qual);
-    let floor = (ctx.opts.tolerance * 1e-6).max(1e-14);
+    let floor = smallest_stop(ctx.opts.tolerance);
     let (mut stop_at, mut sweeps, mut residual, mut error_bound) =
         (ctx.opts.tolerance, 0, f64::INFINITY, None);
     loop {

@@ -239,10 +239,13 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     }
 }
 
-/// The smallest residual value iteration is driven to in search of an error bound, as a
-/// fraction of the tolerance (and never below 1e-14, where the sweeps' own rounding
-/// dominates): below it the values are reported without a bound.
-const SMALLEST_STOP: f64 = 1e-6;
+/// The smallest residual the sweeps are driven to in search of an error bound, for a
+/// `tolerance`: a millionth of it, and never below 1e-14, where the sweeps' own rounding
+/// dominates. Below it the values are reported without a bound. Shared by value iteration and
+/// fast marching's finishing sweeps.
+pub(crate) fn smallest_stop(tolerance: f64) -> f64 {
+    (tolerance * 1e-6).max(1e-14)
+}
 
 /// Tries to bound the error of `values` (swept to the residual `stop_at`; `previous` holds
 /// them before the last sweep) by the tolerance: returns the proven relative bound when it is
@@ -258,7 +261,7 @@ fn certify(
     stop_at: f64,
 ) -> Result<(Option<f64>, Option<f64>), SolveError> {
     let tolerance = ctx.opts.tolerance;
-    let floor = (tolerance * SMALLEST_STOP).max(1e-14);
+    let floor = smallest_stop(tolerance);
     let next = (stop_at > floor).then(|| (stop_at / 10.0).max(floor));
     if stats.discount_max < 1.0 {
         let bound = error_bound::contraction_bound(active, values, previous, stats.discount_max);
