@@ -226,35 +226,70 @@ solve { use all }\n";
     );
 }
 
-#[test]
-fn doubling_lets_are_refused_by_the_checker() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let mut text = String::from("system lets\nstate x: real in [0, 1]\nlet a0 = x\n");
-    for i in 1..=40 {
-        text.push_str(&format!("let a{i} = a{} + a{}\n", i - 1, i - 1));
+/// A walk up `0..3` to the target `x == 3`, one step `up` at a time, whose step cost is a chain
+/// of `n` lets each using the one before twice: `a{i} = (a{i-1} + a{i-1}) / 2`. As a tree,
+/// `a{n}` has 2^(n+1) - 1 nodes; its value is exactly `a0 = x` (doubling and halving a small
+/// integer is exact in floating point), so the step from `x` costs `x + 1`.
+fn doubling_lets(n: usize) -> String {
+    let mut text = String::from("system lets\nstate x: int in 0..3\nlet a0 = x\n");
+    for i in 1..=n {
+        text.push_str(&format!("let a{i} = (a{} + a{}) / 2\n", i - 1, i - 1));
     }
-    text.push_str("discount rate 0.5\ncost a40\nflow { x' = 0 }\nsolve { grid x: 3; dt 0.1 }\n");
-    let f = write(dir.path(), "lets.hyb", &text);
-    let f = f.to_str().unwrap();
-    refused(
-        &["check", f],
-        "H0003",
-        &["copy more than 1000000 expression nodes"],
-    );
-    refused(&["run", f], "H0003", &["expression nodes"]);
+    text.push_str(&format!(
+        "target x == 3\naction up {{ x := x + 1 }} cost a{n} + 1\n"
+    ));
+    text
+}
+
+/// Lines of `hybridc emit KIND` of the file, after a successful run.
+fn emitted(kind: &str, f: &str) -> String {
+    let o = hybridc(&["emit", kind, f]);
+    assert_eq!(o.status.code(), Some(0), "emit {kind}: {}", stderr(&o));
+    String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 #[test]
-fn lets_within_the_budget_still_check() {
+fn doubling_lets_are_shared_checked_run_and_emitted_in_linear_size() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let mut text = String::from("system lets\nstate x: real in [0, 1]\nlet a0 = x\n");
-    for i in 1..=8 {
-        text.push_str(&format!("let a{i} = a{} + a{}\n", i - 1, i - 1));
+    let mut sizes = Vec::new();
+    for n in [40, 200] {
+        let f = write(dir.path(), &format!("lets{n}.hyb"), &doubling_lets(n));
+        let f = f.to_str().unwrap();
+        let o = hybridc(&["check", f]);
+        assert_eq!(o.status.code(), Some(0), "{n} lets: {}", stderr(&o));
+        // By hand: from x the walk pays (x + 1) + ... + 3, so V = 6, 5, 3, 0 at x = 0..3, and
+        // every state starts (no `start`): the expected value is 14 / 4 = 3.5.
+        for interpret in [false, true] {
+            let mut args = vec!["run", f];
+            if interpret {
+                args.push("--interpret");
+            }
+            let o = hybridc(&args);
+            let out = String::from_utf8_lossy(&o.stdout).into_owned();
+            assert_eq!(o.status.code(), Some(0), "{n} lets: {}", stderr(&o));
+            assert!(out.contains("expected value 3.5\n"), "{n} lets: {out}");
+        }
+        let model = emitted("model", f);
+        let kernel = emitted("kernel", f);
+        let clif = emitted("clif", f);
+        // The instructions of the compiled code: the lines that define a value.
+        let ops = clif.lines().filter(|l| l.contains(" = ")).count();
+        sizes.push((n, model.len(), kernel.len(), ops));
+        // PRISM has no shared values: the export refuses to write 2^n copies.
+        refused(
+            &["export", "prism", f],
+            "",
+            &["cannot export", "nodes of PRISM text"],
+        );
     }
-    text.push_str("discount rate 0.5\ncost a8\nflow { x' = 0 }\nsolve { grid x: 3; dt 0.1 }\n");
-    let f = write(dir.path(), "lets.hyb", &text);
-    let o = hybridc(&["check", f.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // Linear growth: 200 lets take at most about 5 times what 40 take (the fixed part of the
+    // text makes it less); copies of the let chain would be 2^160 times larger.
+    let (a, b) = (sizes[0], sizes[1]);
+    assert!(b.1 <= 6 * a.1, "emit model: {sizes:?}");
+    assert!(b.2 <= 6 * a.2, "emit kernel: {sizes:?}");
+    assert!(b.3 <= 6 * a.3, "compiled instructions: {sizes:?}");
+    // And it does grow with the chain: every let is printed and compiled.
+    assert!(b.1 > a.1 && b.3 > a.3, "{sizes:?}");
 }
 
 #[test]

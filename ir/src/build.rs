@@ -27,7 +27,7 @@ pub fn int<S: Space>(v: i64) -> Expr<S> {
 pub fn binary<S: Space>(op: BinOp, a: Expr<S>, b: Expr<S>, ty: Type) -> Expr<S> {
     let span = a.span;
     Expr {
-        kind: ExprKind::Binary(op, Box::new(a), Box::new(b)),
+        kind: ExprKind::binary(op, a, b),
         ty,
         span,
     }
@@ -58,7 +58,7 @@ pub fn not<S: Space>(a: Expr<S>) -> Expr<S> {
         _ => {
             let span = a.span;
             Expr {
-                kind: ExprKind::Unary(UnOp::Not, Box::new(a)),
+                kind: ExprKind::unary(UnOp::Not, a),
                 ty: Type::Bool,
                 span,
             }
@@ -96,7 +96,7 @@ pub fn to_real<S: Space>(e: Expr<S>) -> Expr<S> {
         Type::Int => {
             let span = e.span;
             Expr {
-                kind: ExprKind::ToReal(Box::new(e)),
+                kind: ExprKind::to_real(e),
                 ty: Type::Real,
                 span,
             }

@@ -10,10 +10,19 @@
 //! axis: the value itself for an int variable, the grid index `0..points` for a real one).
 //! Lowering is the one place that turns the first into the second; an evaluator of one space
 //! does not accept the other.
+//!
+//! Expressions are DAGs: a node's operands are shared pointers ([`Sub`]), so that a use of a
+//! `let` is its value's node again, not a copy, and an expression is as large as its text.
+//! Every walk that computes something per node remembers the result of a shared node (one
+//! whose pointer is held more than once) in a [`Memo`], so that it stays linear in the nodes
+//! of the DAG however often they are reached; a walk that builds an expression from another
+//! maps a shared node to one shared node, so the sharing survives lowering and codegen.
 
 use crate::ops::{BinOp, UnOp, format_real};
 use crate::span::Span;
+use std::collections::HashMap;
 use std::fmt::{Debug, Write};
+use std::sync::Arc;
 
 /// The value types of the language.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -140,7 +149,7 @@ impl Space for GridSpace {
 }
 
 /// A typed expression in space `S`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Expr<S: Space> {
     /// What it computes.
     pub kind: ExprKind<S>,
@@ -149,6 +158,19 @@ pub struct Expr<S: Space> {
     /// The source text it came from (for a `let`, the use site; default for built nodes).
     pub span: Span,
 }
+
+/// Structural equality (spans included); a node is equal to itself without a walk, so that
+/// comparing an expression with a copy of it is linear in its DAG.
+impl<S: Space> PartialEq for Expr<S> {
+    fn eq(&self, other: &Self) -> bool {
+        std::ptr::eq(self, other)
+            || (self.ty == other.ty && self.span == other.span && self.kind == other.kind)
+    }
+}
+
+/// An operand: a shared pointer to a node, so that one value may be the operand of many
+/// nodes (a `let` used twice) without being copied.
+pub type Sub<S> = Arc<Expr<S>>;
 
 /// A value-space expression: the checked model's.
 pub type TExpr = Expr<ValueSpace>;
@@ -173,16 +195,16 @@ pub enum ExprKind<S: Space> {
     /// The value of control `i`.
     Control(usize),
     /// An int converted to real.
-    ToReal(Box<Expr<S>>),
+    ToReal(Sub<S>),
     /// Unary operation (`-` keeps the operand's type, `!` is bool).
-    Unary(UnOp, Box<Expr<S>>),
+    Unary(UnOp, Sub<S>),
     /// Binary operation; arithmetic operands have the result's type, comparison operands
     /// have one common numeric type.
-    Binary(BinOp, Box<Expr<S>>, Box<Expr<S>>),
+    Binary(BinOp, Sub<S>, Sub<S>),
     /// `if c then a else b` (a and b of the result's type).
-    If(Box<Expr<S>>, Box<Expr<S>>, Box<Expr<S>>),
+    If(Sub<S>, Sub<S>, Sub<S>),
     /// Built-in function call.
-    Call(Func, Vec<Expr<S>>),
+    Call(Func, Vec<Sub<S>>),
     /// `blocked`: the last step was blocked.
     Blocked,
     /// `jumped`: the last step made a jump.
@@ -193,6 +215,86 @@ pub enum ExprKind<S: Space> {
     Time,
     /// `in MODE`.
     InMode(usize),
+}
+
+/// Constructors of the nodes with operands, taking each operand as a node (wrapped in a new
+/// pointer) or as a [`Sub`] (shared as it is).
+impl<S: Space> ExprKind<S> {
+    /// `real(a)`.
+    pub fn to_real(a: impl Into<Sub<S>>) -> Self {
+        ExprKind::ToReal(a.into())
+    }
+
+    /// `op a`.
+    pub fn unary(op: UnOp, a: impl Into<Sub<S>>) -> Self {
+        ExprKind::Unary(op, a.into())
+    }
+
+    /// `a op b`.
+    pub fn binary(op: BinOp, a: impl Into<Sub<S>>, b: impl Into<Sub<S>>) -> Self {
+        ExprKind::Binary(op, a.into(), b.into())
+    }
+
+    /// `if c then a else b`.
+    pub fn if_(c: impl Into<Sub<S>>, a: impl Into<Sub<S>>, b: impl Into<Sub<S>>) -> Self {
+        ExprKind::If(c.into(), a.into(), b.into())
+    }
+
+    /// `f(args)`.
+    pub fn call<A: Into<Sub<S>>>(f: Func, args: impl IntoIterator<Item = A>) -> Self {
+        ExprKind::Call(f, args.into_iter().map(Into::into).collect())
+    }
+
+    /// The operands, in order.
+    pub fn children(&self) -> Vec<&Sub<S>> {
+        match self {
+            ExprKind::ToReal(a) | ExprKind::Unary(_, a) => vec![a],
+            ExprKind::Binary(_, a, b) => vec![a, b],
+            ExprKind::If(c, a, b) => vec![c, a, b],
+            ExprKind::Call(_, args) => args.iter().collect(),
+            _ => Vec::new(),
+        }
+    }
+}
+
+/// The results of a per-node computation over an expression DAG, remembered for its shared
+/// nodes: a node held by one pointer is reached once through its one parent, so only nodes
+/// whose pointer is held more than once (`Arc::strong_count > 1`) are looked up and stored,
+/// and a tree-shaped expression costs no more than before.
+///
+/// Invariant: the nodes are keyed by address, so a memo may be used only while every
+/// expression it has seen is alive (one walk, over borrowed expressions).
+pub struct Memo<T> {
+    done: HashMap<usize, T>,
+}
+
+impl<T> Default for Memo<T> {
+    fn default() -> Self {
+        Memo {
+            done: HashMap::new(),
+        }
+    }
+}
+
+impl<T: Clone> Memo<T> {
+    /// An empty memo.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The result for operand `a`: `f(self, a)`, computed once per shared node.
+    pub fn get<S: Space>(&mut self, a: &Sub<S>, f: impl FnOnce(&mut Self, &Expr<S>) -> T) -> T {
+        if Arc::strong_count(a) == 1 {
+            return f(self, a);
+        }
+        let key = Arc::as_ptr(a) as usize;
+        if let Some(v) = self.done.get(&key) {
+            return v.clone();
+        }
+        let v = f(self, a);
+        self.done.insert(key, v.clone());
+        v
+    }
 }
 
 impl<S: Space> Expr<S> {
@@ -215,23 +317,30 @@ impl<S: Space> Expr<S> {
         }
     }
 
-    /// Visits this expression and all sub-expressions, parents first.
+    /// Visits every node of the expression's DAG once, parents before their children (a
+    /// shared node is visited where it is first reached).
     pub fn visit(&self, f: &mut impl FnMut(&Expr<S>)) {
+        self.visit_in(f, &mut Memo::new());
+    }
+
+    fn visit_in(&self, f: &mut impl FnMut(&Expr<S>), seen: &mut Memo<()>) {
         f(self);
-        match &self.kind {
-            ExprKind::ToReal(a) | ExprKind::Unary(_, a) => a.visit(f),
-            ExprKind::Binary(_, a, b) => {
-                a.visit(f);
-                b.visit(f);
-            }
-            ExprKind::If(c, a, b) => {
-                c.visit(f);
-                a.visit(f);
-                b.visit(f);
-            }
-            ExprKind::Call(_, args) => args.iter().for_each(|a| a.visit(f)),
-            _ => {}
+        for a in self.kind.children() {
+            seen.get(a, |seen, a| a.visit_in(f, seen));
         }
+    }
+
+    /// The number of nodes of the expression's DAG (a shared node counted once).
+    pub fn dag_size(&self) -> usize {
+        let mut n = 0;
+        self.visit(&mut |_| n += 1);
+        n
+    }
+
+    /// The number of nodes the expression would have as a tree, each use of a shared node
+    /// counted again, saturating at `u64::MAX`: the size of its inline text.
+    pub fn tree_size(&self) -> u64 {
+        tree_size_in(self, &mut Memo::new())
     }
 
     /// True when the expression reads any control.
@@ -242,29 +351,22 @@ impl<S: Space> Expr<S> {
     }
 
     /// Rebuilds the expression bottom-up: `leaf` may replace any node (it is offered every
-    /// node before its children; `Some` replaces the whole subtree).
+    /// node before its children; `Some` replaces the whole subtree). `leaf` must depend on the
+    /// node alone: a shared node is rebuilt once, into one shared node.
     pub fn rewrite(&self, leaf: &mut dyn FnMut(&Expr<S>) -> Option<Expr<S>>) -> Expr<S> {
+        self.rewrite_in(leaf, &mut Memo::new())
+    }
+
+    fn rewrite_in(
+        &self,
+        leaf: &mut dyn FnMut(&Expr<S>) -> Option<Expr<S>>,
+        memo: &mut Memo<Sub<S>>,
+    ) -> Expr<S> {
         if let Some(r) = leaf(self) {
             return r;
         }
-        let mut rec = |x: &Expr<S>| Box::new(x.rewrite(leaf));
-        let kind = match &self.kind {
-            ExprKind::ToReal(a) => ExprKind::ToReal(rec(a)),
-            ExprKind::Unary(op, a) => ExprKind::Unary(*op, rec(a)),
-            ExprKind::Binary(op, a, b) => {
-                let a = rec(a);
-                ExprKind::Binary(*op, a, rec(b))
-            }
-            ExprKind::If(c, a, b) => {
-                let c = rec(c);
-                let a = rec(a);
-                ExprKind::If(c, a, rec(b))
-            }
-            ExprKind::Call(f, args) => {
-                ExprKind::Call(*f, args.iter().map(|x| x.rewrite(leaf)).collect())
-            }
-            other => other.clone(),
-        };
+        let mut rec = |x: &Sub<S>| memo.get(x, |memo, x| Arc::new(x.rewrite_in(leaf, memo)));
+        let kind = self.kind.map_children(&mut rec);
         Expr {
             kind,
             ty: self.ty,
@@ -273,11 +375,42 @@ impl<S: Space> Expr<S> {
     }
 }
 
+impl<S: Space> ExprKind<S> {
+    /// The node with each operand replaced by `f(operand)`, in order; a leaf as it is.
+    pub fn map_children(&self, f: &mut dyn FnMut(&Sub<S>) -> Sub<S>) -> ExprKind<S> {
+        match self {
+            ExprKind::ToReal(a) => ExprKind::ToReal(f(a)),
+            ExprKind::Unary(op, a) => ExprKind::Unary(*op, f(a)),
+            ExprKind::Binary(op, a, b) => {
+                let a = f(a);
+                ExprKind::Binary(*op, a, f(b))
+            }
+            ExprKind::If(c, a, b) => {
+                let c = f(c);
+                let a = f(a);
+                ExprKind::If(c, a, f(b))
+            }
+            ExprKind::Call(g, args) => ExprKind::Call(*g, args.iter().map(f).collect()),
+            other => other.clone(),
+        }
+    }
+}
+
 /// A value-space expression in grid space: every state-variable node replaced by `state(i)`
 /// (for an int variable its coordinate, for a real one its grid point computed from the
 /// index), every control `j` with `controls[j] = Some(v)` by the constant `v`, the rest kept.
 pub fn to_grid(e: &TExpr, state: &dyn Fn(usize) -> GExpr, controls: &[Option<f64>]) -> GExpr {
-    let rec = |x: &TExpr| Box::new(to_grid(x, state, controls));
+    to_grid_in(e, state, controls, &mut Memo::new())
+}
+
+fn to_grid_in(
+    e: &TExpr,
+    state: &dyn Fn(usize) -> GExpr,
+    controls: &[Option<f64>],
+    memo: &mut Memo<Sub<GridSpace>>,
+) -> GExpr {
+    let mut rec =
+        |x: &Sub<ValueSpace>| memo.get(x, |memo, x| Arc::new(to_grid_in(x, state, controls, memo)));
     let kind = match &e.kind {
         ExprKind::State(i) => return state(*i),
         ExprKind::Control(j) => match controls.get(*j) {
@@ -289,12 +422,16 @@ pub fn to_grid(e: &TExpr, state: &dyn Fn(usize) -> GExpr, controls: &[Option<f64
         ExprKind::Bool(v) => ExprKind::Bool(*v),
         ExprKind::ToReal(a) => ExprKind::ToReal(rec(a)),
         ExprKind::Unary(op, a) => ExprKind::Unary(*op, rec(a)),
-        ExprKind::Binary(op, a, b) => ExprKind::Binary(*op, rec(a), rec(b)),
-        ExprKind::If(c, a, b) => ExprKind::If(rec(c), rec(a), rec(b)),
-        ExprKind::Call(f, args) => ExprKind::Call(
-            *f,
-            args.iter().map(|x| to_grid(x, state, controls)).collect(),
-        ),
+        ExprKind::Binary(op, a, b) => {
+            let a = rec(a);
+            ExprKind::Binary(*op, a, rec(b))
+        }
+        ExprKind::If(c, a, b) => {
+            let c = rec(c);
+            let a = rec(a);
+            ExprKind::If(c, a, rec(b))
+        }
+        ExprKind::Call(f, args) => ExprKind::Call(*f, args.iter().map(rec).collect()),
         ExprKind::Blocked => ExprKind::Blocked,
         ExprKind::Jumped => ExprKind::Jumped,
         ExprKind::Steps => ExprKind::Steps,
@@ -358,15 +495,113 @@ pub trait NameTable {
     fn mode_name(&self, i: usize) -> &str;
 }
 
+/// A shared node reached more than once in one printed expression is printed once, as a
+/// binding, from this many nodes (as a tree) on; a smaller one is repeated in place.
+pub const MIN_BOUND_NODES: u64 = 16;
+
 /// Prints an expression with names, conversions shown as `real(..)`. In grid space a real
 /// variable's name stands for its grid index.
+///
+/// A shared node that the expression reaches more than once and that has at least
+/// [`MIN_BOUND_NODES`] nodes is printed once, as a binding after the expression:
+/// `((%1 * %1) - %1) where %1 = ((x + y) * (x - y))`, each binding referring only to those
+/// before it. So the text is at most [`MIN_BOUND_NODES`] characters' worth per edge of the DAG,
+/// however deep `let`s build on each other; an expression without such a node prints as a
+/// tree, exactly as written.
 pub fn print_expr<S: Space>(names: &(impl NameTable + ?Sized), e: &Expr<S>) -> String {
+    let bound = bindings(e);
     let mut out = String::new();
-    write_expr(&mut out, names, e);
+    write_expr(&mut out, names, e, &bound.numbers);
+    for (k, node) in bound.order.iter().enumerate() {
+        out.push_str(if k == 0 { " where " } else { ", " });
+        let _ = write!(out, "%{} = ", k + 1);
+        write_node(&mut out, names, node, &bound.numbers);
+    }
     out
 }
 
-fn write_expr<S: Space>(out: &mut String, m: &(impl NameTable + ?Sized), e: &Expr<S>) {
+/// The nodes of an expression printed as bindings, by address, with their numbers.
+struct Bindings<'e, S: Space> {
+    numbers: HashMap<usize, usize>,
+    order: Vec<&'e Expr<S>>,
+}
+
+/// Chooses the bindings of [`print_expr`]: shared nodes reached twice or more, of at least
+/// [`MIN_BOUND_NODES`] nodes, numbered children first.
+fn bindings<S: Space>(e: &Expr<S>) -> Bindings<'_, S> {
+    // Uses of each shared node by the parents of the DAG, each parent counted once.
+    fn count<'e, S: Space>(e: &'e Expr<S>, uses: &mut HashMap<usize, usize>) {
+        for a in e.kind.children() {
+            if Arc::strong_count(a) > 1 {
+                let n = uses.entry(Arc::as_ptr(a) as usize).or_insert(0);
+                *n += 1;
+                if *n > 1 {
+                    continue;
+                }
+            }
+            count(a, uses);
+        }
+    }
+    fn number<'e, S: Space>(
+        e: &'e Expr<S>,
+        uses: &HashMap<usize, usize>,
+        sizes: &mut Memo<u64>,
+        out: &mut Bindings<'e, S>,
+        seen: &mut HashMap<usize, ()>,
+    ) {
+        for a in e.kind.children() {
+            let key = Arc::as_ptr(a) as usize;
+            if Arc::strong_count(a) > 1 && seen.insert(key, ()).is_some() {
+                continue;
+            }
+            number(a, uses, sizes, out, seen);
+            if uses.get(&key).copied().unwrap_or(0) > 1
+                && sizes.get(a, |m, a| tree_size_in(a, m)) >= MIN_BOUND_NODES
+            {
+                out.order.push(a);
+                out.numbers.insert(key, out.order.len());
+            }
+        }
+    }
+    let mut uses = HashMap::new();
+    count(e, &mut uses);
+    let mut out = Bindings {
+        numbers: HashMap::new(),
+        order: Vec::new(),
+    };
+    if uses.values().any(|n| *n > 1) {
+        number(e, &uses, &mut Memo::new(), &mut out, &mut HashMap::new());
+    }
+    out
+}
+
+fn tree_size_in<S: Space>(e: &Expr<S>, memo: &mut Memo<u64>) -> u64 {
+    e.kind.children().into_iter().fold(1, |n: u64, a| {
+        n.saturating_add(memo.get(a, |memo, a| tree_size_in(a, memo)))
+    })
+}
+
+/// Writes operand `e`: its binding's name if it has one, else the node.
+fn write_expr<S: Space>(
+    out: &mut String,
+    m: &(impl NameTable + ?Sized),
+    e: &Expr<S>,
+    bound: &HashMap<usize, usize>,
+) {
+    if let Some(k) = bound.get(&(std::ptr::from_ref(e) as usize)) {
+        let _ = write!(out, "%{k}");
+        return;
+    }
+    write_node(out, m, e, bound);
+}
+
+fn write_node<S: Space>(
+    out: &mut String,
+    m: &(impl NameTable + ?Sized),
+    e: &Expr<S>,
+    bound: &HashMap<usize, usize>,
+) {
+    let write_expr = |out: &mut String, m, e: &Expr<S>| write_expr(out, m, e, bound);
     match &e.kind {
         ExprKind::Int(v) => {
             let _ = write!(out, "{v}");
@@ -420,6 +655,69 @@ fn write_expr<S: Space>(out: &mut String, m: &(impl NameTable + ?Sized), e: &Exp
         ExprKind::Time => out.push_str("time"),
         ExprKind::InMode(i) => {
             let _ = write!(out, "(in {})", m.mode_name(*i));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::build::{add, binary, real};
+
+    struct Names;
+    impl NameTable for Names {
+        fn state_name(&self, _: usize) -> &str {
+            "x"
+        }
+        fn control_name(&self, _: usize) -> &str {
+            "u"
+        }
+        fn mode_name(&self, _: usize) -> &str {
+            "m"
+        }
+    }
+
+    /// `a{i} = (a{i-1} + a{i-1}) / 2` from `a0 = x`, sharing `a{i-1}` the way a use of a
+    /// `let` does: each use a new node for its span over the shared operands.
+    fn chain(n: usize) -> GExpr {
+        let mut a: GExpr = Expr::new(ExprKind::State(Coord(0)), Type::Real);
+        for _ in 0..n {
+            let sum = add(a.clone(), a.clone());
+            a = binary(BinOp::Div, sum, real(2.0), Type::Real);
+        }
+        a
+    }
+
+    #[test]
+    fn a_chain_of_shared_values_is_as_large_as_its_text() {
+        let e = chain(200);
+        // Counted by hand: each level adds its `+`, its `/` and the constant 2.
+        assert_eq!(e.dag_size(), 1 + 3 * 200);
+        // As a tree, level i has 2 t(i-1) + 3 nodes: t(n) = 2^(n+2) - 3, which saturates.
+        assert_eq!(chain(10).tree_size(), (1 << 12) - 3);
+        assert_eq!(e.tree_size(), u64::MAX);
+        // The value is x (doubling and halving are exact), evaluated once per shared node.
+        assert_eq!(crate::interp::eval_expr(&e, &[3]).ok(), Some(Value::Real(3.0)));
+    }
+
+    #[test]
+    fn a_shared_value_reached_twice_is_printed_once_as_a_binding() {
+        let small = chain(2);
+        // Small shared parts are repeated in place: the text is the tree.
+        assert_eq!(print_expr(&Names, &small), "((((x + x) / 2.0) + ((x + x) / 2.0)) / 2.0)");
+        let text = print_expr(&Names, &chain(200));
+        let long = print_expr(&Names, &chain(400));
+        // Linear: twice the levels, at most about twice the text.
+        assert!(long.len() <= 2 * text.len() + 100, "{} {}", text.len(), long.len());
+        assert!(text.contains(" where %1 = "), "{text}");
+        // Every binding refers only to those before it.
+        for (k, part) in text.split(", %").enumerate().skip(1) {
+            let refs = part.split('%').skip(1).map(|r| {
+                r.chars().take_while(char::is_ascii_digit).collect::<String>()
+            });
+            for r in refs {
+                assert!(r.parse::<usize>().unwrap() <= k, "{part}");
+            }
         }
     }
 }

@@ -9,7 +9,7 @@
 //! those documented on the runtime's `Model::update_block`.
 
 use crate::eval::{self, Arith};
-use crate::expr::{Coord, GExpr, GExprKind, Value, print_expr};
+use crate::expr::{Coord, GExpr, GExprKind, GridSpace, Memo, Sub, Value, print_expr};
 use crate::kernel::{ChoiceKind, KernelIr, Names};
 use crate::span::Span;
 use hybridc_runtime::{
@@ -44,7 +44,18 @@ pub fn eval_expr(e: &GExpr, vars: &[i64]) -> Result<Value, String> {
 /// Evaluates an expression with the given state variable values and, for behavior
 /// conditions, the condition terms.
 pub fn eval_in(e: &GExpr, vars: &[i64], cond: Option<&Conditions>) -> Result<Value, String> {
-    let rec = |x: &GExpr| eval_in(x, vars, cond);
+    eval_memo(e, vars, cond, &mut Memo::new())
+}
+
+/// [`eval_in`], with the values of the shared nodes evaluated so far in `memo` (a `let` used
+/// twice is evaluated once).
+fn eval_memo(
+    e: &GExpr,
+    vars: &[i64],
+    cond: Option<&Conditions>,
+    memo: &mut Memo<Result<Value, String>>,
+) -> Result<Value, String> {
+    let mut rec = |x: &Sub<GridSpace>| memo.get(x, |memo, x| eval_memo(x, vars, cond, memo));
     Ok(match &e.kind {
         GExprKind::Int(v) => Value::Int(*v),
         GExprKind::Real(v) => Value::Real(*v),
@@ -62,7 +73,7 @@ pub fn eval_in(e: &GExpr, vars: &[i64], cond: Option<&Conditions>) -> Result<Val
             _ => rec(b)?,
         },
         GExprKind::Call(f, args) => {
-            let vals = args.iter().map(rec).collect::<Result<Vec<_>, _>>()?;
+            let vals = args.iter().map(&mut rec).collect::<Result<Vec<_>, _>>()?;
             eval::call(*f, &vals, Arith::Wrapping).map_err(|e| e.0)?
         }
         GExprKind::Blocked
@@ -272,24 +283,27 @@ impl Interpreter {
         let m = &ir.names;
         // The innermost sub-expression that is not a finite number (its operands are): the
         // one that produced it, such as `sqrt((x - 0.5))`.
-        fn origin(m: &Names, e: &GExpr, vars: &[i64]) -> Option<(String, Span)> {
-            let mut children: Vec<&GExpr> = Vec::new();
-            match &e.kind {
-                GExprKind::ToReal(a) | GExprKind::Unary(_, a) => children.push(a),
-                GExprKind::Binary(_, a, b) => children.extend([a.as_ref(), b.as_ref()]),
-                GExprKind::If(c, a, b) => children.extend([c.as_ref(), a.as_ref(), b.as_ref()]),
-                GExprKind::Call(_, args) => children.extend(args.iter()),
-                _ => {}
+        // A shared node is searched once (`found`) and evaluated once (`values`).
+        type Found = Option<(String, Span)>;
+        fn origin(
+            m: &Names,
+            e: &GExpr,
+            vars: &[i64],
+            found: &mut Memo<Found>,
+            values: &mut Memo<Result<Value, String>>,
+        ) -> Found {
+            for c in e.kind.children() {
+                let inner = found.get(c, |found, c| origin(m, c, vars, found, values));
+                if inner.is_some() {
+                    return inner;
+                }
             }
-            if let Some(found) = children.iter().find_map(|c| origin(m, c, vars)) {
-                return Some(found);
-            }
-            match eval_expr(e, vars) {
+            match eval_memo(e, vars, None, values) {
                 Ok(Value::Real(v)) if !v.is_finite() => Some((print_expr(m, e), e.span)),
                 _ => None,
             }
         }
-        let bad = |e: &GExpr| origin(m, e, &vars);
+        let bad = |e: &GExpr| origin(m, e, &vars, &mut Memo::new(), &mut Memo::new());
         // With a source span the diagnostic shows the user's expression; without one (a node
         // lowering built) the message quotes the lowered one.
         let quoted = |(text, span): &(String, Span)| {

@@ -11,8 +11,9 @@
 //! (unchanged ones read themselves).
 
 use crate::build::{add, compare, real, sub};
-use crate::expr::{GExpr, GExprKind, NameTable, TExpr, TExprKind, Type};
+use crate::expr::{GExpr, GExprKind, Memo, NameTable, Sub, TExpr, TExprKind, Type, ValueSpace};
 use crate::ops::{BinOp, Sense};
+use std::sync::Arc;
 
 /// What happens to a real state variable whose new value (a flow step's end, a reset)
 /// leaves its interval `[lo, hi]`.
@@ -392,47 +393,56 @@ pub struct BehaviorIr {
 /// satisfies `x == 0.3`. Start sets (lowering) and targets reached off the grid
 /// (`hybridc simulate`) use it. `reals[i]` is variable `i`'s real axis.
 pub fn within_cells(e: &TExpr, reals: &[Option<RealAxis>]) -> TExpr {
-    e.rewrite(&mut |x| {
-        let TExprKind::Binary(op, a, b) = &x.kind else {
-            return None;
+    within_cells_in(e, reals, &mut Memo::new())
+}
+
+fn within_cells_in(e: &TExpr, reals: &[Option<RealAxis>], memo: &mut Memo<Sub<ValueSpace>>) -> TExpr {
+    let mut rec = |x: &Sub<ValueSpace>| memo.get(x, |m, x| Arc::new(within_cells_in(x, reals, m)));
+    let TExprKind::Binary(op, a, b) = &e.kind else {
+        return TExpr {
+            kind: e.kind.map_children(&mut rec),
+            ..e.clone()
         };
-        if !op.is_comparison() || a.ty != Type::Real || b.ty != Type::Real {
-            return None;
-        }
-        let mut cell = f64::INFINITY;
-        x.visit(&mut |y| {
+    };
+    let mut cell = f64::INFINITY;
+    if op.is_comparison() && a.ty == Type::Real && b.ty == Type::Real {
+        e.visit(&mut |y| {
             if let TExprKind::State(i) = y.kind
                 && let Some(r) = reals[i]
             {
                 cell = cell.min(r.step);
             }
         });
-        if !cell.is_finite() {
-            return None;
+    }
+    let (op, a, b) = (*op, rec(a), rec(b));
+    if !cell.is_finite() {
+        return TExpr {
+            kind: TExprKind::Binary(op, a, b),
+            ..e.clone()
+        };
+    }
+    // The operands as nodes: a shallow copy, whose operands stay shared.
+    let (a, b) = (Arc::unwrap_or_clone(a), Arc::unwrap_or_clone(b));
+    let eps = real(cell * 1e-9);
+    let abs = |d: TExpr| TExpr::new(TExprKind::call(crate::expr::Func::Abs, [d]), Type::Real);
+    match op {
+        BinOp::Eq => compare(BinOp::Le, abs(sub(a, b)), eps),
+        BinOp::Ne => compare(BinOp::Gt, abs(sub(a, b)), eps),
+        BinOp::Le | BinOp::Lt => {
+            let eps = if op == BinOp::Le {
+                eps
+            } else {
+                real(-cell * 1e-9)
+            };
+            compare(op, a, add(b, eps))
         }
-        let (a, b) = (within_cells(a, reals), within_cells(b, reals));
-        let eps = real(cell * 1e-9);
-        let abs =
-            |d: TExpr| TExpr::new(TExprKind::Call(crate::expr::Func::Abs, vec![d]), Type::Real);
-        Some(match op {
-            BinOp::Eq => compare(BinOp::Le, abs(sub(a, b)), eps),
-            BinOp::Ne => compare(BinOp::Gt, abs(sub(a, b)), eps),
-            BinOp::Le | BinOp::Lt => {
-                let eps = if *op == BinOp::Le {
-                    eps
-                } else {
-                    real(-cell * 1e-9)
-                };
-                compare(*op, a, add(b, eps))
-            }
-            _ => {
-                let eps = if *op == BinOp::Ge {
-                    eps
-                } else {
-                    real(-cell * 1e-9)
-                };
-                compare(*op, add(a, eps), b)
-            }
-        })
-    })
+        _ => {
+            let eps = if op == BinOp::Ge {
+                eps
+            } else {
+                real(-cell * 1e-9)
+            };
+            compare(op, add(a, eps), b)
+        }
+    }
 }

@@ -32,11 +32,12 @@
 //! value, a real variable's name its grid index, and its point appears as
 //! `(lo + (step * real(x)))` (lowering leaves out `lo +` where `lo` is 0).
 
-use crate::expr::{Coord, GExpr, GExprKind, NameTable, print_expr};
+use crate::expr::{Coord, GExpr, GExprKind, GridSpace, NameTable, Sub, print_expr};
 use crate::kernel::{ChoiceIr, KernelIr};
 use crate::ops::{Sense, UnOp, format_real};
 use std::collections::HashMap;
 use std::fmt::Write;
+use std::sync::Arc;
 
 /// A subexpression used more than once is named only from this inline width on: shorter
 /// ones (`(x + 1)`, `(z == 1)`) read better in place.
@@ -311,6 +312,9 @@ impl Shape {
 struct Block<'a> {
     names: &'a dyn NameTable,
     index: HashMap<String, usize>,
+    /// The ids of the shared nodes interned so far, by address (the block's expressions are
+    /// borrowed while it lives).
+    by_node: HashMap<usize, usize>,
     nodes: Vec<Node>,
     lines: Vec<Vec<Piece>>,
 }
@@ -320,6 +324,7 @@ impl<'a> Block<'a> {
         Block {
             names,
             index: HashMap::new(),
+            by_node: HashMap::new(),
             nodes: Vec::new(),
             lines: Vec::new(),
         }
@@ -341,10 +346,24 @@ impl<'a> Block<'a> {
         self.lines.push(pieces);
     }
 
+    /// The id of operand `a`: a shared node is interned once, however often it is reached.
+    fn intern_sub(&mut self, a: &Sub<GridSpace>) -> usize {
+        if Arc::strong_count(a) == 1 {
+            return self.intern(a);
+        }
+        let key = Arc::as_ptr(a) as usize;
+        if let Some(&id) = self.by_node.get(&key) {
+            return id;
+        }
+        let id = self.intern(a);
+        self.by_node.insert(key, id);
+        id
+    }
+
     /// The id of `e` in the table, adding it (and its children) when new. Children get
     /// smaller ids than their parents.
     fn intern(&mut self, e: &GExpr) -> usize {
-        let mut rec = |x: &GExpr| self.intern(x);
+        let mut rec = |x: &Sub<GridSpace>| self.intern_sub(x);
         let shape = match &e.kind {
             GExprKind::ToReal(a) => Shape::ToReal(rec(a)),
             GExprKind::Unary(op, a) => Shape::Unary(*op, rec(a)),
@@ -594,7 +613,7 @@ mod tests {
         build::binary(
             BinOp::Mul,
             build::real(0.5),
-            Expr::new(ExprKind::ToReal(Box::new(var(i))), Type::Real),
+            Expr::new(ExprKind::to_real(var(i)), Type::Real),
             Type::Real,
         )
     }

@@ -17,11 +17,12 @@ use cranelift_codegen::settings::{self, Configurable};
 use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext, Variable};
 use cranelift_jit::{JITBuilder, JITModule};
 use cranelift_module::{FuncId, Linkage, Module};
-use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
+use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, GridSpace, Sub, Type};
 use hybridc_ir::kernel::{BranchIr, ChoiceIr, KernelIr, Names};
 use hybridc_ir::ops::{BinOp, Sense, UnOp};
 use hybridc_runtime::NO_CHOICE;
 use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
 /// Why compilation failed (a cranelift error: a bug, reported rather than hidden).
 #[derive(Debug)]
@@ -321,6 +322,8 @@ struct Gen<'a> {
     /// choices (see [`Numbering`]): cranelift numbers pure instructions itself, but not calls,
     /// and not before it has built them all.
     memo: Option<Numbering>,
+    /// The values of the shared nodes of the one expression now compiled outside choices.
+    alone: Option<HashMap<(usize, Vec<Value>), Value>>,
 }
 
 /// Whether a call node goes to the math library (a call of constants is then computed at
@@ -354,6 +357,7 @@ impl<'a> Gen<'a> {
         }
         Gen {
             memo: None,
+            alone: None,
             b,
             ir,
             calls,
@@ -383,8 +387,45 @@ impl<'a> Gen<'a> {
 
     /// Compiles an expression over the variable values `vars` (i64 each). Bools are i8 0/1.
     /// A math-library call of constants is computed here, with the interpreter's function;
-    /// inside a choice, a node already computed on the same operands is reused.
+    /// inside a choice, a node already computed on the same operands is reused. A shared node
+    /// (a `let` used twice) is compiled once: for the rest of the choice inside one, for the
+    /// rest of the expression elsewhere (an expression's code is one straight line).
     fn expr(&mut self, e: &GExpr, vars: &[Value]) -> Value {
+        if self.memo.is_some() {
+            return self.expr_in(e, vars);
+        }
+        let outer = self.alone.replace(HashMap::new());
+        let v = self.expr_in(e, vars);
+        self.alone = outer;
+        v
+    }
+
+    /// Compiles operand `a` of a node, once per shared node and variable values.
+    fn sub(&mut self, a: &Sub<GridSpace>, vars: &[Value]) -> Value {
+        if Arc::strong_count(a) == 1 {
+            return self.expr_in(a, vars);
+        }
+        let key = (Arc::as_ptr(a) as usize, vars.to_vec());
+        let known = match (&self.memo, &self.alone) {
+            (Some(m), _) => m.get_node(&key),
+            (None, Some(alone)) => alone.get(&key).copied(),
+            (None, None) => None,
+        };
+        if let Some(v) = known {
+            return v;
+        }
+        let v = self.expr_in(a, vars);
+        match (&mut self.memo, &mut self.alone) {
+            (Some(m), _) => m.insert_node(key, v),
+            (None, Some(alone)) => {
+                alone.insert(key, v);
+            }
+            (None, None) => {}
+        }
+        v
+    }
+
+    fn expr_in(&mut self, e: &GExpr, vars: &[Value]) -> Value {
         if is_libcall(e)
             && let Some(v) = self.constant_call(e)
         {
@@ -392,17 +433,17 @@ impl<'a> Gen<'a> {
         }
         let args: Vec<Value> = match &e.kind {
             GExprKind::State(Coord(i)) => return vars[*i],
-            GExprKind::ToReal(a) | GExprKind::Unary(_, a) => vec![self.expr(a, vars)],
+            GExprKind::ToReal(a) | GExprKind::Unary(_, a) => vec![self.sub(a, vars)],
             GExprKind::Binary(_, a, c) => {
-                let x = self.expr(a, vars);
-                vec![x, self.expr(c, vars)]
+                let x = self.sub(a, vars);
+                vec![x, self.sub(c, vars)]
             }
             GExprKind::If(c, a, d) => {
-                let cond = self.expr(c, vars);
-                let x = self.expr(a, vars);
-                vec![cond, x, self.expr(d, vars)]
+                let cond = self.sub(c, vars);
+                let x = self.sub(a, vars);
+                vec![cond, x, self.sub(d, vars)]
             }
-            GExprKind::Call(_, args) => args.iter().map(|a| self.expr(a, vars)).collect(),
+            GExprKind::Call(_, args) => args.iter().map(|a| self.sub(a, vars)).collect(),
             _ => Vec::new(),
         };
         let key = self.memo.as_ref().and_then(|_| NodeKey::of(e, &args));

@@ -67,6 +67,12 @@ pub(crate) struct Numbering {
     shared: HashMap<NodeKey, Value>,
     /// Values made in the body of the guarded choice now being compiled.
     local: HashMap<NodeKey, Value>,
+    /// Values of shared nodes (by address and the variable values they were compiled on)
+    /// that dominate the rest of the state's code, so that a `let` used many times is
+    /// compiled once without walking it again.
+    shared_nodes: HashMap<(usize, Vec<Value>), Value>,
+    /// Values of shared nodes made in the body of the guarded choice now being compiled.
+    local_nodes: HashMap<(usize, Vec<Value>), Value>,
     /// Whether the code now being generated is a guarded choice's body.
     in_body: bool,
 }
@@ -95,10 +101,34 @@ impl Numbering {
         }
     }
 
+    /// The value compiled for shared node `key` where it dominates the code now generated.
+    pub(crate) fn get_node(&self, key: &(usize, Vec<Value>)) -> Option<Value> {
+        self.shared_nodes
+            .get(key)
+            .or_else(|| {
+                if self.in_body {
+                    self.local_nodes.get(key)
+                } else {
+                    None
+                }
+            })
+            .copied()
+    }
+
+    /// Records `v` as the value of shared node `key` in the current scope.
+    pub(crate) fn insert_node(&mut self, key: (usize, Vec<Value>), v: Value) {
+        if self.in_body {
+            self.local_nodes.insert(key, v);
+        } else {
+            self.shared_nodes.insert(key, v);
+        }
+    }
+
     /// Enters a guarded choice's body (`true`) or leaves it (`false`, forgetting its values).
     pub(crate) fn set_body(&mut self, in_body: bool) {
         if !in_body {
             self.local.clear();
+            self.local_nodes.clear();
         }
         self.in_body = in_body;
     }

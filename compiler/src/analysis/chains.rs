@@ -15,6 +15,7 @@
 
 use crate::interval::{self, Interval};
 use crate::model::{ControlDomain, Domain, Model, Scheme, TExpr, TExprKind};
+use hybridc_ir::expr::{Memo, Sub, ValueSpace};
 use hybridc_ir::ops::BinOp;
 
 /// Most jumps one instant may chain after a flow step (the Zeno check rules out cycles at no
@@ -147,6 +148,12 @@ fn can_hold(guard: Option<&TExpr>, at: &[Interval]) -> Option<Vec<Interval>> {
 /// True when the condition is false everywhere on the box (conjunctions, disjunctions and
 /// comparisons of bounded operands; anything else may hold).
 fn never(g: &TExpr, b: &[Interval]) -> bool {
+    never_in(g, b, &mut Memo::new())
+}
+
+/// [`never`] of a node, each shared node decided once.
+fn never_in(g: &TExpr, b: &[Interval], memo: &mut Memo<bool>) -> bool {
+    let mut never = |x: &Sub<ValueSpace>, b: &[Interval]| memo.get(x, |m, x| never_in(x, b, m));
     match &g.kind {
         TExprKind::Bool(v) => !v,
         TExprKind::Binary(BinOp::And, x, y) => never(x, b) || never(y, b),

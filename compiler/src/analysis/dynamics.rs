@@ -19,11 +19,23 @@
 use crate::eval::{self, Arith};
 use crate::model::{ControlDomain, Domain, Model, Scheme, TExpr, TExprKind, Update, Value};
 use crate::span::Span;
+use hybridc_ir::expr::{Memo, Sub, ValueSpace};
 use hybridc_ir::kernel::KernelIr;
 
 /// Evaluates a model expression at a point (state values as reals; int variables rounded).
 pub fn eval_at(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<Value, String> {
-    let rec = |a: &TExpr| eval_at(model, a, x, u);
+    eval_in(model, e, x, u, &mut Memo::new())
+}
+
+/// [`eval_at`] of a node, each shared node evaluated once.
+fn eval_in(
+    model: &Model,
+    e: &TExpr,
+    x: &[f64],
+    u: &[f64],
+    memo: &mut Memo<Result<Value, String>>,
+) -> Result<Value, String> {
+    let mut rec = |a: &Sub<ValueSpace>| memo.get(a, |m, a| eval_in(model, a, x, u, m));
     Ok(match &e.kind {
         TExprKind::Int(v) => Value::Int(*v),
         TExprKind::Real(v) => Value::Real(*v),
@@ -36,14 +48,15 @@ pub fn eval_at(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<Value, 
         TExprKind::ToReal(a) => Value::Real(rec(a)?.as_f64()),
         TExprKind::Unary(op, a) => eval::unary(*op, rec(a)?, Arith::Wrapping).map_err(|e| e.0)?,
         TExprKind::Binary(op, a, b) => {
-            eval::binary(*op, rec(a)?, rec(b)?, Arith::Wrapping).map_err(|e| e.0)?
+            let x = rec(a)?;
+            eval::binary(*op, x, rec(b)?, Arith::Wrapping).map_err(|e| e.0)?
         }
         TExprKind::If(c, a, b) => match rec(c)? {
             Value::Bool(true) => rec(a)?,
             _ => rec(b)?,
         },
         TExprKind::Call(f, args) => {
-            let vals = args.iter().map(rec).collect::<Result<Vec<_>, _>>()?;
+            let vals = args.iter().map(&mut rec).collect::<Result<Vec<_>, _>>()?;
             eval::call(*f, &vals, Arith::Wrapping).map_err(|e| e.0)?
         }
         _ => return Err("a behavior condition term outside a behavior".into()),

@@ -6,6 +6,7 @@
 
 use crate::ast::{BinOp, UnOp};
 use crate::model::{Boundary, Domain, Func, Model, TExpr, TExprKind, Update};
+use hybridc_ir::expr::{Memo, Sub, ValueSpace};
 
 /// An interval of reals whose ends may be open.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -175,6 +176,12 @@ pub fn domain_box(model: &Model) -> Vec<Interval> {
 
 /// Bounds an expression over a box.
 pub fn eval(e: &TExpr, b: &[Interval]) -> Interval {
+    eval_in(e, b, &mut Memo::new())
+}
+
+/// [`eval`] of a node, each shared node bounded once.
+fn eval_in(e: &TExpr, b: &[Interval], memo: &mut Memo<Interval>) -> Interval {
+    let mut eval = |x: &Sub<ValueSpace>, b: &[Interval]| memo.get(x, |m, x| eval_in(x, b, m));
     match &e.kind {
         TExprKind::Int(v) => Interval::closed(*v as f64, *v as f64),
         TExprKind::Real(v) => Interval::closed(*v, *v),
@@ -255,11 +262,12 @@ pub fn eval(e: &TExpr, b: &[Interval]) -> Interval {
 /// any other condition leaves the box as it is (a sound over-approximation).
 pub fn narrow(guard: &TExpr, b: &[Interval]) -> Vec<Interval> {
     let mut out = b.to_vec();
-    narrow_into(guard, &mut out);
+    narrow_into(guard, &mut out, &mut Memo::new());
     out
 }
 
-fn narrow_into(g: &TExpr, b: &mut [Interval]) {
+/// Narrows `b` by guard `g`; a shared conjunct narrows once (again would change nothing).
+fn narrow_into(g: &TExpr, b: &mut [Interval], seen: &mut Memo<()>) {
     match &g.kind {
         TExprKind::Bool(false) => {
             for x in b.iter_mut() {
@@ -272,8 +280,8 @@ fn narrow_into(g: &TExpr, b: &mut [Interval]) {
             }
         }
         TExprKind::Binary(BinOp::And, x, y) => {
-            narrow_into(x, b);
-            narrow_into(y, b);
+            seen.get(x, |seen, x| narrow_into(x, b, seen));
+            seen.get(y, |seen, y| narrow_into(y, b, seen));
         }
         TExprKind::Binary(op, x, y) => {
             let var = |e: &TExpr| match &e.kind {

@@ -17,10 +17,11 @@
 //! `docs/language.md`, "State constraints").
 
 use crate::ast::{BinOp, Sense, UnOp};
-use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, Type};
+use hybridc_ir::expr::{Coord, Func, GExpr, GExprKind, GridSpace, Memo, Sub, Type};
 use hybridc_ir::kernel::{ChoiceIr, KernelIr};
 use hybridc_ir::num::Precision;
 use std::fmt::Write;
+use std::sync::Arc;
 
 /// Most branches of one choice the export splits by blocked pattern (2^branches commands).
 pub const MAX_SPLIT_BRANCHES: usize = 10;
@@ -33,8 +34,48 @@ fn num(v: f64) -> String {
     }
 }
 
-/// Prints an expression in PRISM syntax with the variables replaced by `vars`.
+/// Most nodes one expression may be written as: PRISM text has no shared values, so a `let`
+/// used twice is written twice (and `abs`, `sign`, `round` repeat their argument); beyond this
+/// the export is refused instead of writing text exponential in the model's.
+pub const MAX_WRITTEN_NODES: u64 = 1_000_000;
+
+/// How many times the PRISM text of a node writes each of its operands.
+fn repeats(e: &GExpr) -> u64 {
+    match &e.kind {
+        GExprKind::Call(Func::Abs | Func::Sign, _) => 2,
+        GExprKind::Call(Func::Round, args) if args[0].ty == Type::Real => 4,
+        _ => 1,
+    }
+}
+
+/// The nodes the PRISM text of `e` writes, saturating.
+fn written_nodes(e: &GExpr, memo: &mut Memo<u64>) -> u64 {
+    e.kind.children().into_iter().fold(1, |n: u64, a| {
+        let each = memo.get(a, |m, a| written_nodes(a, m));
+        n.saturating_add(each.saturating_mul(repeats(e)))
+    })
+}
+
+/// Prints an expression in PRISM syntax with the variables replaced by `vars`, or says that
+/// it would be too long.
 fn expr(e: &GExpr, vars: &[String]) -> Result<String, String> {
+    let n = written_nodes(e, &mut Memo::new());
+    if n > MAX_WRITTEN_NODES {
+        return Err(format!(
+            "an expression would be written as {n} nodes of PRISM text, over the limit of \
+             {MAX_WRITTEN_NODES} (PRISM has no shared values: each use of a `let` is written out)"
+        ));
+    }
+    expr_in(e, vars, &mut Memo::new())
+}
+
+/// [`expr`] of a node, the text of each shared node made once.
+fn expr_in(
+    e: &GExpr,
+    vars: &[String],
+    memo: &mut Memo<Result<String, String>>,
+) -> Result<String, String> {
+    let mut expr = |a: &Sub<GridSpace>, _: &[String]| memo.get(a, |m, a| expr_in(a, vars, m));
     Ok(match &e.kind {
         GExprKind::Int(v) => {
             if *v < 0 {
@@ -118,12 +159,17 @@ fn label(ci: usize, name: &str) -> String {
 /// that yields NaN allowed so that the solver reports it) replaced by `false`: PRISM has no
 /// infinity, and a model whose flows are finite does not need them.
 fn finite_only(e: &GExpr) -> GExpr {
-    let rec = |x: &GExpr| Box::new(finite_only(x));
+    finite_only_in(e, &mut Memo::new())
+}
+
+fn finite_only_in(e: &GExpr, memo: &mut Memo<Sub<GridSpace>>) -> GExpr {
+    let mut rec = |x: &Sub<GridSpace>| memo.get(x, |m, x| Arc::new(finite_only_in(x, m)));
     let kind = match &e.kind {
         GExprKind::Unary(UnOp::Not, a) if is_finiteness_test(a) => GExprKind::Bool(false),
         GExprKind::Unary(op, a) => GExprKind::Unary(*op, rec(a)),
         GExprKind::Binary(op @ (BinOp::And | BinOp::Or), a, b) => {
-            GExprKind::Binary(*op, rec(a), rec(b))
+            let a = rec(a);
+            GExprKind::Binary(*op, a, rec(b))
         }
         other => other.clone(),
     };

@@ -2,7 +2,9 @@
 //! interval and finiteness tests of flow steps, and the rewrite of small powers.
 
 use super::*;
+use hybridc_ir::expr::{GridSpace, Memo, Sub};
 use hybridc_ir::kernel::within_cells;
+use std::sync::Arc;
 
 /// Rewrites small powers in every expression the kernels evaluate in the hot loop.
 pub(super) fn expand_small_powers<'a>(
@@ -30,13 +32,17 @@ pub(super) fn expand_small_powers<'a>(
 /// compiled kernels and the interpreter evaluate: a multiplication instead of a call to `pow`
 /// in the inner loop (a flow's `v^2` drag made `pow` 60% of a solve).
 pub(super) fn small_powers(e: &GExpr) -> GExpr {
-    let rec = |x: &GExpr| Box::new(small_powers(x));
+    small_powers_in(e, &mut Memo::new())
+}
+
+/// [`small_powers`], each shared node rewritten once into one shared node.
+fn small_powers_in(e: &GExpr, memo: &mut Memo<Sub<GridSpace>>) -> GExpr {
+    let mut rec = |x: &Sub<GridSpace>| memo.get(x, |m, x| Arc::new(small_powers_in(x, m)));
     let kind = match &e.kind {
         GExprKind::Binary(BinOp::Pow, a, b) if matches!(b.kind, GExprKind::Real(n) if n == 2.0 || n == 3.0) =>
         {
-            let base = small_powers(a);
-            let square =
-                GExprKind::Binary(BinOp::Mul, Box::new(base.clone()), Box::new(base.clone()));
+            let base = rec(a);
+            let square = GExprKind::binary(BinOp::Mul, base.clone(), base.clone());
             if matches!(b.kind, GExprKind::Real(n) if n == 2.0) {
                 square
             } else {
@@ -45,15 +51,10 @@ pub(super) fn small_powers(e: &GExpr) -> GExpr {
                     ty: Type::Real,
                     span: e.span,
                 };
-                GExprKind::Binary(BinOp::Mul, Box::new(sq), Box::new(base))
+                GExprKind::binary(BinOp::Mul, sq, base)
             }
         }
-        GExprKind::ToReal(a) => GExprKind::ToReal(rec(a)),
-        GExprKind::Unary(op, a) => GExprKind::Unary(*op, rec(a)),
-        GExprKind::Binary(op, a, b) => GExprKind::Binary(*op, rec(a), rec(b)),
-        GExprKind::If(c, a, b) => GExprKind::If(rec(c), rec(a), rec(b)),
-        GExprKind::Call(f, args) => GExprKind::Call(*f, args.iter().map(small_powers).collect()),
-        other => other.clone(),
+        other => other.map_children(&mut rec),
     };
     GExpr {
         kind,
@@ -86,12 +87,12 @@ pub(super) fn start_set(
 /// `!(abs(x) < inf)`: true when `x` is NaN or infinite.
 pub(super) fn not_finite(x: &GExpr) -> GExpr {
     let abs = GExpr {
-        kind: GExprKind::Call(crate::model::Func::Abs, vec![x.clone()]),
+        kind: GExprKind::call(crate::model::Func::Abs, [x.clone()]),
         ty: Type::Real,
         span: Span::default(),
     };
     let lt = GExpr {
-        kind: GExprKind::Binary(BinOp::Lt, Box::new(abs), Box::new(real(f64::INFINITY))),
+        kind: GExprKind::binary(BinOp::Lt, abs, real(f64::INFINITY)),
         ty: Type::Bool,
         span: Span::default(),
     };
@@ -108,12 +109,12 @@ pub(super) fn in_interval(x: &GExpr, a: RealAxis) -> GExpr {
     }
     let hi = a.hi();
     let ge = GExpr {
-        kind: GExprKind::Binary(BinOp::Ge, Box::new(x.clone()), Box::new(real(a.lo))),
+        kind: GExprKind::binary(BinOp::Ge, x.clone(), real(a.lo)),
         ty: Type::Bool,
         span: Span::default(),
     };
     let le = GExpr {
-        kind: GExprKind::Binary(BinOp::Le, Box::new(x.clone()), Box::new(real(hi))),
+        kind: GExprKind::binary(BinOp::Le, x.clone(), real(hi)),
         ty: Type::Bool,
         span: Span::default(),
     };

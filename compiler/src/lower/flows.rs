@@ -177,7 +177,7 @@ pub(super) fn flow_step(
 /// control, equal to a member for a finite set (false where the law is not a finite number).
 pub(super) fn law_allowed(domain: &crate::model::ControlDomain, law: &GExpr) -> GExpr {
     let cmp = |op: BinOp, x: &GExpr, v: f64| GExpr {
-        kind: GExprKind::Binary(op, Box::new(x.clone()), Box::new(real(v))),
+        kind: GExprKind::binary(op, x.clone(), real(v)),
         ty: Type::Bool,
         span: Span::default(),
     };

@@ -35,7 +35,7 @@ pub fn coordinate(i: usize, a: RealAxis) -> GExpr {
         real(a.lo),
         mul(
             real(a.step),
-            t(GExprKind::ToReal(Box::new(index(i))), Type::Real),
+            t(GExprKind::to_real(index(i)), Type::Real),
         ),
     )
 }
@@ -135,15 +135,15 @@ pub fn bound(x: GExpr, a: RealAxis) -> GExpr {
     match a.boundary {
         Boundary::Constrained => x,
         Boundary::Clamp => t(
-            GExprKind::Call(Func::Clamp, vec![x, real(a.lo), real(a.hi())]),
+            GExprKind::call(Func::Clamp, [x, real(a.lo), real(a.hi())]),
             Type::Real,
         ),
         Boundary::Periodic => {
             let period = a.step * a.points as f64;
             let turns = t(
-                GExprKind::Call(
+                GExprKind::call(
                     Func::Floor,
-                    vec![bin(
+                    [bin(
                         BinOp::Div,
                         sub(x.clone(), real(a.lo)),
                         real(period),
@@ -156,7 +156,7 @@ pub fn bound(x: GExpr, a: RealAxis) -> GExpr {
                 x,
                 mul(
                     real(period),
-                    t(GExprKind::ToReal(Box::new(turns)), Type::Real),
+                    t(GExprKind::to_real(turns), Type::Real),
                 ),
             )
         }
@@ -198,24 +198,24 @@ pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
             let periodic = a.boundary == Boundary::Periodic;
             let last = a.points as i64 - 1;
             let g = mul(sub(at[v].clone(), real(a.lo)), real(1.0 / a.step));
-            let floor = t(GExprKind::Call(Func::Floor, vec![g.clone()]), Type::Int);
+            let floor = t(GExprKind::call(Func::Floor, [g.clone()]), Type::Int);
             let top = if periodic { last } else { last - 1 };
             let i0 = t(
-                GExprKind::Call(Func::Clamp, vec![floor, int(0), int(top)]),
+                GExprKind::call(Func::Clamp, [floor, int(0), int(top)]),
                 Type::Int,
             );
-            let frac = sub(g, t(GExprKind::ToReal(Box::new(i0.clone())), Type::Real));
+            let frac = sub(g, t(GExprKind::to_real(i0.clone()), Type::Real));
             let w = t(
-                GExprKind::Call(Func::Clamp, vec![frac, real(0.0), real(1.0)]),
+                GExprKind::call(Func::Clamp, [frac, real(0.0), real(1.0)]),
                 Type::Real,
             );
             let next = bin(BinOp::Add, i0.clone(), int(1), Type::Int);
             let i1 = if periodic {
                 t(
-                    GExprKind::If(
-                        Box::new(bin(BinOp::Eq, i0.clone(), int(last), Type::Bool)),
-                        Box::new(int(0)),
-                        Box::new(next),
+                    GExprKind::if_(
+                        bin(BinOp::Eq, i0.clone(), int(last), Type::Bool),
+                        int(0),
+                        next,
                     ),
                     Type::Int,
                 )

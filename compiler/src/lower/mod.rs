@@ -207,10 +207,10 @@ fn lower_mode(g: &Lowering, mi: usize, choices: &mut Vec<ChoiceIr>) -> Result<Mo
         &model.targets.iter().rev().fold(real(0.0), |rest, t| TExpr {
             span: t.span,
             ty: Type::Real,
-            kind: TExprKind::If(
-                Box::new(t.guard.clone()),
-                Box::new(t.terminal.clone().unwrap_or(real(0.0))),
-                Box::new(rest),
+            kind: TExprKind::if_(
+                t.guard.clone(),
+                t.terminal.clone().unwrap_or(real(0.0)),
+                rest,
             ),
         }),
     );

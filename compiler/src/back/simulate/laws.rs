@@ -166,25 +166,19 @@ impl Law<'_> {
 
 /// `e` with the condition terms replaced by their values.
 fn with_terms(e: &TExpr, t: &Terms) -> TExpr {
-    let rec = |a: &TExpr| Box::new(with_terms(a, t));
-    let kind = match &e.kind {
-        ExprKind::Blocked => ExprKind::Bool(false),
-        ExprKind::Jumped => ExprKind::Bool(t.jumped),
-        ExprKind::Steps => ExprKind::Int(i64::try_from(t.steps).unwrap_or(i64::MAX)),
-        ExprKind::Time => ExprKind::Real(t.time),
-        ExprKind::InMode(m) => ExprKind::Bool(*m == t.mode),
-        ExprKind::ToReal(a) => ExprKind::ToReal(rec(a)),
-        ExprKind::Unary(op, a) => ExprKind::Unary(*op, rec(a)),
-        ExprKind::Binary(op, a, b) => ExprKind::Binary(*op, rec(a), rec(b)),
-        ExprKind::If(c, a, b) => ExprKind::If(rec(c), rec(a), rec(b)),
-        ExprKind::Call(f, args) => {
-            ExprKind::Call(*f, args.iter().map(|a| with_terms(a, t)).collect())
-        }
-        other => other.clone(),
-    };
-    Expr {
-        kind,
-        ty: e.ty,
-        span: e.span,
-    }
+    e.rewrite(&mut |x| {
+        let kind = match &x.kind {
+            ExprKind::Blocked => ExprKind::Bool(false),
+            ExprKind::Jumped => ExprKind::Bool(t.jumped),
+            ExprKind::Steps => ExprKind::Int(i64::try_from(t.steps).unwrap_or(i64::MAX)),
+            ExprKind::Time => ExprKind::Real(t.time),
+            ExprKind::InMode(m) => ExprKind::Bool(*m == t.mode),
+            _ => return None,
+        };
+        Some(Expr {
+            kind,
+            ty: x.ty,
+            span: x.span,
+        })
+    })
 }

@@ -9,7 +9,7 @@
 //! domain), so uses of it do not cascade.
 
 use super::expr::{lift, lit};
-use super::names::{DYNAMIC, GUARD, Name};
+use super::names::{DYNAMIC, GUARD, LetValue, Name};
 use super::overrides::{OverrideTarget, parse_literal};
 use super::settings::Settings;
 use super::{Checker, DEFAULT_GRID, DEFAULT_LEVELS};
@@ -108,7 +108,7 @@ impl Checker<'_> {
         for item in &file.items {
             match &item.kind {
                 ItemKind::Let(n, e) => {
-                    let t = self.expr(e, DYNAMIC);
+                    let t = self.expr(e, DYNAMIC).map(LetValue::new);
                     self.declare(n, Name::Let(t));
                 }
                 ItemKind::State(n, d, b) => self.state_decl(n, d, *b, settings, &mut states),

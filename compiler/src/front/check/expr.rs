@@ -39,7 +39,7 @@ pub(super) fn to_real(e: TExpr) -> TExpr {
                 return lit(Value::Real(v as f64), span);
             }
             TExpr {
-                kind: TExprKind::ToReal(Box::new(e)),
+                kind: TExprKind::to_real(e),
                 ty: Type::Real,
                 span,
             }
@@ -95,7 +95,7 @@ impl Checker<'_> {
                 }
                 let ty = a.ty;
                 self.fold(TExpr {
-                    kind: TExprKind::Unary(*op, Box::new(a)),
+                    kind: TExprKind::unary(*op, a),
                     ty,
                     span,
                 })?
@@ -161,7 +161,7 @@ impl Checker<'_> {
             return Some(if v { a } else { b });
         }
         Some(TExpr {
-            kind: TExprKind::If(Box::new(c), Box::new(a), Box::new(b)),
+            kind: TExprKind::if_(c, a, b),
             ty,
             span,
         })
@@ -297,7 +297,7 @@ impl Checker<'_> {
             }
         };
         self.fold(TExpr {
-            kind: TExprKind::Binary(op, Box::new(a), Box::new(b)),
+            kind: TExprKind::binary(op, a, b),
             ty,
             span,
         })
@@ -364,7 +364,7 @@ impl Checker<'_> {
             args = args.into_iter().map(to_real).collect();
         }
         self.fold(TExpr {
-            kind: TExprKind::Call(func, args),
+            kind: TExprKind::call(func, args),
             ty,
             span,
         })

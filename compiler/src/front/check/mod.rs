@@ -82,14 +82,7 @@ struct Checker<'o> {
     /// The flag of the override whose setting is being checked, quoted by messages in place
     /// of the file's setting.
     setting_flag: Option<String>,
-    /// Expression nodes copied so far by uses of `let`s (each use inlines the let's typed
-    /// expression), bounded by [`MAX_INLINED_NODES`].
-    inlined: u128,
 }
-
-/// Most expression nodes the uses of `let`s may copy into a model, all uses together (H0003
-/// beyond): keeps checking linear in the text when lets build on each other.
-pub const MAX_INLINED_NODES: u128 = 1_000_000;
 
 impl<'o> Checker<'o> {
     fn new(overrides: &'o [Override]) -> Self {
@@ -104,7 +97,6 @@ impl<'o> Checker<'o> {
             state_types: Vec::new(),
             later: HashMap::new(),
             setting_flag: None,
-            inlined: 0,
         }
     }
 

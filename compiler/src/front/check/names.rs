@@ -20,9 +20,28 @@ pub(super) enum Name {
     /// A declaration with an error: uses of it report nothing more.
     Poisoned,
     Const(Value),
-    Let(Option<TExpr>),
+    Let(Option<LetValue>),
     State(usize),
     Control(usize),
+}
+
+/// A `let`'s value: its typed expression and what it reads, found once where it is declared,
+/// so that a use costs the same however large the value is.
+#[derive(Clone, Debug)]
+pub(super) struct LetValue {
+    expr: TExpr,
+    constant_free: bool,
+    uses_control: bool,
+}
+
+impl LetValue {
+    pub(super) fn new(expr: TExpr) -> Self {
+        LetValue {
+            constant_free: is_constant_free(&expr),
+            uses_control: expr.uses_control(),
+            expr,
+        }
+    }
 }
 
 /// What an expression may refer to, and how to name it in a message.
@@ -159,33 +178,11 @@ impl Checker<'_> {
         self.err(d);
     }
 
-    /// A use of a `let`: its expression, if the scope may use what it depends on.
-    fn let_use(&mut self, n: &str, mut e: TExpr, span: Span, scope: Scope) -> Option<TExpr> {
-        // Each use copies the let's expression: count the copies, so that lets doubling each
-        // other are refused instead of growing exponentially (the let itself was built under
-        // the same bound, so counting it is cheap).
-        let mut size = 0u128;
-        e.visit(&mut |_| size += 1);
-        let before = self.inlined;
-        self.inlined = self.inlined.saturating_add(size);
-        if self.inlined > super::MAX_INLINED_NODES {
-            if before <= super::MAX_INLINED_NODES {
-                self.err(
-                    Diagnostic::error(
-                        codes::TOO_COMPLEX,
-                        format!(
-                            "the uses of `let`s copy more than {} expression nodes into the model (this use of `{n}` adds {size})",
-                            super::MAX_INLINED_NODES
-                        ),
-                        span,
-                    )
-                    .with_label(format!("`{n}` is {size} nodes"))
-                    .with_help("each use of a `let` inlines its expression: use it less often, or give the repeated part its own state or constant"),
-                );
-            }
-            return None;
-        }
-        if !scope.state && !is_constant_free(&e) {
+    /// A use of a `let`: its value, if the scope may use what it depends on. The value is
+    /// shared, not copied: the use is a new node for its span whose operands are the value's
+    /// own (an O(1) copy), so lets built on each other stay as large as their text.
+    fn let_use(&mut self, n: &str, v: LetValue, span: Span, scope: Scope) -> Option<TExpr> {
+        if !scope.state && !v.constant_free {
             self.err(
                 Diagnostic::error(
                     codes::NOT_CONSTANT,
@@ -199,7 +196,7 @@ impl Checker<'_> {
             );
             return None;
         }
-        if !scope.control && e.uses_control() {
+        if !scope.control && v.uses_control {
             self.err(
                 Diagnostic::error(
                     codes::TYPE_MISMATCH,
@@ -213,6 +210,7 @@ impl Checker<'_> {
             );
             return None;
         }
+        let mut e = v.expr;
         e.span = span;
         Some(e)
     }
