@@ -530,7 +530,7 @@ struct Bindings<'e, S: Space> {
 /// [`MIN_BOUND_NODES`] nodes, numbered children first.
 fn bindings<S: Space>(e: &Expr<S>) -> Bindings<'_, S> {
     // Uses of each shared node by the parents of the DAG, each parent counted once.
-    fn count<'e, S: Space>(e: &'e Expr<S>, uses: &mut HashMap<usize, usize>) {
+    fn count<S: Space>(e: &Expr<S>, uses: &mut HashMap<usize, usize>) {
         for a in e.kind.children() {
             if Arc::strong_count(a) > 1 {
                 let n = uses.entry(Arc::as_ptr(a) as usize).or_insert(0);
@@ -601,7 +601,6 @@ fn write_node<S: Space>(
     e: &Expr<S>,
     bound: &HashMap<usize, usize>,
 ) {
-    let write_expr = |out: &mut String, m, e: &Expr<S>| write_expr(out, m, e, bound);
     match &e.kind {
         ExprKind::Int(v) => {
             let _ = write!(out, "{v}");
@@ -614,28 +613,28 @@ fn write_node<S: Space>(
         ExprKind::Control(i) => out.push_str(m.control_name(*i)),
         ExprKind::ToReal(a) => {
             out.push_str("real(");
-            write_expr(out, m, a);
+            write_expr(out, m, a, bound);
             out.push(')');
         }
         ExprKind::Unary(op, a) => {
             out.push_str(if *op == UnOp::Neg { "(-" } else { "(!" });
-            write_expr(out, m, a);
+            write_expr(out, m, a, bound);
             out.push(')');
         }
         ExprKind::Binary(op, a, b) => {
             out.push('(');
-            write_expr(out, m, a);
+            write_expr(out, m, a, bound);
             let _ = write!(out, " {} ", op.symbol());
-            write_expr(out, m, b);
+            write_expr(out, m, b, bound);
             out.push(')');
         }
         ExprKind::If(c, a, b) => {
             out.push_str("(if ");
-            write_expr(out, m, c);
+            write_expr(out, m, c, bound);
             out.push_str(" then ");
-            write_expr(out, m, a);
+            write_expr(out, m, a, bound);
             out.push_str(" else ");
-            write_expr(out, m, b);
+            write_expr(out, m, b, bound);
             out.push(')');
         }
         ExprKind::Call(f, args) => {
@@ -645,7 +644,7 @@ fn write_node<S: Space>(
                 if i > 0 {
                     out.push_str(", ");
                 }
-                write_expr(out, m, a);
+                write_expr(out, m, a, bound);
             }
             out.push(')');
         }

@@ -383,7 +383,7 @@ impl Checker<'_> {
                 _ => return Some(e),
             },
             TExprKind::Call(f, args) => {
-                let vals: Option<Vec<Value>> = args.iter().map(TExpr::constant).collect();
+                let vals: Option<Vec<Value>> = args.iter().map(|a| a.constant()).collect();
                 match vals {
                     Some(vs) => eval::call(*f, &vs, Arith::Checked),
                     None => return Some(e),
