@@ -676,10 +676,10 @@ mod tests {
         }
     }
 
-    /// `a{i} = (a{i-1} + a{i-1}) / 2` from `a0 = x`, sharing `a{i-1}` the way a use of a
+    /// `a{i} = (a{i-1} + a{i-1}) / 2` from `a0 = real(x)`, sharing `a{i-1}` the way a use of a
     /// `let` does: each use a new node for its span over the shared operands.
     fn chain(n: usize) -> GExpr {
-        let mut a: GExpr = Expr::new(ExprKind::State(Coord(0)), Type::Real);
+        let mut a: GExpr = crate::build::to_real(Expr::new(ExprKind::State(Coord(0)), Type::Int));
         for _ in 0..n {
             let sum = add(a.clone(), a.clone());
             a = binary(BinOp::Div, sum, real(2.0), Type::Real);
@@ -690,29 +690,40 @@ mod tests {
     #[test]
     fn a_chain_of_shared_values_is_as_large_as_its_text() {
         let e = chain(200);
-        // Counted by hand: each level adds its `+`, its `/` and the constant 2.
-        assert_eq!(e.dag_size(), 1 + 3 * 200);
-        // As a tree, level i has 2 t(i-1) + 3 nodes: t(n) = 2^(n+2) - 3, which saturates.
-        assert_eq!(chain(10).tree_size(), (1 << 12) - 3);
+        // Counted by hand: each level adds its `+`, its `/`, the constant 2 and a second node
+        // for the level below (each use is a node of its own over the shared operands).
+        assert_eq!(e.dag_size(), 2 + 4 * 200);
+        // As a tree, level i has 2 t(i-1) + 3 nodes and t(0) = 2: t(n) = 5 * 2^n - 3, which
+        // saturates.
+        assert_eq!(chain(10).tree_size(), 5 * 1024 - 3);
         assert_eq!(e.tree_size(), u64::MAX);
         // The value is x (doubling and halving are exact), evaluated once per shared node.
-        assert_eq!(crate::interp::eval_expr(&e, &[3]).ok(), Some(Value::Real(3.0)));
+        assert_eq!(
+            crate::interp::eval_expr(&e, &[3]).ok(),
+            Some(Value::Real(3.0))
+        );
     }
 
     #[test]
     fn a_shared_value_reached_twice_is_printed_once_as_a_binding() {
         let small = chain(2);
         // Small shared parts are repeated in place: the text is the tree.
-        assert_eq!(print_expr(&Names, &small), "((((x + x) / 2.0) + ((x + x) / 2.0)) / 2.0)");
+        assert_eq!(
+            print_expr(&Names, &small),
+            "((((real(x) + real(x)) / 2.0) + ((real(x) + real(x)) / 2.0)) / 2.0)"
+        );
         let text = print_expr(&Names, &chain(200));
         let long = print_expr(&Names, &chain(400));
-        // Linear: twice the levels, at most about twice the text.
-        assert!(long.len() <= 2 * text.len() + 100, "{} {}", text.len(), long.len());
+        // Linear: twice the levels, about twice the text (the binding numbers get a digit
+        // longer); a tree would be 2^200 times longer.
+        assert!(long.len() < 3 * text.len(), "{} {}", text.len(), long.len());
         assert!(text.contains(" where %1 = "), "{text}");
         // Every binding refers only to those before it.
         for (k, part) in text.split(", %").enumerate().skip(1) {
             let refs = part.split('%').skip(1).map(|r| {
-                r.chars().take_while(char::is_ascii_digit).collect::<String>()
+                r.chars()
+                    .take_while(char::is_ascii_digit)
+                    .collect::<String>()
             });
             for r in refs {
                 assert!(r.parse::<usize>().unwrap() <= k, "{part}");

@@ -396,7 +396,11 @@ pub fn within_cells(e: &TExpr, reals: &[Option<RealAxis>]) -> TExpr {
     within_cells_in(e, reals, &mut Memo::new())
 }
 
-fn within_cells_in(e: &TExpr, reals: &[Option<RealAxis>], memo: &mut Memo<Sub<ValueSpace>>) -> TExpr {
+fn within_cells_in(
+    e: &TExpr,
+    reals: &[Option<RealAxis>],
+    memo: &mut Memo<Sub<ValueSpace>>,
+) -> TExpr {
     let mut rec = |x: &Sub<ValueSpace>| memo.get(x, |m, x| Arc::new(within_cells_in(x, reals, m)));
     let TExprKind::Binary(op, a, b) = &e.kind else {
         return TExpr {

@@ -33,10 +33,7 @@ pub fn index(i: usize) -> GExpr {
 pub fn coordinate(i: usize, a: RealAxis) -> GExpr {
     add(
         real(a.lo),
-        mul(
-            real(a.step),
-            t(GExprKind::to_real(index(i)), Type::Real),
-        ),
+        mul(real(a.step), t(GExprKind::to_real(index(i)), Type::Real)),
     )
 }
 
@@ -154,10 +151,7 @@ pub fn bound(x: GExpr, a: RealAxis) -> GExpr {
             );
             sub(
                 x,
-                mul(
-                    real(period),
-                    t(GExprKind::to_real(turns), Type::Real),
-                ),
+                mul(real(period), t(GExprKind::to_real(turns), Type::Real)),
             )
         }
     }
