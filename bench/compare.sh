@@ -27,11 +27,12 @@ target=${CARGO_TARGET_DIR:-$repo/target}
 mkdir -p "$dir/bin"
 
 # This checkout's binary, put back on exit (the shared target directory's release/hybridc is
-# whichever commit was built last).
+# whichever commit was built last). Cargo hard-links it to its artifact under deps/, so it is
+# removed before the copy is put back, never written through.
 own=$target/release/hybridc
 if [[ -e $own ]]; then
   cp -p "$own" "$dir/bin/own"
-  trap 'cp -p "$dir/bin/own" "$own"' EXIT
+  trap 'rm -f "$own" && cp -p "$dir/bin/own" "$own"' EXIT
 fi
 
 if [[ ! -e $wt/.git ]]; then

@@ -5,20 +5,21 @@
 #   hybridc run (release build, default tolerance 1e-6 proven, 2 threads),
 #   bench/numpy_double_integrator.py (the same discretization, Jacobi sweeps, residual 1e-9),
 #   bench/hj_double_integrator.py (hj_reachability on JAX/CPU, WENO5 + TVD-RK3, float32).
-# Each a whole process under /usr/bin/time (wall, peak resident memory); errors against the
+# Each a whole process under /usr/bin/time (wall and user seconds, peak resident memory: the
+# user seconds are the steadier figure on a loaded machine); errors against the
 # closed form on the states where it holds (bench/di_errors.py). Prints a markdown table.
 #
 # Usage: bench/continuous_peers.sh [SIZES...]   (default 101 201 1001)
 # Env: PY (a python with numpy, scipy, jax, hj-reachability; default /tmp/hj/bin/python:
 #      python3 -m venv /tmp/hj && /tmp/hj/bin/pip install hj-reachability jax scipy),
-#      HJ_MAX (largest N given to hj_reachability, default 401), HJ_ACCURACY (its
+#      HJ_MAX (largest N given to hj_reachability, default 201), HJ_ACCURACY (its
 #      `SolverSettings.with_accuracy`, default very_high), HYBRIDC (the binary).
 # "in-process s": hybridc's compile + solve seconds (summary.json), numpy's seconds after its
 # imports, hj_reachability's `hj.solve` call (JIT compilation included).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-/tmp/hj/bin/python}
-HJ_MAX=${HJ_MAX:-401}
+HJ_MAX=${HJ_MAX:-201}
 HJ_ACCURACY=${HJ_ACCURACY:-very_high}
 bin=${HYBRIDC:-target/release/hybridc}
 sizes=${*:-101 201 1001}
@@ -26,22 +27,22 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
 timed() { # log command...: runs it under /usr/bin/time, its stdout kept in $work/out
-  /usr/bin/time -f "%e %M" -o "$work/time" "$@" > "$work/out" 2> "$work/err" || {
+  /usr/bin/time -f "%e %U %M" -o "$work/time" "$@" > "$work/out" 2> "$work/err" || {
     cat "$work/err" >&2
     return 1
   }
-  read -r wall kib < "$work/time"
+  read -r wall user kib < "$work/time"
   mib=$(( (kib + 1023) / 1024 ))
 }
 field() { "$PY" -c 'import json,sys; d=json.loads(sys.argv[1]); print(d[sys.argv[2]])' "$1" "$2"; }
 row() { # grid tool setting in-process-seconds errors-json
-  printf '| %s | %s | %s | %s | %s | %s | %s | %.4f | %.4f | %s |\n' "$1" "$2" "$3" "$wall" "$4" \
-    "$mib" "$(field "$5" compared)" "$(field "$5" max_error)" "$(field "$5" mean_error)" \
+  printf '| %s | %s | %s | %s | %s | %s | %s | %s | %.4f | %.4f | %s |\n' "$1" "$2" "$3" "$wall" \
+    "$user" "$4" "$mib" "$(field "$5" compared)" "$(field "$5" max_error)" "$(field "$5" mean_error)" \
     "$(field "$5" not_finite)"
 }
 
-echo "| grid | tool | accuracy setting | wall s | in-process s | peak MiB | compared states | max error | mean error | compared states not finite |"
-echo "|---|---|---|---|---|---|---|---|---|---|"
+echo "| grid | tool | accuracy setting | wall s | user s | in-process s | peak MiB | compared states | max error | mean error | compared states not finite |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|"
 for n in $sizes; do
   timed "$bin" run tests/reference/double_integrator.hyb --grid "x=$n" --grid "v=$n" \
     --precision full --out "$work/hybridc"
