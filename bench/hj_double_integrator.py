@@ -16,12 +16,14 @@ horizon get inf.
 
 Usage: hj_double_integrator.py N OUT.npy [--accuracy very_high] [--horizon 4.5]
        [--record-dt 0.01]
-Prints one JSON line: the grid, the settings, the seconds of the solve (after JIT warm-up is
-not separated: the first call compiles) and the errors against the closed form.
+Writes the N x N time-to-reach (indexed [i_x, i_v]) to OUT.npy and prints one JSON line: the
+grid, the settings, the seconds of the `hj.solve` call (its JIT compilation included: the
+first call compiles) and the errors against the closed form (bench/di_exact.py).
 """
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -29,7 +31,7 @@ import hj_reachability as hj
 import jax.numpy as jnp
 import numpy as np
 
-sys.path.insert(0, __import__("os").path.dirname(__file__))
+sys.path.insert(0, os.path.dirname(__file__))
 import di_exact  # noqa: E402
 
 
