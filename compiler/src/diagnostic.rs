@@ -239,6 +239,10 @@ pub mod codes {
     pub const NOT_FINITE: &str = "H0040";
     /// A boundary modifier (`periodic`, `clamp`) on something that is not a real state axis.
     pub const BAD_BOUNDARY: &str = "H0041";
+    /// An `lqr` law the compiler cannot derive: weights of the wrong size or not (semi)definite,
+    /// an operating point outside the box or without a trim, a linearization that is not
+    /// stabilizable.
+    pub const NO_CONTROLLER: &str = "H0042";
     /// A mode that no start state can reach.
     pub const UNREACHABLE_MODE: &str = "W0001";
     /// A model with neither discount nor target: values may diverge.

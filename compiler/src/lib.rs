@@ -42,8 +42,8 @@ pub struct Front {
     pub seconds: (f64, f64),
 }
 
-/// Runs the front end: parse, check, mode graph, size estimate, and lowering for the model's
-/// own `use` setting.
+/// Runs the front end: parse, check, mode graph, the laws of `lqr` behaviors, size estimate,
+/// and lowering for the model's own `use` setting.
 pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u128) -> Front {
     let start = std::time::Instant::now();
     let (ast, mut diagnostics) = parser::parse(source);
@@ -66,6 +66,13 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
     }
     let model = model.filter(|_| !diagnostic::has_errors(&check_diags));
     diagnostics.extend(check_diags);
+    // The laws of `lqr` behaviors: derived before anything reads the behaviors' laws.
+    let model = model.and_then(|mut m| {
+        let derived = analysis::lqr::derive_laws(&mut m);
+        let failed = diagnostic::has_errors(&derived);
+        diagnostics.extend(derived);
+        (!failed).then_some(m)
+    });
     let model = model.and_then(|m| match estimate::check_size(&m, memory_budget) {
         Some(d) => {
             diagnostics.push(d);

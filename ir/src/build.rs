@@ -104,3 +104,38 @@ pub fn to_real<S: Space>(e: Expr<S>) -> Expr<S> {
         _ => e,
     }
 }
+
+/// `a / b` (reals).
+pub fn div<S: Space>(a: Expr<S>, b: Expr<S>) -> Expr<S> {
+    binary(BinOp::Div, a, b, Type::Real)
+}
+
+/// `-a` (of `a`'s type).
+pub fn neg<S: Space>(a: Expr<S>) -> Expr<S> {
+    let (span, ty) = (a.span, a.ty);
+    Expr {
+        kind: ExprKind::Unary(UnOp::Neg, Box::new(a)),
+        ty,
+        span,
+    }
+}
+
+/// `f(args)` of type `ty`.
+pub fn call<S: Space>(f: crate::expr::Func, args: Vec<Expr<S>>, ty: Type) -> Expr<S> {
+    let span = args.first().map(|a| a.span).unwrap_or_default();
+    Expr {
+        kind: ExprKind::Call(f, args),
+        ty,
+        span,
+    }
+}
+
+/// `if c then a else b` (`a` and `b` of one type).
+pub fn if_then_else<S: Space>(c: Expr<S>, a: Expr<S>, b: Expr<S>) -> Expr<S> {
+    let (span, ty) = (c.span, a.ty);
+    Expr {
+        kind: ExprKind::If(Box::new(c), Box::new(a), Box::new(b)),
+        ty,
+        span,
+    }
+}

@@ -379,11 +379,26 @@ pub struct BehaviorIr {
     /// mutually exclusive). At each state the first one allowed is taken; where none is,
     /// the behavior cannot start or continue.
     pub steps: Vec<Vec<usize>>,
+    /// For a law over `time`: per step of the run (`k` steps taken before it), per mode, the
+    /// choice ids of that step (the law at time `k * step_time`); `steps` is the first. Empty
+    /// for a law that does not read `time`.
+    pub schedule: Vec<Vec<Vec<usize>>>,
     /// The time one step takes, for the `time` condition term: 1 for `repeat`, `dt` for
     /// `hold`.
     pub step_time: f64,
     /// Termination condition, evaluated after each step (may use condition terms).
     pub until: GExpr,
+}
+
+impl BehaviorIr {
+    /// The step choices in `mode` after `k` steps of the run: `steps`, or the schedule's
+    /// `k`-th (its last past the end, where the run has ended by its time bound).
+    pub fn steps_at(&self, mode: usize, k: u64) -> &[usize] {
+        match self.schedule.len() {
+            0 => &self.steps[mode],
+            n => &self.schedule[usize::try_from(k).unwrap_or(usize::MAX).min(n - 1)][mode],
+        }
+    }
 }
 
 /// A value-space condition as the grid sees it: each comparison of reals that reads a real

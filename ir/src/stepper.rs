@@ -50,8 +50,21 @@ pub fn behavior_step(
     state: usize,
     out: &mut Vec<(usize, f64, bool)>,
 ) -> Result<Option<(usize, Step)>, ModelError> {
+    behavior_step_at(sim, ir, which, state, 0, out)
+}
+
+/// [`behavior_step`] after `k` steps of the run: the step of a law over `time` at time
+/// `k * step_time` (the same as `behavior_step` for any other behavior).
+pub fn behavior_step_at(
+    sim: &dyn Stepper,
+    ir: &KernelIr,
+    which: usize,
+    state: usize,
+    k: u64,
+    out: &mut Vec<(usize, f64, bool)>,
+) -> Result<Option<(usize, Step)>, ModelError> {
     let (mode, _) = ir.layout.decode(state as u64);
-    for &c in &ir.behaviors[which].steps[mode] {
+    for &c in ir.behaviors[which].steps_at(mode, k) {
         if let Some(step) = sim.successors_blocked(state, c as u32, out)? {
             return Ok(Some((c, step)));
         }

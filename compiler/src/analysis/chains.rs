@@ -325,3 +325,25 @@ pub fn time_step(model: &Model) -> Option<f64> {
         .fold(f64::INFINITY, f64::min);
     best.is_finite().then_some(best)
 }
+
+/// Most steps a law over `time` is compiled for (one flow step per step of the run).
+pub const MAX_SCHEDULE: u64 = 1000;
+
+/// The steps of a run of a behavior that ends by `time >= T` (`time > T` when `strict`) with
+/// steps of `dt`: the least `k >= 1` at which the time as the behaviors count it,
+/// `k as f64 * dt`, reaches `T`; `None` when that is over [`MAX_SCHEDULE`].
+pub fn schedule_len((t, strict): (f64, bool), dt: f64) -> Option<u64> {
+    let reached = |k: u64| {
+        let time = k as f64 * dt;
+        if strict { time > t } else { time >= t }
+    };
+    let guess = (t / dt).floor();
+    if !guess.is_finite() || guess > MAX_SCHEDULE as f64 {
+        return None;
+    }
+    let mut k = (guess as u64).saturating_sub(2).max(1);
+    while !reached(k) {
+        k += 1;
+    }
+    (k <= MAX_SCHEDULE).then_some(k)
+}

@@ -285,10 +285,14 @@ fn mode_size(model: &Model, mi: usize, use_: Use) -> (u128, u128) {
         let mut kinds = combos;
         if use_ != Use::Actions {
             for b in &model.behaviors {
-                if let BehaviorBody::Hold { mode: m, .. } = &b.body
+                if let BehaviorBody::Hold {
+                    mode: m, horizon, ..
+                } = &b.body
                     && m.is_none_or(|m| m == mi)
                 {
-                    kinds = kinds.saturating_add(1);
+                    // A law over `time`: one flow step per step of its run.
+                    let phases = horizon.map_or(Some(1), |h| crate::chains::schedule_len(h, dt));
+                    kinds = kinds.saturating_add(u128::from(phases.unwrap_or(crate::chains::MAX_SCHEDULE)));
                 }
             }
         }

@@ -267,15 +267,17 @@ impl Learner<'_> {
             .until(self.ir, b, t, LastStep { blocked, jumped }, steps)
     }
 
-    /// One sampled step of behavior `b` at `s`: the first of its step choices allowed there.
+    /// One sampled step of behavior `b` at `s`, `k` steps into its run: the first of its
+    /// step choices allowed there.
     fn behavior_step(
         &mut self,
         b: usize,
         s: usize,
+        k: u64,
     ) -> Result<Option<(u32, crate::behavior::Sample)>, ModelError> {
         let (mode, _) = self.ir.layout.decode(s as u64);
         let u: f64 = self.rng.random();
-        for &a in &self.ir.behaviors[b].steps[mode] {
+        for &a in self.ir.behaviors[b].steps_at(mode, k) {
             if let Some(step) = self.sim.sample(s, a as u32, u)? {
                 return Ok(Some((a as u32, step)));
             }
@@ -308,7 +310,7 @@ impl Learner<'_> {
         }
         let b = c as usize - self.prims;
         let (mut at, mut reward, mut discount, mut steps) = (s, 0.0, 1.0, 0u64);
-        while let Some((a, (t, r, d, blocked))) = self.behavior_step(b, at)? {
+        while let Some((a, (t, r, d, blocked))) = self.behavior_step(b, at, steps)? {
             each_step(self, at, a, r, d, t, blocked)?;
             reward += discount * r;
             discount *= d;

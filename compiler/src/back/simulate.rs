@@ -374,7 +374,8 @@ impl<'a> Run<'a> {
         let mut steps = 0;
         while *left > 0 && steps < self.max_steps {
             let law = &self.laws[b];
-            let Some(u) = law.controls(self.sim.model, self.m, &self.x, &self.u)? else {
+            let time = steps as f64 * self.dt;
+            let Some(u) = law.controls(self.sim.model, self.m, &self.x, &self.u, time)? else {
                 break;
             };
             if plan_step(&self.sim, self.m, &self.x, &u, self.dt_plan)?.is_none() {

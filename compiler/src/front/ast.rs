@@ -279,17 +279,81 @@ pub enum BehaviorBody {
         /// Termination condition.
         until: Expr,
     },
-    /// `hold CONTROL = EXPR [in MODE] until COND`.
+    /// `hold CONTROL = LAW [in MODE] until COND`, or `hold (C1, C2) = (E1, E2) ...`.
     Hold {
-        /// The control held.
-        control: Ident,
+        /// The controls held, in the order written.
+        controls: Vec<Ident>,
         /// The feedback law.
-        law: Expr,
+        law: Law,
         /// The mode it runs in.
         mode: Option<Ident>,
         /// Termination condition.
         until: Expr,
     },
+}
+
+/// The law of a `hold` behavior.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Law {
+    /// One expression per held control (`u = E`, `(u, w) = (E1, E2)`).
+    Exprs(Vec<Expr>),
+    /// `lqr(Q = M, R = M) at (NAME = EXPR, ...)`: a gain the compiler derives.
+    Lqr(LqrLaw),
+}
+
+/// `lqr(Q = M, R = M) at (NAME = EXPR, ...)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LqrLaw {
+    /// The two weights as written: `(name, matrix)`, the name `Q` then `R`.
+    pub weights: Vec<(Ident, Matrix)>,
+    /// The operating point (state variables) and any given trim controls.
+    pub point: Vec<(Ident, Expr)>,
+    /// The whole `lqr(...) at (...)` text.
+    pub span: Span,
+}
+
+/// A matrix literal: `[[a, b], [c, d]]` by rows, or `[a, b]` for a diagonal matrix.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Matrix {
+    /// The rows as written (one row for a diagonal).
+    pub rows: Vec<Vec<Expr>>,
+    /// `[a, b]`: the entries are the diagonal.
+    pub diagonal: bool,
+    /// The literal's text.
+    pub span: Span,
+}
+
+impl Law {
+    /// The law as written.
+    pub fn show(&self) -> String {
+        let join = |es: &[Expr]| es.iter().map(print_expr).collect::<Vec<_>>().join(", ");
+        match self {
+            Law::Exprs(es) if es.len() == 1 => print_expr(&es[0]),
+            Law::Exprs(es) => format!("({})", join(es)),
+            Law::Lqr(l) => {
+                let matrix = |m: &Matrix| {
+                    if m.diagonal {
+                        format!("[{}]", join(&m.rows[0]))
+                    } else {
+                        let rows: Vec<String> =
+                            m.rows.iter().map(|r| format!("[{}]", join(r))).collect();
+                        format!("[{}]", rows.join(", "))
+                    }
+                };
+                let weights: Vec<String> = l
+                    .weights
+                    .iter()
+                    .map(|(n, m)| format!("{} = {}", n.name, matrix(m)))
+                    .collect();
+                let point: Vec<String> = l
+                    .point
+                    .iter()
+                    .map(|(n, e)| format!("{} = {}", n.name, print_expr(e)))
+                    .collect();
+                format!("lqr({}) at ({})", weights.join(", "), point.join(", "))
+            }
+        }
+    }
 }
 
 /// One line of a `solve` or `learn` block.
@@ -502,7 +566,7 @@ fn write_item(out: &mut String, item: &Item) {
                     format!("repeat {} until {}", action.name, print_expr(until))
                 }
                 BehaviorBody::Hold {
-                    control,
+                    controls,
                     law,
                     mode,
                     until,
@@ -511,10 +575,14 @@ fn write_item(out: &mut String, item: &Item) {
                         .as_ref()
                         .map(|m| format!(" in {}", m.name))
                         .unwrap_or_default();
+                    let names: Vec<&str> = controls.iter().map(|c| c.name.as_str()).collect();
+                    let held = match names.as_slice() {
+                        [one] => one.to_string(),
+                        _ => format!("({})", names.join(", ")),
+                    };
                     format!(
-                        "hold {} = {}{m} until {}",
-                        control.name,
-                        print_expr(law),
+                        "hold {held} = {}{m} until {}",
+                        law.show(),
                         print_expr(until)
                     )
                 }

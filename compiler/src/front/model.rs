@@ -259,17 +259,70 @@ pub enum BehaviorBody {
         /// Termination condition (may use condition terms).
         until: TExpr,
     },
-    /// Hold a control at a feedback law until the condition.
+    /// Hold controls at a feedback law until the condition.
     Hold {
-        /// The control index.
-        control: usize,
-        /// The law (real).
-        law: TExpr,
+        /// The held controls' indices, distinct, in the order written.
+        controls: Vec<usize>,
+        /// The law of each held control (real), in the same order; it may read `time` (the
+        /// time since the behavior started, at the step's start). Empty for an `lqr` law
+        /// until `analysis::lqr` derives it (the front end does before anything reads it).
+        laws: Vec<TExpr>,
+        /// The controller the laws are derived from, for `lqr(...)`.
+        lqr: Option<Box<Lqr>>,
         /// The mode it runs in.
         mode: Option<usize>,
         /// Termination condition.
         until: TExpr,
+        /// For laws that read `time`: the `T` of the `time >= T` (or `time > T`, `.1` true)
+        /// that the condition ends the behavior by, at its top level.
+        horizon: Option<(f64, bool)>,
     },
+}
+
+/// `lqr(Q = ..., R = ...) at (...)`: a linear-quadratic regulator about an operating point.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Lqr {
+    /// The state weight, square, over the variables the gains are derived for.
+    pub q: Vec<Vec<f64>>,
+    /// The control weight, square, over the held controls.
+    pub r: Vec<Vec<f64>>,
+    /// The operating point: `(state variable, value)` as written.
+    pub point: Vec<(usize, f64)>,
+    /// Trim values given in `at`: `(control, value)`.
+    pub trim: Vec<(usize, f64)>,
+    /// The `lqr(...) at (...)` text.
+    pub span: Span,
+    /// The text of `Q` and `R`.
+    pub weight_spans: [Span; 2],
+    /// What `analysis::lqr` computed (`None` before it runs).
+    pub gains: Option<Gains>,
+}
+
+/// An LQR law's computed gains.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gains {
+    /// The mode whose flow was linearized.
+    pub mode: usize,
+    /// The regulated state variables (the mode's flowing variables, in declaration order):
+    /// the rows and columns of `Q` and `P`, the columns of `K`.
+    pub vars: Vec<usize>,
+    /// The operating point of `vars`.
+    pub x0: Vec<f64>,
+    /// The trim of the held controls: `f(x0, u0) = 0` solved, or as given.
+    pub u0: Vec<f64>,
+    /// The linearization `A = df/dx` (rows: `vars`).
+    pub a: Vec<Vec<f64>>,
+    /// The linearization `B = df/du` (columns: the held controls).
+    pub b: Vec<Vec<f64>>,
+    /// The gain `K = R^-1 B^T P`, one row per held control.
+    pub k: Vec<Vec<f64>>,
+    /// The stabilizing solution of the Riccati equation.
+    pub p: Vec<Vec<f64>>,
+    /// The Riccati residual `|A^T P + P A - P B R^-1 B^T P + Q|` (Frobenius), relative to
+    /// `|Q| + |A^T P| + ...` (the largest term).
+    pub residual: f64,
+    /// The largest real part of the closed loop's eigenvalues (negative: stable).
+    pub decay: f64,
 }
 
 /// Integrators for one flow step.
@@ -676,20 +729,81 @@ fn print_behavior(o: &mut String, m: &Model, b: &Behavior) {
             format!("repeat {action} until {}", print_texpr(m, until))
         }
         BehaviorBody::Hold {
-            control,
-            law,
+            controls,
+            laws,
             mode,
             until,
-        } => format!(
-            "hold {} = {}{} until {}",
-            m.controls[*control].name,
-            typed(m, law),
-            mode.map(|i| format!(" in {}", m.modes[i].name))
-                .unwrap_or_default(),
-            print_texpr(m, until)
-        ),
+            ..
+        } => {
+            let held: Vec<&str> = controls.iter().map(|c| m.controls[*c].name.as_str()).collect();
+            let laws: Vec<String> = laws.iter().map(|l| typed(m, l)).collect();
+            let (held, laws) = match (held.as_slice(), laws.as_slice()) {
+                ([one], [law]) => (one.to_string(), law.clone()),
+                _ => (format!("({})", held.join(", ")), format!("({})", laws.join(", "))),
+            };
+            format!(
+                "hold {held} = {laws}{} until {}",
+                mode.map(|i| format!(" in {}", m.modes[i].name))
+                    .unwrap_or_default(),
+                print_texpr(m, until)
+            )
+        }
     };
     let _ = writeln!(o, "behavior {}{g} = {body}", b.name);
+    if let BehaviorBody::Hold {
+        lqr: Some(lqr),
+        controls,
+        ..
+    } = &b.body
+    {
+        print_lqr(o, m, lqr, controls);
+    }
+}
+
+/// An `lqr` law's weights and, once derived, its operating point, linearization, gains and
+/// the Riccati solution's residual.
+fn print_lqr(o: &mut String, m: &Model, lqr: &Lqr, controls: &[usize]) {
+    let _ = writeln!(o, "  lqr Q {} R {}", matrix(&lqr.q), matrix(&lqr.r));
+    let Some(g) = &lqr.gains else {
+        return;
+    };
+    let point = |names: Vec<&str>, vals: &[f64]| {
+        let parts: Vec<String> = names
+            .iter()
+            .zip(vals)
+            .map(|(n, v)| format!("{n} = {}", format_real(*v)))
+            .collect();
+        parts.join(", ")
+    };
+    let vars: Vec<&str> = g.vars.iter().map(|v| m.states[*v].name.as_str()).collect();
+    let ctls: Vec<&str> = controls.iter().map(|c| m.controls[*c].name.as_str()).collect();
+    let _ = writeln!(
+        o,
+        "  at ({}) trim ({}) in mode {}",
+        point(vars, &g.x0),
+        point(ctls, &g.u0),
+        m.modes[g.mode].name
+    );
+    let _ = writeln!(o, "  A {} B {}", matrix(&g.a), matrix(&g.b));
+    let _ = writeln!(o, "  K {} P {}", matrix(&g.k), matrix(&g.p));
+    let _ = writeln!(
+        o,
+        "  riccati residual {:.1e}, closed-loop decay rate {}",
+        g.residual,
+        format_real(-g.decay)
+    );
+}
+
+/// A matrix as `[[a, b], [c, d]]`.
+fn matrix(rows: &[Vec<f64>]) -> String {
+    let rows: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            let r: Vec<String> = r.iter().map(|v| format_real(*v)).collect();
+            format!("[{}]", r.join(", "))
+        })
+        .collect();
+    format!("[{}]", rows.join(", "))
 }
 
 /// The `solve` and `learn` settings lines.

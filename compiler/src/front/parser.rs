@@ -233,6 +233,12 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::behavior_decl | Rule::k_behavior => "`behavior`",
         Rule::repeat_body | Rule::k_repeat => "`repeat`",
         Rule::hold_body | Rule::k_hold => "`hold`",
+        Rule::held => "a control or `(u, w)`",
+        Rule::hold_law | Rule::law_tuple => "a law",
+        Rule::lqr_law | Rule::k_lqr => "`lqr`",
+        Rule::lqr_weight => "a weight `Q = [...]`",
+        Rule::matrix | Rule::matrix_row => "a matrix `[...]`",
+        Rule::point | Rule::k_at => "`at (x = X0, ...)`",
         Rule::k_until => "`until`",
         Rule::solve_block | Rule::k_solve => "`solve`",
         Rule::learn_block | Rule::k_learn => "`learn`",
@@ -680,27 +686,7 @@ impl Builder {
                     let until = self.expr(bi.next().expect("grammar: until"));
                     body = Some(BehaviorBody::Repeat { action, until });
                 }
-                Rule::hold_body => {
-                    let mut control = None;
-                    let mut law = None;
-                    let mut mode = None;
-                    let mut until = None;
-                    for r in q.into_inner().filter(|r| !is_keyword(r.as_rule())) {
-                        match r.as_rule() {
-                            Rule::ident if control.is_none() => control = Some(self.ident(r)),
-                            Rule::ident => mode = Some(self.ident(r)),
-                            Rule::expr if law.is_none() => law = Some(self.expr(r)),
-                            Rule::expr => until = Some(self.expr(r)),
-                            _ => {}
-                        }
-                    }
-                    body = Some(BehaviorBody::Hold {
-                        control: control.expect("grammar: held control"),
-                        law: law.expect("grammar: law"),
-                        mode,
-                        until: until.expect("grammar: until"),
-                    });
-                }
+                Rule::hold_body => body = Some(self.hold(q)),
                 _ => {}
             }
         }
@@ -708,6 +694,79 @@ impl Builder {
             name,
             guard,
             body: body.expect("grammar: behavior body"),
+        }
+    }
+
+    /// `hold CONTROLS = LAW [in MODE] until COND`.
+    fn hold(&self, p: Pair<Rule>) -> BehaviorBody {
+        let mut controls = Vec::new();
+        let mut law = None;
+        let mut mode = None;
+        let mut until = None;
+        for r in p.into_inner().filter(|r| !is_keyword(r.as_rule())) {
+            match r.as_rule() {
+                Rule::held => controls = r.into_inner().map(|c| self.ident(c)).collect(),
+                Rule::hold_law => law = Some(self.law(r)),
+                Rule::ident => mode = Some(self.ident(r)),
+                Rule::expr => until = Some(self.expr(r)),
+                _ => {}
+            }
+        }
+        BehaviorBody::Hold {
+            controls,
+            law: law.expect("grammar: law"),
+            mode,
+            until: until.expect("grammar: until"),
+        }
+    }
+
+    /// A `hold` law: expressions, or `lqr(...) at (...)`.
+    fn law(&self, p: Pair<Rule>) -> Law {
+        let inner = p.into_inner().next().expect("grammar: law kind");
+        match inner.as_rule() {
+            Rule::expr => Law::Exprs(vec![self.expr(inner)]),
+            Rule::law_tuple => Law::Exprs(inner.into_inner().map(|e| self.expr(e)).collect()),
+            _ => {
+                let span = span_of(&inner);
+                let mut weights = Vec::new();
+                let mut point = Vec::new();
+                for r in inner.into_inner().filter(|r| !is_keyword(r.as_rule())) {
+                    let rule = r.as_rule();
+                    let mut it = r.into_inner();
+                    let name = self.ident(it.next().expect("grammar: name"));
+                    let value = it.next().expect("grammar: value");
+                    if rule == Rule::lqr_weight {
+                        weights.push((name, self.matrix(value)));
+                    } else {
+                        point.push((name, self.expr(value)));
+                    }
+                }
+                Law::Lqr(LqrLaw {
+                    weights,
+                    point,
+                    span,
+                })
+            }
+        }
+    }
+
+    /// `[[a, b], [c, d]]` or `[a, b]`.
+    fn matrix(&self, p: Pair<Rule>) -> Matrix {
+        let span = span_of(&p);
+        let parts: Vec<Pair<Rule>> = p.into_inner().collect();
+        let diagonal = parts.first().is_some_and(|q| q.as_rule() == Rule::expr);
+        let rows = if diagonal {
+            vec![parts.into_iter().map(|e| self.expr(e)).collect()]
+        } else {
+            parts
+                .into_iter()
+                .map(|row| row.into_inner().map(|e| self.expr(e)).collect())
+                .collect()
+        };
+        Matrix {
+            rows,
+            diagonal,
+            span,
         }
     }
 
@@ -943,6 +1002,8 @@ fn is_keyword(rule: Rule) -> bool {
             | Rule::k_repeat
             | Rule::k_hold
             | Rule::k_until
+            | Rule::k_lqr
+            | Rule::k_at
             | Rule::k_solve
             | Rule::k_learn
             | Rule::k_in

@@ -1,8 +1,11 @@
-//! Behaviors: `repeat ACTION until COND` steps with the action's choice; `hold CONTROL = LAW
-//! until COND` gets flow steps of its own under the law (ids after the choices').
+//! Behaviors: `repeat ACTION until COND` steps with the action's choice; `hold CONTROLS = LAW
+//! until COND` gets flow steps of its own under the law (ids after the choices'), and a law
+//! over `time` one set of them per step of its run (the law at that step's start time).
 
 use super::flows::{ControlSetting, flow_step, mode_controls};
 use super::*;
+use crate::model::Behavior;
+use hybridc_ir::expr::ValueSpace;
 
 /// The behaviors, and the flow steps of the `hold` ones (ids after `choices`).
 pub(super) fn lower_behaviors(
@@ -33,72 +36,31 @@ pub(super) fn lower_behaviors(
                             .collect()
                     })
                     .collect(),
+                schedule: Vec::new(),
                 step_time: 1.0,
                 until: rw(until),
             }),
             BehaviorBody::Hold {
-                control,
-                law,
+                controls,
+                laws,
                 mode,
                 until,
+                horizon,
+                ..
             } => {
-                let dt = dt.ok_or_else(|| LowerError {
-                    message: format!(
-                        "behavior `{}` holds a control, but the model has no flow to run it under",
-                        b.name
-                    ),
-                    span: b.span,
-                })?;
-                if let Some(m) = mode.filter(|m| model.modes[*m].flow.is_empty()) {
-                    return Err(LowerError {
-                        message: format!(
-                            "behavior `{}` holds `{}` in mode `{}`, which has no flow",
-                            b.name, model.controls[*control].name, model.modes[m].name
-                        ),
-                        span: b.span,
-                    });
-                }
-                let law = rw(law);
-                let mut per_mode = Vec::new();
-                for mi in 0..model.modes.len() {
-                    let runs_here =
-                        mode.is_none_or(|m| m == mi) && !model.modes[mi].flow.is_empty();
-                    if !runs_here {
-                        per_mode.push(Vec::new());
-                        continue;
-                    }
-                    if let Some((other, _)) = mode_controls(model, mi)
-                        .into_iter()
-                        .find(|(j, _)| j != control)
-                    {
-                        return Err(LowerError {
-                            message: format!(
-                                "behavior `{}` holds `{}`, but the flow or running cost of mode `{}` also reads the control `{}`, which the behavior does not set: a `hold` behavior sets one control, so run it only in modes that read no other (`in MODE`)",
-                                b.name,
-                                model.controls[*control].name,
-                                model.modes[mi].name,
-                                model.controls[other].name
-                            ),
-                            span: b.span,
-                        });
-                    }
-                    let setting = ControlSetting {
-                        levels: vec![None; model.controls.len()],
-                        law: Some((*control, law.clone())),
-                        name: format!("{}:step", b.name),
-                        first_jump_only: true,
-                    };
-                    let mut ids = Vec::new();
-                    for c in flow_step(model, mi, reals, values, dt, &setting)? {
-                        ids.push(choices.len() + steps_out.len());
-                        steps_out.push(c);
-                    }
-                    per_mode.push(ids);
-                }
+                let hold = Hold {
+                    controls,
+                    laws,
+                    mode: *mode,
+                    horizon: *horizon,
+                };
+                let (steps, schedule, dt) =
+                    hold_steps(model, b, &hold, reals, values, dt, choices.len(), &mut steps_out)?;
                 behaviors.push(BehaviorIr {
                     name: b.name.clone(),
                     guard,
-                    steps: per_mode,
+                    steps,
+                    schedule,
                     step_time: dt,
                     until: rw(until),
                 });
@@ -107,3 +69,133 @@ pub(super) fn lower_behaviors(
     }
     Ok((behaviors, steps_out))
 }
+
+/// The parts of a `hold` behavior that lowering reads.
+struct Hold<'a> {
+    controls: &'a [usize],
+    laws: &'a [TExpr],
+    mode: Option<usize>,
+    horizon: Option<(f64, bool)>,
+}
+
+/// The flow steps of `hold` behavior `b` (appended to `steps_out`, ids from `first_id`): per
+/// mode its step choices, the schedule of a law over `time` (per step of the run, per mode)
+/// and the step's length.
+#[allow(clippy::too_many_arguments)]
+fn hold_steps(
+    model: &Model,
+    b: &Behavior,
+    hold: &Hold<'_>,
+    reals: &[Option<RealAxis>],
+    values: &[GExpr],
+    dt: Option<f64>,
+    first_id: usize,
+    steps_out: &mut Vec<ChoiceIr>,
+) -> Result<StepSets, LowerError> {
+    let fail = |message: String| LowerError {
+        message,
+        span: b.span,
+    };
+    let names = || {
+        let n: Vec<&str> = hold
+            .controls
+            .iter()
+            .map(|c| model.controls[*c].name.as_str())
+            .collect();
+        n.join("`, `")
+    };
+    let dt = dt.ok_or_else(|| {
+        fail(format!(
+            "behavior `{}` holds a control, but the model has no flow to run it under",
+            b.name
+        ))
+    })?;
+    if let Some(m) = hold.mode.filter(|m| model.modes[*m].flow.is_empty()) {
+        return Err(fail(format!(
+            "behavior `{}` holds `{}` in mode `{}`, which has no flow",
+            b.name,
+            names(),
+            model.modes[m].name
+        )));
+    }
+    if hold.laws.len() != hold.controls.len() {
+        return Err(fail(format!(
+            "the law of behavior `{}` was not derived (an `lqr` law is derived by the front end)",
+            b.name
+        )));
+    }
+    let phases = match hold.horizon {
+        None => 1,
+        Some(h) => crate::chains::schedule_len(h, dt).ok_or_else(|| {
+            fail(format!(
+                "the law of behavior `{}` reads `time`, and its run of {} time units takes more than {} steps of dt {}, one flow step each: shorten the run or raise `dt`",
+                b.name,
+                h.0,
+                crate::chains::MAX_SCHEDULE,
+                dt
+            ))
+        })?,
+    };
+    let mut schedule = Vec::new();
+    for k in 0..phases {
+        let t = k as f64 * dt;
+        let laws: Vec<(usize, GExpr)> = hold
+            .controls
+            .iter()
+            .zip(hold.laws)
+            .map(|(c, law)| {
+                let at_t = law.rewrite(&mut |x| {
+                    matches!(x.kind, TExprKind::Time).then(|| real::<ValueSpace>(t))
+                });
+                (*c, grid::at_point(&at_t, values, &[]))
+            })
+            .collect();
+        let mut per_mode = Vec::new();
+        for mi in 0..model.modes.len() {
+            let runs_here = hold.mode.is_none_or(|m| m == mi) && !model.modes[mi].flow.is_empty();
+            if !runs_here {
+                per_mode.push(Vec::new());
+                continue;
+            }
+            if let Some((other, _)) = mode_controls(model, mi)
+                .into_iter()
+                .find(|(j, _)| !hold.controls.contains(j))
+            {
+                return Err(fail(format!(
+                    "behavior `{}` holds `{}`, but the flow or running cost of mode `{}` also reads the control `{}`, which the behavior does not set: hold it too (`hold ({}, {}) = (..., ...)`), or run the behavior only in modes that read no other (`in MODE`)",
+                    b.name,
+                    names(),
+                    model.modes[mi].name,
+                    model.controls[other].name,
+                    names().replace('`', ""),
+                    model.controls[other].name
+                )));
+            }
+            let step_name = match phases {
+                1 => format!("{}:step", b.name),
+                _ => format!("{}:step{k}", b.name),
+            };
+            let setting = ControlSetting {
+                levels: vec![None; model.controls.len()],
+                laws: laws.clone(),
+                name: step_name,
+                first_jump_only: true,
+            };
+            let mut ids = Vec::new();
+            for c in flow_step(model, mi, reals, values, dt, &setting)? {
+                ids.push(first_id + steps_out.len());
+                steps_out.push(c);
+            }
+            per_mode.push(ids);
+        }
+        schedule.push(per_mode);
+    }
+    let steps = schedule[0].clone();
+    if hold.horizon.is_none() {
+        schedule.clear();
+    }
+    Ok((steps, schedule, dt))
+}
+
+/// A `hold` behavior's step choices per mode, its schedule and the step's length.
+type StepSets = (Vec<Vec<usize>>, Vec<Vec<Vec<usize>>>, f64);

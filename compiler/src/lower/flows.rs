@@ -32,7 +32,7 @@ pub(super) fn flow_choices(
         };
         let setting = ControlSetting {
             levels,
-            law: None,
+            laws: Vec::new(),
             name,
             first_jump_only: false,
         };
@@ -41,13 +41,13 @@ pub(super) fn flow_choices(
     Ok(())
 }
 
-/// The controls of one flow step: fixed levels, and at most one control set by a feedback law
-/// (an expression over the grid indices of the step's start, held over the step).
+/// The controls of one flow step: fixed levels, and the controls set by a feedback law (each an
+/// expression over the grid indices of the step's start, held over the step).
 pub(super) struct ControlSetting {
     /// The level of each control (`None`: not read, or set by the law).
     pub(super) levels: Vec<Option<f64>>,
-    /// `(control, law)`.
-    pub(super) law: Option<(usize, GExpr)>,
+    /// `(control, law)` of each held control (none for the planner's own flow steps).
+    pub(super) laws: Vec<(usize, GExpr)>,
     /// The choices' name (before any `:jump:` suffix).
     pub(super) name: String,
     /// Where several jumps hold at once, take the first declared (a behavior's fixed law)
@@ -67,9 +67,11 @@ pub(super) fn flow_step(
 ) -> Result<Vec<ChoiceIr>, LowerError> {
     let mode = &model.modes[mi];
     let ctl = &setting.levels;
-    let held = |e: GExpr| match &setting.law {
-        Some((j, law)) => grid::replace_control(&e, *j, law),
-        None => e,
+    let held = |e: GExpr| {
+        setting
+            .laws
+            .iter()
+            .fold(e, |e, (j, law)| grid::replace_control(&e, *j, law))
     };
     let coords = |e: &TExpr| held(grid::at_point(e, values, ctl));
     let discount = match model.discount {
@@ -100,10 +102,9 @@ pub(super) fn flow_step(
         .map(|i| flowing.iter().any(|(v, _)| *v == i))
         .collect();
     // A law outside its control's values does not give a step.
-    let law_ok = match &setting.law {
-        Some((j, law)) => law_allowed(&model.controls[*j].domain, law),
-        None => boolean(true),
-    };
+    let law_ok = setting.laws.iter().fold(boolean(true), |acc, (j, law)| {
+        and(acc, law_allowed(&model.controls[*j].domain, law))
+    });
     // Where the step ends, the jumps whose guards hold there happen (each sequence of
     // them is a choice of its own); without one, the end must stay in the mode's domain.
     // A step whose end is not a finite number stays allowed, so that the kernels evaluate

@@ -36,13 +36,12 @@ fn law_warnings(model: &Model, ir: &KernelIr) -> Vec<(String, Span)> {
         return Vec::new();
     }
     let domain = crate::interval::domain_box(model);
-    model
-        .behaviors
-        .iter()
-        .filter_map(|b| {
-            let BehaviorBody::Hold { control, law, .. } = &b.body else {
-                return None;
-            };
+    let mut out = Vec::new();
+    for b in &model.behaviors {
+        let BehaviorBody::Hold { controls, laws, .. } = &b.body else {
+            continue;
+        };
+        for (control, law) in controls.iter().zip(laws) {
             let c = &model.controls[*control];
             let range = crate::interval::eval(law, &domain);
             let (lo, hi) = match &c.domain {
@@ -52,15 +51,16 @@ fn law_warnings(model: &Model, ir: &KernelIr) -> Vec<(String, Span)> {
                     vs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
                 ),
             };
-            (range.lo < lo || range.hi > hi).then(|| {
+            if range.lo < lo || range.hi > hi {
                 let m = format!(
                     "the law of behavior `{}` may set `{}` outside [{lo}, {hi}] (it ranges over [{}, {}] on the state box); where it does, the behavior takes no step: clamp the law, as in `clamp(..., {lo}, {hi})`",
                     b.name, c.name, range.lo, range.hi
                 );
-                (m, law.span)
-            })
-        })
-        .collect()
+                out.push((m, law.span));
+            }
+        }
+    }
+    out
 }
 
 /// Warnings about a `dt` setting whose fastest step moves less than one cell along an axis

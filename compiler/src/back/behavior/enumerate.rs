@@ -7,7 +7,8 @@
 //!
 //! It is the definition the dynamic programme of [`super::runs`] is tested against (the
 //! oracle), and the path taken for behaviors whose condition reads `steps` or `time` (their
-//! ending depends on the step count, so runs from different starts share no suffix). Its cost
+//! ending depends on the step count, so runs from different starts share no suffix), laws over
+//! `time` among them (the `k`-th step is the schedule's, `BehaviorIr::steps_at`). Its cost
 //! is the whole run from every start: the states a run touches, times its length.
 //! Invariants: every step at depth `k` is discounted by the discount of the last running
 //! state stepped at depth `k - 1` (all the models this version builds give every step of a
@@ -15,7 +16,7 @@
 
 use super::{MacroStep, NEGLIGIBLE_MASS, can_start, never_ends};
 use hybridc_ir::kernel::KernelIr;
-use hybridc_ir::stepper::{LastStep, Stepper, behavior_step};
+use hybridc_ir::stepper::{LastStep, Stepper, behavior_step_at};
 use hybridc_runtime::ModelError;
 use std::collections::BTreeMap;
 
@@ -44,7 +45,7 @@ pub fn enumerated_macro_step(
         let mut next: BTreeMap<usize, f64> = BTreeMap::new();
         let mut step_discount = 1.0;
         for (&t, &mass) in &running {
-            let Some((c, step)) = behavior_step(sim, ir, which, t, &mut buf)? else {
+            let Some((c, step)) = behavior_step_at(sim, ir, which, t, k - 1, &mut buf)? else {
                 // No step is allowed here any more: the behavior ends before stepping.
                 *ends.entry(t).or_insert(0.0) += weight * mass;
                 continue;

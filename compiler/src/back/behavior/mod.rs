@@ -53,7 +53,9 @@ pub use enumerate::enumerated_macro_step;
 use hybridc_ir::expr::{ExprKind, Value};
 use hybridc_ir::interp::eval_expr;
 use hybridc_ir::kernel::KernelIr;
-pub use hybridc_ir::stepper::{LastStep, Sample, Stepper, behavior_step, holds, pick};
+pub use hybridc_ir::stepper::{
+    LastStep, Sample, Stepper, behavior_step, behavior_step_at, holds, pick,
+};
 use hybridc_runtime::{ModelError, Step};
 pub use runs::Runs;
 pub use stepwise::Running;
@@ -108,7 +110,8 @@ impl MacroStep {
 /// Whether behavior `which`'s condition reads the counters `steps` or `time`, so that whether
 /// a run ends depends on how long it has run (and runs from different starts share nothing).
 pub fn reads_counters(ir: &KernelIr, which: usize) -> bool {
-    let mut found = false;
+    // A law over `time` steps differently at each step (its condition ends it by a time bound).
+    let mut found = !ir.behaviors[which].schedule.is_empty();
     ir.behaviors[which]
         .until
         .visit(&mut |e| found |= matches!(e.kind, ExprKind::Steps | ExprKind::Time));

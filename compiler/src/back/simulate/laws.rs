@@ -1,16 +1,16 @@
-//! `hold CONTROL = LAW until COND` behaviors as laws in the simulation.
+//! `hold CONTROLS = LAW until COND` behaviors as laws in the simulation.
 //!
 //! Input: the checked model's behaviors (those the planner was given: the kernel IR has
 //! them), a point of the continuous state and the solved values of the planning model.
-//! Output: whether a behavior can step at a point and the controls its law sets there
-//! ([`Law::controls`]), its termination condition evaluated with the condition terms
+//! Output: whether a behavior can step at a point and the controls its law sets there, at the
+//! time since it started ([`Law::controls`]), its termination condition evaluated with the condition terms
 //! ([`Law::ends`]), and its value from an off-grid point ([`Law::q`]): the behavior rolled out
 //! by the planning's own steps (the model's scheme and `dt`, the law held over each step, the
 //! first declared jump at a step's end) to where it ends, its discounted running and jump
 //! costs plus the discounted interpolated value there.
 //! Invariants: the semantics are the planning's (`docs/language.md`, Behaviors): a behavior
-//! steps only in a mode with a flow (in `MODE` only, with `in MODE`), where the law's value
-//! is one of the control's values and the step stays in the state box and the invariant after
+//! steps only in a mode with a flow (in `MODE` only, with `in MODE`), where each law's value
+//! is one of its control's values (a law over `time` read at the step's start, `k * dt`) and the step stays in the state box and the invariant after
 //! its jumps; it ends after the first step after which `COND` holds (`jumped`: the step made a
 //! jump; `steps`; `time` = steps times the step; `in MODE` of the mode reached; `blocked` is
 //! false, a step that would leave the domain ending the behavior before it is taken), at a
@@ -28,8 +28,8 @@ pub(super) struct Law<'a> {
     /// Its name.
     pub name: &'a str,
     guard: Option<&'a TExpr>,
-    control: usize,
-    law: &'a TExpr,
+    controls: &'a [usize],
+    laws: &'a [TExpr],
     mode: Option<usize>,
     until: &'a TExpr,
 }
@@ -57,15 +57,16 @@ pub(super) fn hold_laws<'a>(model: &'a Model, ir: &KernelIr) -> Vec<Law<'a>> {
         .iter()
         .filter_map(|b| match &b.body {
             BehaviorBody::Hold {
-                control,
-                law,
+                controls,
+                laws,
                 mode,
                 until,
+                ..
             } => Some(Law {
                 name: &b.name,
                 guard: b.guard.as_ref(),
-                control: *control,
-                law,
+                controls,
+                laws,
                 mode: *mode,
                 until,
             }),
@@ -80,29 +81,39 @@ impl Law<'_> {
         self.guard.map_or(Ok(true), |g| truth(model, g, x, &[]))
     }
 
-    /// The controls in force during a step from `(m, x)`: `u` with the held control at the
-    /// law's value; `None` where the behavior has no step (a mode without a flow or other
-    /// than its `in MODE`, a law value that is not one of the control's values).
+    /// The controls in force during a step from `(m, x)` at `time` since the behavior
+    /// started: `u` with the held controls at their laws' values; `None` where the behavior
+    /// has no step (a mode without a flow or other than its `in MODE`, a law value that is
+    /// not one of its control's values).
     pub fn controls(
         &self,
         model: &Model,
         m: usize,
         x: &[f64],
         u: &[f64],
+        time: f64,
     ) -> Result<Option<Vec<f64>>, String> {
         if model.modes[m].flow.is_empty() || self.mode.is_some_and(|k| k != m) {
             return Ok(None);
         }
-        let v = num(model, self.law, x, u)?;
-        let allowed = match &model.controls[self.control].domain {
-            ControlDomain::Real { lo, hi, .. } => *lo <= v && v <= *hi,
-            ControlDomain::Set(vals) => vals.contains(&v),
-        };
-        if !allowed {
-            return Ok(None);
-        }
         let mut out = u.to_vec();
-        out[self.control] = v;
+        let terms = Terms {
+            jumped: false,
+            steps: 0,
+            time,
+            mode: m,
+        };
+        for (&c, law) in self.controls.iter().zip(self.laws) {
+            let v = num(model, &with_terms(law, &terms), x, u)?;
+            let allowed = match &model.controls[c].domain {
+                ControlDomain::Real { lo, hi, .. } => *lo <= v && v <= *hi,
+                ControlDomain::Set(vals) => vals.contains(&v),
+            };
+            if !allowed {
+                return Ok(None);
+            }
+            out[c] = v;
+        }
         Ok(Some(out))
     }
 
@@ -132,7 +143,7 @@ impl Law<'_> {
         let (mut m, mut x) = (m, x.to_vec());
         let (mut q, mut disc) = (0.0, 1.0);
         for k in 1..=max_steps {
-            let step = match self.controls(model, m, &x, u)? {
+            let step = match self.controls(model, m, &x, u, (k - 1) as f64 * dt)? {
                 Some(uk) => plan_step(sim, m, &x, &uk, dt)?,
                 None => None,
             };

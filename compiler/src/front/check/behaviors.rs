@@ -4,12 +4,12 @@
 //! Input: the `behavior` items and the checked modes (for the actions a behavior may repeat).
 //! Output: the model's [`Behavior`]s, in declaration order. Invariants: behavior names are
 //! unique (a second one is reported and skipped); a repeated action exists in some mode; a
-//! held control is a control; only an `until` condition may use `blocked`, `jumped`, `steps`,
-//! `time` and `in MODE`.
+//! `hold`'s controls and laws are `laws`'s; only an `until` condition may use `blocked`,
+//! `jumped`, `steps`, `time` and `in MODE` (a law may read `time`).
 
 use super::Checker;
 use super::expr::lift;
-use super::names::{CONDITION, GUARD, Name, closest};
+use super::names::{CONDITION, GUARD, closest};
 use crate::ast::{self, Ident, ItemKind};
 use crate::diagnostic::{Diagnostic, codes};
 use crate::model::*;
@@ -52,11 +52,11 @@ impl Checker<'_> {
         let body = match &b.body {
             ast::BehaviorBody::Repeat { action, until } => self.repeat(b, action, until, modes)?,
             ast::BehaviorBody::Hold {
-                control,
+                controls,
                 law,
                 mode,
                 until,
-            } => self.hold(b, control, law, mode.as_ref(), until)?,
+            } => self.hold(b, controls, law, mode.as_ref(), until)?,
         };
         Some(Behavior {
             name: b.name.name.clone(),
@@ -106,44 +106,21 @@ impl Checker<'_> {
         })
     }
 
-    /// `hold CONTROL = LAW [in MODE] until COND`: a control, a law over the state, a mode.
+    /// `hold CONTROLS = LAW [in MODE] until COND`: controls, a law (`laws`), a mode.
     fn hold(
         &mut self,
         b: &ast::Behavior,
-        control: &Ident,
-        law: &ast::Expr,
+        controls: &[Ident],
+        law: &ast::Law,
         mode: Option<&Ident>,
         until: &ast::Expr,
     ) -> Option<BehaviorBody> {
-        let c = match self.names.get(&control.name) {
-            Some((Name::Control(i), _)) => Some(*i),
-            _ => {
-                self.err(
-                    Diagnostic::error(
-                        codes::BAD_BEHAVIOR,
-                        format!(
-                            "behavior `{}` holds `{}`, which is not a control",
-                            b.name.name, control.name
-                        ),
-                        control.span,
-                    )
-                    .with_label("not a control")
-                    .with_help("declare it with `control NAME: real in [LO, HI]`"),
-                );
-                None
-            }
-        };
-        let law = self.typed(law, GUARD, Type::Real, "a feedback law");
         let m = match mode {
             Some(m) => self.mode_ref(m).map(Some),
             None => Some(None),
         };
         let until = self.typed(until, CONDITION, Type::Bool, "a termination condition");
-        Some(BehaviorBody::Hold {
-            control: c?,
-            law: law?,
-            mode: m?,
-            until: until?,
-        })
+        let body = self.hold_body(&b.name.name, controls, law, m.flatten(), until);
+        body.filter(|_| m.is_some())
     }
 }

@@ -18,7 +18,8 @@
 //!    `overrides`: the `--set`s that named no constant; then `decl`: the discount, targets,
 //!    starts and forbids;
 //! 6. `modes`: each mode's invariant, flow, running cost, actions, jumps and switches;
-//! 7. `behaviors`: `repeat` and `hold` behaviors over the checked modes;
+//! 7. `behaviors`: `repeat` and `hold` behaviors over the checked modes (`laws`: the laws
+//!    of `hold`, `lqr` controllers' weights and operating points);
 //! 8. `decl`: the warning for a model with neither discount nor target; then, only when
 //!    there is no error, the mode graph's diagnostics (reachability, Zeno cycles).
 //!
@@ -29,6 +30,7 @@
 mod behaviors;
 mod decl;
 mod expr;
+mod laws;
 mod modes;
 mod names;
 mod overrides;
