@@ -286,7 +286,11 @@ fn trim(
         if !(r.amax() <= 1e-10 * scale) {
             let given: Vec<String> = free
                 .iter()
-                .map(|c| format!("{} = {}", model.controls[*c].name, crate::ast::format_real(u[*c])))
+                .map(|c| {
+                    // Rounding leaves the least-squares trim a few ulps off zero.
+                    let v = if u[*c].abs() < 1e-12 { 0.0 } else { u[*c] };
+                    format!("{} = {}", model.controls[*c].name, crate::ast::format_real(v))
+                })
                 .collect();
             return Err(fail(format!(
                 "the operating point of behavior `{name}` is not an equilibrium: no value of the held controls makes the flow zero there (the closest, {}, leaves a derivative of {})",
