@@ -5,14 +5,20 @@
 mod common;
 
 use common::{assert_success, compiled, front, hybridc, lowered, solved};
-use hybridc_compiler::model::{BehaviorBody, Gains, Use};
 use hybridc_compiler::behavior;
+use hybridc_compiler::model::{BehaviorBody, Gains, Use};
 
 /// The gains of the `lqr` behavior `name` of `source`.
 fn gains(source: &str, name: &str) -> Gains {
     let f = front(source);
-    let model = f.model.unwrap_or_else(|| panic!("checks: {:?}", f.diagnostics));
-    let b = model.behaviors.iter().find(|b| b.name == name).expect("behavior");
+    let model = f
+        .model
+        .unwrap_or_else(|| panic!("checks: {:?}", f.diagnostics));
+    let b = model
+        .behaviors
+        .iter()
+        .find(|b| b.name == name)
+        .expect("behavior");
     match &b.body {
         BehaviorBody::Hold { lqr: Some(l), .. } => l.gains.clone().expect("derived"),
         other => panic!("not an lqr law: {other:?}"),
@@ -90,7 +96,11 @@ fn a_coupled_nonlinear_gain_matches_scipy() {
     ];
     let g = gains(COUPLED, "hold_point");
     assert_eq!(g.vars, vec![0, 1, 2]);
-    assert!((g.u0[0] - u0).abs() < 1e-10 && (g.u0[1] - s0).abs() < 1e-10, "{:?}", g.u0);
+    assert!(
+        (g.u0[0] - u0).abs() < 1e-10 && (g.u0[1] - s0).abs() < 1e-10,
+        "{:?}",
+        g.u0
+    );
     let (th0, z0) = (0.2f64, 0.4);
     let a10 = 9.81 * th0.cos() - 2.0 * th0.sin() * g.u0[0];
     assert!((g.a[1][0] - a10).abs() < 1e-12 && (g.a[1][2] - 0.5 * g.u0[1]).abs() < 1e-12);
@@ -136,14 +146,21 @@ fn a_plan_over_an_lqr_behavior_beats_doing_nothing() {
         let jit = compiled(&ir);
         let planning = behavior::planning_model(&jit, &ir, 10_000).expect("macro models");
         let sol = solved(&planning);
-        let at = |x: i64, v: i64| sol.values[ir.layout.encode(0, &[x, v]).expect("in range") as usize];
-        (sol.values[..ir.layout.num_states as usize].to_vec(), at(25, 15))
+        let at =
+            |x: i64, v: i64| sol.values[ir.layout.encode(0, &[x, v]).expect("in range") as usize];
+        (
+            sol.values[..ir.layout.num_states as usize].to_vec(),
+            at(25, 15),
+        )
     };
     let (coast, coast_at) = values(false);
     let (with, with_at) = values(true);
     // Adding a choice never raises the optimal value of a minimization.
     for (s, (w, c)) in with.iter().zip(&coast).enumerate() {
-        assert!(w <= &(c + 1e-9), "state {s}: {w} with the LQR behavior, {c} without");
+        assert!(
+            w <= &(c + 1e-9),
+            "state {s}: {w} with the LQR behavior, {c} without"
+        );
     }
     // From (x, v) = (1, 0), coasting stays at x = 1 forever: the integral of e^(-0.1 t) is
     // 10. The LQR law u = -K x (unclamped, in continuous time) costs x0^T X x0 with X the
@@ -153,9 +170,15 @@ fn a_plan_over_an_lqr_behavior_beats_doing_nothing() {
     // interpolated between grid points), so its value carries the discretization's first-order
     // error: measured 1.3520 here (12.6% above X11) and 1.2725 on 61 x 61 (6.0%, dt 0.025),
     // halving with the cell towards X11. Asserted: within 15% of X11, far below 10.
-    assert!((coast_at - 10.0).abs() < 0.05, "coasting from (1, 0): {coast_at}");
+    assert!(
+        (coast_at - 10.0).abs() < 0.05,
+        "coasting from (1, 0): {coast_at}"
+    );
     let x11 = 1.2004212393803901;
-    assert!((with_at - x11).abs() < 0.15 * x11, "regulated from (1, 0): {with_at} vs {x11}");
+    assert!(
+        (with_at - x11).abs() < 0.15 * x11,
+        "regulated from (1, 0): {with_at} vs {x11}"
+    );
 }
 
 /// Runs `simulate FILE --from FROM ARGS` and returns the events of `trajectory.csv`, the
@@ -250,7 +273,10 @@ fn a_law_setting_two_controls_runs_and_simulates_to_the_hand_computed_values() {
     // From (0, 1.5): five `go` steps to y = 2 (0.5), then five `slow` ones (1.0): 1.5, and
     // the true dynamics under these constant laws are the grid's exactly.
     let (ev, total, value) = simulated(file, "x=0,y=1.5", &[]);
-    assert!((total - 1.5).abs() < 1e-9 && (value - 1.5).abs() < 1e-9, "{total} {value}");
+    assert!(
+        (total - 1.5).abs() < 1e-9 && (value - 1.5).abs() < 1e-9,
+        "{total} {value}"
+    );
     let gos = ev.iter().filter(|e| *e == "behavior:go").count();
     let slows = ev.iter().filter(|e| *e == "behavior:slow").count();
     assert_eq!((gos, slows), (5, 5), "{ev:?}");
@@ -282,7 +308,11 @@ fn a_law_over_time_runs_and_simulates_to_the_hand_computed_values() {
     };
     // The planning model over the compiled kernel and over the interpreter.
     let ir = lowered(PULSE, Use::Behaviors);
-    assert_eq!(ir.behaviors[0].schedule.len(), 5, "one set of steps per step of the run");
+    assert_eq!(
+        ir.behaviors[0].schedule.len(),
+        5,
+        "one set of steps per step of the run"
+    );
     let jit = compiled(&ir);
     let interp = hybridc_ir::interp::Interpreter::new(ir.clone());
     for sim in [&jit as &dyn behavior::Stepper, &interp] {
@@ -290,7 +320,11 @@ fn a_law_over_time_runs_and_simulates_to_the_hand_computed_values() {
         let sol = solved(&planning);
         for i in 0..15 {
             let s = ir.layout.encode(0, &[i]).expect("in range") as usize;
-            assert!((sol.values[s] - expected(i)).abs() < 1e-9, "V({i}) = {}", sol.values[s]);
+            assert!(
+                (sol.values[s] - expected(i)).abs() < 1e-9,
+                "V({i}) = {}",
+                sol.values[s]
+            );
         }
     }
     let dir = tempfile::tempdir().unwrap();
@@ -306,8 +340,15 @@ fn a_law_over_time_runs_and_simulates_to_the_hand_computed_values() {
     // From x = 0: four full pulses (12 cells, 3.2) and three steps of the fifth (0.6): 3.8,
     // 4 x 5 + 3 = 23 behavior rows.
     let (ev, total, value) = simulated(file, "x=0", &[]);
-    assert!((total - 3.8).abs() < 1e-9 && (value - 3.8).abs() < 1e-9, "{total} {value}");
-    assert_eq!(ev.iter().filter(|e| *e == "behavior:pulse").count(), 23, "{ev:?}");
+    assert!(
+        (total - 3.8).abs() < 1e-9 && (value - 3.8).abs() < 1e-9,
+        "{total} {value}"
+    );
+    assert_eq!(
+        ev.iter().filter(|e| *e == "behavior:pulse").count(),
+        23,
+        "{ev:?}"
+    );
 }
 
 #[test]
@@ -322,7 +363,10 @@ fn emit_model_shows_the_gains() {
     let k2 = (2.0f64 + 2.0 * 20f64.sqrt()).sqrt();
     assert!(text.contains("K [[4.472135955, "), "{text}");
     assert!(text.contains(&format!("{:.6}", k2)[..7]), "{text}");
-    assert!(text.contains("at (x = 0.0, v = 0.0) trim (u = 0.0) in mode main"), "{text}");
+    assert!(
+        text.contains("at (x = 0.0, v = 0.0) trim (u = 0.0) in mode main"),
+        "{text}"
+    );
     assert!(text.contains("riccati residual"), "{text}");
 }
 
@@ -361,8 +405,17 @@ fn abs_holds_the_slip_at_the_friction_peak() {
     // d lam'/d p = BT / V = 90 / 20, p' = 5 u.
     let g = gains(&common::example("abs"), "regulate");
     assert!((g.x0[0] - lam_star).abs() < 1e-12, "{:?}", g.x0);
-    assert!((g.a[0][0] - 9.81 * mu_star / 20.0).abs() < 1e-9, "{:?}", g.a);
-    assert!((g.a[0][1] - 4.5).abs() < 1e-12 && g.b[1][0] == 5.0, "{:?} {:?}", g.a, g.b);
+    assert!(
+        (g.a[0][0] - 9.81 * mu_star / 20.0).abs() < 1e-9,
+        "{:?}",
+        g.a
+    );
+    assert!(
+        (g.a[0][1] - 4.5).abs() < 1e-12 && g.b[1][0] == 5.0,
+        "{:?} {:?}",
+        g.a,
+        g.b
+    );
     assert!(g.decay < 0.0 && g.residual < 1e-12, "{g:?}");
     // From a free-rolling wheel (no slip, no pressure), the plan brakes up to the peak and
     // holds it: no cost-free state other than the peak exists (MU_STAR - mu > 0 elsewhere),
@@ -377,7 +430,11 @@ fn abs_holds_the_slip_at_the_friction_peak() {
     let t_of = |r: &Vec<String>| r[0].parse::<f64>().unwrap();
     for r in rows.iter().filter(|r| t_of(r) >= 0.6) {
         let lam: f64 = r[2].parse().unwrap();
-        assert!((lam - lam_star).abs() < 0.03, "t {}: slip {lam} vs {lam_star}", r[0]);
+        assert!(
+            (lam - lam_star).abs() < 0.03,
+            "t {}: slip {lam} vs {lam_star}",
+            r[0]
+        );
     }
     // It brakes first (`apply`), and the LQR law corrects the slow drift off the unstable
     // peak (the linearization's open-loop growth rate is G MU_STAR / V = 0.57 /s).
@@ -400,12 +457,22 @@ fn flight_reaches_the_waypoint_in_the_time_of_the_best_primitive_schedule() {
     assert!(f.model.is_some(), "{:?}", f.diagnostics);
     let file = example_path("flight");
     let (ev, total, value) = simulated(&file, "x=0,h=0,g=0", &[]);
-    assert!((value - t_ref).abs() < 0.1 * t_ref, "value {value} vs {t_ref}");
-    assert!((total - t_ref).abs() < 0.1 * t_ref, "simulated {total} vs {t_ref}");
+    assert!(
+        (value - t_ref).abs() < 0.1 * t_ref,
+        "value {value} vs {t_ref}"
+    );
+    assert!(
+        (total - t_ref).abs() < 0.1 * t_ref,
+        "simulated {total} vs {t_ref}"
+    );
     assert_eq!(ev.last().map(String::as_str), Some("target"), "{ev:?}");
     // Hovering never helps a minimum-time plan; climbing (or turning) is needed for the 2 m,
     // cruising is the fastest way across.
     assert!(!ev.iter().any(|e| e == "behavior:hover"), "{ev:?}");
     assert!(ev.iter().any(|e| e == "behavior:cruise"), "{ev:?}");
-    assert!(ev.iter().any(|e| e == "behavior:climb" || e == "behavior:turn"), "{ev:?}");
+    assert!(
+        ev.iter()
+            .any(|e| e == "behavior:climb" || e == "behavior:turn"),
+        "{ev:?}"
+    );
 }

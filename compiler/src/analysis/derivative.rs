@@ -12,9 +12,7 @@
 //! derivative 0.
 
 use crate::model::{Func, TExpr, TExprKind, Type};
-use hybridc_ir::build::{
-    add, binary, call, compare, div, if_then_else, mul, neg, real, sub,
-};
+use hybridc_ir::build::{add, binary, call, compare, div, if_then_else, mul, neg, real, sub};
 use hybridc_ir::ops::{BinOp, UnOp};
 
 /// What to differentiate by.
@@ -84,7 +82,10 @@ fn binary_derivative(op: BinOp, a: &TExpr, b: &TExpr, wrt: Wrt) -> TExpr {
         BinOp::Pow => {
             let power = binary(BinOp::Pow, a.clone(), b.clone(), Type::Real);
             let ln = call(Func::Ln, vec![a.clone()], Type::Real);
-            let inner = plus(times(db, ln), times(b, if is_zero(&da) { zero() } else { div(da, a) }));
+            let inner = plus(
+                times(db, ln),
+                times(b, if is_zero(&da) { zero() } else { div(da, a) }),
+            );
             times(power, inner)
         }
         // Comparisons and logic are bool: not reached (their type is not real).
@@ -217,12 +218,22 @@ mod tests {
             f1(Func::Abs, sub(x(), real(0.2))),
             f2(Func::Min, x(), y()),
             f2(Func::Max, mul(x(), u()), y()),
-            call(Func::Clamp, vec![mul(real(2.0), x()), real(-1.0), y()], Type::Real),
+            call(
+                Func::Clamp,
+                vec![mul(real(2.0), x()), real(-1.0), y()],
+                Type::Real,
+            ),
             if_then_else(compare(BinOp::Gt, x(), real(0.0)), mul(x(), x()), u()),
         ];
-        let eval = |e: &TExpr, p: &[f64], c: &[f64]| crate::dynamics::num(&model, e, p, c).expect("evaluates");
+        let eval = |e: &TExpr, p: &[f64], c: &[f64]| {
+            crate::dynamics::num(&model, e, p, c).expect("evaluates")
+        };
         for e in &cases {
-            for (p, c) in [([0.7, 1.3], [0.4]), ([-1.1, 2.2], [-0.6]), ([2.0, 0.9], [0.9])] {
+            for (p, c) in [
+                ([0.7, 1.3], [0.4]),
+                ([-1.1, 2.2], [-0.6]),
+                ([2.0, 0.9], [0.9]),
+            ] {
                 for wrt in [Wrt::State(0), Wrt::State(1), Wrt::Control(0)] {
                     let got = eval(&derivative(e, wrt), &p, &c);
                     let h = 1e-6;

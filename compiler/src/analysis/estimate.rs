@@ -292,7 +292,8 @@ fn mode_size(model: &Model, mi: usize, use_: Use) -> (u128, u128) {
                 {
                     // A law over `time`: one flow step per step of its run.
                     let phases = horizon.map_or(Some(1), |h| crate::chains::schedule_len(h, dt));
-                    kinds = kinds.saturating_add(u128::from(phases.unwrap_or(crate::chains::MAX_SCHEDULE)));
+                    kinds = kinds
+                        .saturating_add(u128::from(phases.unwrap_or(crate::chains::MAX_SCHEDULE)));
                 }
             }
         }

@@ -89,17 +89,30 @@ fn derive(
     vars.sort_unstable();
     let x = operating_point(model, name, lqr, mi, &vars)?;
     let (nv, nc) = (vars.len(), controls.len());
-    for (w, (mat, want, what)) in [(&lqr.q, nv, "Q"), (&lqr.r, nc, "R")].into_iter().enumerate() {
+    for (w, (mat, want, what)) in [(&lqr.q, nv, "Q"), (&lqr.r, nc, "R")]
+        .into_iter()
+        .enumerate()
+    {
         if mat.len() != want {
             let of = if w == 0 {
-                let names: Vec<&str> = vars.iter().map(|v| model.states[*v].name.as_str()).collect();
-                format!("the {want} flowing variables of mode `{}` ({})", m.name, names.join(", "))
+                let names: Vec<&str> = vars
+                    .iter()
+                    .map(|v| model.states[*v].name.as_str())
+                    .collect();
+                format!(
+                    "the {want} flowing variables of mode `{}` ({})",
+                    m.name,
+                    names.join(", ")
+                )
             } else {
                 format!("the {want} held control(s)")
             };
             return Err(Diagnostic::error(
                 codes::NO_CONTROLLER,
-                format!("`{what}` of behavior `{name}` is {n} x {n}, but it weighs {of}", n = mat.len()),
+                format!(
+                    "`{what}` of behavior `{name}` is {n} x {n}, but it weighs {of}",
+                    n = mat.len()
+                ),
                 lqr.weight_spans[w],
             )
             .with_label(format!("expected {want} x {want}")));
@@ -107,10 +120,22 @@ fn derive(
     }
     let flow: Vec<&TExpr> = vars
         .iter()
-        .map(|v| &m.flow.iter().find(|(w, _)| w == v).expect("a flowing variable").1)
+        .map(|v| {
+            &m.flow
+                .iter()
+                .find(|(w, _)| w == v)
+                .expect("a flowing variable")
+                .1
+        })
         .collect();
     let u = trim(model, name, lqr, controls, &ranges, &flow, &x)?;
-    let eval = |e: &TExpr| num(model, e, &x, &u).map_err(|e| fail(format!("behavior `{name}`: linearizing the flow failed: {e}")));
+    let eval = |e: &TExpr| {
+        num(model, e, &x, &u).map_err(|e| {
+            fail(format!(
+                "behavior `{name}`: linearizing the flow failed: {e}"
+            ))
+        })
+    };
     let mut a = DMatrix::zeros(nv, nv);
     let mut b = DMatrix::zeros(nv, nc);
     for (i, f) in flow.iter().enumerate() {
@@ -122,7 +147,9 @@ fn derive(
         }
     }
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
-        return Err(fail(format!("behavior `{name}`: the flow's derivatives at the operating point are not finite numbers")));
+        return Err(fail(format!(
+            "behavior `{name}`: the flow's derivatives at the operating point are not finite numbers"
+        )));
     }
     let to_dm = |rows: &[Vec<f64>]| DMatrix::from_fn(rows.len(), rows.len(), |i, j| rows[i][j]);
     let care = riccati::solve(&a, &b, &to_dm(&lqr.q), &to_dm(&lqr.r))
@@ -130,9 +157,22 @@ fn derive(
     let x0: Vec<f64> = vars.iter().map(|v| x[*v]).collect();
     let u0: Vec<f64> = controls.iter().map(|c| u[*c]).collect();
     let laws = (0..nc)
-        .map(|i| law(&vars, &x0, u0[i], care.k.row(i).iter().copied(), ranges[i], lqr.span))
+        .map(|i| {
+            law(
+                &vars,
+                &x0,
+                u0[i],
+                care.k.row(i).iter().copied(),
+                ranges[i],
+                lqr.span,
+            )
+        })
         .collect();
-    let rows = |m: &DMatrix<f64>| (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect();
+    let rows = |m: &DMatrix<f64>| {
+        (0..m.nrows())
+            .map(|i| m.row(i).iter().copied().collect())
+            .collect()
+    };
     Ok((
         laws,
         Gains {
@@ -253,7 +293,13 @@ fn trim(
             }
         }
     }
-    let eval = |e: &TExpr, u: &[f64]| num(model, e, x, u).map_err(|e| fail(format!("behavior `{name}`: the flow at the operating point failed: {e}")));
+    let eval = |e: &TExpr, u: &[f64]| {
+        num(model, e, x, u).map_err(|e| {
+            fail(format!(
+                "behavior `{name}`: the flow at the operating point failed: {e}"
+            ))
+        })
+    };
     let residual = |u: &[f64]| -> Result<DMatrix<f64>, Diagnostic> {
         let v: Result<Vec<f64>, Diagnostic> = flow.iter().map(|f| eval(f, u)).collect();
         Ok(DMatrix::from_column_slice(flow.len(), 1, &v?))
@@ -261,7 +307,11 @@ fn trim(
     if !free.is_empty() {
         let jac: Vec<Vec<TExpr>> = flow
             .iter()
-            .map(|f| free.iter().map(|c| derivative(f, Wrt::Control(*c))).collect())
+            .map(|f| {
+                free.iter()
+                    .map(|c| derivative(f, Wrt::Control(*c)))
+                    .collect()
+            })
             .collect();
         for _ in 0..50 {
             let r = residual(&u)?;
@@ -289,7 +339,11 @@ fn trim(
                 .map(|c| {
                     // Rounding leaves the least-squares trim a few ulps off zero.
                     let v = if u[*c].abs() < 1e-12 { 0.0 } else { u[*c] };
-                    format!("{} = {}", model.controls[*c].name, crate::ast::format_real(v))
+                    format!(
+                        "{} = {}",
+                        model.controls[*c].name,
+                        crate::ast::format_real(v)
+                    )
                 })
                 .collect();
             return Err(fail(format!(
@@ -338,12 +392,20 @@ fn law(
 
 /// The diagnostic of a Riccati equation without a stabilizing solution.
 fn care_error(model: &Model, name: &str, lqr: &Lqr, vars: &[usize], e: CareError) -> Diagnostic {
-    let names: Vec<&str> = vars.iter().map(|v| model.states[*v].name.as_str()).collect();
+    let names: Vec<&str> = vars
+        .iter()
+        .map(|v| model.states[*v].name.as_str())
+        .collect();
     let eig = |l: nalgebra::Complex<f64>| {
         if l.im == 0.0 {
             crate::ast::format_real(l.re)
         } else {
-            format!("{} {} {}i", crate::ast::format_real(l.re), if l.im < 0.0 { "-" } else { "+" }, crate::ast::format_real(l.im.abs()))
+            format!(
+                "{} {} {}i",
+                crate::ast::format_real(l.re),
+                if l.im < 0.0 { "-" } else { "+" },
+                crate::ast::format_real(l.im.abs())
+            )
         }
     };
     let (span, msg, label, help) = match e {
@@ -351,7 +413,10 @@ fn care_error(model: &Model, name: &str, lqr: &Lqr, vars: &[usize], e: CareError
             lqr.weight_spans[0],
             match v.is_nan() {
                 true => format!("`Q` of behavior `{name}` is not symmetric"),
-                false => format!("`Q` of behavior `{name}` is not positive semidefinite (it has the eigenvalue {})", crate::ast::format_real(v)),
+                false => format!(
+                    "`Q` of behavior `{name}` is not positive semidefinite (it has the eigenvalue {})",
+                    crate::ast::format_real(v)
+                ),
             },
             "not a valid state weight",
             "use a symmetric `Q` with non-negative eigenvalues, such as a diagonal of non-negative weights",

@@ -202,9 +202,11 @@ fn sign_solution(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Option
     let eye = DMatrix::<f64>::identity(n, n);
     let mut lhs = DMatrix::zeros(2 * n, n);
     lhs.rows_mut(0, n).copy_from(&z.view((0, n), (n, n)));
-    lhs.rows_mut(n, n).copy_from(&(z.view((n, n), (n, n)) + &eye));
+    lhs.rows_mut(n, n)
+        .copy_from(&(z.view((n, n), (n, n)) + &eye));
     let mut rhs = DMatrix::zeros(2 * n, n);
-    rhs.rows_mut(0, n).copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
+    rhs.rows_mut(0, n)
+        .copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
     rhs.rows_mut(n, n).copy_from(&(-z.view((n, 0), (n, n))));
     let p = lhs.svd(true, true).solve(&rhs, 1e-14).ok()?;
     Some((&p + p.transpose()) * 0.5)
@@ -283,13 +285,24 @@ mod tests {
         let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
         let q = DMatrix::<f64>::identity(2, 2);
         let r = DMatrix::from_row_slice(1, 1, &[1.0]);
-        assert!(matches!(solve(&a, &b, &q, &r), Err(CareError::NotStabilizable(l)) if (l.re - 1.0).abs() < 1e-12));
+        assert!(
+            matches!(solve(&a, &b, &q, &r), Err(CareError::NotStabilizable(l)) if (l.re - 1.0).abs() < 1e-12)
+        );
         let di = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]);
         let q0 = DMatrix::<f64>::zeros(2, 2);
-        assert!(matches!(solve(&di, &b, &q0, &r), Err(CareError::NotDetectable(_))));
+        assert!(matches!(
+            solve(&di, &b, &q0, &r),
+            Err(CareError::NotDetectable(_))
+        ));
         let bad_q = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
-        assert!(matches!(solve(&di, &b, &bad_q, &r), Err(CareError::QNotSemidefinite(_))));
+        assert!(matches!(
+            solve(&di, &b, &bad_q, &r),
+            Err(CareError::QNotSemidefinite(_))
+        ));
         let bad_r = DMatrix::from_row_slice(1, 1, &[0.0]);
-        assert!(matches!(solve(&di, &b, &q, &bad_r), Err(CareError::RNotDefinite)));
+        assert!(matches!(
+            solve(&di, &b, &q, &bad_r),
+            Err(CareError::RNotDefinite)
+        ));
     }
 }

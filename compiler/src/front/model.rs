@@ -735,11 +735,17 @@ fn print_behavior(o: &mut String, m: &Model, b: &Behavior) {
             until,
             ..
         } => {
-            let held: Vec<&str> = controls.iter().map(|c| m.controls[*c].name.as_str()).collect();
+            let held: Vec<&str> = controls
+                .iter()
+                .map(|c| m.controls[*c].name.as_str())
+                .collect();
             let laws: Vec<String> = laws.iter().map(|l| typed(m, l)).collect();
             let (held, laws) = match (held.as_slice(), laws.as_slice()) {
                 ([one], [law]) => (one.to_string(), law.clone()),
-                _ => (format!("({})", held.join(", ")), format!("({})", laws.join(", "))),
+                _ => (
+                    format!("({})", held.join(", ")),
+                    format!("({})", laws.join(", ")),
+                ),
             };
             format!(
                 "hold {held} = {laws}{} until {}",
@@ -776,7 +782,10 @@ fn print_lqr(o: &mut String, m: &Model, lqr: &Lqr, controls: &[usize]) {
         parts.join(", ")
     };
     let vars: Vec<&str> = g.vars.iter().map(|v| m.states[*v].name.as_str()).collect();
-    let ctls: Vec<&str> = controls.iter().map(|c| m.controls[*c].name.as_str()).collect();
+    let ctls: Vec<&str> = controls
+        .iter()
+        .map(|c| m.controls[*c].name.as_str())
+        .collect();
     let _ = writeln!(
         o,
         "  at ({}) trim ({}) in mode {}",

@@ -54,8 +54,16 @@ pub(super) fn lower_behaviors(
                     mode: *mode,
                     horizon: *horizon,
                 };
-                let (steps, schedule, dt) =
-                    hold_steps(model, b, &hold, reals, values, dt, choices.len(), &mut steps_out)?;
+                let (steps, schedule, dt) = hold_steps(
+                    model,
+                    b,
+                    &hold,
+                    reals,
+                    values,
+                    dt,
+                    choices.len(),
+                    &mut steps_out,
+                )?;
                 behaviors.push(BehaviorIr {
                     name: b.name.clone(),
                     guard,

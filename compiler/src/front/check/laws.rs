@@ -173,7 +173,9 @@ impl Checker<'_> {
                     span,
                 )
                 .with_label("not allowed in a feedback law")
-                .with_note("a law may read the state and `time`, the time since the behavior started"),
+                .with_note(
+                    "a law may read the state and `time`, the time since the behavior started",
+                ),
             );
             return None;
         }
@@ -281,7 +283,11 @@ impl Checker<'_> {
             let d = &rows[0];
             return Some(
                 (0..d.len())
-                    .map(|i| (0..d.len()).map(|j| if i == j { d[i] } else { 0.0 }).collect())
+                    .map(|i| {
+                        (0..d.len())
+                            .map(|j| if i == j { d[i] } else { 0.0 })
+                            .collect()
+                    })
                     .collect(),
             );
         }
@@ -312,12 +318,10 @@ impl Checker<'_> {
 /// of `until` (itself, or a side of a top-level `||`), `T` a positive constant.
 pub(super) fn time_bound(until: &TExpr) -> Option<(f64, bool)> {
     match &until.kind {
-        TExprKind::Binary(BinOp::Or, a, b) => {
-            match (time_bound(a), time_bound(b)) {
-                (Some(x), Some(y)) => Some(if x.0 <= y.0 { x } else { y }),
-                (x, y) => x.or(y),
-            }
-        }
+        TExprKind::Binary(BinOp::Or, a, b) => match (time_bound(a), time_bound(b)) {
+            (Some(x), Some(y)) => Some(if x.0 <= y.0 { x } else { y }),
+            (x, y) => x.or(y),
+        },
         TExprKind::Binary(op @ (BinOp::Ge | BinOp::Gt), a, b)
             if matches!(a.kind, TExprKind::Time) =>
         {
