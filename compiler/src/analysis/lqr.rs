@@ -62,110 +62,28 @@ fn derive(
     lqr: &Lqr,
     mode: Option<usize>,
 ) -> Result<(Vec<TExpr>, Gains), Diagnostic> {
-    let fail = |msg: String| Diagnostic::error(codes::NO_CONTROLLER, msg, lqr.span);
-    let mi = match mode {
-        Some(m) => m,
-        None => {
-            let flowing: Vec<usize> = (0..model.modes.len())
-                .filter(|&m| !model.modes[m].flow.is_empty())
-                .collect();
-            match flowing.as_slice() {
-                [one] => *one,
-                [] => return Err(fail(format!("behavior `{name}` derives an `lqr` law, but the model has no flow to linearize")).with_label("no flow")),
-                _ => return Err(fail(format!("behavior `{name}` derives an `lqr` law, but several modes have a flow: say which one to linearize")).with_label("which mode's flow?").with_help("add `in MODE` after the law")),
-            }
-        }
-    };
+    let mi = linearized_mode(model, name, lqr, mode)?;
     let m = &model.modes[mi];
-    if m.flow.is_empty() {
-        return Err(fail(format!(
-            "behavior `{name}` linearizes the flow of mode `{}`, which has none",
-            m.name
-        ))
-        .with_label("no flow to linearize"));
-    }
     let ranges = control_ranges(model, name, controls, lqr.span)?;
     let mut vars: Vec<usize> = m.flow.iter().map(|(v, _)| *v).collect();
     vars.sort_unstable();
     let x = operating_point(model, name, lqr, mi, &vars)?;
-    let (nv, nc) = (vars.len(), controls.len());
-    for (w, (mat, want, what)) in [(&lqr.q, nv, "Q"), (&lqr.r, nc, "R")]
-        .into_iter()
-        .enumerate()
-    {
-        if mat.len() != want {
-            let of = if w == 0 {
-                let names: Vec<&str> = vars
-                    .iter()
-                    .map(|v| model.states[*v].name.as_str())
-                    .collect();
-                format!(
-                    "the {want} flowing variables of mode `{}` ({})",
-                    m.name,
-                    names.join(", ")
-                )
-            } else {
-                format!("the {want} held control(s)")
-            };
-            return Err(Diagnostic::error(
-                codes::NO_CONTROLLER,
-                format!(
-                    "`{what}` of behavior `{name}` is {n} x {n}, but it weighs {of}",
-                    n = mat.len()
-                ),
-                lqr.weight_spans[w],
-            )
-            .with_label(format!("expected {want} x {want}")));
-        }
-    }
+    check_sizes(model, name, lqr, mi, &vars, controls.len())?;
     let flow: Vec<&TExpr> = vars
         .iter()
-        .map(|v| {
-            &m.flow
-                .iter()
-                .find(|(w, _)| w == v)
-                .expect("a flowing variable")
-                .1
-        })
+        .filter_map(|v| m.flow.iter().find(|(w, _)| w == v).map(|(_, e)| e))
         .collect();
     let u = trim(model, name, lqr, controls, &ranges, &flow, &x)?;
-    let eval = |e: &TExpr| {
-        num(model, e, &x, &u).map_err(|e| {
-            fail(format!(
-                "behavior `{name}`: linearizing the flow failed: {e}"
-            ))
-        })
-    };
-    let mut a = DMatrix::zeros(nv, nv);
-    let mut b = DMatrix::zeros(nv, nc);
-    for (i, f) in flow.iter().enumerate() {
-        for (j, v) in vars.iter().enumerate() {
-            a[(i, j)] = eval(&derivative(f, Wrt::State(*v)))?;
-        }
-        for (j, c) in controls.iter().enumerate() {
-            b[(i, j)] = eval(&derivative(f, Wrt::Control(*c)))?;
-        }
-    }
-    if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
-        return Err(fail(format!(
-            "behavior `{name}`: the flow's derivatives at the operating point are not finite numbers"
-        )));
-    }
+    let (a, b) = linearize(model, name, lqr, (&vars, controls), &flow, (&x, &u))?;
     let to_dm = |rows: &[Vec<f64>]| DMatrix::from_fn(rows.len(), rows.len(), |i, j| rows[i][j]);
     let care = riccati::solve(&a, &b, &to_dm(&lqr.q), &to_dm(&lqr.r))
         .map_err(|e| care_error(model, name, lqr, &vars, e))?;
     let x0: Vec<f64> = vars.iter().map(|v| x[*v]).collect();
     let u0: Vec<f64> = controls.iter().map(|c| u[*c]).collect();
-    let laws = (0..nc)
+    let laws = (0..controls.len())
         .map(|i| {
-            law(
-                &vars,
-                &x0,
-                u0[i],
-                care.k.row(i).iter().copied(),
-                ranges[i],
-                lqr.span,
-            )
+            let k: Vec<f64> = care.k.row(i).iter().copied().collect();
+            law(&vars, &x0, u0[i], k.into_iter(), ranges[i], lqr.span)
         })
         .collect();
     let rows = |m: &DMatrix<f64>| {
@@ -188,6 +106,116 @@ fn derive(
             decay: care.decay,
         },
     ))
+}
+
+/// The mode whose flow is linearized: `in MODE`, else the model's only mode with a flow.
+fn linearized_mode(
+    model: &Model,
+    name: &str,
+    lqr: &Lqr,
+    mode: Option<usize>,
+) -> Result<usize, Diagnostic> {
+    let fail = |msg: String| Diagnostic::error(codes::NO_CONTROLLER, msg, lqr.span);
+    let flowing: Vec<usize> = (0..model.modes.len())
+        .filter(|&m| !model.modes[m].flow.is_empty())
+        .collect();
+    match (mode, flowing.as_slice()) {
+        (Some(m), _) if !model.modes[m].flow.is_empty() => Ok(m),
+        (Some(m), _) => Err(fail(format!(
+            "behavior `{name}` linearizes the flow of mode `{}`, which has none",
+            model.modes[m].name
+        ))
+        .with_label("no flow to linearize")),
+        (None, [one]) => Ok(*one),
+        (None, []) => Err(fail(format!(
+            "behavior `{name}` derives an `lqr` law, but the model has no flow to linearize"
+        ))
+        .with_label("no flow")),
+        (None, _) => Err(fail(format!(
+            "behavior `{name}` derives an `lqr` law, but several modes have a flow: say which one to linearize"
+        ))
+        .with_label("which mode's flow?")
+        .with_help("add `in MODE` after the law")),
+    }
+}
+
+/// `Q` is n x n over the `vars` of mode `mi`, `R` is `nc` x `nc` over the held controls.
+fn check_sizes(
+    model: &Model,
+    name: &str,
+    lqr: &Lqr,
+    mi: usize,
+    vars: &[usize],
+    nc: usize,
+) -> Result<(), Diagnostic> {
+    let nv = vars.len();
+    for (w, (mat, want, what)) in [(&lqr.q, nv, "Q"), (&lqr.r, nc, "R")]
+        .into_iter()
+        .enumerate()
+    {
+        if mat.len() == want {
+            continue;
+        }
+        let of = if w == 0 {
+            let names: Vec<&str> = vars
+                .iter()
+                .map(|v| model.states[*v].name.as_str())
+                .collect();
+            format!(
+                "the {want} flowing variables of mode `{}` ({})",
+                model.modes[mi].name,
+                names.join(", ")
+            )
+        } else {
+            format!("the {want} held control(s)")
+        };
+        return Err(Diagnostic::error(
+            codes::NO_CONTROLLER,
+            format!(
+                "`{what}` of behavior `{name}` is {n} x {n}, but it weighs {of}",
+                n = mat.len()
+            ),
+            lqr.weight_spans[w],
+        )
+        .with_label(format!("expected {want} x {want}")));
+    }
+    Ok(())
+}
+
+/// `A = df/dx` over `vars` and `B = df/du` over the held controls, the symbolic derivatives
+/// of `flow` (one expression per regulated variable) evaluated at the point `(x, u)`.
+fn linearize(
+    model: &Model,
+    name: &str,
+    lqr: &Lqr,
+    (vars, controls): (&[usize], &[usize]),
+    flow: &[&TExpr],
+    (x, u): (&[f64], &[f64]),
+) -> Result<(DMatrix<f64>, DMatrix<f64>), Diagnostic> {
+    let fail = |msg: String| Diagnostic::error(codes::NO_CONTROLLER, msg, lqr.span);
+    let eval = |e: &TExpr| {
+        num(model, e, x, u).map_err(|e| {
+            fail(format!(
+                "behavior `{name}`: linearizing the flow failed: {e}"
+            ))
+        })
+    };
+    let mut a = DMatrix::zeros(vars.len(), vars.len());
+    let mut b = DMatrix::zeros(vars.len(), controls.len());
+    for (i, f) in flow.iter().enumerate() {
+        for (j, v) in vars.iter().enumerate() {
+            a[(i, j)] = eval(&derivative(f, Wrt::State(*v)))?;
+        }
+        for (j, c) in controls.iter().enumerate() {
+            b[(i, j)] = eval(&derivative(f, Wrt::Control(*c)))?;
+        }
+    }
+    if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
+        return Err(fail(format!(
+            "behavior `{name}`: the flow's derivatives at the operating point are not finite numbers"
+        )));
+    }
+    Ok((a, b))
 }
 
 /// The range `[lo, hi]` of each held control; each must be a real control with a range.
@@ -333,7 +361,9 @@ fn trim(
         }
         let r = residual(&u)?;
         let scale = 1.0 + x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        if !(r.amax() <= 1e-10 * scale) {
+        // A residual that is NaN is no equilibrium either.
+        let balanced = r.amax() <= 1e-10 * scale;
+        if !balanced {
             let given: Vec<String> = free
                 .iter()
                 .map(|c| {

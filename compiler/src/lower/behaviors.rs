@@ -112,6 +112,79 @@ fn hold_steps(
             .collect();
         n.join("`, `")
     };
+    let (dt, phases) = step_and_phases(model, b, hold, dt)?;
+    let runs_in: Vec<bool> = (0..model.modes.len())
+        .map(|mi| hold.mode.is_none_or(|m| m == mi) && !model.modes[mi].flow.is_empty())
+        .collect();
+    for mi in (0..model.modes.len()).filter(|&mi| runs_in[mi]) {
+        if let Some((other, _)) = mode_controls(model, mi)
+            .into_iter()
+            .find(|(j, _)| !hold.controls.contains(j))
+        {
+            return Err(fail(format!(
+                "behavior `{}` holds `{}`, but the flow or running cost of mode `{}` also reads the control `{}`, which the behavior does not set: hold it too (`hold ({}, {}) = (..., ...)`), or run the behavior only in modes that read no other (`in MODE`)",
+                b.name,
+                names(),
+                model.modes[mi].name,
+                model.controls[other].name,
+                names().replace('`', ""),
+                model.controls[other].name
+            )));
+        }
+    }
+    let mut schedule = Vec::new();
+    for k in 0..phases {
+        let laws = laws_at(hold, values, k as f64 * dt);
+        let mut per_mode = Vec::new();
+        for (mi, &runs) in runs_in.iter().enumerate() {
+            let mut ids = Vec::new();
+            if runs {
+                let setting = ControlSetting {
+                    levels: vec![None; model.controls.len()],
+                    laws: laws.clone(),
+                    name: match phases {
+                        1 => format!("{}:step", b.name),
+                        _ => format!("{}:step{k}", b.name),
+                    },
+                    first_jump_only: true,
+                };
+                for c in flow_step(model, mi, reals, values, dt, &setting)? {
+                    ids.push(first_id + steps_out.len());
+                    steps_out.push(c);
+                }
+            }
+            per_mode.push(ids);
+        }
+        schedule.push(per_mode);
+    }
+    let steps = schedule[0].clone();
+    if hold.horizon.is_none() {
+        schedule.clear();
+    }
+    Ok((steps, schedule, dt))
+}
+
+/// The step length of `hold` behavior `b` and the number of its schedule's steps (1 for a
+/// law that does not read `time`): the model must have a flow, `in MODE` one, and the laws
+/// must be derived.
+fn step_and_phases(
+    model: &Model,
+    b: &Behavior,
+    hold: &Hold<'_>,
+    dt: Option<f64>,
+) -> Result<(f64, u64), LowerError> {
+    let fail = |message: String| LowerError {
+        message,
+        span: b.span,
+    };
+    let names = || {
+        let n: Vec<&str> = hold
+            .controls
+            .iter()
+            .map(|c| model.controls[*c].name.as_str())
+            .collect();
+        n.join("`, `")
+    };
     let dt = dt.ok_or_else(|| {
         fail(format!(
             "behavior `{}` holds a control, but the model has no flow to run it under",
@@ -144,65 +217,20 @@ fn hold_steps(
             ))
         })?,
     };
-    let mut schedule = Vec::new();
-    for k in 0..phases {
-        let t = k as f64 * dt;
-        let laws: Vec<(usize, GExpr)> = hold
-            .controls
-            .iter()
-            .zip(hold.laws)
-            .map(|(c, law)| {
-                let at_t = law.rewrite(&mut |x| {
-                    matches!(x.kind, TExprKind::Time).then(|| real::<ValueSpace>(t))
-                });
-                (*c, grid::at_point(&at_t, values, &[]))
-            })
-            .collect();
-        let mut per_mode = Vec::new();
-        for mi in 0..model.modes.len() {
-            let runs_here = hold.mode.is_none_or(|m| m == mi) && !model.modes[mi].flow.is_empty();
-            if !runs_here {
-                per_mode.push(Vec::new());
-                continue;
-            }
-            if let Some((other, _)) = mode_controls(model, mi)
-                .into_iter()
-                .find(|(j, _)| !hold.controls.contains(j))
-            {
-                return Err(fail(format!(
-                    "behavior `{}` holds `{}`, but the flow or running cost of mode `{}` also reads the control `{}`, which the behavior does not set: hold it too (`hold ({}, {}) = (..., ...)`), or run the behavior only in modes that read no other (`in MODE`)",
-                    b.name,
-                    names(),
-                    model.modes[mi].name,
-                    model.controls[other].name,
-                    names().replace('`', ""),
-                    model.controls[other].name
-                )));
-            }
-            let step_name = match phases {
-                1 => format!("{}:step", b.name),
-                _ => format!("{}:step{k}", b.name),
-            };
-            let setting = ControlSetting {
-                levels: vec![None; model.controls.len()],
-                laws: laws.clone(),
-                name: step_name,
-                first_jump_only: true,
-            };
-            let mut ids = Vec::new();
-            for c in flow_step(model, mi, reals, values, dt, &setting)? {
-                ids.push(first_id + steps_out.len());
-                steps_out.push(c);
-            }
-            per_mode.push(ids);
-        }
-        schedule.push(per_mode);
-    }
-    let steps = schedule[0].clone();
-    if hold.horizon.is_none() {
-        schedule.clear();
-    }
-    Ok((steps, schedule, dt))
+    Ok((dt, phases))
+}
+
+/// The held controls' laws at `time = t`, over grid coordinates.
+fn laws_at(hold: &Hold<'_>, values: &[GExpr], t: f64) -> Vec<(usize, GExpr)> {
+    hold.controls
+        .iter()
+        .zip(hold.laws)
+        .map(|(c, law)| {
+            let at_t = law
+                .rewrite(&mut |x| matches!(x.kind, TExprKind::Time).then(|| real::<ValueSpace>(t)));
+            (*c, grid::at_point(&at_t, values, &[]))
+        })
+        .collect()
 }
 
 /// A `hold` behavior's step choices per mode, its schedule and the step's length.
