@@ -78,9 +78,19 @@ fn run_here(data: &[u8]) -> Reached {
     let _ = p.render_new(false);
     let model = checked.model;
     // Every `use` (the model's own one was already lowered by the front end): a lowering
-    // error for one does not stop the others.
+    // error for one does not stop the others. Without behaviors, `all` lowers to the same
+    // kernels as `actions` (and `behaviors` is refused before lowering), so it is skipped:
+    // lowering and compiling a flow model's kernels dominate an execution.
+    let uses: &[Use] = if model.behaviors.is_empty() {
+        &[Use::Actions, Use::Behaviors]
+    } else {
+        &[Use::Actions, Use::Behaviors, Use::All]
+    };
+    // Both sweeps for every model: `all` with behaviors is swept by Jacobi; otherwise the
+    // input's length picks one.
+    let jacobi_for_actions = data.len() % 2 == 1;
     let mut reached = Reached::Lowered;
-    for use_ in [Use::Actions, Use::Behaviors, Use::All] {
+    for &use_ in uses {
         let ir = match p.lower(&model, use_) {
             Ok(ir) => ir,
             Err(halt) => {
@@ -100,7 +110,7 @@ fn run_here(data: &[u8]) -> Reached {
         };
         let options = SolveOptions {
             method: Method::ValueIteration,
-            sweep: if use_ == Use::All {
+            sweep: if use_ == Use::All || (use_ == Use::Actions && jacobi_for_actions) {
                 Sweep::Jacobi
             } else {
                 Sweep::GaussSeidel

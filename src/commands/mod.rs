@@ -5,6 +5,7 @@
 //! turns into the exit code. Invariant: the command modules import only the shared modules
 //! (`cli`, `output`, `results`, `failure`, `plot`), never one another.
 
+mod bound;
 mod check;
 mod emit;
 mod export;
@@ -96,6 +97,14 @@ enum Command {
         #[command(flatten)]
         plot: plot::PlotArgs,
     },
+    /// Certified lower and upper bounds on the continuous problem's value at every grid
+    /// point (values.csv with --out).
+    Bound {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        bound: bound::BoundArgs,
+    },
     /// Print one stage's output as stable text.
     Emit {
         /// The stage.
@@ -121,6 +130,7 @@ pub fn main() -> Result<(), Failure> {
         Command::Learn { model, learn } => learn::learn(&model, &learn),
         Command::Simulate { model, simulate } => simulate::simulate(&model, &simulate),
         Command::Table { model, table } => table::table(&model, &table),
+        Command::Bound { model, bound } => bound::bound(&model, &bound),
         Command::Plot { model, plot } => plot::plot(&model, &plot),
         Command::Export {
             format,

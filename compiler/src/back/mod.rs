@@ -8,6 +8,7 @@
 //! models, learned values, PRISM text, trajectories.
 
 pub mod behavior;
+pub mod bound;
 pub mod learn;
 pub mod prism;
 pub mod simulate;
