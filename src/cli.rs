@@ -1,6 +1,7 @@
 //! The arguments every command takes (the model file, `--set`, `--memory-limit`; `--use` of
-//! `run` and `learn`) and opening the model they name: the file read and taken through the
-//! compiler's pipeline, each stage's diagnostics written to stderr as the stage ends.
+//! `run` and `learn`; the start point `--from` of `simulate` and `shoot`) and opening the model
+//! they name: the file read and taken through the compiler's pipeline, each stage's
+//! diagnostics written to stderr as the stage ends.
 //!
 //! Input: [`ModelArgs`]. Output: a [`Session`] (the pipeline, reporting as it goes) and the
 //! front end's [`Checked`] product, or the [`Failure`] that stops the command. Invariant: every
@@ -11,7 +12,8 @@ use crate::output;
 use clap::ValueEnum;
 use hybridc_compiler::check::Override;
 use hybridc_compiler::lower::KernelIr;
-use hybridc_compiler::model::{Model, Use};
+use hybridc_compiler::dynamics::eval_at;
+use hybridc_compiler::model::{self, Model, Use, Value};
 use hybridc_compiler::pipeline::{Checked, Halt, Pipeline, Seconds};
 use hybridc_jit::CompiledKernel;
 use std::path::PathBuf;
@@ -209,6 +211,101 @@ pub fn open(args: &ModelArgs) -> Result<(Session, Checked), Failure> {
     Ok((session, checked))
 }
 
+/// The mode and the point `--from` names (`x=1.5,v=0[,mode=NAME]`, `simulate` and `shoot`):
+/// every state variable (a missing or unknown one is a usage error), and the mode when it
+/// names one (`None` when it does not and the model has several).
+pub fn start_point(model: &model::Model, from: &str) -> Result<(Option<usize>, Vec<f64>), Failure> {
+    let mut x = vec![f64::NAN; model.states.len()];
+    let mut mode = if model.modes.len() == 1 {
+        Some(0)
+    } else {
+        None
+    };
+    for part in from.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let Some((name, value)) = part.split_once('=') else {
+            return Err(Failure::Usage(format!(
+                "--from expects NAME=VALUE pairs, got `{part}`"
+            )));
+        };
+        let (name, value) = (name.trim(), value.trim());
+        if name == "mode" {
+            mode = Some(mode_index(model, value)?);
+            continue;
+        }
+        let Some(i) = model.states.iter().position(|s| s.name == name) else {
+            return Err(Failure::Usage(format!(
+                "`{name}` is not a state variable of {}",
+                model.name
+            )));
+        };
+        match value.parse::<f64>() {
+            Ok(v) if v.is_finite() => x[i] = v,
+            _ => {
+                return Err(Failure::Usage(format!(
+                    "`{value}` is not a number (in `{part}`)"
+                )));
+            }
+        }
+    }
+    let missing: Vec<&str> = model
+        .states
+        .iter()
+        .zip(&x)
+        .filter(|(_, v)| v.is_nan())
+        .map(|(s, _)| s.name.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(Failure::Usage(format!(
+            "--from must give every state variable; missing: {}",
+            missing.join(", ")
+        )));
+    }
+    Ok((mode, x))
+}
+
+/// Refuses a start point (of `--from`) outside the state box or outside its mode's invariant (exit 1): the
+/// value function is not defined there, and a trajectory from it would report `NaN`.
+pub fn inside(model: &model::Model, mode: usize, x: &[f64]) -> Result<(), Failure> {
+    for (s, &v) in model.states.iter().zip(x) {
+        let (ok, range) = match s.domain {
+            model::Domain::Real { lo, hi, .. } => (lo <= v && v <= hi, format!("[{lo}, {hi}]")),
+            model::Domain::Int { lo, hi } => (
+                v.fract() == 0.0 && lo as f64 <= v && v <= hi as f64,
+                format!("the integers {lo}..{hi}"),
+            ),
+        };
+        if !ok {
+            return Err(Failure::Model(format!(
+                "--from: {} = {v} is outside the state space of {}: `{}` ranges over {range}",
+                s.name, model.name, s.name
+            )));
+        }
+    }
+    let m = &model.modes[mode];
+    if let Some(inv) = &m.invariant {
+        let u = vec![0.0; model.controls.len()];
+        if let Ok(Value::Bool(false)) = eval_at(model, inv, x, &u) {
+            return Err(Failure::Model(format!(
+                "--from: the point is outside the invariant of mode `{}`: `{}` is false there",
+                m.name,
+                model::print_texpr(model, inv)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The mode named `name` (a usage error naming the modes when there is none).
+fn mode_index(model: &model::Model, name: &str) -> Result<usize, Failure> {
+    model.mode_index(name).ok_or_else(|| {
+        let names: Vec<&str> = model.modes.iter().map(|m| m.name.as_str()).collect();
+        Failure::Usage(format!(
+            "no mode `{name}`; the modes are {}",
+            names.join(", ")
+        ))
+    })
+}
+
 /// The bounds of the command line's numbers, checked as the command line is parsed (a value
 /// outside them is a usage error, exit 2, before any work): `docs/language.md`, "Command-line
 /// bounds".
@@ -274,6 +371,11 @@ pub mod bounds {
     /// `simulate --fine`: 1 to [`MAX_FINE`].
     pub fn fine(s: &str) -> Result<u32, String> {
         int(s, 1, MAX_FINE)
+    }
+
+    /// `shoot --intervals`: 1 to [`hybridc_compiler::shoot::MAX_INTERVALS`].
+    pub fn intervals(s: &str) -> Result<usize, String> {
+        int(s, 1, hybridc_compiler::shoot::MAX_INTERVALS)
     }
 
     /// `run --tolerance`: in (0, 1].

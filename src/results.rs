@@ -1,5 +1,5 @@
 //! What the commands share about a compiled model and its values: the states that exist and
-//! start, the planning model over behaviors, and the `values.csv` table.
+//! start, the planning model over behaviors, the `values.csv` table and `trajectory.csv`.
 //!
 //! Input: the kernel IR, a compiled or interpreted kernel, values and a policy. Output: state
 //! lists, an explicit planning model, text of values. Invariant: a value is written the same
@@ -14,6 +14,7 @@ use hybridc_compiler::behavior::PlanningModel;
 use hybridc_compiler::behavior::{self, Stepper};
 use hybridc_compiler::lower::KernelIr;
 use hybridc_compiler::model;
+use hybridc_compiler::simulate::Row;
 pub use hybridc_ir::num::Precision;
 use hybridc_runtime::{Model, NO_CHOICE};
 use std::io::Write;
@@ -177,4 +178,28 @@ impl ValueTable<'_> {
         }
         writeln!(w)
     }
+}
+
+/// Writes `trajectory.csv` (`t,mode,<state>,<controls>,event,cost`) into `dir` (`simulate` and
+/// `shoot`).
+pub fn write_trajectory(dir: &Path, model: &model::Model, rows: &[Row]) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let mut w = std::io::BufWriter::new(std::fs::File::create(dir.join("trajectory.csv"))?);
+    let states: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
+    let controls: Vec<&str> = model.controls.iter().map(|c| c.name.as_str()).collect();
+    let mut header = vec!["t", "mode"];
+    header.extend(&states);
+    header.extend(&controls);
+    header.extend(["event", "cost"]);
+    writeln!(w, "{}", header.join(","))?;
+    for r in rows {
+        // Off-grid points of the continuous trajectory: values to the process's precision.
+        let mut cells = vec![fmt_value(r.t), model.modes[r.mode].name.clone()];
+        cells.extend(r.x.iter().map(|&v| fmt_value(v)));
+        cells.extend(r.u.iter().map(|&v| fmt_value(v)));
+        cells.push(r.event.clone());
+        cells.push(fmt_value(r.cost));
+        writeln!(w, "{}", cells.join(","))?;
+    }
+    w.flush()
 }

@@ -20,7 +20,7 @@ pub mod pipeline;
 pub mod render;
 
 pub use analysis::{chains, dynamics, estimate, graph, interval};
-pub use back::{behavior, learn, prism, simulate};
+pub use back::{behavior, learn, prism, shoot, simulate};
 pub use front::{ast, check, model, parser};
 pub use hybridc_ir::{eval, span};
 

@@ -12,6 +12,7 @@ mod fmt;
 mod learn;
 mod plot;
 mod run;
+mod shoot;
 mod simulate;
 mod table;
 
@@ -71,6 +72,14 @@ enum Command {
         #[command(flatten)]
         simulate: simulate::SimulateArgs,
     },
+    /// Optimize the switching times and controls over a mode sequence (`--modes A,B`) on the
+    /// continuous dynamics, from the grid policy's trajectory: cost, switch times, arcs.
+    Shoot {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        shoot: shoot::ShootArgs,
+    },
     /// Export the discretized model (PRISM language) for a model checker.
     Export {
         /// The format (`prism`).
@@ -120,6 +129,7 @@ pub fn main() -> Result<(), Failure> {
         Command::Run { model, solve } => run::run(&model, &solve),
         Command::Learn { model, learn } => learn::learn(&model, &learn),
         Command::Simulate { model, simulate } => simulate::simulate(&model, &simulate),
+        Command::Shoot { model, shoot } => shoot::shoot(&model, &shoot),
         Command::Table { model, table } => table::table(&model, &table),
         Command::Plot { model, plot } => plot::plot(&model, &plot),
         Command::Export {

@@ -48,8 +48,13 @@ pub struct SimulateArgs {
 pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let (mut session, checked) = cli::open(args)?;
     let model = &checked.model;
-    let (mode, x) = start_point(model, &opts.from)?;
-    inside(model, mode, &x)?;
+    let (mode, x) = cli::start_point(model, &opts.from)?;
+    let Some(mode) = mode else {
+        return Err(Failure::Usage(
+            "the model has several modes: add `mode=NAME` to --from".into(),
+        ));
+    };
+    cli::inside(model, mode, &x)?;
     let use_ = UseArg::or_model(opts.use_, model);
     let reporter = opts.progress.reporter();
     let ir = reporter.stage("lowering", || session.lower(model, use_))?;
@@ -132,7 +137,7 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     // The file is written even when the reader of stdout has gone.
     let printed = out.print();
     if let Some(dir) = &opts.out {
-        write_trajectory(dir, model, &traj)
+        results::write_trajectory(dir, model, &traj.rows)
             .map_err(|e| Failure::Io(format!("cannot write {}: {e}", dir.display())))?;
     }
     printed
@@ -145,123 +150,3 @@ fn command_line() -> String {
     words.join(" ")
 }
 
-/// The mode and the point `--from` names: every state variable, and the mode unless there is
-/// only one.
-fn start_point(model: &model::Model, from: &str) -> Result<(usize, Vec<f64>), Failure> {
-    let mut x = vec![f64::NAN; model.states.len()];
-    let mut mode = if model.modes.len() == 1 {
-        Some(0)
-    } else {
-        None
-    };
-    for part in from.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-        let Some((name, value)) = part.split_once('=') else {
-            return Err(Failure::Usage(format!(
-                "--from expects NAME=VALUE pairs, got `{part}`"
-            )));
-        };
-        let (name, value) = (name.trim(), value.trim());
-        if name == "mode" {
-            mode = Some(mode_index(model, value)?);
-            continue;
-        }
-        let Some(i) = model.states.iter().position(|s| s.name == name) else {
-            return Err(Failure::Usage(format!(
-                "`{name}` is not a state variable of {}",
-                model.name
-            )));
-        };
-        match value.parse::<f64>() {
-            Ok(v) if v.is_finite() => x[i] = v,
-            _ => {
-                return Err(Failure::Usage(format!(
-                    "`{value}` is not a number (in `{part}`)"
-                )));
-            }
-        }
-    }
-    let missing: Vec<&str> = model
-        .states
-        .iter()
-        .zip(&x)
-        .filter(|(_, v)| v.is_nan())
-        .map(|(s, _)| s.name.as_str())
-        .collect();
-    if !missing.is_empty() {
-        return Err(Failure::Usage(format!(
-            "--from must give every state variable; missing: {}",
-            missing.join(", ")
-        )));
-    }
-    let Some(mode) = mode else {
-        return Err(Failure::Usage(
-            "the model has several modes: add `mode=NAME` to --from".into(),
-        ));
-    };
-    Ok((mode, x))
-}
-
-/// Refuses a start point outside the state box or outside its mode's invariant (exit 1): the
-/// value function is not defined there, and a trajectory from it would report `NaN`.
-fn inside(model: &model::Model, mode: usize, x: &[f64]) -> Result<(), Failure> {
-    for (s, &v) in model.states.iter().zip(x) {
-        let (ok, range) = match s.domain {
-            model::Domain::Real { lo, hi, .. } => (lo <= v && v <= hi, format!("[{lo}, {hi}]")),
-            model::Domain::Int { lo, hi } => (
-                v.fract() == 0.0 && lo as f64 <= v && v <= hi as f64,
-                format!("the integers {lo}..{hi}"),
-            ),
-        };
-        if !ok {
-            return Err(Failure::Model(format!(
-                "--from: {} = {v} is outside the state space of {}: `{}` ranges over {range}",
-                s.name, model.name, s.name
-            )));
-        }
-    }
-    let m = &model.modes[mode];
-    if let Some(inv) = &m.invariant {
-        let u = vec![0.0; model.controls.len()];
-        if let Ok(Value::Bool(false)) = eval_at(model, inv, x, &u) {
-            return Err(Failure::Model(format!(
-                "--from: the point is outside the invariant of mode `{}`: `{}` is false there",
-                m.name,
-                model::print_texpr(model, inv)
-            )));
-        }
-    }
-    Ok(())
-}
-
-fn mode_index(model: &model::Model, name: &str) -> Result<usize, Failure> {
-    model.mode_index(name).ok_or_else(|| {
-        let names: Vec<&str> = model.modes.iter().map(|m| m.name.as_str()).collect();
-        Failure::Usage(format!(
-            "no mode `{name}`; the modes are {}",
-            names.join(", ")
-        ))
-    })
-}
-
-/// Writes `trajectory.csv` (`t,mode,<state>,<controls>,event,cost`) into `dir`.
-fn write_trajectory(dir: &Path, model: &model::Model, traj: &Trajectory) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    let mut w = std::io::BufWriter::new(std::fs::File::create(dir.join("trajectory.csv"))?);
-    let states: Vec<&str> = model.states.iter().map(|s| s.name.as_str()).collect();
-    let controls: Vec<&str> = model.controls.iter().map(|c| c.name.as_str()).collect();
-    let mut header = vec!["t", "mode"];
-    header.extend(&states);
-    header.extend(&controls);
-    header.extend(["event", "cost"]);
-    writeln!(w, "{}", header.join(","))?;
-    for r in &traj.rows {
-        // Off-grid points of the continuous trajectory: values to the process's precision.
-        let mut cells = vec![fmt_value(r.t), model.modes[r.mode].name.clone()];
-        cells.extend(r.x.iter().map(|&v| fmt_value(v)));
-        cells.extend(r.u.iter().map(|&v| fmt_value(v)));
-        cells.push(r.event.clone());
-        cells.push(fmt_value(r.cost));
-        writeln!(w, "{}", cells.join(","))?;
-    }
-    w.flush()
-}

@@ -3,11 +3,13 @@
 //!
 //! [`behavior`] (exact macro steps of behaviors and the semi-MDP planning model), [`learn`]
 //! (TD and Q-learning over a `Stepper`), [`prism`] (the PRISM export for Storm), [`simulate`]
-//! (the policy rolled through the true dynamics of [`crate::analysis::dynamics`]).
+//! (the policy rolled through the true dynamics of [`crate::analysis::dynamics`]), [`shoot`]
+//! (switching times and control arcs over a mode sequence, optimized on those dynamics).
 //! Input: a `KernelIr`, a `Stepper` or the compiled kernel, solved values. Output: planning
-//! models, learned values, PRISM text, trajectories.
+//! models, learned values, PRISM text, trajectories, optimized trajectories.
 
 pub mod behavior;
 pub mod learn;
 pub mod prism;
+pub mod shoot;
 pub mod simulate;
