@@ -55,21 +55,34 @@ fn push_then_brake_reaches_the_closed_form_cost() {
     );
     assert_eq!(code, 0, "{text}{err}");
     let cost = number(&text, "cost");
-    assert!((cost - exact).abs() <= 0.005 * exact, "{cost} vs {exact}\n{text}");
+    assert!(
+        (cost - exact).abs() <= 0.005 * exact,
+        "{cost} vs {exact}\n{text}"
+    );
     let t1 = number(&text, "switch times");
-    assert!((t1 - v / a1).abs() <= 0.005 * v, "{t1} vs {}\n{text}", v / a1);
+    assert!(
+        (t1 - v / a1).abs() <= 0.005 * v,
+        "{t1} vs {}\n{text}",
+        v / a1
+    );
     // Bang-bang: u = 1 on the whole of each segment, one arc each.
     let arcs: Vec<&str> = text.lines().filter(|l| l.starts_with("  u=")).collect();
     assert_eq!(arcs.len(), 2, "{text}");
     assert!(arcs.iter().all(|l| l.starts_with("  u=1 on")), "{text}");
-    assert!(text.contains("guess        the grid policy's trajectory"), "{text}");
+    assert!(
+        text.contains("guess        the grid policy's trajectory"),
+        "{text}"
+    );
     let csv = std::fs::read_to_string(dir.path().join("trajectory.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("t,mode,x,v,u,event,cost"));
     let last: Vec<&str> = csv.lines().last().unwrap().split(',').collect();
     assert_eq!(last[5], "target", "{csv}");
     let end_cost: f64 = last[6].parse().unwrap();
-    assert!((end_cost - cost).abs() <= 1e-6 * cost, "{end_cost} vs {cost}");
+    assert!(
+        (end_cost - cost).abs() <= 1e-6 * cost,
+        "{end_cost} vs {cost}"
+    );
     assert!(csv.contains(",switch:brake,"), "{csv}");
 }
 
@@ -85,9 +98,15 @@ fn a_car_with_an_autonomous_gear_jump_reaches_the_closed_form_time() {
     let (code, text, err) = shoot("tests/shoot/car_gears.hyb", "low,high", "x=0,v=0", &[]);
     assert_eq!(code, 0, "{text}{err}");
     let cost = number(&text, "cost");
-    assert!((cost - exact).abs() <= 0.005 * exact, "{cost} vs {exact}\n{text}");
+    assert!(
+        (cost - exact).abs() <= 0.005 * exact,
+        "{cost} vs {exact}\n{text}"
+    );
     let t1 = number(&text, "switch times");
-    assert!((t1 - 20.0 / 3.0).abs() <= 0.005 * 20.0 / 3.0, "{t1}\n{text}");
+    assert!(
+        (t1 - 20.0 / 3.0).abs() <= 0.005 * 20.0 / 3.0,
+        "{t1}\n{text}"
+    );
     assert!(text.contains("then jump `to_high`"), "{text}");
 }
 
@@ -116,7 +135,10 @@ fn a_sequence_the_mode_graph_does_not_join_is_refused() {
 fn a_sequence_the_dynamics_cannot_follow_reports_the_residual() {
     let (code, text, err) = shoot("tests/shoot/push_brake.hyb", "brake", "x=2,v=0", &[]);
     assert_eq!(code, 1, "{text}{err}");
-    assert!(err.contains("the optimizer did not reach the target"), "{err}");
+    assert!(
+        err.contains("the optimizer did not reach the target"),
+        "{err}"
+    );
     assert!(err.contains("largest residual is"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }

@@ -53,7 +53,8 @@ pub fn shoot(args: &ModelArgs, opts: &ShootArgs) -> Result<(), Failure> {
         )));
     }
     let (mode, x) = cli::start_point(model, &opts.from)?;
-    let mut plan = Plan::new(model, &names, x.clone(), opts.intervals, 0.0).map_err(Failure::Model)?;
+    let mut plan =
+        Plan::new(model, &names, x.clone(), opts.intervals, 0.0).map_err(Failure::Model)?;
     let first = plan.segments[0].mode;
     if let Some(m) = mode
         && m != first
@@ -86,7 +87,7 @@ pub fn shoot(args: &ModelArgs, opts: &ShootArgs) -> Result<(), Failure> {
     let solution = solution.map_err(|e| Failure::Model(e.to_string()))?;
     plan.lambda = rate(model, ir.dt);
     // A grid policy that cannot be rolled out leaves the even guess.
-    let rows = roll(model, &ir, &solution.values, first, x, 100_000, None, 20)
+    let rows = roll(model, &ir, &solution.values, first, x, 10_000, None, 20)
         .map(|t| t.rows)
         .unwrap_or_default();
     let guess = Guess::from_rows(&plan, &rows);
@@ -139,8 +140,16 @@ fn summary(
         ),
         Source::Even(None) => "even durations (the grid policy does not reach the target)".into(),
     };
-    outln!(out, "guess        {source}: cost {}", fmt_value(answer.guess_cost));
-    outln!(out, "cost         {} (along the replayed trajectory)", fmt_value(answer.cost));
+    outln!(
+        out,
+        "guess        {source}: cost {}",
+        fmt_value(answer.guess_cost)
+    );
+    outln!(
+        out,
+        "cost         {} (along the replayed trajectory)",
+        fmt_value(answer.cost)
+    );
     outln!(
         out,
         "residual     {} (the largest constraint violation)",
@@ -156,7 +165,15 @@ fn summary(
         .iter()
         .map(|s| fmt_value(s.end))
         .collect();
-    outln!(out, "switch times {}", if times.is_empty() { "none".into() } else { times.join(", ") });
+    outln!(
+        out,
+        "switch times {}",
+        if times.is_empty() {
+            "none".into()
+        } else {
+            times.join(", ")
+        }
+    );
     for (k, s) in answer.segments.iter().enumerate() {
         let mode = &model.modes[s.segment.mode];
         let then = match s.segment.via {
@@ -183,45 +200,58 @@ fn summary(
             .zip(&last.x)
             .map(|(s, v)| format!("{}={}", s.name, fmt_value(*v)))
             .collect();
-        outln!(out, "end          {} at t = {}", point.join(", "), fmt_value(last.t));
+        outln!(
+            out,
+            "end          {} at t = {}",
+            point.join(", "),
+            fmt_value(last.t)
+        );
     }
     Ok(())
 }
 
 /// A segment's control arcs: runs of sub-intervals with the same controls (within a
-/// millionth of each range), as `u=1 on [0, 1.2]`.
+/// millionth of each range), as `u=1 on [0, 1.2]`; sub-intervals the optimizer shrank to
+/// (nearly) nothing are left out.
 fn arcs(plan: &Plan<'_>, s: &shoot::SegmentResult) -> Vec<String> {
     let model = plan.model;
     if model.controls.is_empty() {
         return Vec::new();
     }
-    let k = s.controls.len();
-    let at = |i: usize| s.start + (s.end - s.start) * i as f64 / k as f64;
+    let tiny = 1e-9 * (s.end - s.start).max(1.0);
     let same = |a: &[f64], b: &[f64]| {
         a.iter()
             .zip(b)
             .zip(&plan.bounds)
             .all(|((x, y), (lo, hi))| (x - y).abs() <= 1e-6 * (hi - lo).max(1e-12))
     };
-    let mut out = Vec::new();
-    let mut from = 0;
-    for i in 1..=k {
-        if i < k && same(&s.controls[from], &s.controls[i]) {
-            continue;
+    // Runs of (controls, start, end) over the sub-intervals that last.
+    let mut runs: Vec<(&[f64], f64, f64)> = Vec::new();
+    let mut t = s.start;
+    for (u, len) in s.controls.iter().zip(&s.lengths) {
+        let end = t + len;
+        if *len > tiny {
+            match runs.last_mut() {
+                Some(run) if same(run.0, u) => run.2 = end,
+                _ => runs.push((u, t, end)),
+            }
         }
-        let values: Vec<String> = model
-            .controls
-            .iter()
-            .zip(&s.controls[from])
-            .map(|(c, v)| format!("{}={}", c.name, fmt_value(*v)))
-            .collect();
-        out.push(format!(
-            "{} on [{}, {}]",
-            values.join(", "),
-            fmt_value(at(from)),
-            fmt_value(at(i))
-        ));
-        from = i;
+        t = end;
     }
-    out
+    runs.iter()
+        .map(|(u, a, b)| {
+            let values: Vec<String> = model
+                .controls
+                .iter()
+                .zip(u.iter())
+                .map(|(c, v)| format!("{}={}", c.name, fmt_value(*v)))
+                .collect();
+            format!(
+                "{} on [{}, {}]",
+                values.join(", "),
+                fmt_value(*a),
+                fmt_value(*b)
+            )
+        })
+        .collect()
 }

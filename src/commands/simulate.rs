@@ -5,13 +5,9 @@ use crate::failure::Failure;
 use crate::output::{Out, outln};
 use crate::plot;
 use crate::results::{self, fmt_value};
-use hybridc_compiler::dynamics::eval_at;
-use hybridc_compiler::model;
-use hybridc_compiler::model::Value;
-use hybridc_compiler::simulate::{Trajectory, simulate as roll};
+use hybridc_compiler::simulate::simulate as roll;
 use hybridc_runtime::{self as runtime, SolveOptions};
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Options of `hybridc simulate`.
 #[derive(clap::Args, Clone)]
@@ -149,4 +145,3 @@ fn command_line() -> String {
     words.extend(std::env::args().skip(1));
     words.join(" ")
 }
-

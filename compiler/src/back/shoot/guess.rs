@@ -74,12 +74,22 @@ impl Guess {
         }
     }
 
-    /// The optimizer's variable vector: durations, then controls.
+    /// The optimizer's variable vector: sub-interval lengths (each segment's duration split
+    /// evenly), then controls.
     pub fn variables(&self, plan: &Plan<'_>) -> Vec<f64> {
-        let mut z = self.durations.clone();
+        let k = plan.intervals as f64;
+        let mut z: Vec<f64> = self
+            .durations
+            .iter()
+            .flat_map(|d| std::iter::repeat_n(d / k, plan.intervals))
+            .collect();
         for seg in &self.controls {
             for u in seg {
-                z.extend(u.iter().zip(&plan.bounds).map(|(v, (lo, hi))| v.clamp(*lo, *hi)));
+                z.extend(
+                    u.iter()
+                        .zip(&plan.bounds)
+                        .map(|(v, (lo, hi))| v.clamp(*lo, *hi)),
+                );
             }
         }
         z

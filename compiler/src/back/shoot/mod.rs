@@ -7,9 +7,12 @@
 //! [`crate::simulate`]) and [`Settings`]. Output: a [`Solution`]: the cost, the segments with
 //! their times and control arcs, and the trajectory as rows.
 //!
-//! Method. Each segment `k` of the sequence has a free duration `tau_k >= 0` split into `K`
-//! equal sub-intervals, on each of which every control is constant within its declared range
-//! (so bang-bang arcs appear as controls held at their bounds). The trajectory integrates the
+//! Method. Each segment `k` of the sequence is split into `K` sub-intervals, each of a free
+//! length `>= 0` (the segment's duration is their sum) and on each of which every control is
+//! constant within its declared range: bang-bang arcs appear as controls held at their bounds,
+//! and free lengths let an arc that does not belong to the optimum shrink to nothing (with
+//! equal lengths the programme has such spurious stationary points, a short coast before a
+//! brake, which the maximum principle rules out). The trajectory integrates the
 //! mode's flow with [`STEPS`] RK4 steps per sub-interval, the running cost (discounted by
 //! `exp(-LAMBDA t)`) integrated as one more state, with the flows and costs evaluated by the
 //! compiler's evaluator ([`crate::dynamics`]). The cost is the model's own: the running cost
@@ -106,6 +109,8 @@ pub struct SegmentResult {
     pub start: f64,
     /// When it ends (in the replay: where the jump was located).
     pub end: f64,
+    /// Each sub-interval's length.
+    pub lengths: Vec<f64>,
     /// The controls on each sub-interval.
     pub controls: Vec<Vec<f64>>,
 }
@@ -176,25 +181,35 @@ impl<'a> Plan<'a> {
         })
     }
 
-    /// Number of optimization variables: a duration per segment, then each sub-interval's
-    /// controls.
+    /// Number of optimization variables: each sub-interval's length, then each
+    /// sub-interval's controls.
     pub fn variables(&self) -> usize {
-        self.segments.len() * (1 + self.intervals * self.model.controls.len())
+        self.segments.len() * self.intervals * (1 + self.model.controls.len())
+    }
+
+    /// The length of segment `k`'s sub-interval `i` in the variable vector `z`.
+    pub fn length(&self, z: &[f64], k: usize, i: usize) -> f64 {
+        z[k * self.intervals + i]
+    }
+
+    /// The duration of segment `k`: the sum of its sub-intervals' lengths.
+    pub fn duration(&self, z: &[f64], k: usize) -> f64 {
+        (0..self.intervals).map(|i| self.length(z, k, i)).sum()
     }
 
     /// The controls of segment `k`'s sub-interval `i` in the variable vector `z`.
     pub fn controls<'z>(&self, z: &'z [f64], k: usize, i: usize) -> &'z [f64] {
         let nc = self.model.controls.len();
-        let at = self.segments.len() + (k * self.intervals + i) * nc;
+        let at = self.segments.len() * self.intervals + (k * self.intervals + i) * nc;
         &z[at..at + nc]
     }
 
-    /// The variables' bounds: durations in `[0, inf)`, controls in their ranges.
+    /// The variables' bounds: lengths in `[0, inf)`, controls in their ranges.
     fn bounds_of_variables(&self) -> (Vec<f64>, Vec<f64>) {
-        let n = self.segments.len();
+        let n = self.segments.len() * self.intervals;
         let mut lo = vec![0.0; n];
         let mut hi = vec![f64::INFINITY; n];
-        for _ in 0..n * self.intervals {
+        for _ in 0..n {
             lo.extend(self.bounds.iter().map(|b| b.0));
             hi.extend(self.bounds.iter().map(|b| b.1));
         }
@@ -249,7 +264,12 @@ fn transition(model: &Model, from: usize, to: usize) -> Result<Via, String> {
             mode.name, model.modes[to].name
         ));
     };
-    if via.1.resets.iter().any(|(_, u)| !matches!(u, Update::Expr(_))) {
+    if via
+        .1
+        .resets
+        .iter()
+        .any(|(_, u)| !matches!(u, Update::Expr(_)))
+    {
         return Err(format!(
             "--modes: `{}` of mode `{}` resets to a destination set (`any in`, `one of`): `shoot` follows plain resets only",
             via.1.name, mode.name
@@ -275,7 +295,11 @@ fn control_bounds(model: &Model) -> Result<Vec<(f64, f64)>, String> {
 }
 
 /// Optimizes the plan from the guess and replays the answer with event location.
-pub fn shoot(plan: &Plan<'_>, guess: &guess::Guess, settings: &Settings) -> Result<Solution, String> {
+pub fn shoot(
+    plan: &Plan<'_>,
+    guess: &guess::Guess,
+    settings: &Settings,
+) -> Result<Solution, String> {
     let eval = |z: &[f64]| trajectory::evaluate(plan, z, None);
     let (lo, hi) = plan.bounds_of_variables();
     let problem = nlp::Problem {

@@ -336,6 +336,9 @@ mod tests {
         };
         let out = minimize(&p, &[0.5, 0.2], &opts).unwrap();
         assert!((out.values.cost + 2.0).abs() < 1e-7, "{out:?}");
-        assert!(out.z[0].abs() < 1e-6 && (out.z[1] - 1.0).abs() < 1e-6, "{out:?}");
+        assert!(
+            out.z[0].abs() < 1e-6 && (out.z[1] - 1.0).abs() < 1e-6,
+            "{out:?}"
+        );
     }
 }

@@ -37,7 +37,13 @@ fn ending<'m>(plan: &Plan<'m>, k: usize) -> Option<&'m Jump> {
 }
 
 /// The time derivative of (point, cost) in mode `m` under `u` at time `t`.
-fn derivative(plan: &Plan<'_>, m: usize, x: &[f64], u: &[f64], t: f64) -> Result<(Vec<f64>, f64), String> {
+fn derivative(
+    plan: &Plan<'_>,
+    m: usize,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+) -> Result<(Vec<f64>, f64), String> {
     let model = plan.model;
     let running = match &model.modes[m].running {
         Some(r) => num(model, r, x, u)?,
@@ -63,7 +69,11 @@ fn rk4(plan: &Plan<'_>, m: usize, a: &At, u: &[f64], h: f64) -> Result<At, Strin
     if x.iter().any(|v| !v.is_finite()) || !cost.is_finite() {
         return Err(format!("the flow is not finite at t = {}", a.t + h));
     }
-    Ok(At { t: a.t + h, x, cost })
+    Ok(At {
+        t: a.t + h,
+        x,
+        cost,
+    })
 }
 
 /// The constraints collected along a trajectory, with their sentences when asked for.
@@ -96,7 +106,11 @@ impl Collect {
 
 /// The cost (times the plan's sign) and the constraint residuals of the trajectory of `z`;
 /// with `labels`, a sentence for each constraint, equalities first.
-pub fn evaluate(plan: &Plan<'_>, z: &[f64], labels: Option<&mut Vec<String>>) -> Result<Values, String> {
+pub fn evaluate(
+    plan: &Plan<'_>,
+    z: &[f64],
+    labels: Option<&mut Vec<String>>,
+) -> Result<Values, String> {
     let model = plan.model;
     let mut c = Collect {
         eq: Vec::new(),
@@ -114,8 +128,8 @@ pub fn evaluate(plan: &Plan<'_>, z: &[f64], labels: Option<&mut Vec<String>>) ->
     for (k, seg) in plan.segments.iter().enumerate() {
         let m = seg.mode;
         let name = &model.modes[m].name;
-        let h = z[k] / (plan.intervals * STEPS) as f64;
         for i in 0..plan.intervals {
+            let h = plan.length(z, k, i) / STEPS as f64;
             let u = plan.controls(z, k, i);
             for _ in 0..STEPS {
                 at = rk4(plan, m, &at, u, h)?;
@@ -127,7 +141,12 @@ pub fn evaluate(plan: &Plan<'_>, z: &[f64], labels: Option<&mut Vec<String>>) ->
                 if let Some(inv) = &model.modes[m].invariant {
                     for e in conjuncts(inv) {
                         let d = distance(model, e, &at.x, u)?;
-                        c.le(d, || format!("the invariant `{}` of mode `{name}` at t = {t:.6}", print_texpr(model, e)));
+                        c.le(d, || {
+                            format!(
+                                "the invariant `{}` of mode `{name}` at t = {t:.6}",
+                                print_texpr(model, e)
+                            )
+                        });
                     }
                 }
             }
@@ -144,7 +163,9 @@ pub fn evaluate(plan: &Plan<'_>, z: &[f64], labels: Option<&mut Vec<String>>) ->
             at.cost += (-plan.lambda * at.t).exp() * target(plan, &at.x, &u, &mut c)?;
             continue;
         }
-        let Some(jump) = ending(plan, k) else { continue };
+        let Some(jump) = ending(plan, k) else {
+            continue;
+        };
         at = transition(plan, k, jump, at, &u, &mut c)?;
     }
     if let Some(l) = labels {
@@ -169,8 +190,12 @@ fn box_constraints(model: &Model, x: &[f64], c: &mut Collect, t: f64) {
             ..
         } = s.domain
         {
-            c.le(lo - v, || format!("the state box `{} >= {lo}` at t = {t:.6}", s.name));
-            c.le(v - hi, || format!("the state box `{} <= {hi}` at t = {t:.6}", s.name));
+            c.le(lo - v, || {
+                format!("the state box `{} >= {lo}` at t = {t:.6}", s.name)
+            });
+            c.le(v - hi, || {
+                format!("the state box `{} <= {hi}` at t = {t:.6}", s.name)
+            });
         }
     }
 }
@@ -178,18 +203,37 @@ fn box_constraints(model: &Model, x: &[f64], c: &mut Collect, t: f64) {
 /// The end of segment `k` by `jump`: its guard (an equality for a jump, each conjunct an
 /// inequality for a switch), its cost at the pre-jump point, its resets, and the
 /// destination's invariant at the landing point.
-fn transition(plan: &Plan<'_>, k: usize, jump: &Jump, mut at: At, u: &[f64], c: &mut Collect) -> Result<At, String> {
+fn transition(
+    plan: &Plan<'_>,
+    k: usize,
+    jump: &Jump,
+    mut at: At,
+    u: &[f64],
+    c: &mut Collect,
+) -> Result<At, String> {
     let model = plan.model;
     let seg = plan.segments[k];
     let from = &model.modes[seg.mode].name;
     if let Some(g) = &jump.guard {
         if matches!(seg.via, Via::Jump(_)) {
             let d = distance(model, g, &at.x, u)?;
-            c.eq(d, || format!("the guard `{}` of jump `{}` of mode `{from}` at the segment's end", print_texpr(model, g), jump.name));
+            c.eq(d, || {
+                format!(
+                    "the guard `{}` of jump `{}` of mode `{from}` at the segment's end",
+                    print_texpr(model, g),
+                    jump.name
+                )
+            });
         } else {
             for e in conjuncts(g) {
                 let d = distance(model, e, &at.x, u)?;
-                c.le(d, || format!("the guard `{}` of switch `{}` of mode `{from}`", print_texpr(model, e), jump.name));
+                c.le(d, || {
+                    format!(
+                        "the guard `{}` of switch `{}` of mode `{from}`",
+                        print_texpr(model, e),
+                        jump.name
+                    )
+                });
             }
         }
     }
@@ -201,7 +245,14 @@ fn transition(plan: &Plan<'_>, k: usize, jump: &Jump, mut at: At, u: &[f64], c: 
     if let Some(inv) = &to.invariant {
         for e in conjuncts(inv) {
             let d = distance(model, e, &at.x, u)?;
-            c.le(d, || format!("the invariant `{}` of mode `{}` where `{}` lands", print_texpr(model, e), to.name, jump.name));
+            c.le(d, || {
+                format!(
+                    "the invariant `{}` of mode `{}` where `{}` lands",
+                    print_texpr(model, e),
+                    to.name,
+                    jump.name
+                )
+            });
         }
     }
     Ok(at)
@@ -216,10 +267,17 @@ fn target(plan: &Plan<'_>, x: &[f64], u: &[f64], c: &mut Collect) -> Result<f64,
     if model.targets.len() == 1 {
         for e in conjuncts(&t.guard) {
             let d = distance(model, e, x, u)?;
-            c.le(d, || format!("the target `{}` at the end", print_texpr(model, e)));
+            c.le(d, || {
+                format!("the target `{}` at the end", print_texpr(model, e))
+            });
         }
     } else {
-        c.le(d, || format!("the nearest target `{}` at the end", print_texpr(model, &t.guard)));
+        c.le(d, || {
+            format!(
+                "the nearest target `{}` at the end",
+                print_texpr(model, &t.guard)
+            )
+        });
     }
     match &t.terminal {
         Some(e) => num(model, e, x, u),
@@ -269,21 +327,24 @@ pub fn replay(plan: &Plan<'_>, z: &[f64]) -> Result<Replay, String> {
     };
     let first_u = plan.controls(z, 0, 0).to_vec();
     let mut out = Replay {
-        rows: vec![row(plan, &at, plan.segments[0].mode, &first_u, "start")],
+        rows: vec![row(&at, plan.segments[0].mode, &first_u, "start")],
         segments: Vec::new(),
         total: 0.0,
     };
     let last = plan.segments.len() - 1;
     for (k, seg) in plan.segments.iter().enumerate() {
         let start = at.t;
-        let planned_end = start + z[k];
+        let planned_end = start + plan.duration(z, k);
         let (reached, ended) = replay_segment(plan, z, k, &mut at, &mut out.rows)?;
         let u = plan.controls(z, k, plan.intervals - 1).to_vec();
         out.segments.push(SegmentResult {
             segment: *seg,
             start,
             end: at.t,
-            controls: (0..plan.intervals).map(|i| plan.controls(z, k, i).to_vec()).collect(),
+            lengths: (0..plan.intervals).map(|i| plan.length(z, k, i)).collect(),
+            controls: (0..plan.intervals)
+                .map(|i| plan.controls(z, k, i).to_vec())
+                .collect(),
         });
         let near = k == last && nearest_target(plan, &at.x, &u)?.1 <= REPLAY_TOLERANCE;
         if reached || near {
@@ -297,7 +358,7 @@ pub fn replay(plan: &Plan<'_>, z: &[f64]) -> Result<Replay, String> {
             if let Some(e) = &model.targets[best].terminal {
                 at.cost += (-plan.lambda * at.t).exp() * num(model, e, &at.x, &u)?;
             }
-            out.rows.push(row(plan, &at, seg.mode, &u, "target"));
+            out.rows.push(row(&at, seg.mode, &u, "target"));
             break;
         }
         if k == last {
@@ -313,8 +374,13 @@ pub fn replay(plan: &Plan<'_>, z: &[f64]) -> Result<Replay, String> {
             check_planned_end(plan, k, jump, &at, &u, planned_end)?;
         }
         at = take(plan, jump, at, &u)?;
-        let kind = if matches!(seg.via, Via::Jump(_)) { "jump" } else { "switch" };
-        out.rows.push(row(plan, &at, jump.target, &u, &format!("{kind}:{}", jump.name)));
+        let kind = if matches!(seg.via, Via::Jump(_)) {
+            "jump"
+        } else {
+            "switch"
+        };
+        out.rows
+            .push(row(&at, jump.target, &u, &format!("{kind}:{}", jump.name)));
     }
     out.total = at.cost;
     Ok(out)
@@ -322,7 +388,14 @@ pub fn replay(plan: &Plan<'_>, z: &[f64]) -> Result<Replay, String> {
 
 /// The guard of the transition that ends segment `k` must hold (within the tolerance) where
 /// the segment's steps end.
-fn check_planned_end(plan: &Plan<'_>, k: usize, jump: &Jump, at: &At, u: &[f64], planned: f64) -> Result<(), String> {
+fn check_planned_end(
+    plan: &Plan<'_>,
+    k: usize,
+    jump: &Jump,
+    at: &At,
+    u: &[f64],
+    planned: f64,
+) -> Result<(), String> {
     let model = plan.model;
     let Some(g) = &jump.guard else { return Ok(()) };
     let d = distance(model, g, &at.x, u)?;
@@ -375,17 +448,23 @@ fn event(plan: &Plan<'_>, m: usize, x: &[f64], u: &[f64]) -> Result<Event, Strin
 
 /// Replays segment `k` from `at`, pushing a row per step. Returns whether the target was
 /// reached and whether the planned jump was taken at an event inside the last step.
-fn replay_segment(plan: &Plan<'_>, z: &[f64], k: usize, at: &mut At, rows: &mut Vec<Row>) -> Result<(bool, bool), String> {
+fn replay_segment(
+    plan: &Plan<'_>,
+    z: &[f64],
+    k: usize,
+    at: &mut At,
+    rows: &mut Vec<Row>,
+) -> Result<(bool, bool), String> {
     let model = plan.model;
     let seg = plan.segments[k];
     let m = seg.mode;
-    let h = z[k] / (plan.intervals * STEPS) as f64;
     let total = plan.intervals * STEPS;
-    let end = at.t + z[k];
+    let end = at.t + plan.duration(z, k);
     // A planned jump is taken where the replay locates it, within this much of the
     // segment's planned end.
-    let slack = REPLAY_TOLERANCE * (1.0 + z[k]);
+    let slack = REPLAY_TOLERANCE * (1.0 + plan.duration(z, k));
     for n in 0..total {
+        let h = plan.length(z, k, n / STEPS) / STEPS as f64;
         let u = plan.controls(z, k, n / STEPS);
         let mut next = rk4(plan, m, at, u, h)?;
         let mut ev = event(plan, m, &next.x, u)?;
@@ -399,7 +478,7 @@ fn replay_segment(plan: &Plan<'_>, z: &[f64], k: usize, at: &mut At, rows: &mut 
         *at = next;
         let left = end - at.t;
         match ev {
-            Event::None => rows.push(row(plan, at, m, u, "step")),
+            Event::None => rows.push(row(at, m, u, "step")),
             Event::Target => return Ok((true, false)),
             Event::Jump(_) if planned_holds(plan, k, &at.x, u)? && left <= slack => {
                 return Ok((false, true));
@@ -409,7 +488,10 @@ fn replay_segment(plan: &Plan<'_>, z: &[f64], k: usize, at: &mut At, rows: &mut 
                 return Err(format!(
                     "in mode `{}` the guard `{}` of jump `{}` holds at t = {:.6}, inside the segment (which ends at t = {end:.6}): the dynamics jump there, off the sequence",
                     model.modes[m].name,
-                    j.guard.as_ref().map(|g| print_texpr(model, g)).unwrap_or_default(),
+                    j.guard
+                        .as_ref()
+                        .map(|g| print_texpr(model, g))
+                        .unwrap_or_default(),
                     j.name,
                     at.t,
                 ));
@@ -448,7 +530,14 @@ fn locate(plan: &Plan<'_>, m: usize, at: &At, u: &[f64], h: f64) -> Result<f64, 
 
 /// A replayed point must lie in the state box, outside every `forbid` set and, with
 /// `invariant`, in the mode's invariant (within the tolerance).
-fn inside(plan: &Plan<'_>, m: usize, x: &[f64], u: &[f64], t: f64, invariant: bool) -> Result<(), String> {
+fn inside(
+    plan: &Plan<'_>,
+    m: usize,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+    invariant: bool,
+) -> Result<(), String> {
     let model = plan.model;
     for (s, v) in model.states.iter().zip(x) {
         if let Domain::Real { lo, hi, .. } = s.domain
@@ -482,7 +571,7 @@ fn inside(plan: &Plan<'_>, m: usize, x: &[f64], u: &[f64], t: f64, invariant: bo
 }
 
 /// A row of the replay.
-fn row(plan: &Plan<'_>, at: &At, mode: usize, u: &[f64], event: &str) -> Row {
+fn row(at: &At, mode: usize, u: &[f64], event: &str) -> Row {
     Row {
         t: at.t,
         mode,

@@ -35,8 +35,6 @@ mod overrides;
 mod settings;
 
 pub use overrides::{Override, OverrideTarget};
-/// The did-you-mean rule of names, for the mode names of `shoot --modes`.
-pub(crate) use names::closest;
 
 pub(crate) use names::closest;
 
