@@ -112,10 +112,10 @@ fn a_car_with_an_autonomous_gear_jump_reaches_the_closed_form_time() {
 
 #[test]
 fn an_unknown_mode_is_refused_with_a_suggestion() {
-    let (code, text, err) = shoot("tests/shoot/car_gears.hyb", "lwo,high", "x=0,v=0", &[]);
+    let (code, text, err) = shoot("tests/shoot/car_gears.hyb", "low,hig", "x=0,v=0", &[]);
     assert_eq!(code, 1, "{text}{err}");
-    assert!(err.contains("no mode `lwo`"), "{err}");
-    assert!(err.contains("did you mean `low`?"), "{err}");
+    assert!(err.contains("no mode `hig`"), "{err}");
+    assert!(err.contains("did you mean `high`?"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
 

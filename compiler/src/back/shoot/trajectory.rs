@@ -111,7 +111,6 @@ pub fn evaluate(
     z: &[f64],
     labels: Option<&mut Vec<String>>,
 ) -> Result<Values, String> {
-    let model = plan.model;
     let mut c = Collect {
         eq: Vec::new(),
         ineq: Vec::new(),
@@ -126,37 +125,22 @@ pub fn evaluate(
     };
     let last = plan.segments.len() - 1;
     for (k, seg) in plan.segments.iter().enumerate() {
-        let m = seg.mode;
-        let name = &model.modes[m].name;
         for i in 0..plan.intervals {
             let h = plan.length(z, k, i) / STEPS as f64;
             let u = plan.controls(z, k, i);
             for _ in 0..STEPS {
-                at = rk4(plan, m, &at, u, h)?;
+                at = rk4(plan, seg.mode, &at, u, h)?;
             }
-            let t = at.t;
-            box_constraints(model, &at.x, &mut c, t);
             let end = i + 1 == plan.intervals;
-            if !end || seg.via == Via::Target {
-                if let Some(inv) = &model.modes[m].invariant {
-                    for e in conjuncts(inv) {
-                        let d = distance(model, e, &at.x, u)?;
-                        c.le(d, || {
-                            format!(
-                                "the invariant `{}` of mode `{name}` at t = {t:.6}",
-                                print_texpr(model, e)
-                            )
-                        });
-                    }
-                }
-            }
-            if !end {
-                for j in &model.modes[m].jumps {
-                    let Some(g) = &j.guard else { continue };
-                    let d = distance(model, g, &at.x, u)?;
-                    c.le(-d, || format!("the guard `{}` of jump `{}` must not hold inside the segment of mode `{name}` (at t = {t:.6})", print_texpr(model, g), j.name));
-                }
-            }
+            node(
+                plan,
+                seg.mode,
+                &at,
+                u,
+                !end,
+                !end || seg.via == Via::Target,
+                &mut c,
+            )?;
         }
         let u = plan.controls(z, k, plan.intervals - 1).to_vec();
         if k == last {
@@ -177,6 +161,48 @@ pub fn evaluate(
         eq: c.eq,
         ineq: c.ineq,
     })
+}
+
+/// The constraints at the end of a sub-interval of mode `m`: the state box; with `invariant`,
+/// the mode's invariant; with `inside` (not the segment's last sub-interval), that no jump
+/// guard of the mode holds.
+fn node(
+    plan: &Plan<'_>,
+    m: usize,
+    at: &At,
+    u: &[f64],
+    inside: bool,
+    invariant: bool,
+    c: &mut Collect,
+) -> Result<(), String> {
+    let model = plan.model;
+    let (t, name) = (at.t, &model.modes[m].name);
+    box_constraints(model, &at.x, c, t);
+    if let Some(inv) = model.modes[m].invariant.as_ref().filter(|_| invariant) {
+        for e in conjuncts(inv) {
+            let d = distance(model, e, &at.x, u)?;
+            c.le(d, || {
+                format!(
+                    "the invariant `{}` of mode `{name}` at t = {t:.6}",
+                    print_texpr(model, e)
+                )
+            });
+        }
+    }
+    if inside {
+        for j in &model.modes[m].jumps {
+            let Some(g) = &j.guard else { continue };
+            let d = distance(model, g, &at.x, u)?;
+            c.le(-d, || {
+                format!(
+                    "the guard `{}` of jump `{}` must not hold inside the segment of mode `{name}` (at t = {t:.6})",
+                    print_texpr(model, g),
+                    j.name
+                )
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The state box at a point: `lo <= x <= hi` for each real variable without `clamp` or
