@@ -161,6 +161,30 @@ fn a_discrete_model_is_refused_and_pointed_to_run() {
     assert!(err.contains("hybridc run"), "{err}");
 }
 
+/// A control over a set of values has no interval to optimize over; `--intervals 0` is out of
+/// its bounds.
+#[test]
+fn a_set_valued_control_and_zero_intervals_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("set.hyb");
+    let source = std::fs::read_to_string("tests/shoot/car_gears.hyb")
+        .unwrap()
+        .replace("control u: real in [-1, 1]", "control u in {-1, 0, 1}")
+        .replace("; control u: 3", "");
+    std::fs::write(&file, source).unwrap();
+    let (code, text, err) = shoot(file.to_str().unwrap(), "low,high", "x=0,v=0", &[]);
+    assert_eq!(code, 1, "{text}{err}");
+    assert!(err.contains("control `u` takes values in a set"), "{err}");
+    let (code, _, err) = shoot(
+        "tests/shoot/car_gears.hyb",
+        "low,high",
+        "x=0,v=0",
+        &["--intervals", "0"],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--intervals"), "{err}");
+}
+
 #[test]
 fn a_start_outside_the_box_or_missing_a_variable_is_refused() {
     let (code, _, err) = shoot("tests/shoot/car_gears.hyb", "low,high", "x=500,v=0", &[]);
