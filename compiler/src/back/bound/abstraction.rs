@@ -89,7 +89,7 @@ impl Eval<'_> {
             let mut next = Vec::new();
             for p in out {
                 let x = p[i];
-                if !(x.width() < period) {
+                if x.width().is_nan() || x.width() >= period {
                     let mut q = p.clone();
                     q[i] = Iv::new(a.lo, a.hi);
                     next.push(q);

@@ -108,7 +108,7 @@ impl Iv {
 
     /// The interval of sums, each end rounded outward only where the sum was not exact
     /// (Knuth's two-sum gives the rounding error's sign).
-    pub fn add(self, o: Iv) -> Iv {
+    pub fn plus(self, o: Iv) -> Iv {
         Iv::new(down(sum(self.lo, o.lo)), up(sum(self.hi, o.hi)))
     }
 
@@ -117,7 +117,7 @@ impl Iv {
     }
 
     /// The interval of products.
-    pub fn mul(self, o: Iv) -> Iv {
+    pub fn times(self, o: Iv) -> Iv {
         let pairs = [
             (self.lo, o.lo),
             (self.lo, o.hi),
@@ -139,7 +139,7 @@ impl Iv {
             return Iv::all();
         }
         let r = Iv::new(1.0 / o.hi, 1.0 / o.lo).out(1);
-        self.mul(r)
+        self.times(r)
     }
 
     fn abs(self) -> Iv {
@@ -159,7 +159,7 @@ impl Iv {
 
     fn sin(self) -> Iv {
         // sin reaches 1 at pi/2 + 2k pi and -1 at -pi/2 + 2k pi.
-        if !(self.width() < 2.0 * std::f64::consts::PI) {
+        if self.width().is_nan() || self.width() >= 2.0 * std::f64::consts::PI {
             return Iv::new(-1.0, 1.0);
         }
         let (a, b) = (self.lo.sin(), self.hi.sin());
@@ -179,7 +179,7 @@ impl Iv {
     }
 
     fn cos(self) -> Iv {
-        self.add(Iv::point(std::f64::consts::FRAC_PI_2)).sin()
+        self.plus(Iv::point(std::f64::consts::FRAC_PI_2)).sin()
     }
 
     fn compare(self, op: BinOp, o: Iv) -> Tri {
@@ -282,9 +282,9 @@ pub fn eval(e: &TExpr, b: Boxes<'_>) -> Iv {
 fn binary(op: BinOp, x: &TExpr, y: &TExpr, b: Boxes<'_>) -> Iv {
     let int = x.ty == crate::model::Type::Int;
     match op {
-        BinOp::Add => eval(x, b).add(eval(y, b)),
-        BinOp::Sub => eval(x, b).add(eval(y, b).neg()),
-        BinOp::Mul => eval(x, b).mul(eval(y, b)),
+        BinOp::Add => eval(x, b).plus(eval(y, b)),
+        BinOp::Sub => eval(x, b).plus(eval(y, b).neg()),
+        BinOp::Mul => eval(x, b).times(eval(y, b)),
         // Integer division truncates: not bounded here (no model's flow needs it).
         BinOp::Div if int => Iv::all(),
         BinOp::Div => eval(x, b).div(eval(y, b)),
@@ -307,7 +307,7 @@ fn power(x: Iv, y: &TExpr, b: Boxes<'_>) -> Iv {
     }
     if x.lo > 0.0 {
         let l = x.rising(f64::ln);
-        return eval(y, b).mul(l).rising(f64::exp);
+        return eval(y, b).times(l).rising(f64::exp);
     }
     Iv::all()
 }
@@ -417,7 +417,7 @@ pub fn tube(rate: &dyn Fn(&[Iv]) -> Vec<Iv>, start: &[Iv], dt: f64) -> Option<Ve
         start
             .iter()
             .zip(rate(b))
-            .map(|(x, r)| x.add(span.mul(r)))
+            .map(|(x, r)| x.plus(span.times(r)))
             .collect()
     };
     let mut guess = step(start);
@@ -453,7 +453,7 @@ pub fn step_end(rate: &dyn Fn(&[Iv]) -> Vec<Iv>, start: &[Iv], tube: &[Iv], dt: 
     start
         .iter()
         .zip(rate(tube))
-        .map(|(x, r)| x.add(Iv::point(dt).mul(r)))
+        .map(|(x, r)| x.plus(Iv::point(dt).times(r)))
         .collect()
 }
 
@@ -480,12 +480,12 @@ mod tests {
 
     #[test]
     fn products_round_outward() {
-        let p = Iv::point(0.1).mul(Iv::point(3.0));
+        let p = Iv::point(0.1).times(Iv::point(3.0));
         assert!(p.lo < 0.1 * 3.0 && p.hi > 0.1 * 3.0);
         // Exact results are not widened: 2 + 0 stays 2, 0 * inf is 0 for a bound.
-        assert_eq!(Iv::point(2.0).add(Iv::point(0.0)), Iv::point(2.0));
-        assert_eq!(Iv::new(0.0, 0.0).mul(Iv::all()), Iv::point(0.0));
-        let s = Iv::point(0.1).add(Iv::point(0.2));
+        assert_eq!(Iv::point(2.0).plus(Iv::point(0.0)), Iv::point(2.0));
+        assert_eq!(Iv::new(0.0, 0.0).times(Iv::all()), Iv::point(0.0));
+        let s = Iv::point(0.1).plus(Iv::point(0.2));
         assert!(s.lo <= 0.3 && s.hi >= 0.3 && s.lo < s.hi);
     }
 }
