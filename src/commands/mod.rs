@@ -5,6 +5,7 @@
 //! turns into the exit code. Invariant: the command modules import only the shared modules
 //! (`cli`, `output`, `results`, `failure`, `plot`), never one another.
 
+mod bound;
 mod check;
 mod emit;
 mod export;
@@ -12,6 +13,7 @@ mod fmt;
 mod learn;
 mod plot;
 mod run;
+mod shoot;
 mod simulate;
 mod table;
 
@@ -71,6 +73,14 @@ enum Command {
         #[command(flatten)]
         simulate: simulate::SimulateArgs,
     },
+    /// Optimize the switching times and controls over a mode sequence (`--modes A,B`) on the
+    /// continuous dynamics, from the grid policy's trajectory: cost, switch times, arcs.
+    Shoot {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        shoot: shoot::ShootArgs,
+    },
     /// Export the discretized model (PRISM language) for a model checker.
     Export {
         /// The format (`prism`).
@@ -96,6 +106,14 @@ enum Command {
         #[command(flatten)]
         plot: plot::PlotArgs,
     },
+    /// Certified lower and upper bounds on the continuous problem's value at every grid
+    /// point (values.csv with --out).
+    Bound {
+        #[command(flatten)]
+        model: ModelArgs,
+        #[command(flatten)]
+        bound: bound::BoundArgs,
+    },
     /// Print one stage's output as stable text.
     Emit {
         /// The stage.
@@ -120,7 +138,9 @@ pub fn main() -> Result<(), Failure> {
         Command::Run { model, solve } => run::run(&model, &solve),
         Command::Learn { model, learn } => learn::learn(&model, &learn),
         Command::Simulate { model, simulate } => simulate::simulate(&model, &simulate),
+        Command::Shoot { model, shoot } => shoot::shoot(&model, &shoot),
         Command::Table { model, table } => table::table(&model, &table),
+        Command::Bound { model, bound } => bound::bound(&model, &bound),
         Command::Plot { model, plot } => plot::plot(&model, &plot),
         Command::Export {
             format,
