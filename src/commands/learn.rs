@@ -70,13 +70,24 @@ pub struct LearnArgs {
     progress: ProgressArgs,
 }
 
+/// The algorithms (`--help` lists each with its line).
 #[derive(Clone, Copy, ValueEnum)]
 #[value(rename_all = "snake_case")]
 enum AlgorithmArg {
+    /// TD(0) evaluation of the planner's own policy (no exploration, no improvement).
     Td0,
+    /// TD(0) control: state values with epsilon exploration, choices greedy through the
+    /// model's one-step lookahead (over behaviors, their macro models); learns the optimal
+    /// values.
+    Td0Control,
+    /// Q-learning, off-policy (over behaviors: SMDP Q-learning).
     QLearning,
+    /// SARSA, on-policy: the values of the epsilon-greedy policy.
     Sarsa,
+    /// SMDP Q-learning over behaviors, one update per behavior run.
     SmdpQ,
+    /// Intra-option Q-learning over behaviors, every primitive step updating every behavior
+    /// that would have taken it.
     IntraOption,
 }
 
@@ -224,6 +235,7 @@ fn reference_values(planner: &dyn Model, reporter: &Reporter) -> Result<Solution
 fn learn_options(opts: &LearnArgs, model: &model::Model) -> LearnOptions {
     let algorithm = match opts.algorithm {
         Some(AlgorithmArg::Td0) => Algorithm::Td0,
+        Some(AlgorithmArg::Td0Control) => Algorithm::Td0Control,
         Some(AlgorithmArg::QLearning) => Algorithm::QLearning,
         Some(AlgorithmArg::Sarsa) => Algorithm::Sarsa,
         Some(AlgorithmArg::SmdpQ) => Algorithm::SmdpQ,

@@ -338,6 +338,9 @@ impl Use {
 pub enum Algorithm {
     /// TD(0) evaluation of a policy.
     Td0,
+    /// TD(0) control: state values learned with exploration, choices made greedily through
+    /// the model's one-step lookahead.
+    Td0Control,
     /// Q-learning.
     QLearning,
     /// SARSA.
@@ -353,6 +356,7 @@ impl Algorithm {
     pub fn name(self) -> &'static str {
         match self {
             Algorithm::Td0 => "td0",
+            Algorithm::Td0Control => "td0_control",
             Algorithm::QLearning => "q_learning",
             Algorithm::Sarsa => "sarsa",
             Algorithm::SmdpQ => "smdp_q",

@@ -367,7 +367,7 @@ fn plan_behavior(
 
 /// Whether behavior `which` steps by interpolated choices (its ends are interpolation
 /// corners, read with infeasible ones dropped and the rest renormalized).
-fn interpolated(ir: &KernelIr, which: usize) -> bool {
+pub fn interpolated(ir: &KernelIr, which: usize) -> bool {
     let b = &ir.behaviors[which];
     b.steps
         .iter()

@@ -463,10 +463,18 @@ impl Checker<'_> {
     fn learn_setting(&mut self, st: &ast::Setting, name: &str, learn: &mut LearnSettings) {
         match name {
             "algorithm" => {
-                let names = ["td0", "q_learning", "sarsa", "smdp_q", "intra_option"];
+                let names = [
+                    "td0",
+                    "td0_control",
+                    "q_learning",
+                    "sarsa",
+                    "smdp_q",
+                    "intra_option",
+                ];
                 if let Some(i) = self.setting_word(st, &names) {
                     learn.algorithm = [
                         Algorithm::Td0,
+                        Algorithm::Td0Control,
                         Algorithm::QLearning,
                         Algorithm::Sarsa,
                         Algorithm::SmdpQ,

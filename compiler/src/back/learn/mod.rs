@@ -1,6 +1,7 @@
 //! Reinforcement learning on the compiled model used as a simulator: TD(0) policy evaluation,
-//! Q-learning and SARSA over primitive choices, SMDP Q-learning and intra-option Q-learning
-//! over behaviors.
+//! TD(0) control (state values, choices made greedily through the model's one-step
+//! lookahead), Q-learning and SARSA over primitive choices, SMDP Q-learning and intra-option
+//! Q-learning over behaviors.
 //!
 //! Input: a [`Stepper`] (the compiled kernel: its successor function is the simulator), the
 //! [`KernelIr`] (layout, behaviors), the start states, the planner's values for the same
@@ -8,19 +9,34 @@
 //! Output: [`Learned`]: the learned values, the greedy policy and one [`EpisodeRecord`] per
 //! episode.
 //!
+//! TD(0) control ([`Algorithm::Td0Control`]) learns state values `V` only. At each decision
+//! it looks one step ahead through the model ([`lookahead`]: `Q(s, c) = cost + discount * sum
+//! p V(s')` from the kernel's transitions for a primitive choice, from the behavior's macro
+//! model for a behavior), takes the greedy choice or, with probability epsilon, a uniformly
+//! random allowed one, and executes it in the simulator. After a greedy choice it moves
+//! `V(s)` towards the sampled target `reward + discount * V(s')` (over a behavior, the run's
+//! discounted reward and `beta^steps`); an exploratory choice moves the learner without
+//! learning (Sutton and Barto's tic-tac-toe learner), so `V` learns the values of the greedy
+//! policy, which are the optimal ones at the fixed point: the expected update is
+//! `V(s) += alpha (T V(s) - V(s))` with `T` the Bellman optimality operator of the choice set.
+//!
 //! Invariants:
 //! - one thread, one seeded xoshiro256++ stream: the same seed gives the same curve on any
 //!   machine and thread count;
-//! - the learned value of a state is `best_c Q(s, c)` (TD(0): `V(s)`), targets keep their
-//!   terminal value; the errors of the curve are relative, `|learned - planned| / max(|planned|,
-//!   1)`, over the existing non-target states whose planned value is finite;
+//! - the learned value of a state is `best_c Q(s, c)` (TD(0) and TD(0) control: `V(s)`),
+//!   targets keep their terminal value; the errors of the curve are relative, `|learned -
+//!   planned| / max(|planned|, 1)`, over the existing non-target states whose planned value is
+//!   finite;
 //! - a choice is executed exactly as the planner models it: a primitive choice is one sampled
 //!   step, a behavior runs primitive steps until its condition holds, a target is reached or
 //!   its action is no longer allowed, accumulating discounted rewards;
 //! - a learning run whose values leave the finite range below 1e12 in magnitude stops with an
 //!   error naming the episode (a too-large constant alpha).
 
+mod lookahead;
+
 use crate::behavior::{LastStep, Stepper, behavior_step};
+use lookahead::Lookahead;
 use crate::model::{Algorithm, Value};
 use hybridc_ir::interp::eval_in;
 use hybridc_ir::kernel::KernelIr;
@@ -178,8 +194,14 @@ struct Learner<'a> {
     allowed_start: Vec<usize>,
     terminal: Vec<Option<f64>>,
     rng: Xoshiro256PlusPlus,
-    /// TD(0)'s learned values `V` (unused by the other algorithms).
+    /// TD(0)'s learned values `V` (unused by the Q-learners). Under TD(0) control it also
+    /// holds the terminal value of every target and the infeasible value of every state where
+    /// nothing is allowed, so that the lookahead reads every successor from it.
     v: Vec<f64>,
+    /// TD(0) control's one-step lookahead through the model.
+    look: Lookahead<'a>,
+    /// TD(0) control: the greedy choice at the state of the last decision and its `Q`.
+    greedy_at: (u32, f64),
 }
 
 impl Learner<'_> {
@@ -442,7 +464,7 @@ pub fn learn_against(
     }
     Ok(Learned {
         values: l.learned_values(),
-        policy: l.learned_policy(policy),
+        policy: l.learned_policy(policy)?,
         curve,
         first_within_1pct,
         steps: total_steps,
@@ -547,6 +569,19 @@ impl<'a> Learner<'a> {
         } else {
             -1.0
         };
+        let v = if opts.algorithm == Algorithm::Td0Control {
+            (0..n)
+                .map(|s| match terminal[s] {
+                    Some(t) => t,
+                    None if allowed_start[s] == allowed_start[s + 1] => {
+                        sim.objective().infeasible()
+                    }
+                    None => 0.0,
+                })
+                .collect()
+        } else {
+            vec![0.0; n]
+        };
         Ok(Learner {
             sim,
             ir,
@@ -560,7 +595,9 @@ impl<'a> Learner<'a> {
             allowed_start,
             terminal,
             rng: Xoshiro256PlusPlus::seed_from_u64(opts.seed),
-            v: vec![0.0; n],
+            v,
+            look: Lookahead::new(sim, ir, prims, opts.behavior_max_steps),
+            greedy_at: (NO_CHOICE, 0.0),
         })
     }
 }
@@ -580,6 +617,7 @@ impl Learner<'_> {
         let (mut ret, mut disc, mut steps) = (0.0, 1.0, 0u64);
         let mut c = match opts.algorithm {
             Algorithm::Td0 => policy[s],
+            Algorithm::Td0Control => self.choose_through_model(s, epsilon)?,
             _ => self.choose(s, epsilon),
         };
         while self.terminal[s].is_none() && steps < opts.max_steps && c != NO_CHOICE {
@@ -670,6 +708,14 @@ impl Learner<'_> {
                     policy[t]
                 }
             }
+            Algorithm::Td0Control => {
+                self.td_control_update(episode, s, c, out)?;
+                if self.terminal[t].is_some() {
+                    NO_CHOICE
+                } else {
+                    self.choose_through_model(t, epsilon)?
+                }
+            }
             Algorithm::Sarsa => {
                 let next = if self.terminal[t].is_some() {
                     NO_CHOICE
@@ -702,6 +748,12 @@ impl Learner<'_> {
     fn td0_update(&mut self, episode: u64, s: usize, out: &Outcome) -> Result<(), LearnError> {
         let t = out.next;
         let target = out.reward + out.discount * self.terminal[t].unwrap_or(self.v[t]);
+        self.move_value(episode, s, target)
+    }
+
+    /// Moves `V(s)` towards `target` by the step size of `s`; an error where it leaves the
+    /// finite range.
+    fn move_value(&mut self, episode: u64, s: usize, target: f64) -> Result<(), LearnError> {
         let a = self.rate(s, 0);
         self.v[s] += a * (target - self.v[s]);
         if self.v[s].is_nan() || self.v[s].abs() >= LEARN_LIMIT {
@@ -712,6 +764,53 @@ impl Learner<'_> {
             )));
         }
         Ok(())
+    }
+
+    /// The greedy choice at `s` through the model's one-step lookahead under the current
+    /// `V` (the lowest index among equals) and its `Q`; `(NO_CHOICE, infeasible)` where
+    /// nothing is allowed.
+    fn greedy_through_model(&mut self, s: usize) -> Result<(u32, f64), LearnError> {
+        let mut best = (NO_CHOICE, self.sim.objective().infeasible());
+        for i in self.allowed_start[s]..self.allowed_start[s + 1] {
+            let c = self.allowed[i];
+            let q = self.look.q(s, c, &self.v)?;
+            if best.0 == NO_CHOICE || self.sense * q > self.sense * best.1 {
+                best = (c, q);
+            }
+        }
+        Ok(best)
+    }
+
+    /// TD(0) control's epsilon-greedy choice at `s`, the greedy one found through the model
+    /// (and kept for the update that follows the choice).
+    fn choose_through_model(&mut self, s: usize, epsilon: f64) -> Result<u32, LearnError> {
+        self.greedy_at = self.greedy_through_model(s)?;
+        Ok(self.choose_given(s, epsilon, self.greedy_at.0))
+    }
+
+    /// TD(0) control's update after choice `c` at `s` produced `out`: after the greedy
+    /// choice, `V(s)` moves towards `reward + discount * V(next)`; an exploratory choice
+    /// learns nothing. Where every choice's lookahead is infeasible (each reaches only states
+    /// where nothing is allowed, or such states), `V(s)` is that infeasible value, exactly;
+    /// a sampled successor that is infeasible (an interpolation corner the lookahead drops)
+    /// gives no target.
+    fn td_control_update(
+        &mut self,
+        episode: u64,
+        s: usize,
+        c: u32,
+        out: &Outcome,
+    ) -> Result<(), LearnError> {
+        let (greedy, best) = self.greedy_at;
+        if !best.is_finite() {
+            self.v[s] = best;
+            return Ok(());
+        }
+        let target = out.reward + out.discount * self.v[out.next];
+        if c != greedy || !target.is_finite() {
+            return Ok(());
+        }
+        self.move_value(episode, s, target)
     }
 
     /// Q-learning (SMDP Q-learning over behaviors): moves `Q(s, c)` towards the outcome's
@@ -746,10 +845,9 @@ impl Learner<'_> {
     /// The learned value of `s`: `V(s)` under TD(0), else `best_c Q(s, c)`; the terminal
     /// value at a target.
     fn learned(&self, s: usize) -> f64 {
-        if self.opts.algorithm == Algorithm::Td0 {
-            self.terminal[s].unwrap_or(self.v[s])
-        } else {
-            self.value(s)
+        match self.opts.algorithm {
+            Algorithm::Td0 | Algorithm::Td0Control => self.terminal[s].unwrap_or(self.v[s]),
+            _ => self.value(s),
         }
     }
 
@@ -781,20 +879,27 @@ impl Learner<'_> {
         (0..self.terminal.len())
             .map(|s| match (self.terminal[s], self.opts.algorithm) {
                 (Some(t), _) => t,
-                (None, Algorithm::Td0) => self.v[s],
+                (None, Algorithm::Td0 | Algorithm::Td0Control) => self.v[s],
                 (None, _) if self.allowed(s).is_empty() => self.sim.objective().infeasible(),
                 (None, _) => self.value(s),
             })
             .collect()
     }
 
-    /// The greedy choice of every state (the evaluated `policy` under TD(0)).
-    fn learned_policy(&self, policy: &[u32]) -> Vec<u32> {
+    /// The greedy choice of every state (the evaluated `policy` under TD(0); under TD(0)
+    /// control the greedy choice through the model's lookahead under the learned `V`).
+    fn learned_policy(&mut self, policy: &[u32]) -> Result<Vec<u32>, LearnError> {
         (0..self.terminal.len())
-            .map(|s| match (self.terminal[s], self.opts.algorithm) {
-                (Some(_), _) => NO_CHOICE,
-                (None, Algorithm::Td0) => policy[s],
-                (None, _) => self.greedy(s),
+            .map(|s| {
+                Ok(match (self.terminal[s], self.opts.algorithm) {
+                    (Some(_), _) => NO_CHOICE,
+                    (None, Algorithm::Td0) => policy[s],
+                    (None, Algorithm::Td0Control) => match self.greedy_through_model(s)? {
+                        (c, q) if q.is_finite() => c,
+                        _ => NO_CHOICE,
+                    },
+                    (None, _) => self.greedy(s),
+                })
             })
             .collect()
     }
