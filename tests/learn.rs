@@ -9,7 +9,7 @@ use hybridc_compiler::learn::{self, LearnOptions, Learned};
 use hybridc_compiler::model::{Algorithm, Use};
 use hybridc_ir::interp::{existing_states, start_states};
 use hybridc_runtime::explicit::ExplicitModel;
-use hybridc_runtime::{Method, Model, NO_CHOICE, Solution};
+use hybridc_runtime::{Method, Model, Solution};
 
 fn learn_curve(extra: &[&str]) -> (String, String) {
     let dir = tempfile::tempdir().expect("tempdir");
