@@ -3,7 +3,9 @@
 
 mod common;
 
-use common::{assert_success, compiled, example, final_rms_error, hybridc, lowered, solved_exactly};
+use common::{
+    assert_success, compiled, example, final_rms_error, hybridc, lowered, solved_exactly,
+};
 use hybridc_compiler::behavior;
 use hybridc_compiler::learn::{self, LearnOptions, Learned};
 use hybridc_compiler::model::{Algorithm, Use};
@@ -271,9 +273,15 @@ fn td0_control_learns_the_optimal_peg_values_over_actions_and_behaviors() {
         let rms = c.learned.curve.last().expect("a curve").rms_error;
         assert!(rms < 1e-9, "{use_:?}: final rms error {rms}");
         let start_gap = max_gap(&c.learned.values, &c.planned.values, &c.starts);
-        assert!(start_gap < 1e-9, "{use_:?}: learned vs planned at the starts {start_gap}");
+        assert!(
+            start_gap < 1e-9,
+            "{use_:?}: learned vs planned at the starts {start_gap}"
+        );
         let policy_gap = max_gap(&c.greedy, &c.planned.values, &existing);
-        assert!(policy_gap < 1e-9, "{use_:?}: greedy policy vs optimum {policy_gap}");
+        assert!(
+            policy_gap < 1e-9,
+            "{use_:?}: greedy policy vs optimum {policy_gap}"
+        );
         // The first start is (x, z) = (1, 3), the hand-derived corner value.
         let first = c.starts[0];
         assert!(

@@ -36,11 +36,11 @@
 mod lookahead;
 
 use crate::behavior::{LastStep, Stepper, behavior_step};
-use lookahead::Lookahead;
 use crate::model::{Algorithm, Value};
 use hybridc_ir::interp::eval_in;
 use hybridc_ir::kernel::KernelIr;
 use hybridc_runtime::{ModelError, NO_CHOICE, Objective};
+use lookahead::Lookahead;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
