@@ -192,6 +192,11 @@ fn behaviors_reach_their_own_solution_in_fewer_episodes() {
 }
 
 fn figure_is_drawn(dir: &Path) {
+    figure_is_drawn_for(dir, "intra_option");
+}
+
+/// The figure decodes, is not blank and names the behaviors' curve by `algorithm`.
+fn figure_is_drawn_for(dir: &Path, algorithm: &str) {
     let file = std::fs::File::open(dir.join("figure3.png")).expect("figure3.png");
     let mut reader = png::Decoder::new(std::io::BufReader::new(file))
         .read_info()
@@ -203,7 +208,7 @@ fn figure_is_drawn(dir: &Path) {
     let colours: HashSet<&[u8]> = buf[..info.buffer_size()].chunks(channels).collect();
     assert!(colours.len() > 20, "{} colours", colours.len());
     let svg = std::fs::read_to_string(dir.join("figure3.svg")).expect("figure3.svg");
-    assert!(svg.contains("behaviors (intra_option)") && svg.contains("<polygon"));
+    assert!(svg.contains(&format!("behaviors ({algorithm})")) && svg.contains("<polygon"));
 }
 
 /// Seed k of a comparison is the run `learn --use SET --seed k` makes: its error vs its own
@@ -293,4 +298,47 @@ fn bad_comparisons_are_usage_errors() {
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
     assert!(!dir.path().join("out").exists(), "nothing is written");
+}
+
+/// Figure 3 with TD(0) control (`--algorithm td0_control`, alpha 1, exploration 0.3; the
+/// peg is deterministic, so each greedy update is the exact backup): over actions every seed
+/// reaches the optimum, over behaviors its own solution, and the behaviors' error vs the
+/// optimum ends at the FLOOR derived above.
+#[test]
+fn figure3_with_td0_control_reaches_each_sets_own_optimum() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().display().to_string();
+    let o = hybridc(&[
+        "learn",
+        "examples/peg_in_hole.hyb",
+        "--compare",
+        "actions,behaviors",
+        "--out",
+        &out,
+        "--algorithm",
+        "td0_control",
+        "--alpha",
+        "1",
+        "--epsilon",
+        "0.3",
+        "--seeds",
+        "5",
+        "--episodes",
+        "1500",
+    ]);
+    assert_success(&o, "learn --compare --algorithm td0_control");
+    let stdout = String::from_utf8(o.stdout).expect("utf-8");
+    assert!(stdout.contains("actions (td0_control):"), "{stdout}");
+    assert!(stdout.contains("behaviors (td0_control):"), "{stdout}");
+    let csv = std::fs::read_to_string(dir.path().join("compare.csv")).expect("compare.csv");
+    let rows = rows(&csv);
+    assert_eq!(rows.len(), 2 * 5 * 1500);
+    for seed in 0..5 {
+        let a = last(&rows, "actions", seed);
+        assert!(a.vs_optimal < 1e-9, "actions seed {seed}: {}", a.vs_optimal);
+        let b = last(&rows, "behaviors", seed);
+        assert!(b.vs_own < 1e-9, "behaviors seed {seed}: {}", b.vs_own);
+        assert!((b.vs_optimal - FLOOR).abs() < 1e-8, "{}", b.vs_optimal);
+    }
+    figure_is_drawn_for(dir.path(), "td0_control");
 }
