@@ -10,7 +10,7 @@
 //! episode.
 //!
 //! TD(0) control ([`Algorithm::Td0Control`]) learns state values `V` only. At each decision
-//! it looks one step ahead through the model ([`lookahead`]: `Q(s, c) = cost + discount * sum
+//! it looks one step ahead through the model (`lookahead.rs`: `Q(s, c) = cost + discount * sum
 //! p V(s')` from the kernel's transitions for a primitive choice, from the behavior's macro
 //! model for a behavior), takes the greedy choice or, with probability epsilon, a uniformly
 //! random allowed one, and executes it in the simulator. After a greedy choice it moves
