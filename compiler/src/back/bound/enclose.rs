@@ -480,8 +480,18 @@ mod tests {
 
     #[test]
     fn products_round_outward() {
+        // 0.1 * 3 is not exact in binary: the end on the side of the true product moves one
+        // ulp out, the other stays at the rounded product.
         let p = Iv::point(0.1).times(Iv::point(3.0));
-        assert!(p.lo < 0.1 * 3.0 && p.hi > 0.1 * 3.0);
+        let rounded = 0.1f64 * 3.0;
+        let err = 0.1f64.mul_add(3.0, -rounded);
+        assert!(err != 0.0 && p.lo < p.hi);
+        assert!(p.lo <= rounded && rounded <= p.hi);
+        if err > 0.0 {
+            assert_eq!((p.lo, p.hi), (rounded, rounded.next_up()));
+        } else {
+            assert_eq!((p.lo, p.hi), (rounded.next_down(), rounded));
+        }
         // Exact results are not widened: 2 + 0 stays 2, 0 * inf is 0 for a bound.
         assert_eq!(Iv::point(2.0).plus(Iv::point(0.0)), Iv::point(2.0));
         assert_eq!(Iv::new(0.0, 0.0).times(Iv::all()), Iv::point(0.0));
