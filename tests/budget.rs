@@ -335,3 +335,37 @@ fn learn_keeps_a_bounded_curve() {
         rows.last()
     );
 }
+
+/// The double integrator `x' = v, v' = a60` where `a60` is `u` behind 60 doubling lets (a
+/// tree of 2^61 nodes, shared as a DAG), with an `lqr` law linearized through the chain.
+fn doubling_flow(n: usize) -> String {
+    let mut text = String::from(
+        "system di\nstate x: real in [-1, 1]\nstate v: real in [-1, 1]\ncontrol u: real in [-1, 1]\nlet a0 = u\n",
+    );
+    for i in 1..=n {
+        text.push_str(&format!("let a{i} = (a{} + a{}) / 2\n", i - 1, i - 1));
+    }
+    text.push_str(&format!(
+        "flow {{ x' = v; v' = a{n} }}\ntarget x >= 0.5 && v >= 0\n\
+         behavior reg = hold u = lqr(Q = [1, 1], R = [1]) at (x = 0, v = 0) until time >= 0.5\n\
+         solve {{ grid x: 11; grid v: 11 }}\n"
+    ));
+    text
+}
+
+#[test]
+fn doubling_lets_in_a_flow_are_linearized_bounded_and_run_shared() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let f = write(dir.path(), "flow.hyb", &doubling_flow(60));
+    let f = f.to_str().unwrap();
+    // The linearization differentiates each shared value once; the gain is the double
+    // integrator's closed form (tests/lqr.rs) for Q = I, R = 1: K = [1, sqrt(3)].
+    let model = emitted("model", f);
+    assert!(model.contains("K [[1.0, 1.732050807"), "{model}");
+    // The certified bounds evaluate the flow's intervals once per shared value, and the
+    // run and the bounds finish (the tree would have 2^61 nodes).
+    for args in [["run", f], ["bound", f]] {
+        let o = hybridc(&args);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+    }
+}

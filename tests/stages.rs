@@ -233,9 +233,35 @@ fn substitute(s: &str, bound: &HashMap<String, String>) -> String {
     out
 }
 
-/// The lines the printer writes for the IR's expressions, unshared (`print_expr`), in order.
+/// `print_expr`'s text with its trailing bindings (` where %1 = ..., %2 = ...`, each bound
+/// before it is used) substituted: the expression as a tree.
+fn inline(printed: String) -> String {
+    let Some(at) = printed.find(" where %1 = ") else {
+        return printed;
+    };
+    let (body, mut rest) = (&printed[..at], &printed[at + " where ".len()..]);
+    let mut bound = HashMap::new();
+    let mut k = 1;
+    while !rest.is_empty() {
+        let head = format!("%{k} = ");
+        rest = rest.strip_prefix(head.as_str()).expect("the next binding");
+        let next = format!(", %{} = ", k + 1);
+        let end = rest.find(next.as_str()).unwrap_or(rest.len());
+        let value = substitute(&rest[..end], &bound);
+        bound.insert(format!("%{k}"), value);
+        rest = rest[end..].strip_prefix(", ").unwrap_or("");
+        k += 1;
+    }
+    substitute(body, &bound)
+}
+
+/// The lines the printer writes for the IR's expressions, unshared (`print_expr`, its
+/// bindings substituted), in order.
 fn unshared_lines(ir: &KernelIr) -> Vec<String> {
     let m = &ir.names;
+    let print_expr = |names: &hybridc_ir::kernel::Names, e: &hybridc_ir::expr::GExpr| {
+        inline(print_expr(names, e))
+    };
     let mut out = Vec::new();
     let choice = |out: &mut Vec<String>, c: &hybridc_ir::kernel::ChoiceIr| {
         out.push(format!("when {}", print_expr(m, &c.guard)));

@@ -31,10 +31,15 @@ fn the_estimate_counts_the_choices_lowering_builds() {
     assert!(seen >= 6, "{seen} lowerings compared");
 }
 
-/// Expression nodes of the kernel IR's choices (guards, costs, probabilities, updates).
-fn ir_nodes(ir: &hybridc_compiler::lower::KernelIr) -> u128 {
-    let mut n = 0u128;
-    let mut count = |e: &hybridc_ir::expr::GExpr| e.visit(&mut |_| n += 1);
+/// Expression nodes of the kernel IR's choices (guards, costs, probabilities, updates):
+/// `(as trees, as built)`. A shared value is one node as built (a DAG) and one per use as a
+/// tree; the estimate counts trees, an upper bound on what is built.
+fn ir_nodes(ir: &hybridc_compiler::lower::KernelIr) -> (u128, u128) {
+    let (mut tree, mut dag) = (0u128, 0u128);
+    let mut count = |e: &hybridc_ir::expr::GExpr| {
+        tree += u128::from(e.tree_size());
+        dag += e.dag_size() as u128;
+    };
     for c in ir.choices.iter().chain(&ir.behavior_steps) {
         count(&c.guard);
         count(&c.cost);
@@ -43,12 +48,12 @@ fn ir_nodes(ir: &hybridc_compiler::lower::KernelIr) -> u128 {
             b.updates.iter().for_each(&mut count);
         }
     }
-    n
+    (tree, dag)
 }
 
 /// Six jumps that chain (`tests/models/chains.hyb`): the estimate counts the jump sequences
 /// lowering builds (those whose guards can hold together, 189 of 1,555 per control level) and
-/// their expression nodes within a factor of two.
+/// their expression nodes as trees within a factor of two (and above the nodes built).
 #[test]
 fn the_estimate_counts_the_jump_sequences_lowering_builds() {
     let text = include_str!("../../tests/models/chains.hyb");
@@ -58,12 +63,13 @@ fn the_estimate_counts_the_jump_sequences_lowering_builds() {
     let e = estimate(&model, Use::Actions);
     assert_eq!(e.choices, ir.choices.len() as u128);
     assert_eq!(e.choices, 3 * 189);
-    let built = ir_nodes(&ir);
+    let (tree, built) = ir_nodes(&ir);
     assert!(
-        e.nodes >= built / 2 && e.nodes <= built * 2,
-        "estimated {} nodes, built {built}",
+        e.nodes >= tree / 2 && e.nodes <= tree * 2,
+        "estimated {} nodes, {tree} as trees",
         e.nodes
     );
+    assert!(built <= e.nodes, "estimated {} nodes, built {built}", e.nodes);
 }
 
 /// Twelve jumps whose guards hold everywhere (each sequence of up to four of them a choice:

@@ -114,7 +114,7 @@ pub fn div<S: Space>(a: Expr<S>, b: Expr<S>) -> Expr<S> {
 pub fn neg<S: Space>(a: Expr<S>) -> Expr<S> {
     let (span, ty) = (a.span, a.ty);
     Expr {
-        kind: ExprKind::Unary(UnOp::Neg, Box::new(a)),
+        kind: ExprKind::unary(UnOp::Neg, a),
         ty,
         span,
     }
@@ -124,7 +124,7 @@ pub fn neg<S: Space>(a: Expr<S>) -> Expr<S> {
 pub fn call<S: Space>(f: crate::expr::Func, args: Vec<Expr<S>>, ty: Type) -> Expr<S> {
     let span = args.first().map(|a| a.span).unwrap_or_default();
     Expr {
-        kind: ExprKind::Call(f, args),
+        kind: ExprKind::call(f, args),
         ty,
         span,
     }
@@ -134,7 +134,7 @@ pub fn call<S: Space>(f: crate::expr::Func, args: Vec<Expr<S>>, ty: Type) -> Exp
 pub fn if_then_else<S: Space>(c: Expr<S>, a: Expr<S>, b: Expr<S>) -> Expr<S> {
     let (span, ty) = (c.span, a.ty);
     Expr {
-        kind: ExprKind::If(Box::new(c), Box::new(a), Box::new(b)),
+        kind: ExprKind::if_(c, a, b),
         ty,
         span,
     }

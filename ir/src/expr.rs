@@ -295,6 +295,23 @@ impl<T: Clone> Memo<T> {
         self.done.insert(key, v.clone());
         v
     }
+
+    /// The stored result for operand `a`, if it is shared and was stored: with
+    /// [`Memo::store`], for a walk that keeps its memo beside other state (`get` lends the
+    /// memo to the computation instead).
+    pub fn lookup<S: Space>(&self, a: &Sub<S>) -> Option<T> {
+        if Arc::strong_count(a) == 1 {
+            return None;
+        }
+        self.done.get(&(Arc::as_ptr(a) as usize)).cloned()
+    }
+
+    /// Stores the result for operand `a` (only if it is shared, as [`Memo::get`] does).
+    pub fn store<S: Space>(&mut self, a: &Sub<S>, v: &T) {
+        if Arc::strong_count(a) > 1 {
+            self.done.insert(Arc::as_ptr(a) as usize, v.clone());
+        }
+    }
 }
 
 impl<S: Space> Expr<S> {

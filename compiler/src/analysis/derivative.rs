@@ -13,6 +13,7 @@
 
 use crate::model::{Func, TExpr, TExprKind, Type};
 use hybridc_ir::build::{add, binary, call, compare, div, if_then_else, mul, neg, real, sub};
+use hybridc_ir::expr::{Memo, Sub, ValueSpace};
 use hybridc_ir::ops::{BinOp, UnOp};
 
 /// What to differentiate by.
@@ -26,116 +27,143 @@ pub enum Wrt {
 
 /// `de / d wrt`.
 pub fn derivative(e: &TExpr, wrt: Wrt) -> TExpr {
-    if e.ty != Type::Real {
-        return zero();
+    Differentiate {
+        wrt,
+        memo: Memo::new(),
     }
-    let d = |x: &TExpr| derivative(x, wrt);
-    match &e.kind {
-        TExprKind::State(i) => one_if(wrt == Wrt::State(*i)),
-        TExprKind::Control(j) => one_if(wrt == Wrt::Control(*j)),
-        TExprKind::Unary(UnOp::Neg, a) => negate(d(a)),
-        TExprKind::Binary(op, a, b) => binary_derivative(*op, a, b, wrt),
-        TExprKind::If(c, a, b) => {
-            let (da, db) = (d(a), d(b));
-            if is_zero(&da) && is_zero(&db) {
-                zero()
-            } else {
-                if_then_else((**c).clone(), da, db)
-            }
-        }
-        TExprKind::Call(f, args) => call_derivative(*f, args, wrt),
-        // Constants, `real(int)`, `time` (fixed over a linearization) and condition terms.
-        _ => zero(),
-    }
+    .of(e)
 }
 
-/// The derivative of `a op b`.
-fn binary_derivative(op: BinOp, a: &TExpr, b: &TExpr, wrt: Wrt) -> TExpr {
-    let (da, db) = (derivative(a, wrt), derivative(b, wrt));
-    let (a, b) = (a.clone(), b.clone());
-    match op {
-        BinOp::Add => plus(da, db),
-        BinOp::Sub => minus(da, db),
-        BinOp::Mul => plus(times(da, b), times(a, db)),
-        // (a / b)' = a' / b - a b' / b^2.
-        BinOp::Div => {
-            let first = if is_zero(&da) {
-                zero()
-            } else {
-                div(da, b.clone())
-            };
-            let second = if is_zero(&db) {
-                zero()
-            } else {
-                div(times(a, db), mul(b.clone(), b))
-            };
-            minus(first, second)
-        }
-        // (a ^ b)' = b a^(b-1) a' where b is constant here, else a^b (b' ln a + b a' / a).
-        BinOp::Pow if is_zero(&db) => {
-            if is_zero(&da) {
-                return zero();
-            }
-            let lowered = binary(BinOp::Pow, a, sub(b.clone(), real(1.0)), Type::Real);
-            times(times(b, lowered), da)
-        }
-        BinOp::Pow => {
-            let power = binary(BinOp::Pow, a.clone(), b.clone(), Type::Real);
-            let ln = call(Func::Ln, vec![a.clone()], Type::Real);
-            let inner = plus(
-                times(db, ln),
-                times(b, if is_zero(&da) { zero() } else { div(da, a) }),
-            );
-            times(power, inner)
-        }
-        // Comparisons and logic are bool: not reached (their type is not real).
-        _ => zero(),
-    }
+/// One differentiation: each shared node of the expression's DAG is differentiated once,
+/// and its derivative is shared where the node was.
+struct Differentiate {
+    wrt: Wrt,
+    memo: Memo<TExpr>,
 }
 
-/// The derivative of a built-in function's call.
-fn call_derivative(f: Func, args: &[TExpr], wrt: Wrt) -> TExpr {
-    let d: Vec<TExpr> = args.iter().map(|a| derivative(a, wrt)).collect();
-    if d.iter().all(is_zero) {
-        return zero();
+impl Differentiate {
+    /// The derivative of an operand.
+    fn sub(&mut self, a: &Sub<ValueSpace>) -> TExpr {
+        if let Some(d) = self.memo.lookup(a) {
+            return d;
+        }
+        let d = self.of(a);
+        self.memo.store(a, &d);
+        d
     }
-    let a = args[0].clone();
-    let of = |g: Func, x: TExpr| call(g, vec![x], Type::Real);
-    let da = d[0].clone();
-    match f {
-        Func::Abs => times(of(Func::Sign, a), da),
-        Func::Min | Func::Max => {
-            let op = if f == Func::Min { BinOp::Le } else { BinOp::Ge };
-            if_then_else(compare(op, a, args[1].clone()), da, d[1].clone())
+
+    fn of(&mut self, e: &TExpr) -> TExpr {
+        if e.ty != Type::Real {
+            return zero();
         }
-        Func::Sqrt => div(da, mul(real(2.0), of(Func::Sqrt, a))),
-        Func::Exp => times(of(Func::Exp, a), da),
-        Func::Ln => div(da, a),
-        Func::Sin => times(of(Func::Cos, a), da),
-        Func::Cos => negate(times(of(Func::Sin, a), da)),
-        Func::Tan => {
-            let t = of(Func::Tan, a);
-            times(add(real(1.0), mul(t.clone(), t)), da)
+        let wrt = self.wrt;
+        match &e.kind {
+            TExprKind::State(i) => one_if(wrt == Wrt::State(*i)),
+            TExprKind::Control(j) => one_if(wrt == Wrt::Control(*j)),
+            TExprKind::Unary(UnOp::Neg, a) => negate(self.sub(a)),
+            TExprKind::Binary(op, a, b) => self.binary(*op, a, b),
+            TExprKind::If(c, a, b) => {
+                let (da, db) = (self.sub(a), self.sub(b));
+                if is_zero(&da) && is_zero(&db) {
+                    zero()
+                } else {
+                    if_then_else((**c).clone(), da, db)
+                }
+            }
+            TExprKind::Call(f, args) => self.call(*f, args),
+            // Constants, `real(int)`, `time` (fixed over a linearization) and condition terms.
+            _ => zero(),
         }
-        Func::Tanh => {
-            let t = of(Func::Tanh, a);
-            times(sub(real(1.0), mul(t.clone(), t)), da)
+    }
+
+    /// The derivative of `a op b`.
+    fn binary(&mut self, op: BinOp, a: &Sub<ValueSpace>, b: &Sub<ValueSpace>) -> TExpr {
+        let (da, db) = (self.sub(a), self.sub(b));
+        let (a, b) = ((**a).clone(), (**b).clone());
+        match op {
+            BinOp::Add => plus(da, db),
+            BinOp::Sub => minus(da, db),
+            BinOp::Mul => plus(times(da, b), times(a, db)),
+            // (a / b)' = a' / b - a b' / b^2.
+            BinOp::Div => {
+                let first = if is_zero(&da) {
+                    zero()
+                } else {
+                    div(da, b.clone())
+                };
+                let second = if is_zero(&db) {
+                    zero()
+                } else {
+                    div(times(a, db), mul(b.clone(), b))
+                };
+                minus(first, second)
+            }
+            // (a ^ b)' = b a^(b-1) a' where b is constant here, else a^b (b' ln a + b a' / a).
+            BinOp::Pow if is_zero(&db) => {
+                if is_zero(&da) {
+                    return zero();
+                }
+                let lowered = binary(BinOp::Pow, a, sub(b.clone(), real(1.0)), Type::Real);
+                times(times(b, lowered), da)
+            }
+            BinOp::Pow => {
+                let power = binary(BinOp::Pow, a.clone(), b.clone(), Type::Real);
+                let ln = call(Func::Ln, vec![a.clone()], Type::Real);
+                let inner = plus(
+                    times(db, ln),
+                    times(b, if is_zero(&da) { zero() } else { div(da, a) }),
+                );
+                times(power, inner)
+            }
+            // Comparisons and logic are bool: not reached (their type is not real).
+            _ => zero(),
         }
-        // atan2(y, x)' = (x y' - y x') / (x^2 + y^2).
-        Func::Atan2 => {
-            let (y, x) = (a, args[1].clone());
-            let num = minus(times(x.clone(), da), times(y.clone(), d[1].clone()));
-            div(num, add(mul(x.clone(), x), mul(y.clone(), y)))
+    }
+
+    /// The derivative of a built-in function's call.
+    fn call(&mut self, f: Func, args: &[Sub<ValueSpace>]) -> TExpr {
+        let d: Vec<TExpr> = args.iter().map(|a| self.sub(a)).collect();
+        if d.iter().all(is_zero) {
+            return zero();
         }
-        // clamp(x, lo, hi)' = lo' below, hi' above, x' between.
-        Func::Clamp => {
-            let (x, lo, hi) = (a, args[1].clone(), args[2].clone());
-            let below = compare(BinOp::Lt, x.clone(), lo);
-            let above = compare(BinOp::Gt, x, hi);
-            if_then_else(below, d[1].clone(), if_then_else(above, d[2].clone(), da))
+        let a = (*args[0]).clone();
+        let of = |g: Func, x: TExpr| call(g, vec![x], Type::Real);
+        let da = d[0].clone();
+        match f {
+            Func::Abs => times(of(Func::Sign, a), da),
+            Func::Min | Func::Max => {
+                let op = if f == Func::Min { BinOp::Le } else { BinOp::Ge };
+                if_then_else(compare(op, a, (*args[1]).clone()), da, d[1].clone())
+            }
+            Func::Sqrt => div(da, mul(real(2.0), of(Func::Sqrt, a))),
+            Func::Exp => times(of(Func::Exp, a), da),
+            Func::Ln => div(da, a),
+            Func::Sin => times(of(Func::Cos, a), da),
+            Func::Cos => negate(times(of(Func::Sin, a), da)),
+            Func::Tan => {
+                let t = of(Func::Tan, a);
+                times(add(real(1.0), mul(t.clone(), t)), da)
+            }
+            Func::Tanh => {
+                let t = of(Func::Tanh, a);
+                times(sub(real(1.0), mul(t.clone(), t)), da)
+            }
+            // atan2(y, x)' = (x y' - y x') / (x^2 + y^2).
+            Func::Atan2 => {
+                let (y, x) = (a, (*args[1]).clone());
+                let num = minus(times(x.clone(), da), times(y.clone(), d[1].clone()));
+                div(num, add(mul(x.clone(), x), mul(y.clone(), y)))
+            }
+            // clamp(x, lo, hi)' = lo' below, hi' above, x' between.
+            Func::Clamp => {
+                let (x, lo, hi) = (a, (*args[1]).clone(), (*args[2]).clone());
+                let below = compare(BinOp::Lt, x.clone(), lo);
+                let above = compare(BinOp::Gt, x, hi);
+                if_then_else(below, d[1].clone(), if_then_else(above, d[2].clone(), da))
+            }
+            // Integer-valued or locally constant.
+            Func::Floor | Func::Ceil | Func::Round | Func::Sign => zero(),
         }
-        // Integer-valued or locally constant.
-        Func::Floor | Func::Ceil | Func::Round | Func::Sign => zero(),
     }
 }
 
@@ -256,5 +284,40 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A value used twice at each of 60 levels (`e_{k+1} = e_k * e_k + e_k`, as 60 doubling
+    /// `let`s make it) is differentiated once per level: the derivative's DAG grows linearly
+    /// and evaluates to the chain rule's product. At x = 0.5 every level's value is
+    /// `e_k (e_k + 1)` and its derivative `(2 e_k + 1) e_k'`, computed here in a plain loop.
+    #[test]
+    fn shared_values_are_differentiated_once() {
+        let src = "system s\nstate x: real in [0, 1]\ndiscount 0.9\nflow { x' = 0 }\ncost 0\n";
+        let (m, _) = crate::check::check(&crate::parser::parse(src).0.expect("parses"), &[]);
+        let model: Model = m.expect("checks");
+        let mut e = std::sync::Arc::new(TExpr::new(TExprKind::State(0), Type::Real));
+        let (mut v, mut dv) = (0.5f64, 1.0f64);
+        for _ in 0..60 {
+            let square = TExpr::new(
+                TExprKind::binary(BinOp::Mul, e.clone(), e.clone()),
+                Type::Real,
+            );
+            e = std::sync::Arc::new(TExpr::new(
+                TExprKind::binary(BinOp::Add, square, e.clone()),
+                Type::Real,
+            ));
+            dv *= 2.0 * v + 1.0;
+            v *= v + 1.0;
+            if !v.is_finite() {
+                break;
+            }
+        }
+        let d = derivative(&e, Wrt::State(0));
+        assert!(d.dag_size() < 20 * 60, "{} nodes", d.dag_size());
+        let got = crate::dynamics::num(&model, &d, &[0.5], &[]).expect("evaluates");
+        assert!(
+            got == dv || (got - dv).abs() <= 1e-12 * dv.abs(),
+            "{got} vs {dv}"
+        );
     }
 }

@@ -14,6 +14,7 @@
 
 use crate::ast::{BinOp, UnOp};
 use crate::model::{Func, TExpr, TExprKind};
+use hybridc_ir::expr::{Memo, Sub, ValueSpace};
 
 /// A closed interval of reals; `lo > hi` is empty. Ends may be infinite.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -261,55 +262,139 @@ pub struct Boxes<'a> {
 
 /// Bounds a numeric expression over the boxes.
 pub fn eval(e: &TExpr, b: Boxes<'_>) -> Iv {
-    match &e.kind {
-        TExprKind::Int(v) => Iv::point(*v as f64),
-        TExprKind::Real(v) => Iv::point(*v),
-        TExprKind::State(i) => b.states[*i],
-        TExprKind::Control(i) => b.controls[*i],
-        TExprKind::ToReal(a) => eval(a, b),
-        TExprKind::Unary(UnOp::Neg, a) => eval(a, b).neg(),
-        TExprKind::Binary(op, x, y) => binary(*op, x, y, b),
-        TExprKind::If(c, x, y) => match truth(c, b) {
-            Tri::Yes => eval(x, b),
-            Tri::No => eval(y, b),
-            Tri::Maybe => eval(x, b).join(eval(y, b)),
-        },
-        TExprKind::Call(f, args) => call(*f, args, b),
-        _ => Iv::all(),
-    }
+    Walk::new(b).num(e)
 }
 
-fn binary(op: BinOp, x: &TExpr, y: &TExpr, b: Boxes<'_>) -> Iv {
-    let int = x.ty == crate::model::Type::Int;
-    match op {
-        BinOp::Add => eval(x, b).plus(eval(y, b)),
-        BinOp::Sub => eval(x, b).plus(eval(y, b).neg()),
-        BinOp::Mul => eval(x, b).times(eval(y, b)),
-        // Integer division truncates: not bounded here (no model's flow needs it).
-        BinOp::Div if int => Iv::all(),
-        BinOp::Div => eval(x, b).div(eval(y, b)),
-        BinOp::Pow => power(eval(x, b), y, b),
-        _ => Iv::all(),
-    }
+/// Whether a condition holds over the boxes.
+pub fn truth(e: &TExpr, b: Boxes<'_>) -> Tri {
+    Walk::new(b).truth(e)
 }
 
-/// `x ^ y`: a monotone rule for a small non-negative integer exponent (odd powers rise with
-/// `x`, even ones with `|x|`), else `exp(y ln x)` for a positive base.
-fn power(x: Iv, y: &TExpr, b: Boxes<'_>) -> Iv {
-    if let Some(n) = y.constant().map(|c| c.as_f64())
-        && n.fract() == 0.0
-        && (0.0..=16.0).contains(&n)
-    {
-        let n = n as i32;
-        let base = if n % 2 == 0 { x.abs() } else { x };
-        // `powi` multiplies n times: n ulps of rounding at most, and one more to spare.
-        return Iv::new(base.lo.powi(n), base.hi.powi(n)).out(n as u32 + 1);
+/// One evaluation over fixed boxes, each shared node of the expression's DAG bounded once
+/// (as a number and as a condition apart).
+struct Walk<'a> {
+    b: Boxes<'a>,
+    nums: Memo<Iv>,
+    tris: Memo<Tri>,
+}
+
+impl<'a> Walk<'a> {
+    fn new(b: Boxes<'a>) -> Self {
+        Walk {
+            b,
+            nums: Memo::new(),
+            tris: Memo::new(),
+        }
     }
-    if x.lo > 0.0 {
-        let l = x.rising(f64::ln);
-        return eval(y, b).times(l).rising(f64::exp);
+
+    /// [`eval`] of an operand.
+    fn sub(&mut self, a: &Sub<ValueSpace>) -> Iv {
+        if let Some(v) = self.nums.lookup(a) {
+            return v;
+        }
+        let v = self.num(a);
+        self.nums.store(a, &v);
+        v
     }
-    Iv::all()
+
+    /// [`truth`] of an operand.
+    fn sub_truth(&mut self, a: &Sub<ValueSpace>) -> Tri {
+        if let Some(v) = self.tris.lookup(a) {
+            return v;
+        }
+        let v = self.truth(a);
+        self.tris.store(a, &v);
+        v
+    }
+
+    fn num(&mut self, e: &TExpr) -> Iv {
+        match &e.kind {
+            TExprKind::Int(v) => Iv::point(*v as f64),
+            TExprKind::Real(v) => Iv::point(*v),
+            TExprKind::State(i) => self.b.states[*i],
+            TExprKind::Control(i) => self.b.controls[*i],
+            TExprKind::ToReal(a) => self.sub(a),
+            TExprKind::Unary(UnOp::Neg, a) => self.sub(a).neg(),
+            TExprKind::Binary(op, x, y) => self.binary(*op, x, y),
+            TExprKind::If(c, x, y) => match self.sub_truth(c) {
+                Tri::Yes => self.sub(x),
+                Tri::No => self.sub(y),
+                Tri::Maybe => self.sub(x).join(self.sub(y)),
+            },
+            TExprKind::Call(f, args) => {
+                let vals: Vec<Iv> = args.iter().map(|a| self.sub(a)).collect();
+                call(*f, &vals)
+            }
+            _ => Iv::all(),
+        }
+    }
+
+    fn binary(&mut self, op: BinOp, x: &Sub<ValueSpace>, y: &Sub<ValueSpace>) -> Iv {
+        let int = x.ty == crate::model::Type::Int;
+        match op {
+            BinOp::Add => self.sub(x).plus(self.sub(y)),
+            BinOp::Sub => self.sub(x).plus(self.sub(y).neg()),
+            BinOp::Mul => self.sub(x).times(self.sub(y)),
+            // Integer division truncates: not bounded here (no model's flow needs it).
+            BinOp::Div if int => Iv::all(),
+            BinOp::Div => self.sub(x).div(self.sub(y)),
+            BinOp::Pow => {
+                let base = self.sub(x);
+                self.power(base, y)
+            }
+            _ => Iv::all(),
+        }
+    }
+
+    /// `x ^ y`: a monotone rule for a small non-negative integer exponent (odd powers rise
+    /// with `x`, even ones with `|x|`), else `exp(y ln x)` for a positive base.
+    fn power(&mut self, x: Iv, y: &Sub<ValueSpace>) -> Iv {
+        if let Some(n) = y.constant().map(|c| c.as_f64())
+            && n.fract() == 0.0
+            && (0.0..=16.0).contains(&n)
+        {
+            let n = n as i32;
+            let base = if n % 2 == 0 { x.abs() } else { x };
+            // `powi` multiplies n times: n ulps of rounding at most, and one more to spare.
+            return Iv::new(base.lo.powi(n), base.hi.powi(n)).out(n as u32 + 1);
+        }
+        if x.lo > 0.0 {
+            let l = x.rising(f64::ln);
+            return self.sub(y).times(l).rising(f64::exp);
+        }
+        Iv::all()
+    }
+
+    fn truth(&mut self, e: &TExpr) -> Tri {
+        match &e.kind {
+            TExprKind::Bool(true) => Tri::Yes,
+            TExprKind::Bool(false) => Tri::No,
+            TExprKind::Unary(UnOp::Not, a) => self.sub_truth(a).not(),
+            TExprKind::Binary(BinOp::And, x, y) => self.sub_truth(x).and(self.sub_truth(y)),
+            TExprKind::Binary(BinOp::Or, x, y) => self.sub_truth(x).or(self.sub_truth(y)),
+            TExprKind::Binary(op, x, y) if op.is_comparison() => {
+                if x.ty == crate::model::Type::Bool {
+                    let (p, q) = (self.sub_truth(x), self.sub_truth(y));
+                    let eq = match (p, q) {
+                        (Tri::Maybe, _) | (_, Tri::Maybe) => Tri::Maybe,
+                        (p, q) if p == q => Tri::Yes,
+                        _ => Tri::No,
+                    };
+                    return if *op == BinOp::Ne { eq.not() } else { eq };
+                }
+                self.sub(x).compare(*op, self.sub(y))
+            }
+            TExprKind::If(c, x, y) => match self.sub_truth(c) {
+                Tri::Yes => self.sub_truth(x),
+                Tri::No => self.sub_truth(y),
+                Tri::Maybe => match (self.sub_truth(x), self.sub_truth(y)) {
+                    (p, q) if p == q => p,
+                    _ => Tri::Maybe,
+                },
+            },
+            _ => Tri::Maybe,
+        }
+    }
 }
 
 /// The language's `sign`: -1, 0 or 1 (Rust's `signum` gives 1 at +0).
@@ -323,8 +408,9 @@ fn sign(v: f64) -> f64 {
     }
 }
 
-fn call(f: Func, args: &[TExpr], b: Boxes<'_>) -> Iv {
-    let a = |i: usize| eval(&args[i], b);
+/// A built-in function over its operands' bounds.
+fn call(f: Func, args: &[Iv]) -> Iv {
+    let a = |i: usize| args[i];
     match f {
         Func::Abs => a(0).abs(),
         Func::Min => {
@@ -370,38 +456,6 @@ fn call(f: Func, args: &[TExpr], b: Boxes<'_>) -> Iv {
                 Iv::all()
             }
         }
-    }
-}
-
-/// Whether a condition holds over the boxes.
-pub fn truth(e: &TExpr, b: Boxes<'_>) -> Tri {
-    match &e.kind {
-        TExprKind::Bool(true) => Tri::Yes,
-        TExprKind::Bool(false) => Tri::No,
-        TExprKind::Unary(UnOp::Not, a) => truth(a, b).not(),
-        TExprKind::Binary(BinOp::And, x, y) => truth(x, b).and(truth(y, b)),
-        TExprKind::Binary(BinOp::Or, x, y) => truth(x, b).or(truth(y, b)),
-        TExprKind::Binary(op, x, y) if op.is_comparison() => {
-            if x.ty == crate::model::Type::Bool {
-                let (p, q) = (truth(x, b), truth(y, b));
-                let eq = match (p, q) {
-                    (Tri::Maybe, _) | (_, Tri::Maybe) => Tri::Maybe,
-                    (p, q) if p == q => Tri::Yes,
-                    _ => Tri::No,
-                };
-                return if *op == BinOp::Ne { eq.not() } else { eq };
-            }
-            eval(x, b).compare(*op, eval(y, b))
-        }
-        TExprKind::If(c, x, y) => match truth(c, b) {
-            Tri::Yes => truth(x, b),
-            Tri::No => truth(y, b),
-            Tri::Maybe => match (truth(x, b), truth(y, b)) {
-                (p, q) if p == q => p,
-                _ => Tri::Maybe,
-            },
-        },
-        _ => Tri::Maybe,
     }
 }
 
@@ -460,6 +514,47 @@ pub fn step_end(rate: &dyn Fn(&[Iv]) -> Vec<Iv>, start: &[Iv], tube: &[Iv], dt: 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A value used twice at each of 200 levels (`e_{k+1} = e_k + e_k`, as 200 doubling
+    /// `let`s make it, a tree of 2^200 leaves) is bounded once per level: over x in [1, 2]
+    /// the bound is [2^200, 2^201] (every sum of equal powers of two is exact), and a
+    /// condition used twice per level (`c_{k+1} = c_k && c_k`) is decided once per level.
+    #[test]
+    fn shared_values_are_bounded_once() {
+        use std::sync::Arc;
+        let mut e = Arc::new(TExpr::new(TExprKind::State(0), crate::model::Type::Real));
+        let mut c = Arc::new(TExpr::new(
+            TExprKind::binary(
+                BinOp::Gt,
+                e.clone(),
+                TExpr::new(TExprKind::Real(0.5), crate::model::Type::Real),
+            ),
+            crate::model::Type::Bool,
+        ));
+        for _ in 0..200 {
+            e = Arc::new(TExpr::new(
+                TExprKind::binary(BinOp::Add, e.clone(), e.clone()),
+                crate::model::Type::Real,
+            ));
+            c = Arc::new(TExpr::new(
+                TExprKind::binary(BinOp::And, c.clone(), c.clone()),
+                crate::model::Type::Bool,
+            ));
+        }
+        let states = [Iv::new(1.0, 2.0)];
+        let b = Boxes {
+            states: &states,
+            controls: &[],
+        };
+        let got = eval(&e, b);
+        let (lo, hi) = (2f64.powi(200), 2f64.powi(201));
+        assert!(
+            got.lo <= lo && got.lo >= lo.next_down().next_down(),
+            "{got:?}"
+        );
+        assert!(got.hi >= hi && got.hi <= hi.next_up().next_up(), "{got:?}");
+        assert_eq!(truth(&c, b), Tri::Yes);
+    }
 
     #[test]
     fn sine_and_cosine_bound_their_extremes() {

@@ -14,18 +14,27 @@
 
 use crate::dynamics::{num, truth};
 use crate::model::{Model, TExpr, TExprKind};
+use hybridc_ir::expr::{Memo, Sub, ValueSpace};
 use hybridc_ir::ops::{BinOp, UnOp};
 
 /// The signed distance of condition `e` at `(x, u)` (see the module docs).
 pub fn distance(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<f64, String> {
+    distance_in(model, e, x, u, &mut Memo::new())
+}
+
+/// [`distance`], each shared node of the condition's DAG measured once.
+fn distance_in(
+    model: &Model,
+    e: &TExpr,
+    x: &[f64],
+    u: &[f64],
+    memo: &mut Memo<Result<f64, String>>,
+) -> Result<f64, String> {
+    let mut rec = |a: &Sub<ValueSpace>| memo.get(a, |m, a| distance_in(model, a, x, u, m));
     Ok(match &e.kind {
-        TExprKind::Binary(BinOp::And, a, b) => {
-            distance(model, a, x, u)?.max(distance(model, b, x, u)?)
-        }
-        TExprKind::Binary(BinOp::Or, a, b) => {
-            distance(model, a, x, u)?.min(distance(model, b, x, u)?)
-        }
-        TExprKind::Unary(UnOp::Not, a) => -distance(model, a, x, u)?,
+        TExprKind::Binary(BinOp::And, a, b) => rec(a)?.max(rec(b)?),
+        TExprKind::Binary(BinOp::Or, a, b) => rec(a)?.min(rec(b)?),
+        TExprKind::Unary(UnOp::Not, a) => -rec(a)?,
         TExprKind::Binary(op, a, b) if op.is_comparison() => {
             let (a, b) = (num(model, a, x, u)?, num(model, b, x, u)?);
             match op {
@@ -46,15 +55,25 @@ pub fn distance(model: &Model, e: &TExpr, x: &[f64], u: &[f64]) -> Result<f64, S
 }
 
 /// The top-level conjuncts of a condition: `a && (b && c)` is `[a, b, c]`; any other
-/// condition is itself. Asking each conjunct to hold apart keeps the constraints smooth where
-/// several are active at once (a corner of a box).
+/// condition is itself, and a conjunct shared by several `&&`s is listed once. Asking each
+/// conjunct to hold apart keeps the constraints smooth where several are active at once (a
+/// corner of a box).
 pub fn conjuncts(e: &TExpr) -> Vec<&TExpr> {
+    let mut out = Vec::new();
+    conjuncts_into(e, &mut out, &mut Memo::new());
+    out
+}
+
+fn conjuncts_into<'a>(e: &'a TExpr, out: &mut Vec<&'a TExpr>, seen: &mut Memo<()>) {
     match &e.kind {
         TExprKind::Binary(BinOp::And, a, b) => {
-            let mut out = conjuncts(a);
-            out.extend(conjuncts(b));
-            out
+            for side in [a, b] {
+                if seen.lookup(side).is_none() {
+                    seen.store(side, &());
+                    conjuncts_into(side, out, seen);
+                }
+            }
         }
-        _ => vec![e],
+        _ => out.push(e),
     }
 }

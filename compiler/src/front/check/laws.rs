@@ -17,6 +17,7 @@ use crate::ast::{self, Ident};
 use crate::diagnostic::{Diagnostic, codes};
 use crate::model::*;
 use crate::span::Span;
+use hybridc_ir::expr::Memo;
 use hybridc_ir::ops::BinOp;
 
 /// A feedback law's scope: the state and the condition terms (all but `time` are refused
@@ -317,11 +318,19 @@ impl Checker<'_> {
 /// The `(T, strict)` of a `time >= T` (`time > T`: strict) that ends a run at the top level
 /// of `until` (itself, or a side of a top-level `||`), `T` a positive constant.
 pub(super) fn time_bound(until: &TExpr) -> Option<(f64, bool)> {
+    time_bound_in(until, &mut Memo::new())
+}
+
+/// [`time_bound`], a shared side of an `||` looked at once.
+fn time_bound_in(until: &TExpr, memo: &mut Memo<Option<(f64, bool)>>) -> Option<(f64, bool)> {
     match &until.kind {
-        TExprKind::Binary(BinOp::Or, a, b) => match (time_bound(a), time_bound(b)) {
-            (Some(x), Some(y)) => Some(if x.0 <= y.0 { x } else { y }),
-            (x, y) => x.or(y),
-        },
+        TExprKind::Binary(BinOp::Or, a, b) => {
+            let x = memo.get(a, |m, a| time_bound_in(a, m));
+            match (x, memo.get(b, |m, b| time_bound_in(b, m))) {
+                (Some(x), Some(y)) => Some(if x.0 <= y.0 { x } else { y }),
+                (x, y) => x.or(y),
+            }
+        }
         TExprKind::Binary(op @ (BinOp::Ge | BinOp::Gt), a, b)
             if matches!(a.kind, TExprKind::Time) =>
         {
