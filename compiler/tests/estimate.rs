@@ -33,7 +33,8 @@ fn the_estimate_counts_the_choices_lowering_builds() {
 
 /// Expression nodes of the kernel IR's choices (guards, costs, probabilities, updates):
 /// `(as trees, as built)`. A shared value is one node as built (a DAG) and one per use as a
-/// tree; the estimate counts trees, an upper bound on what is built.
+/// tree; the estimate counts each occurrence of a variable as a copy of the value replacing
+/// it, as the trees do, an upper bound on what is built.
 fn ir_nodes(ir: &hybridc_compiler::lower::KernelIr) -> (u128, u128) {
     let (mut tree, mut dag) = (0u128, 0u128);
     let mut count = |e: &hybridc_ir::expr::GExpr| {
@@ -69,7 +70,11 @@ fn the_estimate_counts_the_jump_sequences_lowering_builds() {
         "estimated {} nodes, {tree} as trees",
         e.nodes
     );
-    assert!(built <= e.nodes, "estimated {} nodes, built {built}", e.nodes);
+    assert!(
+        built <= e.nodes,
+        "estimated {} nodes, built {built}",
+        e.nodes
+    );
 }
 
 /// Twelve jumps whose guards hold everywhere (each sequence of up to four of them a choice:

@@ -20,8 +20,9 @@
 //!   and end point (flow steps: the integrator's end point, counted exactly from the number of
 //!   variable occurrences, times the interpolated axes; per jump sequence the guards, costs
 //!   and resets of its jumps read at the points before them, each copying the point it
-//!   reads, and the guards that can hold at its landing point), each expression counted as a
-//!   tree (a value it uses twice twice), an upper bound on the DAG lowering builds;
+//!   reads, and the guards that can hold at its landing point); a model expression's shared
+//!   values count once, each occurrence of a variable as a copy of the value that replaces it
+//!   (lowering shares those too, so the count is an upper bound on the nodes built);
 //!   `BYTES_PER_NODE` each plus `BYTES_PER_CHOICE` per choice (the IR, its names and the
 //!   compiled code);
 //! - the behaviors' planning table (under `use behaviors`/`all` with behaviors) = states x
