@@ -1,6 +1,6 @@
 //! A short deterministic fuzz run of the whole pipeline, as a normal test: the examples and
 //! the diagnostic tests, mutated byte-wise and spliced with a fixed seed and case count, go
-//! through decode, the front end (64 MiB budget), lowering for every `use`, cranelift and a
+//! through decode, the front end (16 MiB budget), lowering for every `use`, cranelift and a
 //! few value-iteration sweeps. The case itself is the one the `pipeline` cargo-fuzz target
 //! runs (`fuzz/src/pipeline_case.rs`); `docs/fuzzing.md` describes both.
 
@@ -15,11 +15,12 @@ use std::path::Path;
 /// Cases of the mutation run (fixed, like the seed, so the run is the same everywhere).
 const CASES: u32 = 1500;
 
-/// Every `.hyb` file of `examples/` and `tests/diagnostics/`, sorted by path.
+/// Every `.hyb` file of `examples/`, `tests/diagnostics/` and `fuzz/seeds/` (small variants
+/// of the examples that fit the case's budget), sorted by path.
 fn seeds() -> Vec<Vec<u8>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let mut paths = Vec::new();
-    for dir in ["examples", "tests/diagnostics"] {
+    for dir in ["examples", "tests/diagnostics", "fuzz/seeds"] {
         for entry in std::fs::read_dir(root.join(dir)).expect("seed folder") {
             let path = entry.expect("seed entry").path();
             if path.extension().is_some_and(|e| e == "hyb") {

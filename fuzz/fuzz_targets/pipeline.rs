@@ -1,4 +1,4 @@
-//! Fuzzes the whole pipeline: decode, front end (64 MiB budget), lowering for every `use`,
+//! Fuzzes the whole pipeline: decode, front end (16 MiB budget), lowering for every `use`,
 //! cranelift compilation and a few value-iteration sweeps. See `fuzz/src/pipeline_case.rs`
 //! for the properties checked and `docs/fuzzing.md` for how to run it.
 #![no_main]

@@ -18,12 +18,15 @@ use hybridc_compiler::pipeline::{Halt, Pipeline};
 use hybridc_runtime::{Method, SolveOptions, Sweep};
 
 /// The memory budget of the front end (bytes): models estimated above it are refused there
-/// (H0031) and so never reach the solver.
-pub const MEMORY_BUDGET: u128 = 64 << 20;
+/// (H0035) and so never reach lowering. Small, so that one execution stays in the tens of
+/// milliseconds: compiling a kernel of about 10,000 expression nodes takes about a second in
+/// an instrumented build, and the full-size examples (18 to 64 MiB estimated) stop here; the
+/// small variants of `fuzz/seeds/` (7 points an axis, 2 control levels) pass it.
+pub const MEMORY_BUDGET: u128 = 16 << 20;
 
 /// Models with more states than this are not compiled or solved (they pass the budget but
-/// would make one execution slow).
-pub const MAX_STATES: usize = 20_000;
+/// would make one execution slow: the solver's qualitative pre-pass visits every state).
+pub const MAX_STATES: usize = 5_000;
 
 /// The most value-iteration sweeps per case.
 pub const MAX_SWEEPS: u64 = 4;
