@@ -252,7 +252,7 @@ pub fn planning_model_with(
             offset += r.running.len();
         }
     }
-    let (mut buf, mut succ) = (Vec::new(), Vec::new());
+    let mut buf = Vec::new();
     for (s, &exists) in existing.iter().enumerate() {
         m.push_state(sim.terminal(s), None);
         if !exists {
@@ -278,9 +278,16 @@ pub fn planning_model_with(
                 }
                 Plan::Stepwise(r) => {
                     if r.starts.get(next[i]) == Some(&s) {
-                        // The behavior's step here, on to its running states.
-                        let step = r.step(s, offsets[i], &mut succ);
-                        m.push_choice(c, step, &succ);
+                        // To the running state where the behavior started here runs.
+                        let to = r.running_state(s, offsets[i]);
+                        m.push_choice(
+                            c,
+                            Step {
+                                cost: 0.0,
+                                discount: 1.0,
+                            },
+                            &[(to, 1.0)],
+                        );
                         next[i] += 1;
                     }
                 }
@@ -298,10 +305,23 @@ fn push_running(m: &mut PlanningModel, plans: &[Plan], offsets: &[usize], k_prim
     for (i, plan) in plans.iter().enumerate() {
         let Plan::Stepwise(r) = plan else { continue };
         let c = (k_prim + i) as u32;
-        for &u in &r.running {
-            m.push_state(None, Some((u, c as usize)));
-            let step = r.step(u, offsets[i], &mut succ);
-            m.push_choice(c, step, &succ);
+        for (u, step, branches) in &r.running {
+            m.push_state(None, Some((*u, c as usize)));
+            match step {
+                Some(step) => {
+                    r.successors(branches, offsets[i], &mut succ);
+                    m.push_choice(c, *step, &succ);
+                }
+                // The run ended here: the planner decides at the kernel's state.
+                None => m.push_choice(
+                    c,
+                    Step {
+                        cost: 0.0,
+                        discount: 1.0,
+                    },
+                    &[(*u, 1.0)],
+                ),
+            }
         }
     }
 }

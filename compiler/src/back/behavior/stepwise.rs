@@ -3,32 +3,31 @@
 //!
 //! Input: a [`Stepper`], the kernel IR, the behaviors to plan this way (conditions that read
 //! neither `steps` nor `time`, steps that are not interpolated) and the states where each can
-//! start. Output: [`Running`], the steps of a behavior at its starts and at its running
-//! states, which the planning model takes after the kernel's own states.
+//! start. Output: [`Running`], the running states of a behavior and their steps, which the
+//! planning model takes after the kernel's own states.
 //!
 //! The planning model's state `s < n` is the kernel's state `s`, where the planner decides.
-//! For a behavior `b`, a running state `(u, b)` (numbered from `n` on) is a state `u` that a
-//! step of `b` reaches without the run ending there and where `b` has a step; it has one
-//! choice, `b`'s step at `u`. Each branch of a step goes to the kernel's state `t` where the
-//! run ends there (its condition holds, `t` is a target, or `b` has no step at `t`), and to
-//! the running state `(t, b)` where it goes on. Choosing `b` at a start `s` takes `b`'s step
-//! at `s` with the same branches, so that every pair of the model is a step of the model
-//! (no pair of cost 0 and discount 1 that only forwards a value: a model whose behaviors'
-//! steps are all discounted is a discounted model, which the solver stops by its contraction
-//! bound, without the pre-pass). The value of `(u, b)` is then the cost of running `b` from
-//! `u` plus the discounted value where it ends, so the values at the kernel's states are
-//! those of the semi-MDP over the exact macro models (the same fixed point), with a model as
-//! large as the runs' steps rather than the macro models' end distributions.
+//! For a behavior `b` and each state `u` its runs reach without ending, a running state
+//! `(u, b)` (numbered from `n` on) has one choice, `b`'s step: its cost and discount, and each
+//! branch going to the kernel's state where the run ends there, to the running state `(u', b)`
+//! where it goes on; where `b` has no step at `u`, the choice goes to the kernel's state `u`
+//! at no cost and without discount (the run ended there). Every start `s` is a running state
+//! too, and choosing `b` at `s` goes to `(s, b)` at no cost and without discount. The value of `(u, b)` is then the cost of running `b` from `u` plus
+//! the discounted value where it ends, so the values at the kernel's states are those of the
+//! semi-MDP over the exact macro models (the same fixed point), with a model as large as the
+//! runs' steps rather than the macro models' end distributions. A solver sweeps over the
+//! running states too, so it needs as many sweeps as over primitive actions, not fewer.
 //!
-//! Invariants: each state's step is computed once; running states are numbered per behavior
-//! in increasing order of their kernel states (so a sweep visits them in the order of the
-//! kernel's); the kernel's states keep their indices.
+//! Invariants: running states are numbered per behavior, the starts first (in increasing
+//! order), then in the order a breadth-first search from them finds the others; the kernel's
+//! states keep their indices.
 
 use hybridc_ir::kernel::KernelIr;
 use hybridc_ir::stepper::{LastStep, Stepper, behavior_step};
 use hybridc_runtime::{ModelError, Step};
+use std::collections::VecDeque;
 
-/// No running state, no step.
+/// No running state.
 const NONE: u32 = u32::MAX;
 
 /// A step's branches `(to, p, ends)`: `ends` where the run ends after the branch.
@@ -38,129 +37,90 @@ pub type Branches = Vec<(usize, f64, bool)>;
 pub struct Running {
     /// Its starts, increasing.
     pub starts: Vec<usize>,
-    /// The running states' kernel states, increasing.
-    pub running: Vec<usize>,
-    /// The steps found, each with its branches (at starts and running states).
-    steps: Vec<(Step, Branches)>,
-    /// Per kernel state, its step in `steps`, or [`NONE`].
-    step_at: Vec<u32>,
-    /// Per kernel state, its running state's number (from 0), or [`NONE`].
+    /// Per running state (the starts first, in their order): the kernel state, its step
+    /// (`None`: the run ends there) and its branches.
+    pub running: Vec<(usize, Option<Step>, Branches)>,
+    /// Per kernel state, its running state, or [`NONE`].
     index: Vec<u32>,
 }
 
 impl Running {
     /// Finds the running states of behavior `which` from `starts` (increasing, each where
-    /// the behavior can start), by a search from them.
+    /// the behavior can start), by a breadth-first search.
     ///
     /// # Errors
     ///
-    /// A failure of the stepper or of the condition, or a start without a step.
+    /// A failure of the stepper or of the condition.
     pub fn find(
         sim: &dyn Stepper,
         ir: &KernelIr,
         which: usize,
         starts: &[usize],
     ) -> Result<Running, ModelError> {
-        let n = sim.num_states();
         let mut b = Running {
             starts: starts.to_vec(),
             running: Vec::new(),
-            steps: Vec::new(),
-            step_at: vec![NONE; n],
-            index: vec![NONE; n],
+            index: vec![NONE; sim.num_states()],
         };
-        // `reached[u]`: a step goes on to `u` without ending; `visited[u]`: its step is known.
-        let mut reached = vec![false; n];
-        let mut visited = vec![false; n];
-        let mut stack: Vec<usize> = starts.to_vec();
+        let mut queue = VecDeque::new();
         for &s in starts {
-            visited[s] = true;
+            b.index[s] = b.running.len() as u32;
+            b.running.push((s, None, Vec::new()));
+            queue.push_back(s);
         }
-        let mut i = 0;
-        while let Some(u) = next(&mut stack, &mut i, starts.len()) {
-            let Some((step, branches)) = step_of(sim, ir, which, u)? else {
-                continue;
-            };
-            for &(t, _, ends) in &branches {
-                if !ends && !visited[t] {
-                    visited[t] = true;
-                    stack.push(t);
-                }
-                reached[t] |= !ends;
-            }
-            b.step_at[u] = b.steps.len() as u32;
-            b.steps.push((step, branches));
-        }
-        for u in (0..n).filter(|&u| reached[u] && b.step_at[u] != NONE) {
-            b.index[u] = b.running.len() as u32;
-            b.running.push(u);
-        }
-        if let Some(&s) = starts.iter().find(|&&s| b.step_at[s] == NONE) {
-            return Err(no_step(ir, which, s));
+        while let Some(u) = queue.pop_front() {
+            let (step, branches) = step_of(sim, ir, which, u)?;
+            enqueue(&mut b, &mut queue, &branches);
+            b.running[b.index[u] as usize] = (u, step, branches);
         }
         Ok(b)
     }
 
-    /// The step at kernel state `state` (a start or a running state) and its planning
-    /// model's successors, running states numbered from `offset`, written to `out`.
-    ///
-    /// # Panics
-    ///
-    /// If the behavior has no step at `state`.
-    pub fn step(&self, state: usize, offset: usize, out: &mut Vec<(usize, f64)>) -> Step {
-        let (step, branches) = &self.steps[self.step_at[state] as usize];
+    /// The running state of kernel state `state` (numbered from `offset`), where the
+    /// behavior started there runs.
+    pub fn running_state(&self, state: usize, offset: usize) -> usize {
+        offset + self.index[state] as usize
+    }
+
+    /// The planning model's successors of `branches`: the kernel's state where the run ends,
+    /// the running state (numbered from `offset`) where it goes on.
+    pub fn successors(&self, branches: &Branches, offset: usize, out: &mut Vec<(usize, f64)>) {
         out.clear();
         out.extend(branches.iter().map(|&(t, p, ends)| {
-            let at = if ends || self.index[t] == NONE {
+            let at = if ends {
                 t
             } else {
                 offset + self.index[t] as usize
             };
             (at, p)
         }));
-        *step
     }
 }
 
-/// The next state to step: the starts in order (`i` counts them), then the states found
-/// since, in any order.
-fn next(stack: &mut Vec<usize>, i: &mut usize, starts: usize) -> Option<usize> {
-    if *i < starts {
-        *i += 1;
-        return Some(stack[*i - 1]);
-    }
-    if stack.len() > starts {
-        stack.pop()
-    } else {
-        None
-    }
-}
-
-/// The error of a start where the behavior has no step (the caller checked it has one).
-fn no_step(ir: &KernelIr, which: usize, start: usize) -> ModelError {
-    ModelError {
-        state: start,
-        choice: None,
-        message: format!(
-            "behavior `{}` has no step at its start {}",
-            ir.behaviors[which].name,
-            ir.layout.state_name(start as u64)
-        ),
-        source: None,
+/// Gives every state a branch goes on to (not ending) a running state, queued when new.
+fn enqueue(b: &mut Running, queue: &mut VecDeque<usize>, branches: &[(usize, f64, bool)]) {
+    for &(t, _, ends) in branches {
+        if !ends && b.index[t] == NONE {
+            b.index[t] = b.running.len() as u32;
+            b.running.push((t, None, Vec::new()));
+            queue.push_back(t);
+        }
     }
 }
 
 /// Behavior `which`'s step at `state` and its branches `(to, p, ends)` with positive
-/// probability, `ends` where the run ends after the branch; `None` where it has no step.
+/// probability, `ends` where the run ends after the branch.
+type StepOf = (Option<Step>, Branches);
+
 fn step_of(
     sim: &dyn Stepper,
     ir: &KernelIr,
     which: usize,
     state: usize,
-) -> Result<Option<(Step, Branches)>, ModelError> {
+) -> Result<StepOf, ModelError> {
     let mut buf = Vec::new();
     let Some((choice, step)) = behavior_step(sim, ir, which, state, &mut buf)? else {
-        return Ok(None);
+        return Ok((None, Vec::new()));
     };
     let jumped = ir.choice(choice).is_some_and(|c| c.jumped);
     let mut branches = Vec::with_capacity(buf.len());
@@ -173,5 +133,5 @@ fn step_of(
         let ends = sim.terminal(to).is_some() || sim.until(ir, which, to, last, 1)?;
         branches.push((to, p, ends));
     }
-    Ok(Some((step, branches)))
+    Ok((Some(step), branches))
 }
