@@ -134,16 +134,31 @@ pub fn can_start(
     if sim.terminal(start).is_some() {
         return Ok(false);
     }
-    let fail = |message: String| ModelError {
-        state: start,
+    let (mode, vars) = ir.layout.decode(start as u64);
+    let exists = holds(&ir.modes[mode].exists, &vars, None).map_err(|m| fail(start, m))?;
+    let guard = exists && guard_holds(ir, which, start)?;
+    Ok(guard && behavior_step(sim, ir, which, start, buf)?.is_some())
+}
+
+/// An error evaluating a guard at `state`.
+fn fail(state: usize, message: String) -> ModelError {
+    ModelError {
+        state,
         choice: None,
         message,
         source: None,
-    };
-    let (mode, vars) = ir.layout.decode(start as u64);
-    let exists = holds(&ir.modes[mode].exists, &vars, None).map_err(fail)?;
-    let guard = exists && holds(&ir.behaviors[which].guard, &vars, None).map_err(fail)?;
-    Ok(guard && behavior_step(sim, ir, which, start, buf)?.is_some())
+    }
+}
+
+/// Whether behavior `which`'s initiation guard holds at `state` (without evaluating a guard
+/// that is the constant `true`).
+fn guard_holds(ir: &KernelIr, which: usize, state: usize) -> Result<bool, ModelError> {
+    let guard = &ir.behaviors[which].guard;
+    if matches!(guard.kind, ExprKind::Bool(true)) {
+        return Ok(true);
+    }
+    let (_, vars) = ir.layout.decode(state as u64);
+    holds(guard, &vars, None).map_err(|m| fail(state, m))
 }
 
 /// The error of a run from `start` still going after `max_steps` steps.
@@ -295,6 +310,7 @@ pub fn planning_model_with(
         }
     }
     push_running(&mut m, &plans, &offsets, k_prim);
+    m.finish();
     Ok(m)
 }
 
@@ -355,14 +371,14 @@ fn plan_behavior(
         }
         if runs.over_budget() {
             drop(steps);
-            let mut buf = Vec::new();
-            let mut starts = Vec::new();
+            // The existing states where the guard holds; `find` keeps those with a step.
+            let mut candidates = Vec::new();
             for &s in &existing {
-                if can_start(sim, ir, which, s, &mut buf)? {
-                    starts.push(s);
+                if guard_holds(ir, which, s)? {
+                    candidates.push(s);
                 }
             }
-            return Ok(Plan::Stepwise(Running::find(sim, ir, which, &starts)?));
+            return Ok(Plan::Stepwise(Running::find(sim, ir, which, &candidates)?));
         }
     }
     Ok(Plan::Macro(steps))

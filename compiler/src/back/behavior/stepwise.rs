@@ -45,8 +45,9 @@ pub struct Running {
 }
 
 impl Running {
-    /// Finds the running states of behavior `which` from `starts` (increasing, each where
-    /// the behavior can start), by a breadth-first search.
+    /// Finds the running states of behavior `which` from the `candidates` (increasing,
+    /// existing states where its initiation guard holds): its starts are those where it has
+    /// a step, and the others are found by a breadth-first search from them.
     ///
     /// # Errors
     ///
@@ -55,18 +56,26 @@ impl Running {
         sim: &dyn Stepper,
         ir: &KernelIr,
         which: usize,
-        starts: &[usize],
+        candidates: &[usize],
     ) -> Result<Running, ModelError> {
         let mut b = Running {
-            starts: starts.to_vec(),
+            starts: Vec::new(),
             running: Vec::new(),
             index: vec![NONE; sim.num_states()],
         };
+        for &s in candidates {
+            let (step, branches) = step_of(sim, ir, which, s)?;
+            if step.is_some() {
+                b.index[s] = b.running.len() as u32;
+                b.starts.push(s);
+                b.running.push((s, step, branches));
+            }
+        }
         let mut queue = VecDeque::new();
-        for &s in starts {
-            b.index[s] = b.running.len() as u32;
-            b.running.push((s, None, Vec::new()));
-            queue.push_back(s);
+        for j in 0..b.running.len() {
+            let branches = std::mem::take(&mut b.running[j].2);
+            enqueue(&mut b, &mut queue, &branches);
+            b.running[j].2 = branches;
         }
         while let Some(u) = queue.pop_front() {
             let (step, branches) = step_of(sim, ir, which, u)?;
