@@ -3,10 +3,11 @@
 # `repeat ... until blocked` behaviors, discounted 0.99 (tests/models/slip_behaviors.hyb),
 # whole processes under /usr/bin/time -v, side by side: for each size, actions then
 # behaviors. Usage: bench/behaviors_vs_actions.sh [SIZES...]  (default 50 100 200 300 500)
-# Needs `cargo build --release` first. Prints a markdown table (BENCHMARKS.md).
+# Needs `cargo build --release` first (or BIN=path/to/hybridc, to time another build side by
+# side). Prints a markdown table (BENCHMARKS.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bin=target/release/hybridc
+bin=${BIN:-target/release/hybridc}
 model=tests/models/slip_behaviors.hyb
 sizes=${*:-50 100 200 300 500}
 echo "| N x N | actions: wall s, sweeps, MiB | behaviors: wall s, sweeps, MiB (compile s) | behaviors / actions | behaviors - actions |"

@@ -2,8 +2,8 @@
 //! model, for behaviors whose macro models would be far larger than their runs.
 //!
 //! Input: a [`Stepper`], the kernel IR, the behaviors to plan this way (conditions that read
-//! neither `steps` nor `time`, steps that are not interpolated) and the states where each can
-//! start. Output: [`Running`], the running states of a behavior and their steps, which the
+//! neither `steps` nor `time`, steps that are not interpolated) and the existing states where
+//! each one's initiation guard holds. Output: [`Running`], the running states of a behavior and their steps, which the
 //! planning model takes after the kernel's own states.
 //!
 //! The planning model's state `s < n` is the kernel's state `s`, where the planner decides.

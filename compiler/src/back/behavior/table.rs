@@ -340,8 +340,10 @@ impl Model for PlanningModel {
             let (new, old) = self.update_one(first, i, read, values, policy, in_place);
             // Divides only where the change may exceed the largest so far, with a margin
             // above the product's rounding: the same maximum, without a division per state.
+            // (A NaN change or bound is not below it, so it is divided.)
             let change = (new - old).abs();
-            if !(change <= residual * new.abs().max(1.0) * (1.0 - 1e-12)) {
+            let below = change <= residual * new.abs().max(1.0) * (1.0 - 1e-12);
+            if !below {
                 residual = residual.max(relative_change(new, old));
             }
         }
