@@ -68,9 +68,11 @@ pub const BYTES_PER_CHOICE: u128 = 4096;
 /// the start of its row.
 pub const TABLE_BYTES_PER_STATE: u128 = 16 + 8;
 
-/// Bytes per allowed (state, choice) pair of the planning table: choice, cost, discount and
-/// the start of its successors (each successor 12 more: a `u32` state, an `f64`).
-pub const TABLE_BYTES_PER_SLOT: u128 = 28;
+/// Bytes per allowed (state, choice) pair of the planning table where no two pairs share a
+/// shape (the most it takes): its shape's index, the shape (choice, cost, discount, first
+/// probability and count) and its entry in the index of shapes while the table is built
+/// (each successor 12 more: a `u32` state, an `f64` probability).
+pub const TABLE_BYTES_PER_SLOT: u128 = 4 + 32 + 20;
 
 /// The assumed average number of successors of a primitive choice in the planning table.
 pub const TABLE_ENDS: u128 = 4;

@@ -12,8 +12,9 @@
 //! step from most states of a grid is the same shape, so the table of shapes stays small and
 //! in cache; a sweep reads 4 bytes per pair and per successor instead of 28 and 12).
 //! Memory: per state 8 bytes (its first pair and first successor) and 16 (target value,
-//! read only for states without pairs); per pair 4 (shape) plus, where its shape is new, 24
-//! (choice, cost, discount, first probability); per successor 4, plus 8 (an `f64`
+//! read only for states without pairs); per pair 4 (shape) plus, where its shape is new, 32
+//! (choice, cost, discount, first probability and count; while the model is built, an entry
+//! of about 20 more in the index of shapes by their bits); per successor 4, plus 8 (an `f64`
 //! probability, never an `f32`) where the shape is new. Names are made on demand from the
 //! layout.
 //!
