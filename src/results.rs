@@ -1,5 +1,7 @@
-//! What the commands share about a compiled model and its values: the states that exist and
-//! start, the planning model over behaviors, the `values.csv` table and `trajectory.csv`.
+//! What the commands share about a compiled model and its values: building it for a choice
+//! set ([`Built`]: lowered, compiled, and the planning model over its behaviors, the sequence
+//! `simulate`, `shoot`, `learn` and the views run before they solve), the states that exist
+//! and start, the planning model over behaviors, the `values.csv` table and `trajectory.csv`.
 //!
 //! Input: the kernel IR, a compiled or interpreted kernel, values and a policy. Output: state
 //! lists, an explicit planning model, text of values. Invariant: a value is written the same
@@ -9,13 +11,16 @@
 //! in text and `null` in JSON; a grid coordinate as its grid's decimal
 //! ([`hybridc_ir::num::grid_point`]).
 
+use crate::cli::Session;
 use crate::failure::Failure;
+use crate::progress::Reporter;
 use hybridc_compiler::behavior::PlanningModel;
 use hybridc_compiler::behavior::{self, Stepper};
 use hybridc_compiler::lower::KernelIr;
 use hybridc_compiler::model;
 use hybridc_compiler::simulate::Row;
 pub use hybridc_ir::num::Precision;
+use hybridc_jit::CompiledKernel;
 use hybridc_runtime::{Model, NO_CHOICE};
 use std::io::Write;
 use std::path::Path;
@@ -62,6 +67,51 @@ pub fn planning_model(
     behavior::planning_model(kernel, ir, max_steps)
         .map(Some)
         .map_err(|e| Failure::Model(e.to_string()))
+}
+
+/// A model lowered for one choice set and compiled, with the planning model over its
+/// behaviors (`None` without behaviors: the planner solves the kernel itself).
+pub struct Built {
+    /// The kernel IR.
+    pub ir: KernelIr,
+    /// The compiled kernel.
+    pub kernel: CompiledKernel,
+    /// The planning model over behaviors ([`planning_model`]).
+    pub planning: Option<PlanningModel>,
+}
+
+impl Built {
+    /// Lowers `model` for `use_`, lets `fits` refuse the IR before anything is compiled (a view
+    /// that cannot show it), compiles it and builds the planning model, each a stage that
+    /// `reporter` reports.
+    pub fn new(
+        session: &mut Session,
+        model: &model::Model,
+        use_: model::Use,
+        reporter: &Reporter,
+        fits: &dyn Fn(&KernelIr) -> Result<(), Failure>,
+    ) -> Result<Built, Failure> {
+        let ir = reporter.stage("lowering", || session.lower(model, use_))?;
+        fits(&ir)?;
+        let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
+        let planning =
+            reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
+                planning_model(&kernel, &ir, model.solve.max_steps)
+            })?;
+        Ok(Built {
+            ir,
+            kernel,
+            planning,
+        })
+    }
+
+    /// What the planner solves: the planning model over behaviors, or the kernel.
+    pub fn planner(&self) -> &dyn Model {
+        match &self.planning {
+            Some(m) => m,
+            None => &self.kernel,
+        }
+    }
 }
 
 /// A value as text (`values.csv`, the summaries) in the process's precision: `652.661`,

@@ -112,19 +112,11 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
     let model = &checked.model;
     let use_ = UseArg::or_model(opts.use_, model);
     let reporter = opts.progress.reporter();
-    let ir = reporter.stage("lowering", || session.lower(model, use_))?;
-    let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
     // The yardstick: the planner's values and policy for the same choice set.
-    let planning =
-        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
-            results::planning_model(&kernel, &ir, model.solve.max_steps)
-        })?;
-    let planner: &dyn Model = match &planning {
-        Some(m) => m,
-        None => &kernel,
-    };
-    let existing = results::existing_states(&ir);
-    let starts = results::start_states(&ir, &existing);
+    let built = results::Built::new(&mut session, model, use_, &reporter, &|_| Ok(()))?;
+    let (ir, kernel, planner) = (&built.ir, &built.kernel, built.planner());
+    let existing = results::existing_states(ir);
+    let starts = results::start_states(ir, &existing);
     if starts.is_empty() {
         // Episodes begin at start states: with none there is nothing to learn from, and the
         // planning pass of the yardstick would be wasted.
@@ -152,8 +144,8 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
     }
     let t = Instant::now();
     let learned = learn::learn(
-        &kernel,
-        &ir,
+        kernel,
+        ir,
         &starts,
         &reference.values,
         &reference.policy,
@@ -165,7 +157,7 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
     let seconds = t.elapsed().as_secs_f64();
     let report = Report {
         model,
-        ir: &ir,
+        ir,
         use_,
         options: &options,
         learned: &learned,
@@ -180,7 +172,7 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
             diagnostics: session.diagnostics_text(),
             view: plot::solved::View {
                 name: &model.name,
-                ir: &ir,
+                ir,
                 use_,
                 planner,
                 values: &learned.values,

@@ -67,16 +67,8 @@ pub fn shoot(args: &ModelArgs, opts: &ShootArgs) -> Result<(), Failure> {
     cli::inside(model, first, &x)?;
     let use_ = UseArg::or_model(None, model);
     let reporter = opts.progress.reporter();
-    let ir = reporter.stage("lowering", || session.lower(model, use_))?;
-    let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
-    let planning =
-        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
-            results::planning_model(&kernel, &ir, model.solve.max_steps)
-        })?;
-    let planner: &dyn runtime::Model = match &planning {
-        Some(m) => m,
-        None => &kernel,
-    };
+    let built = results::Built::new(&mut session, model, use_, &reporter, &|_| Ok(()))?;
+    let (ir, planner) = (&built.ir, built.planner());
     let options = SolveOptions {
         tolerance: model.solve.tolerance,
         max_iterations: model.solve.max_iterations,
@@ -87,7 +79,7 @@ pub fn shoot(args: &ModelArgs, opts: &ShootArgs) -> Result<(), Failure> {
     let solution = solution.map_err(|e| Failure::Model(e.to_string()))?;
     plan.lambda = rate(model, ir.dt);
     // A grid policy that cannot be rolled out leaves the even guess.
-    let rows = roll(model, &ir, &solution.values, first, x, 10_000, None, 20)
+    let rows = roll(model, ir, &solution.values, first, x, 10_000, None, 20)
         .map(|t| t.rows)
         .unwrap_or_default();
     let guess = Guess::from_rows(&plan, &rows);

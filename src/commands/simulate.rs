@@ -53,16 +53,8 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     cli::inside(model, mode, &x)?;
     let use_ = UseArg::or_model(opts.use_, model);
     let reporter = opts.progress.reporter();
-    let ir = reporter.stage("lowering", || session.lower(model, use_))?;
-    let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
-    let planning =
-        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
-            results::planning_model(&kernel, &ir, model.solve.max_steps)
-        })?;
-    let planner: &dyn runtime::Model = match &planning {
-        Some(m) => m,
-        None => &kernel,
-    };
+    let built = results::Built::new(&mut session, model, use_, &reporter, &|_| Ok(()))?;
+    let (ir, planner) = (&built.ir, built.planner());
     let options = SolveOptions {
         tolerance: model.solve.tolerance,
         max_iterations: model.solve.max_iterations,
@@ -74,7 +66,7 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let solution = solution.map_err(|e| Failure::Model(e.to_string()))?;
     let traj = roll(
         model,
-        &ir,
+        ir,
         &solution.values,
         mode,
         x,
@@ -98,7 +90,7 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
         fmt_value(traj.value_at_start)
     );
     if let Some(dir) = &opts.report {
-        let existing = results::existing_states(&ir);
+        let existing = results::existing_states(ir);
         let report = plot::report::Report {
             command: command_line(),
             summary: out.as_str().to_string(),
@@ -106,7 +98,7 @@ pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
             diagnostics: session.diagnostics_text(),
             view: plot::solved::View {
                 name: &model.name,
-                ir: &ir,
+                ir,
                 use_,
                 planner,
                 values: &solution.values,

@@ -121,13 +121,9 @@ pub fn solve(
     let model = checked.model;
     let use_ = UseArg::or_model(use_arg, &model);
     let reporter = progress.reporter();
-    let ir = reporter.stage("lowering", || session.lower(&model, use_))?;
-    fits(&model, &ir)?;
-    let kernel = reporter.stage("compilation", || session.compile(ir.clone()))?;
-    let planning =
-        reporter.stage_when(!ir.behaviors.is_empty(), "behavior macro models", || {
-            results::planning_model(&kernel, &ir, model.solve.max_steps)
-        })?;
+    let built = results::Built::new(&mut session, &model, use_, &reporter, &|ir| {
+        fits(&model, ir)
+    })?;
     let options = SolveOptions {
         method: method(&model)?,
         tolerance: model.solve.tolerance,
@@ -135,11 +131,7 @@ pub fn solve(
         progress: reporter.solve_callback(),
         ..SolveOptions::default()
     };
-    let planner: &dyn Model = match &planning {
-        Some(m) => m,
-        None => &kernel,
-    };
-    let solved = runtime::solve(planner, &options);
+    let solved = runtime::solve(built.planner(), &options);
     reporter.close();
     let (solution, unconverged) = match solved {
         Ok(s) => (s, None),
@@ -150,8 +142,13 @@ pub fn solve(
             _ => return Err(session.solve_failure(&e)),
         },
     };
-    let mut existing = results::existing_states(&ir);
+    let mut existing = results::existing_states(&built.ir);
     existing.sort_unstable();
+    let results::Built {
+        ir,
+        kernel,
+        planning,
+    } = built;
     Ok(Solved {
         model,
         ir,

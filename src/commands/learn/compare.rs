@@ -24,7 +24,7 @@ use hybridc_compiler::learn::{self, EpisodeRecord};
 use hybridc_compiler::lower::KernelIr;
 use hybridc_compiler::model::{self, Algorithm, Use};
 use hybridc_jit::CompiledKernel;
-use hybridc_runtime::{Model, Solution};
+use hybridc_runtime::Solution;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -149,15 +149,10 @@ fn planned(
     model: &model::Model,
     set: Use,
 ) -> Result<(Solution, KernelIr, CompiledKernel), Failure> {
-    let ir = session.lower(model, set)?;
-    let kernel = session.compile(ir.clone())?;
-    let planning = results::planning_model(&kernel, &ir, model.solve.max_steps)?;
-    let planner: &dyn Model = match &planning {
-        Some(m) => m,
-        None => &kernel,
-    };
-    let solution = reference_values(planner, &crate::progress::Reporter::off())?;
-    Ok((solution, ir, kernel))
+    let off = crate::progress::Reporter::off();
+    let built = results::Built::new(session, model, set, &off, &|_| Ok(()))?;
+    let solution = reference_values(built.planner(), &off)?;
+    Ok((solution, built.ir, built.kernel))
 }
 
 /// Writes `compare.csv` and the figure into `dir`.
