@@ -369,3 +369,58 @@ fn doubling_lets_in_a_flow_are_linearized_bounded_and_run_shared() {
         assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
     }
 }
+
+/// A newcomer's minimum-time walk: the speed written as a `let` used twice (`v = speed +
+/// speed`), `x' = v` with `u in [-1, 1]`, so the fastest walk to `x >= 1.5` takes `1.5 - x`
+/// (the closed form). `run` finds it on the grid (to within one time step) and `bound`'s
+/// certified bounds bracket it.
+#[test]
+fn a_flow_through_a_shared_let_runs_and_is_bounded_around_the_closed_form() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let f = write(
+        dir.path(),
+        "walk.hyb",
+        "system walk\nstate x: real in [0, 2]\ncontrol u: real in [-1, 1]\nlet speed = 0.5 * u\n\
+         let v = speed + speed\nflow { x' = v }\ncost 1\ntarget x >= 1.5\n\
+         solve { grid x: 41; control u: 3 }\n",
+    );
+    let f = f.to_str().unwrap();
+    let table = |args: &[&str]| -> Vec<Vec<String>> {
+        let o = hybridc(args);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+        let out = args.iter().skip_while(|a| **a != "--out").nth(1).unwrap();
+        let text = std::fs::read_to_string(Path::new(out).join("values.csv")).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect()
+    };
+    let (run_dir, bound_dir) = (dir.path().join("run"), dir.path().join("bound"));
+    let run = table(&["run", f, "--out", run_dir.to_str().unwrap()]);
+    let bound = table(&["bound", f, "--out", bound_dir.to_str().unwrap()]);
+    let exact = |x: f64| (1.5 - x).max(0.0);
+    let mut compared = 0;
+    for row in &run {
+        let x: f64 = row[1].parse().unwrap();
+        let v: f64 = row[2].parse().unwrap();
+        // Steps of dt = 0.1 (the automatic step): exact where 1.5 - x is a whole number of
+        // steps, otherwise at most one step above.
+        let whole = [0.0, 0.5, 1.0].contains(&x);
+        let err = v - exact(x);
+        assert!(err > -1e-9 && err <= 0.1 + 1e-9, "run at x = {x}: {v}");
+        assert!(!whole || err.abs() < 1e-9, "run at x = {x}: {v}");
+    }
+    for row in &bound {
+        let (x, lo, hi): (f64, f64, f64) = (
+            row[1].parse().unwrap(),
+            row[2].parse().unwrap(),
+            row[3].parse().unwrap(),
+        );
+        assert!(
+            lo <= exact(x) + 1e-12 && exact(x) <= hi + 1e-12,
+            "x = {x}: [{lo}, {hi}]"
+        );
+        compared += 1;
+    }
+    assert_eq!((run.len(), compared), (41, 41));
+}

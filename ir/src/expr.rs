@@ -284,15 +284,11 @@ impl<T: Clone> Memo<T> {
 
     /// The result for operand `a`: `f(self, a)`, computed once per shared node.
     pub fn get<S: Space>(&mut self, a: &Sub<S>, f: impl FnOnce(&mut Self, &Expr<S>) -> T) -> T {
-        if Arc::strong_count(a) == 1 {
-            return f(self, a);
-        }
-        let key = Arc::as_ptr(a) as usize;
-        if let Some(v) = self.done.get(&key) {
-            return v.clone();
+        if let Some(v) = self.lookup(a) {
+            return v;
         }
         let v = f(self, a);
-        self.done.insert(key, v.clone());
+        self.store(a, &v);
         v
     }
 
