@@ -16,6 +16,7 @@ for tol in 1e-6 1e-8; do
 done
 echo "== Storm (stormpy), precision 1e-6 relative"
 /usr/bin/time -f "   process: %e s wall, peak %M KiB" \
-  /tmp/storm/bin/python bench/storm_slip_grid.py "$work/sg.prism" "$work/sg.props" 1e-6 2>&1 \
+  /tmp/storm/bin/python bench/storm_solve.py "$work/sg.prism" "$work/sg.props" 1e-6 "" \
+  x=0,y=0,hyb_done=false 2>&1 \
   | grep -E "storm:|process"
 rm -rf "$work"

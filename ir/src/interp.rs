@@ -13,7 +13,8 @@ use crate::expr::{Coord, GExpr, GExprKind, GridSpace, Memo, Sub, Value, print_ex
 use crate::kernel::{ChoiceKind, KernelIr, Names};
 use crate::span::Span;
 use hybridc_runtime::{
-    Model, ModelError, NO_CHOICE, Objective, Step, relative_change, renormalized_mean,
+    Model, ModelError, NO_CHOICE, Objective, Step, discounted, relative_change, renormalized_mean,
+    stay_solved,
 };
 
 /// Evaluates the kernel IR directly.
@@ -527,22 +528,20 @@ impl Interpreter {
                             read[t]
                         }
                     };
-                    let acc = if self.ir.choices[c].renormalized {
-                        renormalized_mean(
+                    let q = if self.ir.choices[c].renormalized {
+                        let mean = renormalized_mean(
                             succ.iter().map(|&(t, p, _)| (p, value(t))),
                             objective.infeasible(),
-                        )
+                        );
+                        discounted(cost, beta, mean)
                     } else {
-                        // The sum starts from its first term, as in the compiled kernel.
-                        let mut acc: Option<f64> = None;
-                        for (t, p, _) in succ {
-                            // A zero-probability branch contributes nothing (not 0 * inf).
-                            let term = if p == 0.0 { 0.0 } else { p * value(t) };
-                            acc = Some(acc.map_or(term, |a| a + term));
-                        }
-                        acc.unwrap_or(0.0)
+                        let step = Step {
+                            cost,
+                            discount: beta,
+                        };
+                        let succ = succ.iter().map(|&(t, p, _)| (t, p));
+                        stay_solved(s, step, objective.infeasible(), succ, value)
                     };
-                    let q = cost + if beta == 1.0 { acc } else { beta * acc };
                     if q.is_nan() {
                         return Err(self.err(
                             s,

@@ -301,13 +301,16 @@ struct Sweep {
 /// guard serve every later choice, those loaded inside a guarded choice only that choice.
 #[derive(Default)]
 struct LoadedValues {
-    shared: HashMap<String, Value>,
-    local: HashMap<String, Value>,
+    shared: HashMap<String, (Value, Value)>,
+    local: HashMap<String, (Value, Value)>,
 }
 
+/// The key of the state's own value in [`LoadedValues`] (no successor key is empty).
+const OWN_VALUE: &str = "";
+
 impl LoadedValues {
-    /// The value loaded for successor `key`, if any.
-    fn get(&self, key: &str) -> Option<Value> {
+    /// The value loaded for successor `key`, and the successor's index, if any.
+    fn get(&self, key: &str) -> Option<(Value, Value)> {
         self.local.get(key).or(self.shared.get(key)).copied()
     }
 }
@@ -1188,23 +1191,101 @@ impl<'a> Gen<'a> {
         } else {
             self.finite(cost)
         };
-        let (acc, all_finite) = self.expectation(sw, mi, c, s, vars, guarded, loaded, all_finite);
+        let (acc, stay, all_finite) =
+            self.expectation(sw, mi, c, s, vars, guarded, loaded, all_finite);
         let acc = match acc {
             Some(a) => a,
             None => self.fconst(0.0),
         };
-        // Multiplying by a discount of 1 is exact, so it is left out.
-        let bacc = if c.discount == 1.0 {
-            acc
-        } else {
-            let beta = self.fconst(c.discount);
-            self.b.ins().fmul(beta, acc)
-        };
-        (self.b.ins().fadd(cost, bacc), all_finite)
+        let q = self.discounted(cost, c.discount, acc);
+        match stay {
+            None => (q, all_finite),
+            Some(stay) => (
+                self.solve_stay(sw, c, s, q, stay, guarded, loaded),
+                all_finite,
+            ),
+        }
     }
 
-    /// The expected successor value `sum_b p_b * V(succ_b)` of a choice (`None` without
-    /// branches) and `all_finite` with its probabilities' checks added.
+    /// `cost + discount * acc`; a discount of 1 is left out (multiplying by it is exact).
+    fn discounted(&mut self, cost: Value, discount: f64, acc: Value) -> Value {
+        let bacc = if discount == 1.0 {
+            acc
+        } else {
+            let beta = self.fconst(discount);
+            self.b.ins().fmul(beta, acc)
+        };
+        self.b.ins().fadd(cost, bacc)
+    }
+
+    /// A choice's Q-value with its branches back to the state itself (probability `stay`,
+    /// left out of `acc` and of `rest = cost + discount * acc`) solved for exactly, as
+    /// [`hybridc_runtime::stay_solved`] defines it: `rest / (1 - discount * stay)` where
+    /// `discount * stay` is below 1; where it is 1, the infeasible value when `rest` pays
+    /// against the objective, else the plain `rest + discount * stay * V(s)`.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_stay(
+        &mut self,
+        sw: &Sweep,
+        c: &ChoiceIr,
+        s: Value,
+        rest: Value,
+        stay: Value,
+        guarded: bool,
+        loaded: &mut LoadedValues,
+    ) -> Value {
+        let keep = if c.discount == 1.0 {
+            stay
+        } else {
+            let beta = self.fconst(c.discount);
+            self.b.ins().fmul(beta, stay)
+        };
+        let one = self.fconst(1.0);
+        let zero = self.fconst(0.0);
+        let left = self.b.ins().fsub(one, keep);
+        let solved = self.b.ins().fdiv(rest, left);
+        let own = self.own_value(sw, s, guarded, loaded);
+        let own = self.b.ins().fmul(keep, own);
+        let plain = self.b.ins().fadd(rest, own);
+        let infeasible = self.infeasible();
+        let against = self.b.ins().fmul(rest, infeasible);
+        let against = self.b.ins().fcmp(FloatCC::GreaterThan, against, zero);
+        let looped = self.b.ins().select(against, infeasible, plain);
+        let none = self.b.ins().fcmp(FloatCC::Equal, stay, zero);
+        let below = self.b.ins().fcmp(FloatCC::LessThan, keep, one);
+        let solvable = self.b.ins().bor(none, below);
+        self.b.ins().select(solvable, solved, looped)
+    }
+
+    /// The state's own value, loaded once per state (per choice when `guarded`).
+    fn own_value(
+        &mut self,
+        sw: &Sweep,
+        s: Value,
+        guarded: bool,
+        loaded: &mut LoadedValues,
+    ) -> Value {
+        if let Some((v, _)) = loaded.get(OWN_VALUE) {
+            return v;
+        }
+        let addr = self.successor_value_addr(sw, s);
+        let v = self
+            .b
+            .ins()
+            .load(types::F64, MemFlagsData::trusted(), addr, 0);
+        let map = if guarded {
+            &mut loaded.local
+        } else {
+            &mut loaded.shared
+        };
+        map.insert(OWN_VALUE.to_string(), (v, s));
+        v
+    }
+
+    /// The expected successor value `sum_b p_b * V(succ_b)` of a choice over the branches
+    /// that leave the state (`None` without branches), the probability of those that stay
+    /// (`None` for an interpolated step, whose sum keeps them), and `all_finite` with its
+    /// probabilities' checks added.
     #[allow(clippy::too_many_arguments)]
     fn expectation(
         &mut self,
@@ -1216,13 +1297,15 @@ impl<'a> Gen<'a> {
         guarded: bool,
         loaded: &mut LoadedValues,
         mut all_finite: Value,
-    ) -> (Option<Value>, Value) {
+    ) -> (Option<Value>, Option<Value>, Value) {
         if c.renormalized && !c.branches.is_empty() {
             let mean = self.renormalized_expectation(sw, mi, c, s, vars, guarded, loaded);
-            return (Some(mean), all_finite);
+            return (Some(mean), None, all_finite);
         }
-        // The sum starts from its first term (the interpreter sums the same way).
+        // The sum starts from its first term (the interpreter sums the same way, skipping
+        // the branches that stay; adding 0 in their place gives the same sum).
         let mut acc: Option<Value> = None;
+        let mut stay = self.fconst(0.0);
         let mut psum = self.fconst(0.0);
         let mut nonneg = self.b.ins().iconst(types::I8, 1);
         for br in &c.branches {
@@ -1232,7 +1315,7 @@ impl<'a> Gen<'a> {
                 let pf = self.finite(p);
                 all_finite = self.b.ins().band(all_finite, pf);
             }
-            let v = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
+            let (v, succ) = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
             let pv = self.b.ins().fmul(p, v);
             let zero = self.fconst(0.0);
             // A zero-probability branch contributes nothing (not 0 * inf = NaN).
@@ -1242,6 +1325,10 @@ impl<'a> Gen<'a> {
                 let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
                 self.b.ins().select(pz, zero, pv)
             };
+            let own = self.b.ins().icmp(IntCC::Equal, succ, s);
+            let contrib = self.b.ins().select(own, zero, contrib);
+            let p_own = self.b.ins().select(own, p, zero);
+            stay = self.b.ins().fadd(stay, p_own);
             acc = Some(match acc {
                 Some(a) => self.b.ins().fadd(a, contrib),
                 None => contrib,
@@ -1261,7 +1348,7 @@ impl<'a> Gen<'a> {
             all_finite = self.b.ins().band(all_finite, close);
             all_finite = self.b.ins().band(all_finite, nonneg);
         }
-        (acc, all_finite)
+        (acc, Some(stay), all_finite)
     }
 
     /// The expected successor value of an interpolated step, as
@@ -1287,7 +1374,7 @@ impl<'a> Gen<'a> {
         let mut all = self.b.ins().iconst(types::I8, 1);
         for br in &c.branches {
             let p = self.expr(&br.probability, vars);
-            let v = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
+            let (v, _) = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
             let mag = self.b.ins().fabs(v);
             let finite = self.b.ins().fcmp(FloatCC::LessThan, mag, inf);
             let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
@@ -1308,7 +1395,7 @@ impl<'a> Gen<'a> {
         self.b.ins().select(all, num, partial)
     }
 
-    /// The value of a branch's successor, loaded once per state and successor: the same
+    /// The value of a branch's successor and its index, loaded once per state and successor: the same
     /// successor under several choices is computed and loaded once (nothing is stored while
     /// a state's choices are evaluated). A value made inside a guarded choice is reused only
     /// within that choice, where its block dominates the use.
@@ -1322,10 +1409,10 @@ impl<'a> Gen<'a> {
         vars: &[Value],
         guarded: bool,
         loaded: &mut LoadedValues,
-    ) -> Value {
+    ) -> (Value, Value) {
         let key = successor_key(&self.ir.names, br);
-        if let Some(v) = loaded.get(&key) {
-            return v;
+        if let Some(loaded) = loaded.get(&key) {
+            return loaded;
         }
         let new: Vec<Value> = br.updates.iter().map(|u| self.expr(u, vars)).collect();
         let succ = self.successor(s, mi, br.to_mode, vars, &br.updates, &new);
@@ -1335,11 +1422,11 @@ impl<'a> Gen<'a> {
             .ins()
             .load(types::F64, MemFlagsData::trusted(), addr, 0);
         if guarded {
-            loaded.local.insert(key, v);
+            loaded.local.insert(key, (v, succ));
         } else {
-            loaded.shared.insert(key, v);
+            loaded.shared.insert(key, (v, succ));
         }
-        v
+        (v, succ)
     }
 
     /// The address of successor `succ`'s value: inside this block from `values` when in

@@ -24,6 +24,14 @@
 //!   margin `e g`), so value iteration goes on sweeping until it does; on a model whose
 //!   undiscounted loops cost nothing the margin is zero and no bound is found.
 //!
+//! The Bellman step of the compiled kernel solves each choice's branches back to its own state
+//! exactly (`docs/language.md`, "Sweep order"): with `stay` the probability of those branches
+//! and `k` the rest of the choice's Q-value, it uses `k / (1 - beta stay)` for `k + beta stay
+//! V(s)`. Both proofs hold for that step `T'`: it is a `b`-contraction with the fixed point
+//! `V*`, `k / (1 - beta stay) >= v` exactly when `k + beta stay v >= v` (so `T' L >= L` iff
+//! `T L >= L`, and likewise for `<=`), and the choice that `T'` picks at `U` satisfies `T_pi U
+//! <= U` whenever `T' U <= U`.
+//!
 //! Invariants: nothing here changes the values or the policy it is given.
 
 use crate::graph::Stats;

@@ -29,7 +29,7 @@
 //!
 //! Invariants: the set does not depend on the thread count; a target is always feasible.
 
-use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step};
+use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step, stay_solved};
 use crate::relative_change;
 use crate::solve::{Ctx, Phase, SolveError, SolveOptions};
 use crate::sweep::{Clamp, Sweeper};
@@ -179,18 +179,16 @@ impl Model for StayProbability<'_> {
                         let Some(st) = self.successors(s, c, &mut buf)? else {
                             continue;
                         };
-                        let mut acc = 0.0;
-                        for &(t, p) in &buf {
-                            if p != 0.0 {
-                                let v = if in_place && t.wrapping_sub(first) < len {
-                                    values[t - first]
-                                } else {
-                                    read[t]
-                                };
-                                acc += p * v;
+                        let value = |t: usize| {
+                            if in_place && t.wrapping_sub(first) < len {
+                                values[t - first]
+                            } else {
+                                read[t]
                             }
-                        }
-                        let q = st.cost + st.discount * acc;
+                        };
+                        // As the compiled version does: loops back to `s` solved for.
+                        let infeasible = Objective::Maximize.infeasible();
+                        let q = stay_solved(s, st, infeasible, buf.iter().copied(), value);
                         if q > best.0 {
                             best = (q, c);
                         }

@@ -52,6 +52,56 @@ pub fn within_feasible(succ: &mut Vec<(usize, f64)>, feasible: impl Fn(usize) ->
     true
 }
 
+/// The Q-value at state `s` of a choice with cost `cost`, discount `beta` and successors
+/// `succ` (state, probability), its branches back to `s` (probability `stay`) solved for
+/// exactly: `(cost + beta * acc) / (1 - beta * stay)`, `acc` summing the branches that leave,
+/// where `beta * stay < 1` (the fixed point of `q = cost + beta * (acc + stay * q)`, which one
+/// Gauss-Seidel update with the old `V(s)` would only approach). Where `beta * stay` is 1 (an
+/// undiscounted choice that only stays) that equation has no solution when the loop pays
+/// against the objective (a positive cost minimized, a negative reward maximized): the choice
+/// is then worth `infeasible`, as it is at the fixed point, however low `V(s)` is now;
+/// otherwise it is the plain `(cost + beta * acc) + beta * stay * V(s)`. The compiled kernel computes
+/// the same in the same order (`choice_q` in the JIT); the proofs of convergence hold for it
+/// (`error_bound`).
+pub fn stay_solved(
+    s: usize,
+    step: Step,
+    infeasible: f64,
+    succ: impl Iterator<Item = (usize, f64)>,
+    value: impl Fn(usize) -> f64,
+) -> f64 {
+    let Step {
+        cost,
+        discount: beta,
+    } = step;
+    // The sum starts from its first term, as in the compiled kernel.
+    let mut acc: Option<f64> = None;
+    let mut stay = 0.0;
+    for (t, p) in succ {
+        if t == s {
+            stay += p;
+            continue;
+        }
+        // A zero-probability branch contributes nothing (not 0 * inf).
+        let term = if p == 0.0 { 0.0 } else { p * value(t) };
+        acc = Some(acc.map_or(term, |a| a + term));
+    }
+    let rest = discounted(cost, beta, acc.unwrap_or(0.0));
+    let keep = beta * stay;
+    if stay == 0.0 || keep < 1.0 {
+        rest / (1.0 - keep)
+    } else if rest * infeasible > 0.0 {
+        infeasible
+    } else {
+        rest + keep * value(s)
+    }
+}
+
+/// `cost + beta * acc`; a discount of 1 is left out (multiplying by it is exact).
+pub fn discounted(cost: f64, beta: f64, acc: f64) -> f64 {
+    cost + if beta == 1.0 { acc } else { beta * acc }
+}
+
 /// The expected value `sum p V(s')` of a renormalized choice's successors under
 /// [`within_feasible`]'s rule, with `infeasible` the objective's infeasible value: the
 /// feasible (finite-valued) corners' interpolation, renormalized, or `infeasible` where no

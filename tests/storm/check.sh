@@ -69,6 +69,11 @@ run_case stairs examples/stairs.hyb
 # clamped speed.
 run_case heading_periodic tests/storm/heading_periodic.hyb
 run_case speed_clamp tests/storm/speed_clamp.hyb
+# The discrete families of bench/families_vs_storm.sh at small sizes: loops back to the state
+# (a queue's idle step, a walker's stay, blocked moves) solved for inside each update.
+run_case queues_20 bench/families/queues.hyb --set C=20
+run_case reset_walk_300 bench/families/reset_walk.hyb --set N=300 --set RESET=0.01
+run_case peg_large_21x8 bench/families/peg_large.hyb --set W=21 --set H=8
 # The linear program (`--method linear_program`) on models within its size limit: a
 # maximizing discrete model, an undiscounted probabilistic one, a gridded hybrid one.
 RUN_ARGS="--method linear_program" run_case peg_in_hole_lp examples/peg_in_hole.hyb

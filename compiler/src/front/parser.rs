@@ -328,6 +328,10 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
                 d = d.with_help(
                     "a declaration ends at the end of its line; to continue an expression, wrap it in parentheses",
                 );
+            } else if found == "`,`" && after_assignment(&source[..pos]) {
+                d = d.with_help(
+                    "the assignments of one branch are separated by `;` or a new line: `x := x + 1; y := 0`",
+                );
             }
             d
         }
@@ -335,6 +339,23 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
             Diagnostic::error(codes::TOO_COMPLEX, message.clone(), span)
         }
     }
+}
+
+/// Whether `before` ends inside an assignment (`name := ...`) that no `{`, `|`, `;` or new
+/// line has closed: a `,` there was meant to start the next assignment.
+fn after_assignment(before: &str) -> bool {
+    let mut depth = 0i32;
+    for (i, c) in before.char_indices().rev() {
+        match c {
+            ')' | ']' => depth += 1,
+            '(' | '[' if depth > 0 => depth -= 1,
+            '(' | '[' => return false,
+            '{' | '|' | ';' | '\n' => return false,
+            '=' if depth == 0 && before[..i].ends_with(':') => return true,
+            _ => {}
+        }
+    }
+    false
 }
 
 static PRATT: LazyLock<PrattParser<Rule>> = LazyLock::new(|| {
