@@ -2,9 +2,11 @@
 property with Storm's default method at a relative precision, and report the times, peak
 memory and the value at one state.
 
-Usage: python storm_solve.py MODEL.prism MODEL.props PRECISION CONSTS STATE
+Usage: python storm_solve.py MODEL.prism MODEL.props PRECISION CONSTS STATE [METHOD]
 (CONSTS: `NAME=VALUE,...` for the model's undefined constants, or ""; STATE: `var=value,...`,
-the state whose value is printed.)
+the state whose value is printed; METHOD: a min-max method of Storm such as
+`policy_iteration` or `sound_value_iteration`; Storm's default (topological, value iteration
+within each strongly connected component) where left out.)
 """
 
 import re
@@ -42,6 +44,8 @@ def main():
     mm = env.solver().min_max()
     mm.precision = stormpy.Rational(precision)
     mm.relative_termination_criterion = True
+    if len(sys.argv) > 6:
+        mm.method = type(mm.method)[sys.argv[6].upper()]
     res = stormpy.model_checking(model, props[0], only_initial_states=False, environment=env)
     t2 = time.time()
     sv = model.state_valuations
@@ -54,7 +58,7 @@ def main():
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
     print(f"storm: {model.nr_states} states, {model.nr_transitions} transitions, "
           f"build {t1 - t0:.2f} s, solve {t2 - t1:.2f} s, total {t2 - t0:.2f} s, "
-          f"peak RSS {rss} MiB, value {value!r} (precision {precision:g} relative)")
+          f"peak RSS {rss} MiB, value {value!r} (precision {precision:g} relative, {mm.method})")
 
 
 if __name__ == "__main__":
