@@ -305,14 +305,20 @@ struct LoadedValues {
     local: HashMap<String, (Value, Value)>,
 }
 
-/// The key of the state's own value in [`LoadedValues`] (no successor key is empty).
-const OWN_VALUE: &str = "";
-
 impl LoadedValues {
-    /// The value loaded for successor `key`, and the successor's index, if any.
+    /// The value loaded for successor `key`, and the i8 that is 1 where that successor is the
+    /// state itself, if any.
     fn get(&self, key: &str) -> Option<(Value, Value)> {
         self.local.get(key).or(self.shared.get(key)).copied()
     }
+}
+
+/// What a choice's solve of its branches back to the state needs (see [`Gen::solve_stay`]):
+/// the i8 that is 1 when some branch stays, and each branch's contribution to the plain sum,
+/// probability and i8 "stays".
+struct Stays {
+    any: Value,
+    branches: Vec<(Value, Value, Value)>,
 }
 
 struct Gen<'a> {
@@ -1191,19 +1197,16 @@ impl<'a> Gen<'a> {
         } else {
             self.finite(cost)
         };
-        let (acc, stay, all_finite) =
+        let (acc, stays, all_finite) =
             self.expectation(sw, mi, c, s, vars, guarded, loaded, all_finite);
         let acc = match acc {
             Some(a) => a,
             None => self.fconst(0.0),
         };
         let q = self.discounted(cost, c.discount, acc);
-        match stay {
+        match stays {
             None => (q, all_finite),
-            Some(stay) => (
-                self.solve_stay(sw, c, s, q, stay, guarded, loaded),
-                all_finite,
-            ),
+            Some(stays) => (self.solve_stay(sw, c, s, cost, q, &stays), all_finite),
         }
     }
 
@@ -1218,22 +1221,47 @@ impl<'a> Gen<'a> {
         self.b.ins().fadd(cost, bacc)
     }
 
-    /// A choice's Q-value with its branches back to the state itself (probability `stay`,
-    /// left out of `acc` and of `rest = cost + discount * acc`) solved for exactly, as
-    /// [`hybridc_runtime::stay_solved`] defines it: `rest / (1 - discount * stay)` where
-    /// `discount * stay` is below 1; where it is 1, the infeasible value when `rest` pays
-    /// against the objective, else the plain `rest + discount * stay * V(s)`.
-    #[allow(clippy::too_many_arguments)]
+    /// A choice's Q-value with its branches back to the state itself solved for exactly, as
+    /// [`hybridc_runtime::stay_solved`] defines it. `q` is the plain `cost + discount * acc`
+    /// over every branch. Where a branch stays, `rest = cost + discount * acc` over the
+    /// branches that leave, `stay` sums the probabilities of those that stay, and the value is
+    /// `rest / (1 - discount * stay)` where `discount * stay` is below 1; where it is 1, the
+    /// infeasible value when `rest` pays against the objective, else the plain `rest +
+    /// discount * stay * V(s)`.
+    ///
+    /// Most states have no branch that stays, so the code branches around the solve: where
+    /// none does, the value is `q` itself (bit for bit what the solve gives: the same sum,
+    /// divided by 1), and neither the selects, the division nor the load of the state's own
+    /// value is made.
     fn solve_stay(
         &mut self,
         sw: &Sweep,
         c: &ChoiceIr,
         s: Value,
-        rest: Value,
-        stay: Value,
-        guarded: bool,
-        loaded: &mut LoadedValues,
+        cost: Value,
+        q: Value,
+        stays: &Stays,
     ) -> Value {
+        let solve = self.b.create_block();
+        let done = self.b.create_block();
+        let result = self.b.append_block_param(done, types::F64);
+        self.b.ins().brif(stays.any, solve, &[], done, &[q.into()]);
+        self.b.switch_to_block(solve);
+        let zero = self.fconst(0.0);
+        // The sum over the branches that leave starts from its first term, as the
+        // interpreter's does (adding 0 in place of a branch that stays gives the same sum).
+        let mut acc: Option<Value> = None;
+        let mut stay = zero;
+        for &(contrib, p, own) in &stays.branches {
+            let leave = self.b.ins().select(own, zero, contrib);
+            acc = Some(match acc {
+                Some(a) => self.b.ins().fadd(a, leave),
+                None => leave,
+            });
+            let p_own = self.b.ins().select(own, p, zero);
+            stay = self.b.ins().fadd(stay, p_own);
+        }
+        let rest = self.discounted(cost, c.discount, acc.unwrap_or(zero));
         let keep = if c.discount == 1.0 {
             stay
         } else {
@@ -1241,45 +1269,26 @@ impl<'a> Gen<'a> {
             self.b.ins().fmul(beta, stay)
         };
         let one = self.fconst(1.0);
-        let zero = self.fconst(0.0);
         let left = self.b.ins().fsub(one, keep);
         let solved = self.b.ins().fdiv(rest, left);
-        let own = self.own_value(sw, s, guarded, loaded);
+        // The state's own value is loaded here, not shared with other choices: this block
+        // does not dominate them.
+        let addr = self.successor_value_addr(sw, s);
+        let own = self
+            .b
+            .ins()
+            .load(types::F64, MemFlagsData::trusted(), addr, 0);
         let own = self.b.ins().fmul(keep, own);
         let plain = self.b.ins().fadd(rest, own);
         let infeasible = self.infeasible();
         let against = self.b.ins().fmul(rest, infeasible);
         let against = self.b.ins().fcmp(FloatCC::GreaterThan, against, zero);
         let looped = self.b.ins().select(against, infeasible, plain);
-        let none = self.b.ins().fcmp(FloatCC::Equal, stay, zero);
         let below = self.b.ins().fcmp(FloatCC::LessThan, keep, one);
-        let solvable = self.b.ins().bor(none, below);
-        self.b.ins().select(solvable, solved, looped)
-    }
-
-    /// The state's own value, loaded once per state (per choice when `guarded`).
-    fn own_value(
-        &mut self,
-        sw: &Sweep,
-        s: Value,
-        guarded: bool,
-        loaded: &mut LoadedValues,
-    ) -> Value {
-        if let Some((v, _)) = loaded.get(OWN_VALUE) {
-            return v;
-        }
-        let addr = self.successor_value_addr(sw, s);
-        let v = self
-            .b
-            .ins()
-            .load(types::F64, MemFlagsData::trusted(), addr, 0);
-        let map = if guarded {
-            &mut loaded.local
-        } else {
-            &mut loaded.shared
-        };
-        map.insert(OWN_VALUE.to_string(), (v, s));
-        v
+        let solved = self.b.ins().select(below, solved, looped);
+        self.b.ins().jump(done, &[solved.into()]);
+        self.b.switch_to_block(done);
+        result
     }
 
     /// The expected successor value `sum_b p_b * V(succ_b)` of a choice over the branches
@@ -1297,7 +1306,7 @@ impl<'a> Gen<'a> {
         guarded: bool,
         loaded: &mut LoadedValues,
         mut all_finite: Value,
-    ) -> (Option<Value>, Option<Value>, Value) {
+    ) -> (Option<Value>, Option<Stays>, Value) {
         if c.renormalized && !c.branches.is_empty() {
             let mean = self.renormalized_expectation(sw, mi, c, s, vars, guarded, loaded);
             return (Some(mean), None, all_finite);
@@ -1305,7 +1314,10 @@ impl<'a> Gen<'a> {
         // The sum starts from its first term (the interpreter sums the same way, skipping
         // the branches that stay; adding 0 in their place gives the same sum).
         let mut acc: Option<Value> = None;
-        let mut stay = self.fconst(0.0);
+        let mut stays = Stays {
+            any: self.b.ins().iconst(types::I8, 0),
+            branches: Vec::with_capacity(c.branches.len()),
+        };
         let mut psum = self.fconst(0.0);
         let mut nonneg = self.b.ins().iconst(types::I8, 1);
         for br in &c.branches {
@@ -1315,7 +1327,7 @@ impl<'a> Gen<'a> {
                 let pf = self.finite(p);
                 all_finite = self.b.ins().band(all_finite, pf);
             }
-            let (v, succ) = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
+            let (v, own) = self.branch_value(sw, mi, br, s, vars, guarded, loaded);
             let pv = self.b.ins().fmul(p, v);
             let zero = self.fconst(0.0);
             // A zero-probability branch contributes nothing (not 0 * inf = NaN).
@@ -1325,10 +1337,8 @@ impl<'a> Gen<'a> {
                 let pz = self.b.ins().fcmp(FloatCC::Equal, p, zero);
                 self.b.ins().select(pz, zero, pv)
             };
-            let own = self.b.ins().icmp(IntCC::Equal, succ, s);
-            let contrib = self.b.ins().select(own, zero, contrib);
-            let p_own = self.b.ins().select(own, p, zero);
-            stay = self.b.ins().fadd(stay, p_own);
+            stays.any = self.b.ins().bor(stays.any, own);
+            stays.branches.push((contrib, p, own));
             acc = Some(match acc {
                 Some(a) => self.b.ins().fadd(a, contrib),
                 None => contrib,
@@ -1348,7 +1358,7 @@ impl<'a> Gen<'a> {
             all_finite = self.b.ins().band(all_finite, close);
             all_finite = self.b.ins().band(all_finite, nonneg);
         }
-        (acc, Some(stay), all_finite)
+        (acc, Some(stays), all_finite)
     }
 
     /// The expected successor value of an interpolated step, as
@@ -1395,7 +1405,8 @@ impl<'a> Gen<'a> {
         self.b.ins().select(all, num, partial)
     }
 
-    /// The value of a branch's successor and its index, loaded once per state and successor: the same
+    /// The value of a branch's successor and the i8 that is 1 where the successor is the state
+    /// itself, loaded once per state and successor: the same
     /// successor under several choices is computed and loaded once (nothing is stored while
     /// a state's choices are evaluated). A value made inside a guarded choice is reused only
     /// within that choice, where its block dominates the use.
@@ -1421,12 +1432,13 @@ impl<'a> Gen<'a> {
             .b
             .ins()
             .load(types::F64, MemFlagsData::trusted(), addr, 0);
+        let own = self.b.ins().icmp(IntCC::Equal, succ, s);
         if guarded {
-            loaded.local.insert(key, (v, succ));
+            loaded.local.insert(key, (v, own));
         } else {
-            loaded.shared.insert(key, (v, succ));
+            loaded.shared.insert(key, (v, own));
         }
-        (v, succ)
+        (v, own)
     }
 
     /// The address of successor `succ`'s value: inside this block from `values` when in
