@@ -12,7 +12,8 @@
 //! (`--progress`, `--quiet`: the progress of long work on stderr), `failure` (the one mapping
 //! from failures to exit codes) and `plot` (the views of a solution: tables, figures).
 
-#![forbid(unsafe_code)]
+// No unsafe code, except the one allocator setting in `return_large_blocks`.
+#![deny(unsafe_code)]
 
 mod cli;
 mod commands;
@@ -23,6 +24,7 @@ mod progress;
 mod results;
 
 fn main() {
+    return_large_blocks();
     // The front end recurses over expressions; a large stack keeps deep (but bounded) input
     // from overflowing the default 8 MiB main-thread stack.
     let worker = std::thread::Builder::new()
@@ -37,3 +39,22 @@ fn main() {
     };
     std::process::exit(code);
 }
+
+/// Makes glibc map every block of 128 KiB or more on its own and unmap it when freed. By
+/// default glibc raises that threshold after the first large block is freed (up to 32 MiB),
+/// so that the per-state vectors of a solve's later phases are served from memory the
+/// process keeps: on the slip grid of 10^6 states that kept the peak about 7 MiB above the
+/// live data. The solvers allocate few, large blocks, so mapping them costs nothing
+/// measurable.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code)]
+fn return_large_blocks() {
+    // SAFETY: `mallopt` only sets an allocator parameter; it is called before any other
+    // thread starts, and a rejected value (return 0) leaves the default in place.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn return_large_blocks() {}

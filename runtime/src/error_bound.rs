@@ -22,7 +22,10 @@
 //!   maximizing, the roles swap (the greedy policy of `L` must be proper). The check passes
 //!   once the residual is small against the step costs (a cost `g > 0` per step gives the
 //!   margin `e g`), so value iteration goes on sweeping until it does; on a model whose
-//!   undiscounted loops cost nothing the margin is zero and no bound is found.
+//!   undiscounted loops cost nothing the margin is zero and no bound is found. Where every
+//!   step pays at least `c > 0` against the objective, the greedy policy of a finite
+//!   pessimistic candidate that passed is proper by itself (`every_step_pays`), and its
+//!   graph is not built.
 //!
 //! The Bellman step of the compiled kernel solves each choice's branches back to its own state
 //! exactly (`docs/language.md`, "Sweep order"): with `stay` the probability of those branches
@@ -77,46 +80,62 @@ pub(crate) fn shift_certified(
     e: f64,
 ) -> Result<bool, SolveError> {
     let minimize = ctx.objective == Objective::Minimize;
-    // Three vectors of values at a time: the candidate, its Bellman step, the sweep's read.
-    let mut candidate = vec![0.0; ctx.n];
+    // Two vectors of values: the candidate's Bellman step, and the sweep's read, which holds
+    // the candidate itself once the (Jacobi) sweep has run.
     let mut next = vec![0.0; ctx.n];
     let mut read = vec![0.0; ctx.n];
     let mut policy = vec![NO_CHOICE; ctx.n];
     for sign in [-1.0, 1.0] {
-        for (c, (&v, &a)) in candidate.iter_mut().zip(values.iter().zip(active)) {
+        for (c, (&v, &a)) in next.iter_mut().zip(values.iter().zip(active)) {
             *c = if a {
                 v + sign * e * 0.5 * (v.abs() + 1.0)
             } else {
                 v
             };
         }
-        next.copy_from_slice(&candidate);
-        let order = Order::Forward;
         sweeper.sweep(
             &mut next,
             &mut policy,
             &mut read,
             false,
-            order,
+            Order::Forward,
             Clamp::None,
             0,
         )?;
+        let candidate = &read;
         // The lower candidate must not rise above its step, the upper not fall below it.
         let (low, high) = if sign < 0.0 {
-            (&candidate, &next)
+            (candidate, &next)
         } else {
-            (&next, &candidate)
+            (&next, candidate)
         };
         if (0..ctx.n).any(|s| active[s] && low[s] > high[s]) {
             return Ok(false);
         }
         // The greedy policy of the pessimistic candidate must reach a target.
         let pessimistic = (sign > 0.0) == minimize;
-        if pessimistic && !proper(ctx, stats, active, &policy)? {
+        let finite = || (0..ctx.n).all(|s| !active[s] || candidate[s].is_finite());
+        let shortcut = every_step_pays(ctx, stats) && finite();
+        if pessimistic && !shortcut && !proper(ctx, stats, active, &policy)? {
             return Ok(false);
         }
     }
     Ok(true)
+}
+
+/// Whether every allowed step pays against the objective (a cost of at least some `c > 0`
+/// when minimizing, a reward of at most `-c` when maximizing). Then the greedy policy `pi` of
+/// a finite pessimistic candidate `U` that passed its check is proper without a graph search:
+/// `T_pi U <= U` gives `T_pi^k U <= U` for every `k`, so the expected cost of the first `k`
+/// steps under `pi` is at most `U - min U` whatever `k`; with every step costing at least
+/// `c`, the expected number of steps spent among the active states is finite, so `pi` leaves
+/// them with probability 1, and never towards an infeasible state (whose infinite value
+/// would have failed the check). Maximizing is the same with the signs turned.
+fn every_step_pays(ctx: &Ctx<'_>, stats: &Stats) -> bool {
+    match ctx.objective {
+        Objective::Minimize => stats.cost_min > 0.0,
+        Objective::Maximize => stats.cost_max < 0.0,
+    }
 }
 
 /// The bound of `values` from scratch (no previous sweep at hand, as after policy iteration):

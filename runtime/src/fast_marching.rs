@@ -239,10 +239,10 @@ impl<'a> March<'a> {
             .map(|s| {
                 if stats.is_target[s] {
                     heap.push(Entry {
-                        value: stats.terminal[s],
+                        value: stats.terminal(s),
                         state: s as u32,
                     });
-                    stats.terminal[s]
+                    stats.terminal(s)
                 } else {
                     f64::INFINITY
                 }

@@ -7,8 +7,10 @@
 //!
 //! Memory: the graph keeps only predecessor *states*, each once (a few `u32` per state); the
 //! (state, choice) pairs are not stored but enumerated again through the model when the
-//! pre-pass needs them, so the pre-pass of a matrix-free model stays small (the slip grid of
-//! 10^6 states and 1.2 * 10^7 transitions needs about 25 MiB for it).
+//! pre-pass needs them, and the forward successor lists are listed a group of blocks at a
+//! time, twice (to count, then to fill), never held whole; so the pre-pass of a matrix-free
+//! model stays small (the slip grid of 10^6 states and 1.2 * 10^7 transitions: about 20 MiB
+//! for the graph, 21 bytes per state at the scan's peak).
 //!
 //! Invariants: the graph is the same for every thread count; it leaves out zero-probability
 //! successors and self-loops (which never help to reach a target); a target has no pairs.
@@ -40,14 +42,27 @@ pub(crate) struct Stats {
     pub any_discounted: bool,
     /// Whether state `s` is a target.
     pub is_target: Vec<bool>,
-    /// The terminal value of each target (0 elsewhere).
-    pub terminal: Vec<f64>,
+    /// The targets and their terminal values, in increasing state order (only targets are
+    /// stored: a model of 10^6 states with one target keeps one entry, not 10^6); read
+    /// them with [`Stats::terminal`].
+    pub terminals: Vec<(u32, f64)>,
 }
 
 impl Stats {
     /// Whether some allowed step is undiscounted.
     pub fn any_undiscounted(&self) -> bool {
         self.discount_max >= 1.0
+    }
+
+    /// The terminal value of target `s` (0 where `s` is not a target).
+    pub fn terminal(&self, s: usize) -> f64 {
+        match self
+            .terminals
+            .binary_search_by_key(&(s as u32), |&(t, _)| t)
+        {
+            Ok(i) => self.terminals[i].1,
+            Err(_) => 0.0,
+        }
     }
 }
 
@@ -91,7 +106,7 @@ fn empty_stats() -> Stats {
         discount_max: 0.0,
         any_discounted: false,
         is_target: Vec::new(),
-        terminal: Vec::new(),
+        terminals: Vec::new(),
     }
 }
 
@@ -187,7 +202,6 @@ fn scan_block(
     let last = (first + ctx.block_size).min(ctx.n);
     let mut st = empty_stats();
     st.is_target = vec![false; last - first];
-    st.terminal = vec![0.0; last - first];
     let mut scan = BlockScan {
         stats: empty_stats(),
         succ_per_state: Vec::new(),
@@ -211,7 +225,7 @@ fn scan_block(
             st.terminal_min = st.terminal_min.min(t);
             st.terminal_max = st.terminal_max.max(t);
             st.is_target[s - first] = true;
-            st.terminal[s - first] = t;
+            st.terminals.push((s as u32, t));
             continue;
         }
         targets_here.clear();
@@ -239,71 +253,102 @@ fn scan_block(
             scan.succ.extend_from_slice(&targets_here);
         }
     }
+    // The blocks are all held until the reverse graph is filled: no slack from growing.
+    scan.succ.shrink_to_fit();
     scan.stats = st;
     Ok(scan)
 }
 
 /// One pass over every pair: gathers [`Stats`], checks the contract, and builds the [`Graph`]
 /// when `build` is true (else the graph is empty).
+///
+/// Memory: the blocks are scanned a group at a time (a few per thread), and a group's
+/// successor lists are dropped once counted, so that the forward lists are never held whole.
+/// Building the graph takes a second pass that lists each group's successors again and files
+/// them into the reverse graph: about 20 bytes per state at the peak (the reverse graph) where
+/// holding the forward lists beside it took about 40.
 pub(crate) fn scan(ctx: &Ctx<'_>, build: bool) -> Result<(Stats, Graph), SolveError> {
-    let blocks: Vec<Result<BlockScan, SolveError>> = (0..ctx.blocks())
-        .into_par_iter()
-        .map_init(Vec::new, |buf, b| scan_block(ctx, buf, b, build))
+    let blocks = ctx.blocks();
+    let group = 4 * rayon::current_num_threads().max(1);
+    let groups: Vec<(usize, usize)> = (0..blocks)
+        .step_by(group)
+        .map(|b0| (b0, (b0 + group).min(blocks)))
         .collect();
+    let scan_group = |(b0, b1): (usize, usize), build: bool| {
+        (b0..b1)
+            .into_par_iter()
+            .map_init(Vec::new, |buf, b| scan_block(ctx, buf, b, build))
+            .collect::<Vec<Result<BlockScan, SolveError>>>()
+    };
     let mut stats = empty_stats();
     stats.is_target = Vec::with_capacity(ctx.n);
-    stats.terminal = Vec::with_capacity(ctx.n);
-    let mut parts = Vec::with_capacity(blocks.len());
-    for block in blocks {
-        let mut block = block?;
-        let bs = &mut block.stats;
-        stats.targets += bs.targets;
-        stats.terminal_min = stats.terminal_min.min(bs.terminal_min);
-        stats.terminal_max = stats.terminal_max.max(bs.terminal_max);
-        stats.cost_min = stats.cost_min.min(bs.cost_min);
-        stats.cost_max = stats.cost_max.max(bs.cost_max);
-        stats.discount_max = stats.discount_max.max(bs.discount_max);
-        stats.any_discounted |= bs.any_discounted;
-        stats.is_target.append(&mut bs.is_target);
-        stats.terminal.append(&mut bs.terminal);
-        parts.push(block);
+    // `rev_start[t + 1]` counts the predecessors of `t` in the first pass.
+    let mut rev_start = if build {
+        vec![0u32; ctx.n + 1]
+    } else {
+        Vec::new()
+    };
+    let mut edges = 0usize;
+    for &g in &groups {
+        for block in scan_group(g, build) {
+            let mut block = block?;
+            merge_stats(&mut stats, &mut block.stats);
+            edges += block.succ.len();
+            for &t in &block.succ {
+                rev_start[t as usize + 1] += 1;
+            }
+        }
     }
     if !build {
         return Ok((stats, Graph::default()));
     }
-    let edges: usize = parts.iter().map(|p| p.succ.len()).sum();
     if edges >= u32::MAX as usize {
         return Err(SolveError::Unsupported(format!(
             "the model has {edges} distinct transitions; the pre-pass supports fewer than {}",
             u32::MAX
         )));
     }
-    // Count in-degrees, prefix-sum, then fill, consuming the blocks one by one so that the
-    // forward lists and the reverse graph are not both held whole.
-    let mut rev_start = vec![0u32; ctx.n + 1];
-    for part in &parts {
-        for &t in &part.succ {
-            rev_start[t as usize + 1] += 1;
-        }
-    }
+    // Prefix-sum the counts into the end of each state's list, then fill from the last group,
+    // block and state backwards, moving each end down to the list's start: each list comes
+    // out in increasing order, and no cursor array is needed.
     for i in 0..ctx.n {
         rev_start[i + 1] += rev_start[i];
     }
-    let mut cursor: Vec<u32> = rev_start[..ctx.n].to_vec();
+    rev_start.copy_within(1.., 0);
     let mut rev = vec![0u32; edges];
-    let mut s = 0u32;
-    for part in parts {
-        let mut at = 0usize;
-        for &count in &part.succ_per_state {
-            for &t in &part.succ[at..at + count as usize] {
-                rev[cursor[t as usize] as usize] = s;
-                cursor[t as usize] += 1;
+    let mut s = ctx.n as u32;
+    for &g in groups.iter().rev() {
+        // The first pass scanned the same pairs without an error.
+        let mut parts = scan_group(g, true)
+            .into_iter()
+            .collect::<Result<Vec<_>, _>>()?;
+        while let Some(part) = parts.pop() {
+            let mut at = part.succ.len();
+            for &count in part.succ_per_state.iter().rev() {
+                s -= 1;
+                let from = at - count as usize;
+                for &t in part.succ[from..at].iter().rev() {
+                    rev_start[t as usize] -= 1;
+                    rev[rev_start[t as usize] as usize] = s;
+                }
+                at = from;
             }
-            at += count as usize;
-            s += 1;
         }
     }
     Ok((stats, Graph { rev_start, rev }))
+}
+
+/// Adds a block's stats to the model's (the blocks come in state order).
+fn merge_stats(stats: &mut Stats, bs: &mut Stats) {
+    stats.targets += bs.targets;
+    stats.terminal_min = stats.terminal_min.min(bs.terminal_min);
+    stats.terminal_max = stats.terminal_max.max(bs.terminal_max);
+    stats.cost_min = stats.cost_min.min(bs.cost_min);
+    stats.cost_max = stats.cost_max.max(bs.cost_max);
+    stats.discount_max = stats.discount_max.max(bs.discount_max);
+    stats.any_discounted |= bs.any_discounted;
+    stats.is_target.append(&mut bs.is_target);
+    stats.terminals.append(&mut bs.terminals);
 }
 
 /// The successors of choice `c` of `s` that stay within `u`: `Ok(Some(step))` with them in

@@ -265,7 +265,7 @@ fn build(
             row.push((lp.index[s], 1.0));
             for &(t, p) in buf.iter().filter(|e| e.1 != 0.0) {
                 if stats.is_target[t] {
-                    rhs += b * p * stats.terminal[t];
+                    rhs += b * p * stats.terminal(t);
                 } else {
                     row.push((lp.index[t], -b * p));
                 }

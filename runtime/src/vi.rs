@@ -41,7 +41,7 @@ pub(crate) fn initial_values(
     (0..ctx.n)
         .map(|s| {
             if stats.is_target[s] {
-                stats.terminal[s]
+                stats.terminal(s)
             } else if feasible.is_some_and(|f| !f[s]) {
                 ctx.objective.infeasible()
             } else {
@@ -151,6 +151,11 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     } else {
         None
     };
+    // Value iteration needs no attractor policy (policy iteration does): its memory is freed.
+    let qual = qual.map(|q| Qualitative {
+        attractor: Vec::new(),
+        ..q
+    });
     let feasible = qual.as_ref().map(|q| q.feasible.as_slice());
     let start = match &qual {
         Some(q) if stats.any_undiscounted() => pessimistic_start(ctx, &stats, q),
@@ -199,8 +204,11 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             None => break,
         }
     }
+    // A proven bound rules divergence out (the values are within it of a finite solution);
+    // the check, which builds the policy's graph, is for values that are not proven.
     if let Some(q) = &qual
         && sweeps > 0
+        && error_bound.is_none()
     {
         check_final_policy(ctx, &stats, q, &values, &read, &policy, sweeps)?;
     }
