@@ -8,15 +8,13 @@
 //!
 //! Invariants: `add_choice` checks indices (it panics on a state or choice out of range) but
 //! not probabilities, discounts or costs, so that tests can build invalid models and check
-//! the solver's diagnostics. In `update_block`, a choice's Q-value is
-//! [`stay_solved`]'s: `cost + discount * sum p V(s')` over the successors in the order given,
-//! zero-probability successors contributing nothing (so an infinite successor value with
-//! probability 0 does not give NaN), with the successors back to the state itself solved for
-//! exactly, as the compiled kernel does; ties go to the lowest choice. A choice marked with
-//! [`ExplicitModel::set_renormalized`] takes [`renormalized_mean`] instead, as an
-//! interpolated step does in the compiled kernel.
+//! the solver's diagnostics. In `update_block`, `q = cost + discount * sum p V(s')` sums the
+//! successors in the order given, starting from 0, and skips zero-probability successors (so
+//! an infinite successor value with probability 0 does not give NaN); ties go to the lowest
+//! choice. A choice marked with [`ExplicitModel::set_renormalized`] takes
+//! [`renormalized_mean`] instead of the plain sum.
 
-use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step, renormalized_mean, stay_solved};
+use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step, renormalized_mean};
 use crate::relative_change;
 
 /// One allowed (state, choice) pair.
@@ -223,14 +221,21 @@ impl Model for ExplicitModel {
                         }
                     };
                     let succ = &self.transitions[slot.start..slot.end];
-                    let infeasible = self.objective.infeasible();
-                    let q = if self.renormalized[c] {
-                        let mean =
-                            renormalized_mean(succ.iter().map(|&(t, p)| (p, value(t))), infeasible);
-                        slot.step.cost + slot.step.discount * mean
+                    let acc = if self.renormalized[c] {
+                        renormalized_mean(
+                            succ.iter().map(|&(t, p)| (p, value(t))),
+                            self.objective.infeasible(),
+                        )
                     } else {
-                        stay_solved(s, slot.step, infeasible, succ.iter().copied(), value)
+                        let mut acc = 0.0;
+                        for &(t, p) in succ {
+                            if p != 0.0 {
+                                acc += p * value(t);
+                            }
+                        }
+                        acc
                     };
+                    let q = slot.step.cost + slot.step.discount * acc;
                     if best.1 == NO_CHOICE || self.objective.better(q, best.0) {
                         best = (q, c as u32);
                     }

@@ -11,10 +11,9 @@
 //! probability 0.1 (left and right for up and down, up and down for left and right); a move
 //! off the grid stays put; every move costs 1 and is undiscounted; the objective is minimize.
 //! `update_block` computes exactly what [`crate::explicit::ExplicitModel::from_model`] of the
-//! grid computes (same summation order, moves that stay solved for by [`stay_solved`]), so
-//! both give bit-identical sweeps.
+//! grid computes (same summation order), so both give bit-identical sweeps.
 
-use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step, stay_solved};
+use crate::model::{Model, ModelError, NO_CHOICE, Objective, Step};
 use crate::relative_change;
 
 /// Probability of the intended direction.
@@ -117,28 +116,14 @@ impl Model for SlipGrid {
                         read[t]
                     }
                 };
-                let border = x == 0 || y == 0 || x + 1 == n || y + 1 == n;
-                let q = if border {
-                    // A move off the grid stays: solved as `stay_solved` (and ExplicitModel) do.
-                    let step = Step {
-                        cost: 1.0,
-                        discount: 1.0,
-                    };
-                    DIRECTIONS.map(|[a, b, c]| {
-                        let succ = [(nb[a], INTENDED), (nb[b], SLIP), (nb[c], SLIP)];
-                        stay_solved(s, step, f64::INFINITY, succ.into_iter(), get)
-                    })
-                } else {
-                    let (vu, vd, vl, vr) = (get(nb[0]), get(nb[1]), get(nb[2]), get(nb[3]));
-                    // Nothing stays inside: `stay_solved`'s sum p1 v1 + p2 v2 + p3 v3, in
-                    // ExplicitModel's order, then cost + sum (divided by 1).
-                    [
-                        1.0 + (INTENDED * vu + SLIP * vl + SLIP * vr),
-                        1.0 + (INTENDED * vd + SLIP * vl + SLIP * vr),
-                        1.0 + (INTENDED * vl + SLIP * vu + SLIP * vd),
-                        1.0 + (INTENDED * vr + SLIP * vu + SLIP * vd),
-                    ]
-                };
+                let (vu, vd, vl, vr) = (get(nb[0]), get(nb[1]), get(nb[2]), get(nb[3]));
+                // Same order as ExplicitModel: 0 + p1 v1 + p2 v2 + p3 v3, then cost + 1 * sum.
+                let q = [
+                    1.0 + (INTENDED * vu + SLIP * vl + SLIP * vr),
+                    1.0 + (INTENDED * vd + SLIP * vl + SLIP * vr),
+                    1.0 + (INTENDED * vl + SLIP * vu + SLIP * vd),
+                    1.0 + (INTENDED * vr + SLIP * vu + SLIP * vd),
+                ];
                 // Lowest index wins ties: a later choice replaces only when strictly better.
                 let (q01, c01) = if q[1] < q[0] { (q[1], 1) } else { (q[0], 0) };
                 let (q23, c23) = if q[3] < q[2] { (q[3], 3) } else { (q[2], 2) };

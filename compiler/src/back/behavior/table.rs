@@ -18,11 +18,10 @@
 //! probability, never an `f32`) where the shape is new. Names are made on demand from the
 //! layout.
 //!
-//! Invariants: the same arithmetic as `runtime::explicit::ExplicitModel` (`stay_solved`'s
-//! `q = cost + discount * sum p V(s')` in the order given, zero-probability successors
-//! contributing nothing and successors back to the state solved for; a renormalized choice
-//! read with `renormalized_mean`; ties to the lowest choice; states held infeasible left so),
-//! so the two give bit-identical sweeps on the same pairs;
+//! Invariants: the same arithmetic as `runtime::explicit::ExplicitModel` (`q = cost +
+//! discount * sum p V(s')` summed from 0 in the order given, zero-probability successors
+//! skipped, a renormalized choice read with `renormalized_mean`, ties to the lowest choice,
+//! states held infeasible left so), so the two give bit-identical sweeps on the same pairs;
 //! shapes are equal only where their bits are; a target has no pairs.
 
 use std::collections::HashMap;
@@ -30,7 +29,7 @@ use std::hash::{Hash, Hasher};
 
 use hybridc_ir::kernel::Layout;
 use hybridc_runtime::{
-    Model, ModelError, NO_CHOICE, Objective, Step, relative_change, renormalized_mean, stay_solved,
+    Model, ModelError, NO_CHOICE, Objective, Step, relative_change, renormalized_mean,
 };
 
 /// The choice, cost, discount and probabilities of a pair, shared by equal pairs.
@@ -225,30 +224,24 @@ impl PlanningModel {
             let targets = &self.target[k..k + n];
             let probs = &self.probability[sh.first as usize..sh.first as usize + n];
             k += n;
-            let infeasible = self.objective.infeasible();
-            let renormalized = self.renormalized[sh.choice as usize];
-            let q = if renormalized && self.held {
-                let pairs = probs.iter().zip(targets);
-                let mean =
-                    renormalized_mean(pairs.map(|(&p, &t)| (p, value(t as usize))), infeasible);
-                sh.cost + sh.discount * mean
-            } else if renormalized {
+            let acc = if self.held && self.renormalized[sh.choice as usize] {
+                renormalized_mean(
+                    probs
+                        .iter()
+                        .zip(targets)
+                        .map(|(&p, &t)| (p, value(t as usize))),
+                    self.objective.infeasible(),
+                )
+            } else {
                 let mut acc = 0.0;
                 for (&p, &t) in probs.iter().zip(targets) {
                     if p != 0.0 {
                         acc += p * value(t as usize);
                     }
                 }
-                sh.cost + sh.discount * acc
-            } else {
-                // Successors back to the state itself solved for, as in the compiled kernel.
-                let step = Step {
-                    cost: sh.cost,
-                    discount: sh.discount,
-                };
-                let succ = targets.iter().zip(probs).map(|(&t, &p)| (t as usize, p));
-                stay_solved(state, step, infeasible, succ, &value)
+                acc
             };
+            let q = sh.cost + sh.discount * acc;
             // Selects without a branch: which choice is best varies from state to state.
             let take = best_choice == NO_CHOICE || self.objective.better(q, best);
             best = if take { q } else { best };
