@@ -70,53 +70,54 @@ fn relative_change(active: &[bool], a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Whether `e` is a proven relative bound of `values` on a model with undiscounted steps: the
-/// shifted candidates pass one Bellman step each (see the module docs).
+/// shifted candidates pass one Bellman step each (see the module docs). `scratch` (one value
+/// per state) holds each candidate in turn; its step is checked block by block and never
+/// stored whole, and the greedy policy is stored only where its graph must be searched.
 pub(crate) fn shift_certified(
     ctx: &Ctx<'_>,
     sweeper: &Sweeper<'_>,
     stats: &Stats,
     active: &[bool],
     values: &[f64],
+    scratch: &mut [f64],
     e: f64,
 ) -> Result<bool, SolveError> {
     let minimize = ctx.objective == Objective::Minimize;
-    // Two vectors of values: the candidate's Bellman step, and the sweep's read, which holds
-    // the candidate itself once the (Jacobi) sweep has run.
-    let mut next = vec![0.0; ctx.n];
-    let mut read = vec![0.0; ctx.n];
-    let mut policy = vec![NO_CHOICE; ctx.n];
+    let mut policy = Vec::new();
     for sign in [-1.0, 1.0] {
-        for (c, (&v, &a)) in next.iter_mut().zip(values.iter().zip(active)) {
+        for (c, (&v, &a)) in scratch.iter_mut().zip(values.iter().zip(active)) {
             *c = if a {
                 v + sign * e * 0.5 * (v.abs() + 1.0)
             } else {
                 v
             };
         }
-        sweeper.sweep(
-            &mut next,
-            &mut policy,
-            &mut read,
-            false,
-            Order::Forward,
-            Clamp::None,
-            0,
-        )?;
-        let candidate = &read;
+        let candidate: &[f64] = scratch;
+        // The greedy policy of the pessimistic candidate must reach a target: stored for the
+        // graph search unless every step pays and the candidate is finite.
+        let pessimistic = (sign > 0.0) == minimize;
+        let finite = (0..ctx.n).all(|s| !active[s] || candidate[s].is_finite());
+        let search = pessimistic && !(every_step_pays(ctx, stats) && finite);
+        if search && policy.is_empty() {
+            policy = vec![NO_CHOICE; ctx.n];
+        }
         // The lower candidate must not rise above its step, the upper not fall below it.
-        let (low, high) = if sign < 0.0 {
-            (candidate, &next)
-        } else {
-            (&next, candidate)
+        let passes = |first: usize, step: &[f64]| {
+            step.iter().enumerate().all(|(i, &t)| {
+                let s = first + i;
+                let (low, high) = if sign < 0.0 {
+                    (candidate[s], t)
+                } else {
+                    (t, candidate[s])
+                };
+                !active[s] || low <= high
+            })
         };
-        if (0..ctx.n).any(|s| active[s] && low[s] > high[s]) {
+        let chosen = search.then_some(policy.as_mut_slice());
+        if !sweeper.step_each_block(candidate, chosen, passes)? {
             return Ok(false);
         }
-        // The greedy policy of the pessimistic candidate must reach a target.
-        let pessimistic = (sign > 0.0) == minimize;
-        let finite = || (0..ctx.n).all(|s| !active[s] || candidate[s].is_finite());
-        let shortcut = every_step_pays(ctx, stats) && finite();
-        if pessimistic && !shortcut && !proper(ctx, stats, active, &policy)? {
+        if search && !proper(ctx, stats, active, &policy)? {
             return Ok(false);
         }
     }
@@ -166,7 +167,9 @@ pub(crate) fn of_values(
         let bound = relative_change(active, values, &next) / (1.0 - stats.discount_max);
         return Ok((bound <= tolerance).then_some(bound));
     }
-    Ok(shift_certified(ctx, sweeper, stats, active, values, tolerance)?.then_some(tolerance))
+    let mut scratch = vec![0.0; ctx.n];
+    let proven = shift_certified(ctx, sweeper, stats, active, values, &mut scratch, tolerance)?;
+    Ok(proven.then_some(tolerance))
 }
 
 /// Whether `policy` reaches a target or a discounted step from every active state.

@@ -10,7 +10,9 @@
 //! pre-pass needs them, and the forward successor lists are listed a group of blocks at a
 //! time, twice (to count, then to fill), never held whole; so the pre-pass of a matrix-free
 //! model stays small (the slip grid of 10^6 states and 1.2 * 10^7 transitions: about 20 MiB
-//! for the graph, 21 bytes per state at the scan's peak).
+//! for the graph, 21 bytes per state at the scan's peak). Value iteration needs only the
+//! feasible set, and where [`every_state_reaches`] finds in a few sweeps that every state
+//! reaches a target it builds no graph at all.
 //!
 //! Invariants: the graph is the same for every thread count; it leaves out zero-probability
 //! successors and self-loops (which never help to reach a target); a target has no pairs.
@@ -85,6 +87,18 @@ pub(crate) struct Qualitative {
     pub attractor: Vec<u32>,
     /// Number of infeasible states.
     pub infeasible: usize,
+}
+
+impl Qualitative {
+    /// Every state feasible, with no attractor policy: the answer of [`prob1e`] where
+    /// [`every_state_reaches`] holds, for a method that needs no attractor.
+    pub fn all_feasible(n: usize) -> Self {
+        Qualitative {
+            feasible: vec![true; n],
+            attractor: Vec::new(),
+            infeasible: 0,
+        }
+    }
 }
 
 /// What one block of states contributes to the scan.
@@ -509,5 +523,201 @@ pub(crate) fn prob1e(ctx: &Ctx<'_>, g: &Graph, is_target: &[bool]) -> Qualitativ
         infeasible: n - queue.len(),
         feasible: u,
         attractor,
+    }
+}
+
+/// The most sweeps [`every_state_reaches`] makes before it leaves the question to the graph.
+const REACH_SWEEPS: usize = 4;
+
+/// Whether every state reaches a target (or leaks) with positive probability, found by at
+/// most [`REACH_SWEEPS`] sweeps over the states (forward, backward, in turn), with no
+/// reverse graph. `false` means "not found", not "no": the caller then builds the graph and
+/// runs [`prob1e`].
+///
+/// Where it returns `true` (and there is no constraint), [`prob1e`] finds every state
+/// feasible: with `u` all states, every pair stays in `u`, so its first round's safe part
+/// is all states, and its least fixpoint `r` (targets, leaking pairs, and states with a pair
+/// that can move into `r`) is the set these sweeps grow: each state they add has such a
+/// pair, so the fixpoint contains all states, `r = u` and the round ends the search. The
+/// sweeps are sequential, in state order, so the answer is the same for every thread count.
+/// Each visits only the states not yet found, through the model's successors; a model whose
+/// targets are reached in the sweeps' directions (a grid towards a corner, a queue that
+/// empties) is decided in one or two sweeps, at the price of about one scan, where the
+/// graph would cost a few `u32` per state (the slip grid: 22 bytes per state).
+pub(crate) fn every_state_reaches(ctx: &Ctx<'_>, is_target: &[bool]) -> bool {
+    if ctx.constraint.is_some() {
+        return false;
+    }
+    let n = is_target.len();
+    let mut found = is_target.to_vec();
+    let mut missing = found.iter().filter(|&&t| !t).count();
+    let mut buf = Vec::new();
+    for sweep in 0..REACH_SWEEPS {
+        if missing == 0 {
+            break;
+        }
+        let before = missing;
+        let mut visit = |s: usize| {
+            if !found[s] && reaches_found(ctx, &mut buf, s, &found) {
+                found[s] = true;
+                missing -= 1;
+            }
+        };
+        if sweep % 2 == 0 {
+            (0..n).for_each(&mut visit);
+        } else {
+            (0..n).rev().for_each(&mut visit);
+        }
+        if missing == before {
+            break;
+        }
+    }
+    missing == 0
+}
+
+/// Whether some allowed choice of `s` leaks (discount below 1) or can move into `found`
+/// ([`pair_qualifies`] with every state in `u`).
+fn reaches_found(ctx: &Ctx<'_>, buf: &mut Vec<(usize, f64)>, s: usize, found: &[bool]) -> bool {
+    (0..ctx.k as u32).any(|c| match ctx.successors_within(s, c, buf, |_| true) {
+        Ok(Some(step)) => step.discount < 1.0 || buf.iter().any(|e| e.1 > 0.0 && found[e.0]),
+        _ => false,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::explicit::ExplicitModel;
+    use crate::model::{Model, Objective};
+    use crate::solve::{SolveOptions, auto_block_size};
+
+    fn ctx<'a>(m: &'a ExplicitModel, opts: &'a SolveOptions) -> Ctx<'a> {
+        Ctx {
+            model: m,
+            opts,
+            n: m.num_states(),
+            k: m.num_choices(),
+            objective: m.objective(),
+            block_size: auto_block_size(m.num_states()),
+            constraint: None,
+        }
+    }
+
+    /// `every_state_reaches` and the graph's `prob1e` on one model: `true` from the first
+    /// must mean "every state feasible" from the second. Returns both answers.
+    fn both(m: &ExplicitModel) -> (bool, usize) {
+        let opts = SolveOptions::default();
+        let ctx = ctx(m, &opts);
+        let (stats, graph) = scan(&ctx, true).expect("a valid model");
+        let fast = every_state_reaches(&ctx, &stats.is_target);
+        let infeasible = prob1e(&ctx, &graph, &stats.is_target).infeasible;
+        if fast {
+            assert_eq!(
+                infeasible, 0,
+                "the sweeps found every state, the graph did not"
+            );
+        }
+        (fast, infeasible)
+    }
+
+    /// A walk on 0..n with the target at `target`: `left` and `right` moves, each slipping
+    /// back with probability 0.2 (blocked at the ends).
+    fn walk(n: usize, target: usize) -> ExplicitModel {
+        let mut m = ExplicitModel::new(n, 2, Objective::Minimize);
+        m.set_target(target, 0.0);
+        for s in (0..n).filter(|&s| s != target) {
+            let (l, r) = (s.saturating_sub(1), (s + 1).min(n - 1));
+            m.add_choice(s, 0, 1.0, 1.0, &[(l, 0.8), (r, 0.2)]);
+            m.add_choice(s, 1, 1.0, 1.0, &[(r, 0.8), (l, 0.2)]);
+        }
+        m
+    }
+
+    #[test]
+    fn a_walk_is_decided_by_the_sweeps_wherever_its_target_is() {
+        for target in [0, 7, 999] {
+            assert_eq!(both(&walk(1000, target)), (true, 0), "target {target}");
+        }
+    }
+
+    #[test]
+    fn a_trap_or_a_dead_end_is_left_to_the_graph() {
+        // State 3 only loops on itself: it never reaches the target, and every other state
+        // moves towards it with positive probability whatever it chooses (both moves of 1
+        // and 2 can slip right), so none reaches the target with probability 1.
+        let mut trap = walk(6, 0);
+        trap.add_choice(3, 0, 1.0, 1.0, &[(3, 1.0)]);
+        trap.add_choice(3, 1, 1.0, 1.0, &[(3, 1.0)]);
+        assert_eq!(both(&trap), (false, 5));
+        // State 5 has no choice at all.
+        let mut dead = ExplicitModel::new(6, 1, Objective::Minimize);
+        dead.set_target(0, 0.0);
+        for s in 1..5 {
+            dead.add_choice(s, 0, 1.0, 1.0, &[(s - 1, 1.0)]);
+        }
+        assert_eq!(both(&dead), (false, 1));
+    }
+
+    #[test]
+    fn a_path_that_turns_back_more_often_than_the_sweeps_is_left_to_the_graph() {
+        // A zigzag 0 -> 9 -> 1 -> 8 -> 2 -> ... to the target 5: every feasible, but each
+        // forward or backward sweep finds only one or two more states.
+        let order = [0, 9, 1, 8, 2, 7, 3, 6, 4, 5];
+        let mut m = ExplicitModel::new(10, 1, Objective::Minimize);
+        m.set_target(5, 0.0);
+        for w in order.windows(2) {
+            m.add_choice(w[0], 0, 1.0, 1.0, &[(w[1], 1.0)]);
+        }
+        assert_eq!(both(&m), (false, 0));
+    }
+
+    #[test]
+    fn a_leaking_choice_reaches_as_a_target_does() {
+        // No target: state 0 stops with probability 0.1 each step (discount 0.9), state 1
+        // moves to it.
+        let mut m = ExplicitModel::new(2, 1, Objective::Minimize);
+        m.add_choice(0, 0, 1.0, 0.9, &[(0, 1.0)]);
+        m.add_choice(1, 0, 1.0, 1.0, &[(0, 1.0)]);
+        assert_eq!(both(&m), (true, 0));
+    }
+
+    #[test]
+    fn random_models_agree_with_the_graph() {
+        // A small linear congruential generator: the same 300 models every run.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |bound: usize| {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((seed >> 33) as usize) % bound
+        };
+        let (mut decided, mut infeasible_seen) = (0, 0);
+        for _ in 0..300 {
+            let n = 2 + next(30);
+            let k = 1 + next(3);
+            let mut m = ExplicitModel::new(n, k, Objective::Minimize);
+            m.set_target(next(n), 0.0);
+            for s in 0..n {
+                for c in 0..k as u32 {
+                    if next(5) == 0 {
+                        continue; // not allowed
+                    }
+                    let succ: Vec<(usize, f64)> =
+                        (0..1 + next(3)).map(|_| (next(n), 0.5)).collect();
+                    let total: f64 = succ.iter().map(|e| e.1).sum();
+                    let succ: Vec<(usize, f64)> =
+                        succ.iter().map(|&(t, p)| (t, p / total)).collect();
+                    m.add_choice(s, c, 1.0, 1.0, &succ);
+                }
+            }
+            let (fast, infeasible) = both(&m);
+            decided += usize::from(fast);
+            infeasible_seen += usize::from(infeasible > 0);
+        }
+        // Both answers occur, so the implication above was tested both ways round.
+        assert!(
+            decided > 0 && infeasible_seen > 0,
+            "{decided} {infeasible_seen}"
+        );
     }
 }

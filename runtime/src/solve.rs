@@ -17,7 +17,9 @@
 //!   Jacobi, see [`Sweep`]. Starts from 0 at non-targets and the terminal value at targets.
 //!   When some step is undiscounted, a qualitative pre-pass first computes the feasible states
 //!   (the "Prob1E" fixpoint over the successor graph); infeasible states start at and are held
-//!   at the infeasible value, and do not count in the residual. When every step is discounted
+//!   at the infeasible value, and do not count in the residual. Where at most four sweeps
+//!   over the states (forward, backward) show that every state reaches a target, every state
+//!   is feasible and no graph is built (`graph::every_state_reaches`). When every step is discounted
 //!   the pre-pass is skipped (values of dead ends become infinite through the sweeps).
 //! - [`Method::PolicyIteration`]: value iteration to the coarse residual
 //!   `max(tolerance, min(sqrt(tolerance), 1e-4))` gives a first greedy policy,

@@ -148,61 +148,125 @@ impl<'a> Sweeper<'a> {
             .zip(policy.par_chunks_mut(bs))
             .enumerate()
             .map(|(b, (vals, pol))| {
-                let first = b * bs;
-                let r = match order {
-                    Order::Forward => ctx
-                        .model
-                        .update_block(first, read, vals, pol, in_place, true)?,
-                    Order::Backward => ctx
-                        .model
-                        .update_block(first, read, vals, pol, in_place, false)?,
-                    Order::RowsForward => ctx
-                        .model
-                        .update_block_rows(first, read, vals, pol, in_place, true)?,
-                    Order::RowsBackward => ctx
-                        .model
-                        .update_block_rows(first, read, vals, pol, in_place, false)?,
-                };
-                if self.block_has_infeasible[b] {
-                    let feasible = self.feasible.unwrap_or(&[]);
-                    for (i, (v, p)) in vals.iter_mut().zip(pol.iter_mut()).enumerate() {
-                        if !feasible[first + i] {
-                            *v = self.infeasible_value;
-                            *p = NO_CHOICE;
-                        }
-                    }
-                }
-                let recompute = r.is_nan() || self.block_has_infeasible[b] || clamp != Clamp::None;
-                // Fast path: every value finite and within the limit (vectorizes).
-                let all_small = vals.iter().all(|v| v.abs() <= VALUE_LIMIT);
-                if all_small && !recompute {
-                    return Ok(r);
-                }
-                let mut residual = if recompute { 0.0 } else { r };
-                for (i, v) in vals.iter_mut().enumerate() {
-                    let s = first + i;
-                    if self.feasible.is_some_and(|f| !f[s]) {
-                        continue;
-                    }
-                    let old = read[s];
-                    if !all_small {
-                        check_value(ctx, s, *v, sweeps)?;
-                    }
-                    match clamp {
-                        Clamp::None => {}
-                        Clamp::NoDecrease => *v = v.max(old),
-                        Clamp::NoIncrease => *v = v.min(old),
-                    }
-                    if recompute {
-                        residual = residual.max(relative_change(*v, old));
-                    }
-                }
-                Ok(residual)
+                self.update_one_block(b, read, vals, pol, in_place, order, clamp, sweeps)
             })
             .collect();
         let mut residual = 0.0f64;
         for r in results {
             residual = residual.max(r?);
+        }
+        Ok(residual)
+    }
+
+    /// One Jacobi Bellman step of `read`, block by block, without storing it: `keep(first,
+    /// step)` gets each block's new values (the block starting at state `first`) and the
+    /// answer is whether it returned `true` for every block. Where `policy` is given, the
+    /// step's choices are written to it. The update, the infeasible reset and the value checks
+    /// are those of [`Sweeper::sweep`] with `in_place = false`; each thread holds one block of
+    /// scratch values, not a vector over all states.
+    pub fn step_each_block(
+        &self,
+        read: &[f64],
+        policy: Option<&mut [u32]>,
+        keep: impl Fn(usize, &[f64]) -> bool + Sync,
+    ) -> Result<bool, SolveError> {
+        let bs = self.ctx.block_size;
+        let check = |b: usize, scratch: &mut Vec<f64>, pol: &mut [u32]| {
+            let first = b * bs;
+            scratch.clear();
+            scratch.extend_from_slice(&read[first..(first + bs).min(read.len())]);
+            let order = Order::Forward;
+            self.update_one_block(b, read, scratch, pol, false, order, Clamp::None, 0)?;
+            Ok(keep(first, scratch))
+        };
+        let results: Vec<Result<bool, SolveError>> = match policy {
+            Some(policy) => policy
+                .par_chunks_mut(bs)
+                .enumerate()
+                .map_init(Vec::new, |scratch, (b, pol)| check(b, scratch, pol))
+                .collect(),
+            None => (0..self.ctx.blocks())
+                .into_par_iter()
+                .map_init(
+                    || (Vec::new(), vec![NO_CHOICE; bs]),
+                    |(scratch, pol), b| {
+                        let len = bs.min(read.len() - b * bs);
+                        check(b, scratch, &mut pol[..len])
+                    },
+                )
+                .collect(),
+        };
+        let mut all = true;
+        for r in results {
+            all &= r?;
+        }
+        Ok(all)
+    }
+
+    /// Updates block `b` (its values `vals` and choices `pol`, read in `read` for the other
+    /// blocks), then resets its infeasible states, checks its values and clamps them; returns
+    /// the block's residual.
+    #[allow(clippy::too_many_arguments)]
+    fn update_one_block(
+        &self,
+        b: usize,
+        read: &[f64],
+        vals: &mut [f64],
+        pol: &mut [u32],
+        in_place: bool,
+        order: Order,
+        clamp: Clamp,
+        sweeps: u64,
+    ) -> Result<f64, SolveError> {
+        let ctx = self.ctx;
+        let first = b * ctx.block_size;
+        let r = match order {
+            Order::Forward => ctx
+                .model
+                .update_block(first, read, vals, pol, in_place, true)?,
+            Order::Backward => ctx
+                .model
+                .update_block(first, read, vals, pol, in_place, false)?,
+            Order::RowsForward => ctx
+                .model
+                .update_block_rows(first, read, vals, pol, in_place, true)?,
+            Order::RowsBackward => ctx
+                .model
+                .update_block_rows(first, read, vals, pol, in_place, false)?,
+        };
+        if self.block_has_infeasible[b] {
+            let feasible = self.feasible.unwrap_or(&[]);
+            for (i, (v, p)) in vals.iter_mut().zip(pol.iter_mut()).enumerate() {
+                if !feasible[first + i] {
+                    *v = self.infeasible_value;
+                    *p = NO_CHOICE;
+                }
+            }
+        }
+        let recompute = r.is_nan() || self.block_has_infeasible[b] || clamp != Clamp::None;
+        // Fast path: every value finite and within the limit (vectorizes).
+        let all_small = vals.iter().all(|v| v.abs() <= VALUE_LIMIT);
+        if all_small && !recompute {
+            return Ok(r);
+        }
+        let mut residual = if recompute { 0.0 } else { r };
+        for (i, v) in vals.iter_mut().enumerate() {
+            let s = first + i;
+            if self.feasible.is_some_and(|f| !f[s]) {
+                continue;
+            }
+            let old = read[s];
+            if !all_small {
+                check_value(ctx, s, *v, sweeps)?;
+            }
+            match clamp {
+                Clamp::None => {}
+                Clamp::NoDecrease => *v = v.max(old),
+                Clamp::NoIncrease => *v = v.min(old),
+            }
+            if recompute {
+                residual = residual.max(relative_change(*v, old));
+            }
         }
         Ok(residual)
     }

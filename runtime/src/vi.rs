@@ -9,7 +9,7 @@
 //! (models with undiscounted steps, see `pessimistic_start`); infeasible states never change.
 
 use crate::error_bound;
-use crate::graph::{Qualitative, Stats, prob1e, scan};
+use crate::graph::{Qualitative, Stats, every_state_reaches, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{build_structure, improper_states};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
@@ -144,18 +144,20 @@ fn iterate_from(
 pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let (mut stats, _) = scan(ctx, false)?;
     check_stoppable(&stats)?;
-    let qual = if stats.any_undiscounted() || ctx.constraint.is_some() {
+    // Value iteration needs no attractor policy (policy iteration does): its memory is freed.
+    // Where a few sweeps show that every state reaches a target, no graph is built at all.
+    let qual = if !(stats.any_undiscounted() || ctx.constraint.is_some()) {
+        None
+    } else if every_state_reaches(ctx, &stats.is_target) {
+        Some(Qualitative::all_feasible(ctx.n))
+    } else {
         let (s, graph) = scan(ctx, true)?;
         stats = s;
-        Some(prob1e(ctx, &graph, &stats.is_target))
-    } else {
-        None
+        Some(Qualitative {
+            attractor: Vec::new(),
+            ..prob1e(ctx, &graph, &stats.is_target)
+        })
     };
-    // Value iteration needs no attractor policy (policy iteration does): its memory is freed.
-    let qual = qual.map(|q| Qualitative {
-        attractor: Vec::new(),
-        ..q
-    });
     let feasible = qual.as_ref().map(|q| q.feasible.as_slice());
     let start = match &qual {
         Some(q) if stats.any_undiscounted() => pessimistic_start(ctx, &stats, q),
@@ -194,14 +196,36 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         if residual > stop_at {
             break;
         }
-        let (bound, next) = certify(ctx, &sweeper, &stats, &active, &values, &read, stop_at)?;
+        let (bound, next) = certify(ctx, &sweeper, &stats, &active, &values, &mut read, stop_at)?;
         if bound.is_some() {
             error_bound = bound;
             break;
         }
         match next {
             Some(next) => stop_at = next,
-            None => break,
+            None if stats.discount_max < 1.0 => break,
+            None => {
+                // The shift proof used `read` for its candidates; one more sweep (within the
+                // limit) puts the values before it back there, for the divergence check below.
+                // At the limit, `read` takes the values themselves: the check sees no movement.
+                let (now, last) = iterate_from(
+                    ctx,
+                    &sweeper,
+                    &mut values,
+                    &mut policy,
+                    &mut read,
+                    Clamp::None,
+                    Phase::ValueIteration,
+                    f64::INFINITY,
+                    sweeps,
+                )?;
+                if now > sweeps {
+                    (sweeps, residual) = (now, last);
+                } else {
+                    read.copy_from_slice(&values);
+                }
+                break;
+            }
         }
     }
     // A proven bound rules divergence out (the values are within it of a finite solution);
@@ -258,14 +282,16 @@ pub(crate) fn smallest_stop(tolerance: f64) -> f64 {
 /// Tries to bound the error of `values` (swept to the residual `stop_at`; `previous` holds
 /// them before the last sweep) by the tolerance: returns the proven relative bound when it is
 /// within the tolerance, and otherwise the residual to sweep to before trying again (`None`
-/// when there is no smaller one worth trying). See [`crate::error_bound`].
+/// when there is no smaller one worth trying). See [`crate::error_bound`]. On a model with
+/// undiscounted steps the proof's candidates overwrite `previous` (the sweep's snapshot,
+/// which the next sweep fills again), so that the proof needs no vector of its own.
 fn certify(
     ctx: &Ctx<'_>,
     sweeper: &Sweeper<'_>,
     stats: &Stats,
     active: &[bool],
     values: &[f64],
-    previous: &[f64],
+    previous: &mut [f64],
     stop_at: f64,
 ) -> Result<(Option<f64>, Option<f64>), SolveError> {
     let tolerance = ctx.opts.tolerance;
@@ -281,7 +307,7 @@ fn certify(
         let next = next.map(|n| n.min(aim).max(floor));
         return Ok((None, next));
     }
-    if error_bound::shift_certified(ctx, sweeper, stats, active, values, tolerance)? {
+    if error_bound::shift_certified(ctx, sweeper, stats, active, values, previous, tolerance)? {
         return Ok((Some(tolerance), None));
     }
     Ok((None, next))
