@@ -314,10 +314,12 @@ impl LoadedValues {
 }
 
 /// What a choice's solve of its branches back to the state needs (see [`Gen::solve_stay`]):
-/// the i8 that is 1 when some branch stays, and each branch's contribution to the plain sum,
-/// probability and i8 "stays".
+/// the i8 that is 1 when some branch stays, whether some branch stays by construction (it
+/// changes no variable and no mode, as a "nothing happens" branch), and each branch's
+/// contribution to the plain sum, probability and i8 "stays".
 struct Stays {
     any: Value,
+    always: bool,
     branches: Vec<(Value, Value, Value)>,
 }
 
@@ -1232,7 +1234,8 @@ impl<'a> Gen<'a> {
     /// Most states have no branch that stays, so the code branches around the solve: where
     /// none does, the value is `q` itself (bit for bit what the solve gives: the same sum,
     /// divided by 1), and neither the selects, the division nor the load of the state's own
-    /// value is made.
+    /// value is made. A choice with a branch that stays by construction takes the solve
+    /// with no branch (its plain sum `q` is then never used, and not computed).
     fn solve_stay(
         &mut self,
         sw: &Sweep,
@@ -1242,11 +1245,29 @@ impl<'a> Gen<'a> {
         q: Value,
         stays: &Stays,
     ) -> Value {
+        if stays.always {
+            return self.stay_solved(sw, c, s, cost, stays);
+        }
         let solve = self.b.create_block();
         let done = self.b.create_block();
         let result = self.b.append_block_param(done, types::F64);
         self.b.ins().brif(stays.any, solve, &[], done, &[q.into()]);
         self.b.switch_to_block(solve);
+        let solved = self.stay_solved(sw, c, s, cost, stays);
+        self.b.ins().jump(done, &[solved.into()]);
+        self.b.switch_to_block(done);
+        result
+    }
+
+    /// The solve of [`Gen::solve_stay`] where some branch stays, in the current block.
+    fn stay_solved(
+        &mut self,
+        sw: &Sweep,
+        c: &ChoiceIr,
+        s: Value,
+        cost: Value,
+        stays: &Stays,
+    ) -> Value {
         let zero = self.fconst(0.0);
         // The sum over the branches that leave starts from its first term, as the
         // interpreter's does (adding 0 in place of a branch that stays gives the same sum).
@@ -1285,10 +1306,7 @@ impl<'a> Gen<'a> {
         let against = self.b.ins().fcmp(FloatCC::GreaterThan, against, zero);
         let looped = self.b.ins().select(against, infeasible, plain);
         let below = self.b.ins().fcmp(FloatCC::LessThan, keep, one);
-        let solved = self.b.ins().select(below, solved, looped);
-        self.b.ins().jump(done, &[solved.into()]);
-        self.b.switch_to_block(done);
-        result
+        self.b.ins().select(below, solved, looped)
     }
 
     /// The expected successor value `sum_b p_b * V(succ_b)` of a choice over the branches
@@ -1316,6 +1334,7 @@ impl<'a> Gen<'a> {
         let mut acc: Option<Value> = None;
         let mut stays = Stays {
             any: self.b.ins().iconst(types::I8, 0),
+            always: false,
             branches: Vec::with_capacity(c.branches.len()),
         };
         let mut psum = self.fconst(0.0);
@@ -1338,6 +1357,7 @@ impl<'a> Gen<'a> {
                 self.b.ins().select(pz, zero, pv)
             };
             stays.any = self.b.ins().bor(stays.any, own);
+            stays.always |= stays_by_construction(br, mi);
             stays.branches.push((contrib, p, own));
             acc = Some(match acc {
                 Some(a) => self.b.ins().fadd(a, contrib),
@@ -1751,6 +1771,18 @@ impl<'a> Gen<'a> {
         self.b.switch_to_block(done);
         self.b.ins().return_(&[result]);
     }
+}
+
+/// Whether a branch of a choice in mode `mi` lands on the state itself by construction: it
+/// stays in the mode and every update is the variable itself (the successor is then `s`,
+/// [`Gen::successor_checked`]).
+fn stays_by_construction(br: &BranchIr, mi: usize) -> bool {
+    br.to_mode == mi
+        && br
+            .updates
+            .iter()
+            .enumerate()
+            .all(|(i, u)| matches!(u.kind, GExprKind::State(Coord(j)) if j == i))
 }
 
 /// A key naming a branch's successor: its mode and the printed new values.
