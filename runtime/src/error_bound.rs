@@ -132,7 +132,7 @@ pub(crate) fn shift_certified(
 /// `c`, the expected number of steps spent among the active states is finite, so `pi` leaves
 /// them with probability 1, and never towards an infeasible state (whose infinite value
 /// would have failed the check). Maximizing is the same with the signs turned.
-fn every_step_pays(ctx: &Ctx<'_>, stats: &Stats) -> bool {
+pub(crate) fn every_step_pays(ctx: &Ctx<'_>, stats: &Stats) -> bool {
     match ctx.objective {
         Objective::Minimize => stats.cost_min > 0.0,
         Objective::Maximize => stats.cost_max < 0.0,

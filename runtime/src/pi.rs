@@ -1,7 +1,8 @@
 //! Policy iteration.
 //!
 //! Input: the model and options. Output: a stable policy and its exact (dense LU) or
-//! iterative (Gauss-Seidel to `tolerance / 10`) values.
+//! iterative (Gauss-Seidel to `tolerance / 10`) values; iterative values that the error proof
+//! does not bound are swept on by value iteration until it does (`vi::sweep_until_proven`).
 //!
 //! Steps: the pre-pass gives the feasible states and an attractor policy; value iteration to
 //! the coarse residual `max(tolerance, min(sqrt(tolerance), 1e-4))` gives a greedy policy,
@@ -16,7 +17,9 @@ use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{build_chain, evaluate, improper_states, improve, make_proper};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::{Clamp, Sweeper};
-use crate::vi::{active_states, check_stoppable, initial_values, iterate, warm_tolerance};
+use crate::vi::{
+    active_states, check_stoppable, initial_values, iterate, sweep_until_proven, warm_tolerance,
+};
 
 /// Policy iteration.
 pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
@@ -84,11 +87,34 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         ctx.report(Phase::PolicyImprovement, iterations, residual);
         let done = changed == 0;
         if done || iterations >= ctx.opts.max_iterations || !ev.converged || ctx.stopped() {
-            let error_bound = if done {
+            let mut error_bound = if done {
                 of_values(ctx, &sweeper, &stats, &active, &values, ctx.opts.tolerance)?
             } else {
                 None
             };
+            let mut residual = residual;
+            if done && error_bound.is_none() && !exact {
+                // An iterative evaluation stops at a small residual, which on a slowly mixing
+                // chain leaves an error far above it: value iteration's sweeps take the values
+                // on until they are proven (the stable policy is kept; the sweeps' greedy
+                // choices go to a scratch vector).
+                drop(chain);
+                let mut greedy = policy.clone();
+                let (now, last, bound) = sweep_until_proven(
+                    ctx,
+                    &sweeper,
+                    &stats,
+                    &active,
+                    &mut values,
+                    &mut greedy,
+                    &mut read,
+                    sweeps,
+                )?;
+                if now > sweeps {
+                    (sweeps, residual) = (now, last);
+                }
+                error_bound = bound;
+            }
             let solution = Solution {
                 method: Method::PolicyIteration,
                 values,

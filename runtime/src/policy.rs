@@ -259,6 +259,73 @@ pub(crate) fn improper_states(chain: &Chain, active: &[bool], is_target: &[bool]
     (0..n).map(|s| active[s] && !reach[s]).collect()
 }
 
+/// Repairs the greedy policy of final values where it is improper, which it can only be
+/// through a loop of steps that cost nothing whose choice ties with one that leaves (a free
+/// `idle` beside a `drop` of equal value: the lowest index wins the tie). At each improper
+/// state it takes a choice whose value is within `tie * max(|V|, 1)` of the state's value and
+/// that moves, with positive probability, to a target or a state already proper or repaired:
+/// a backward search from the proper states, so each repaired state moves closer to them with
+/// positive probability and the repaired policy is proper wherever the search reached. States
+/// it does not reach keep their choice. Returns how many states it repaired.
+pub(crate) fn repair_improper(
+    ctx: &Ctx<'_>,
+    values: &[f64],
+    policy: &mut [u32],
+    active: &[bool],
+    is_target: &[bool],
+    tie: f64,
+) -> Result<usize, SolveError> {
+    let chain = build_structure(ctx, policy, active)?;
+    let improper = improper_states(&chain, active, is_target);
+    drop(chain);
+    let mut good: Vec<bool> = (0..ctx.n)
+        .map(|s| is_target[s] || active[s] && !improper[s])
+        .collect();
+    let bad: Vec<usize> = (0..ctx.n).filter(|&s| improper[s]).collect();
+    drop(improper);
+    // The near-ties of the improper states; for each improper successor, the ties that wait
+    // for it; the ties that already move to a good state.
+    let mut ties: Vec<(usize, u32)> = Vec::new();
+    let mut waiting: std::collections::HashMap<usize, Vec<usize>> = Default::default();
+    let mut ready: Vec<usize> = Vec::new();
+    let mut buf = Vec::new();
+    for &s in &bad {
+        for c in 0..ctx.k as u32 {
+            let Some(q) = choice_value(ctx, values, s, c, &mut buf)? else {
+                continue;
+            };
+            if !((q - values[s]).abs() <= tie * values[s].abs().max(1.0)) {
+                continue;
+            }
+            let tie_index = ties.len();
+            ties.push((s, c));
+            let mut to_good = false;
+            for &(t, _) in buf.iter().filter(|e| e.1 > 0.0 && e.0 != s) {
+                if good[t] {
+                    to_good = true;
+                } else {
+                    waiting.entry(t).or_default().push(tie_index);
+                }
+            }
+            if to_good {
+                ready.push(tie_index);
+            }
+        }
+    }
+    let mut repaired = 0;
+    while let Some(i) = ready.pop() {
+        let (s, c) = ties[i];
+        if good[s] {
+            continue;
+        }
+        good[s] = true;
+        policy[s] = c;
+        repaired += 1;
+        ready.extend(waiting.remove(&s).unwrap_or_default());
+    }
+    Ok(repaired)
+}
+
 /// Replaces the policy's choice by the attractor choice wherever the policy is improper and
 /// returns the chain of the result, which is proper: an unchanged state keeps a path to a
 /// target through unchanged states, and an attractor choice stays among feasible states and

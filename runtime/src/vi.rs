@@ -11,7 +11,7 @@
 use crate::error_bound;
 use crate::graph::{Qualitative, Stats, every_state_reaches, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
-use crate::policy::{build_structure, improper_states};
+use crate::policy::{build_structure, improper_states, repair_improper};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
 use crate::sweep::{Clamp, Order, Sweeper};
 
@@ -171,63 +171,16 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         Some(q) => active_states(&stats, q),
         None => stats.is_target.iter().map(|&t| !t).collect(),
     };
-    // Sweep to the tolerance, then on to smaller residuals until the error is proven within
-    // the tolerance (the honest stopping rule, `crate::error_bound`).
-    let (mut sweeps, mut residual) = (0, f64::INFINITY);
-    let mut error_bound = None;
-    let mut stop_at = ctx.opts.tolerance;
-    loop {
-        let before = sweeps;
-        let (now, last) = iterate_from(
-            ctx,
-            &sweeper,
-            &mut values,
-            &mut policy,
-            &mut read,
-            Clamp::None,
-            Phase::ValueIteration,
-            stop_at,
-            sweeps,
-        )?;
-        if now == before {
-            break;
-        }
-        (sweeps, residual) = (now, last);
-        if residual > stop_at {
-            break;
-        }
-        let (bound, next) = certify(ctx, &sweeper, &stats, &active, &values, &mut read, stop_at)?;
-        if bound.is_some() {
-            error_bound = bound;
-            break;
-        }
-        match next {
-            Some(next) => stop_at = next,
-            None if stats.discount_max < 1.0 => break,
-            None => {
-                // The shift proof used `read` for its candidates; one more sweep (within the
-                // limit) puts the values before it back there, for the divergence check below.
-                // At the limit, `read` takes the values themselves: the check sees no movement.
-                let (now, last) = iterate_from(
-                    ctx,
-                    &sweeper,
-                    &mut values,
-                    &mut policy,
-                    &mut read,
-                    Clamp::None,
-                    Phase::ValueIteration,
-                    f64::INFINITY,
-                    sweeps,
-                )?;
-                if now > sweeps {
-                    (sweeps, residual) = (now, last);
-                } else {
-                    read.copy_from_slice(&values);
-                }
-                break;
-            }
-        }
-    }
+    let (sweeps, residual, error_bound) = sweep_until_proven(
+        ctx,
+        &sweeper,
+        &stats,
+        &active,
+        &mut values,
+        &mut policy,
+        &mut read,
+        0,
+    )?;
     // A proven bound rules divergence out (the values are within it of a finite solution);
     // the check, which builds the policy's graph, is for values that are not proven.
     if let Some(q) = &qual
@@ -235,6 +188,12 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         && error_bound.is_none()
     {
         check_final_policy(ctx, &stats, q, &values, &read, &policy, sweeps)?;
+    }
+    // Where a step costs nothing, a free loop can tie with a choice that leaves it, and the
+    // greedy policy may then never reach a target: such states take a tied choice that does.
+    if qual.is_some() && sweeps > 0 && !error_bound::every_step_pays(ctx, &stats) {
+        let tie = 2.0 * ctx.opts.tolerance;
+        repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, tie)?;
     }
     // A state whose every choice is infeasible takes no choice (the kernel reports its
     // lowest allowed choice when no pre-pass ran).
@@ -269,6 +228,81 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             partial: Box::new(solution),
         })
     }
+}
+
+/// Sweeps `values` (after `from` sweeps) to the tolerance, then on to smaller residuals until
+/// their error is proven within the tolerance (the honest stopping rule, `crate::error_bound`),
+/// down to [`smallest_stop`]. Returns the sweeps in all, the last residual (infinite when none
+/// ran) and the proven bound. On return `read` holds the values before the last sweep (the
+/// values themselves where the iteration limit left no sweep to refill it after a proof),
+/// for the divergence check.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn sweep_until_proven(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    stats: &Stats,
+    active: &[bool],
+    values: &mut [f64],
+    policy: &mut [u32],
+    read: &mut [f64],
+    from: u64,
+) -> Result<(u64, f64, Option<f64>), SolveError> {
+    let (mut sweeps, mut residual) = (from, f64::INFINITY);
+    let mut error_bound = None;
+    let mut stop_at = ctx.opts.tolerance;
+    loop {
+        let before = sweeps;
+        let (now, last) = iterate_from(
+            ctx,
+            sweeper,
+            values,
+            policy,
+            read,
+            Clamp::None,
+            Phase::ValueIteration,
+            stop_at,
+            sweeps,
+        )?;
+        if now == before {
+            break;
+        }
+        (sweeps, residual) = (now, last);
+        if residual > stop_at {
+            break;
+        }
+        let (bound, next) = certify(ctx, sweeper, stats, active, values, read, stop_at)?;
+        if bound.is_some() {
+            error_bound = bound;
+            break;
+        }
+        match next {
+            Some(next) => stop_at = next,
+            None if stats.discount_max < 1.0 => break,
+            None => {
+                // The shift proof used `read` for its candidates; one more sweep (within the
+                // limit) puts the values before it back there, for the divergence check. At the
+                // limit, `read` takes the values themselves: the check sees no movement.
+                let (now, last) = iterate_from(
+                    ctx,
+                    sweeper,
+                    values,
+                    policy,
+                    read,
+                    Clamp::None,
+                    Phase::ValueIteration,
+                    f64::INFINITY,
+                    sweeps,
+                )?;
+                if now > sweeps {
+                    (sweeps, residual) = (now, last);
+                } else {
+                    read.copy_from_slice(values);
+                }
+                break;
+            }
+        }
+    }
+    Ok((sweeps, residual, error_bound))
 }
 
 /// The smallest residual the sweeps are driven to in search of an error bound, for a

@@ -1,0 +1,113 @@
+//! Loops of steps that cost nothing, as a newcomer writes them (a free `idle`, a free coin
+//! flip between two rooms): their choices tie exactly with choices that leave, and the
+//! policy reported must still reach a target (`docs/language.md`, "Where value iteration
+//! starts"). Values are pinned to closed forms derived by hand below; the policy is checked
+//! by following it through the model's own successors.
+
+mod common;
+
+use common::{chosen, compiled, lowered, solved, solved_exactly};
+use hybridc_compiler::model::Use;
+use hybridc_runtime::{Method, Model, NO_CHOICE, Solution};
+
+/// A queue with a free `idle` (nothing happens) and a free `drop` that halves a long queue
+/// half of the time. By hand: `fast` is best below 10, `V(q) = V(q - 1) + (q + 2) / 0.6`
+/// from `V(0) = 0` (5, 11.67, 20, 30, 41.67 at q = 1..5), and from 10 on `drop` reaches
+/// `floor(q / 2)` for free, so `V(q) = V(floor(q / 2))`: `V(40) = V(20) = V(10) = V(5)` =
+/// 125 / 3.
+const FREE_IDLE: &str = "system free_idle
+const C = 40
+state q: int in 0..C
+target q == 0
+start q == C
+action serve { 0.3: q := q - 1 | 0.5: | 0.2: q := q + 1 } cost q
+action fast  { 0.6: q := q - 1 | 0.4: } cost q + 2
+action idle  { } cost 0
+action drop when q >= 10 { 0.5: q := floor(q / 2) | 0.5: } cost 0
+";
+
+/// Two rooms joined by a free coin flip, declared first so that it wins exact ties, and a
+/// corridor of paid steps to the exit. By hand: `V(x) = 10 - x` for x >= 1, and room 0 flips
+/// to room 1 for free, `V(0) = V(1) = 9`; at room 1 the flip ties with the step on.
+const FREE_FLIP: &str = "system free_flip
+state x: int in 0..10
+target x == 10
+start x == 0
+action flip when x <= 1 { 0.5: x := 1 - x | 0.5: } cost 0
+action step { x := x + 1 } cost 1
+";
+
+/// The states from which following `sol`'s policy reaches a target with positive
+/// probability (a backward closure over the chosen choices' successors).
+fn reaching(m: &dyn Model, sol: &Solution) -> Vec<bool> {
+    let n = m.num_states();
+    let mut reach: Vec<bool> = (0..n).map(|s| sol.policy[s] == NO_CHOICE).collect();
+    let mut buf = Vec::new();
+    loop {
+        let mut grew = false;
+        for s in 0..n {
+            if reach[s] {
+                continue;
+            }
+            let step = m
+                .successors(s, sol.policy[s], &mut buf)
+                .expect("a valid state");
+            if step.is_some() && buf.iter().any(|&(t, p)| p > 0.0 && reach[t]) {
+                reach[s] = true;
+                grew = true;
+            }
+        }
+        if !grew {
+            return reach;
+        }
+    }
+}
+
+#[test]
+fn a_free_idle_is_never_the_policy_and_the_values_are_the_closed_form() {
+    let m = compiled(&lowered(FREE_IDLE, Use::Actions));
+    let vi = solved(&m);
+    let exact = [0.0, 5.0, 35.0 / 3.0, 20.0, 30.0, 125.0 / 3.0];
+    for (q, v) in exact.iter().enumerate() {
+        assert!(
+            (vi.values[q] - v).abs() <= 1e-6 * v.max(1.0),
+            "V({q}) = {}",
+            vi.values[q]
+        );
+    }
+    for q in [10, 20, 40] {
+        assert!((vi.values[q] - 125.0 / 3.0).abs() <= 1e-6 * 42.0, "V({q})");
+    }
+    for q in 1..=40 {
+        assert_ne!(chosen(&m, &vi, q), "idle", "the free idle at q = {q}");
+    }
+    assert!(
+        reaching(&m, &vi).iter().all(|&r| r),
+        "every state reaches the target"
+    );
+    // Policy iteration (exact evaluation) keeps proper policies by construction: the same.
+    let pi = solved_exactly(&m, Method::PolicyIteration);
+    for q in 0..=40 {
+        assert!((pi.values[q] - vi.values[q]).abs() <= 1e-6 * pi.values[q].max(1.0));
+    }
+}
+
+#[test]
+fn a_free_coin_flip_between_two_rooms_is_left_for_the_exit() {
+    let m = compiled(&lowered(FREE_FLIP, Use::Actions));
+    let vi = solved(&m);
+    assert!(
+        (vi.values[0] - 9.0).abs() <= 1e-5,
+        "V(0) = {}",
+        vi.values[0]
+    );
+    for x in 1..=10 {
+        let v = 10.0 - x as f64;
+        assert!((vi.values[x] - v).abs() <= 1e-6 * v.max(1.0), "V({x})");
+    }
+    assert_eq!(chosen(&m, &vi, 1), "step", "room 1 must take the step on");
+    assert!(
+        reaching(&m, &vi).iter().all(|&r| r),
+        "every state reaches the exit"
+    );
+}
