@@ -1,12 +1,14 @@
 //! Loops of steps that cost nothing, as a newcomer writes them (a free `idle`, a free coin
-//! flip between two rooms): their choices tie exactly with choices that leave, and the
-//! policy reported must still reach a target (`docs/language.md`, "Where value iteration
-//! starts"). Values are pinned to closed forms derived by hand below; the policy is checked
-//! by following it through the model's own successors.
+//! flip between two rooms, a free `pass` in a game): their choices tie exactly with choices
+//! that leave, and the policy reported must still reach a target (`docs/language.md`, "Where
+//! value iteration starts"); interval iteration must still converge, its bound on the side
+//! that the loops hold still being deflated ("Solvers"). Values are pinned to closed forms
+//! derived by hand below; the policy is checked by following it through the model's own
+//! successors.
 
 mod common;
 
-use common::{chosen, compiled, lowered, solved, solved_exactly};
+use common::{chosen, compiled, lowered, solved, solved_exactly, solved_to};
 use hybridc_compiler::model::Use;
 use hybridc_runtime::{Method, Model, NO_CHOICE, Solution};
 
@@ -35,6 +37,23 @@ target x == 10
 start x == 0
 action flip when x <= 1 { 0.5: x := 1 - x | 0.5: } cost 0
 action step { x := x + 1 } cost 1
+";
+
+/// The gambler of Dubins and Savage with a free `pass`: stake 1 (`timid`) or as much as
+/// is needed or held (`bold`), winning with probability 0.45, until ruin or 20. In a
+/// subfair game bold play is optimal: `V(10) = 0.45`, `V(5) = 0.45 V(10) = 0.2025`,
+/// `V(15) = 0.45 + 0.55 V(10) = 0.6975`.
+const GAMBLER: &str = "system gambler
+const N = 20
+const Q = 0.45
+objective maximize reward
+state x: int in 0..N
+target x == N reward 1
+target x == 0 reward 0
+start x == 10
+action pass { } reward 0
+action timid { Q: x := x + 1 | 1 - Q: x := x - 1 } reward 0
+action bold { Q: x := x + min(x, N - x) | 1 - Q: x := x - min(x, N - x) } reward 0
 ";
 
 /// The states from which following `sol`'s policy reaches a target with positive
@@ -109,5 +128,51 @@ fn a_free_coin_flip_between_two_rooms_is_left_for_the_exit() {
     assert!(
         reaching(&m, &vi).iter().all(|&r| r),
         "every state reaches the exit"
+    );
+}
+
+#[test]
+fn interval_iteration_converges_through_free_loops_to_the_closed_forms() {
+    let cases: [(&str, &[(usize, f64)]); 3] = [
+        (FREE_IDLE, &[(1, 5.0), (5, 125.0 / 3.0), (40, 125.0 / 3.0)]),
+        (FREE_FLIP, &[(0, 9.0), (1, 9.0), (5, 5.0)]),
+        (GAMBLER, &[(5, 0.2025), (10, 0.45), (15, 0.6975)]),
+    ];
+    for (source, exact) in cases {
+        let m = compiled(&lowered(source, Use::Actions));
+        let sol = solved_to(&m, Method::IntervalIteration, 1e-6);
+        let gap = sol.error_bound.expect("a certified gap");
+        assert!(gap <= 1e-6, "gap {gap}");
+        for &(s, v) in exact {
+            let error = (sol.values[s] - v).abs() / v.max(1.0);
+            assert!(
+                error <= 1e-6,
+                "{}: state {s} is {}, not {v}",
+                source.lines().next().unwrap(),
+                sol.values[s]
+            );
+        }
+        // The bounds enclose the closed forms.
+        let (lower, upper) = (sol.lower.unwrap(), sol.upper.unwrap());
+        for &(s, v) in exact {
+            assert!(
+                lower[s] <= v + 1e-12 && v <= upper[s] + 1e-12,
+                "state {s}: {v} outside"
+            );
+        }
+    }
+}
+
+#[test]
+fn bold_play_is_the_gamblers_policy_and_pass_is_never_taken() {
+    let m = compiled(&lowered(GAMBLER, Use::Actions));
+    let vi = solved(&m);
+    assert!((vi.values[10] - 0.45).abs() <= 1e-6);
+    for x in 1..20 {
+        assert_ne!(chosen(&m, &vi, x), "pass", "the free pass at x = {x}");
+    }
+    assert!(
+        reaching(&m, &vi).iter().all(|&r| r),
+        "every state ends the game"
     );
 }

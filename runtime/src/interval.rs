@@ -43,9 +43,10 @@
 
 use rayon::prelude::*;
 
+use crate::end_components::FreeComponents;
 use crate::graph::{Qualitative, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
-use crate::policy::{certify, evaluate, make_proper};
+use crate::policy::{certify, evaluate, make_proper, repair_improper};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
 use crate::sweep::{Clamp, Order, Sweeper};
 use crate::vi::{active_states, check_stoppable, initial_values, iterate, warm_tolerance};
@@ -63,6 +64,13 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let mut policy = vec![NO_CHOICE; ctx.n];
     let mut scratch = vec![NO_CHOICE; ctx.n];
     let mut sweeps = 0u64;
+    // Where a policy can stay for ever at no cost, the constant side would never move there:
+    // it is deflated after each of its sweeps (`crate::end_components`).
+    let free = if stats.any_undiscounted() {
+        FreeComponents::find(ctx, &active)?
+    } else {
+        FreeComponents::empty()
+    };
     let (mut lower, mut upper);
     if stats.discount_max < 1.0 {
         let b = stats.discount_max;
@@ -83,17 +91,28 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             (0.0f64.max(stats.terminal_max), Clamp::NoIncrease)
         };
         let mut side = initial_values(ctx, &stats, Some(&qual.feasible), constant);
-        let (warm, _) = iterate(
-            ctx,
-            &sweeper,
-            &mut side,
-            &mut policy,
-            &mut read,
-            clamp,
-            Phase::WarmStart,
-            warm_tolerance(ctx.opts.tolerance),
-        )?;
-        sweeps += warm;
+        let warm_to = warm_tolerance(ctx.opts.tolerance);
+        sweeps += if free.is_empty() {
+            let phase = Phase::WarmStart;
+            iterate(
+                ctx,
+                &sweeper,
+                &mut side,
+                &mut policy,
+                &mut read,
+                clamp,
+                phase,
+                warm_to,
+            )?
+            .0
+        } else {
+            let warm = warm_deflated(ctx, &sweeper, &free, &mut side, &mut policy, &mut read)?;
+            // The free loops tie with the exits their deflated values came from: the policy
+            // takes a tied exit where it would loop, before the attractor fills the rest.
+            let tie = 2.0 * warm_to;
+            repair_improper(ctx, &side, &mut policy, &active, &stats.is_target, tie)?;
+            warm
+        };
         let chain = make_proper(ctx, &mut policy, &qual, &active, &stats.is_target)?;
         let mut v = side.clone();
         let mut steps = vec![0.0; ctx.n];
@@ -166,6 +185,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             Clamp::NoIncrease,
             iterations + 1,
         )?;
+        free.deflate(ctx, if minimize { &mut lower } else { &mut upper })?;
         iterations += 1;
         sweeps += 2;
         gap = bound_gap(ctx, &lower, &upper, &active)?;
@@ -230,6 +250,37 @@ fn bound_gap(
 }
 
 /// In a model with an undiscounted step, the costs of the steps that stay among feasible
+/// The warm start of the constant side (`side`, starting at its constant) where there are free
+/// end components: sweeps, each followed by the deflation, until neither moves a value by more
+/// than the coarse residual [`warm_tolerance`] (or the iteration limit). Returns the sweeps.
+fn warm_deflated(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    free: &FreeComponents,
+    side: &mut [f64],
+    policy: &mut [u32],
+    read: &mut [f64],
+) -> Result<u64, SolveError> {
+    let clamp = match ctx.objective {
+        Objective::Minimize => Clamp::NoDecrease,
+        Objective::Maximize => Clamp::NoIncrease,
+    };
+    let in_place = ctx.opts.sweep == Sweep::GaussSeidel;
+    let warm_to = warm_tolerance(ctx.opts.tolerance);
+    let mut sweeps = 0u64;
+    while sweeps < ctx.opts.max_iterations && !ctx.stopped() {
+        let order = Order::of_sweep(ctx, sweeps);
+        let change = sweeper.sweep(side, policy, read, in_place, order, clamp, sweeps + 1)?;
+        let moved = free.deflate(ctx, side)?;
+        sweeps += 1;
+        ctx.report(Phase::WarmStart, sweeps, change.max(moved));
+        if change.max(moved) <= warm_to {
+            break;
+        }
+    }
+    Ok(sweeps)
+}
+
 /// states must all be `>= 0` when minimizing (`<= 0` when maximizing).
 fn check_signs(
     ctx: &Ctx<'_>,

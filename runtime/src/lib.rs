@@ -49,6 +49,7 @@ pub mod num;
 pub mod reference;
 pub mod solve;
 
+mod end_components;
 mod graph;
 mod interval;
 mod pi;

@@ -294,7 +294,8 @@ pub(crate) fn repair_improper(
             let Some(q) = choice_value(ctx, values, s, c, &mut buf)? else {
                 continue;
             };
-            if !((q - values[s]).abs() <= tie * values[s].abs().max(1.0)) {
+            let near = (q - values[s]).abs() <= tie * values[s].abs().max(1.0);
+            if !near {
                 continue;
             }
             let tie_index = ties.len();
