@@ -10,7 +10,7 @@ mod common;
 
 use common::{chosen, compiled, lowered, solved, solved_exactly, solved_to};
 use hybridc_compiler::model::Use;
-use hybridc_runtime::{Method, Model, NO_CHOICE, Solution};
+use hybridc_runtime::{self as runtime, Method, Model, NO_CHOICE, Solution, SolveOptions};
 
 /// A queue with a free `idle` (nothing happens) and a free `drop` that halves a long queue
 /// half of the time. By hand: `fast` is best below 10, `V(q) = V(q - 1) + (q + 2) / 0.6`
@@ -54,6 +54,36 @@ start x == 10
 action pass { } reward 0
 action timid { Q: x := x + 1 | 1 - Q: x := x - 1 } reward 0
 action bold { Q: x := x + min(x, N - x) | 1 - Q: x := x - min(x, N - x) } reward 0
+";
+
+/// A fair coin walk to 4 with a free `wait` declared first: every state reaches 4 with
+/// probability 1, so every value is 1 and `wait` ties with `go` everywhere. The values climb
+/// to 1 by ever smaller steps, which the divergence check once took for a loop that improves
+/// for ever under the tied `wait`.
+const FREE_WAIT: &str = "system free_wait
+objective maximize reward
+state x: int in 0..4
+target x == 4 reward 1
+action wait { } reward 0
+action go { 0.5: x := x + 1 | 0.5: x := x - 1 } reward 0
+";
+
+/// An N x N slip grid with a free `idle` everywhere and a free drift up and down the two side
+/// walls. By hand: the drift along the wall x = N - 1 reaches the corner for free, so the
+/// value is the expected cost of crossing to that wall by `right` (on with probability 0.8,
+/// sideways otherwise, which costs nothing extra): `V(x, y) = 1.25 (N - 1 - x)`.
+const DRIFT_GRID: &str = "system drift_grid
+const N = 20
+state x: int in 0..N-1
+state y: int in 0..N-1
+target x == N-1 && y == N-1
+start x == 0 && y == 0
+action idle { } cost 0
+action drift when x == 0 || x == N-1 { 0.5: y := y + 1 | 0.5: y := y - 1 } cost 0
+action up    { 0.8: y := y + 1 | 0.1: x := x - 1 | 0.1: x := x + 1 } cost 1
+action down  { 0.8: y := y - 1 | 0.1: x := x - 1 | 0.1: x := x + 1 } cost 1
+action left  { 0.8: x := x - 1 | 0.1: y := y - 1 | 0.1: y := y + 1 } cost 1
+action right { 0.8: x := x + 1 | 0.1: y := y - 1 | 0.1: y := y + 1 } cost 1
 ";
 
 /// The states from which following `sol`'s policy reaches a target with positive
@@ -152,6 +182,10 @@ fn interval_iteration_converges_through_free_loops_to_the_closed_forms() {
                 sol.values[s]
             );
         }
+        assert!(
+            reaching(&m, &sol).iter().all(|&r| r),
+            "the policy reaches a target"
+        );
         // The bounds enclose the closed forms.
         let (lower, upper) = (sol.lower.unwrap(), sol.upper.unwrap());
         for &(s, v) in exact {
@@ -174,5 +208,68 @@ fn bold_play_is_the_gamblers_policy_and_pass_is_never_taken() {
     assert!(
         reaching(&m, &vi).iter().all(|&r| r),
         "every state ends the game"
+    );
+}
+
+#[test]
+fn a_free_wait_tied_with_a_fair_coin_is_solved_not_reported_as_diverging() {
+    let m = compiled(&lowered(FREE_WAIT, Use::Actions));
+    let vi = solved(&m);
+    for x in 0..4 {
+        assert!(
+            (vi.values[x] - 1.0).abs() <= 1e-6,
+            "V({x}) = {}",
+            vi.values[x]
+        );
+        assert_eq!(chosen(&m, &vi, x), "go", "at x = {x}");
+    }
+}
+
+#[test]
+fn every_method_solves_the_drift_grid_to_its_closed_form() {
+    let m = compiled(&lowered(DRIFT_GRID, Use::Actions));
+    let n = 20;
+    let exact = |s: usize| {
+        let (x, y) = (s / n, s % n);
+        if x == n - 1 && y == n - 1 {
+            0.0
+        } else {
+            1.25 * (n - 1 - x) as f64
+        }
+    };
+    // Policy iteration with every evaluation iterative (as above 2000 states), whose warm
+    // start from 0 once stayed at 0 under the free idle and handed the evaluation a policy
+    // that crawled: 22,344 sweeps then (at N = 100 no convergence in 100,000), 4,794 now.
+    let iterative = SolveOptions {
+        method: Method::PolicyIteration,
+        exact_threshold: 0,
+        max_iterations: 10_000,
+        ..SolveOptions::default()
+    };
+    let solutions = [
+        ("value iteration", solved(&m)),
+        (
+            "policy iteration",
+            runtime::solve(&m, &iterative).expect("solves"),
+        ),
+        (
+            "interval iteration",
+            solved_to(&m, Method::IntervalIteration, 1e-6),
+        ),
+    ];
+    for (name, sol) in &solutions {
+        for s in 0..n * n {
+            let error = (sol.values[s] - exact(s)).abs() / exact(s).max(1.0);
+            assert!(
+                error <= 1e-6,
+                "{name}: state {s} is {}, not {}",
+                sol.values[s],
+                exact(s)
+            );
+        }
+    }
+    assert!(
+        reaching(&m, &solutions[0].1).iter().all(|&r| r),
+        "the policy reaches the corner"
     );
 }

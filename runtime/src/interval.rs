@@ -44,6 +44,7 @@
 use rayon::prelude::*;
 
 use crate::end_components::FreeComponents;
+use crate::error_bound::every_step_pays;
 use crate::graph::{Qualitative, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{certify, evaluate, make_proper, repair_improper};
@@ -190,6 +191,20 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         sweeps += 2;
         gap = bound_gap(ctx, &lower, &upper, &active)?;
         ctx.report(Phase::IntervalIteration, iterations, gap);
+    }
+    // The policy is greedy for the pessimistic bound; where a free loop ties with a choice
+    // that leaves it, it takes the choice that leaves (as value iteration's does).
+    if stats.any_undiscounted() && !every_step_pays(ctx, &stats) {
+        let pessimistic = if minimize { &upper } else { &lower };
+        let tie = 2.0 * tolerance;
+        repair_improper(
+            ctx,
+            pessimistic,
+            &mut policy,
+            &active,
+            &stats.is_target,
+            tie,
+        )?;
     }
     let values: Vec<f64> = lower
         .iter()

@@ -5,20 +5,25 @@
 //! does not bound are swept on by value iteration until it does (`vi::sweep_until_proven`).
 //!
 //! Steps: the pre-pass gives the feasible states and an attractor policy; value iteration to
-//! the coarse residual `max(tolerance, min(sqrt(tolerance), 1e-4))` gives a greedy policy,
-//! made proper by taking the attractor choice wherever it never reaches a target; then evaluate and improve until no state switches.
+//! the coarse residual `max(tolerance, min(sqrt(tolerance), 1e-4))` (from value iteration's
+//! start) gives a greedy policy, made proper by taking a tied choice that reaches a target
+//! where a free loop tied (`policy::repair_improper`) and the attractor choice wherever it
+//! still never reaches one; then evaluate and improve until no state switches.
 //! `iterations` counts improvement steps. An improved policy that is improper (which needs a
 //! loop whose repetition does not worsen the value, so the optimum is unbounded or the loop
 //! costs exactly 0) is reported as [`SolveError::Diverged`] rather than evaluated.
 
-use crate::error_bound::of_values;
+use crate::error_bound::{every_step_pays, of_values};
 use crate::graph::{prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
-use crate::policy::{build_chain, evaluate, improper_states, improve, make_proper};
+use crate::policy::{
+    build_chain, evaluate, improper_states, improve, make_proper, repair_improper,
+};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::{Clamp, Sweeper};
 use crate::vi::{
-    active_states, check_stoppable, initial_values, iterate, sweep_until_proven, warm_tolerance,
+    active_states, check_stoppable, initial_values, iterate, pessimistic_start, sweep_until_proven,
+    warm_tolerance,
 };
 
 /// Policy iteration.
@@ -28,7 +33,15 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let qual = prob1e(ctx, &graph, &stats.is_target);
     drop(graph);
     let active = active_states(&stats, &qual);
-    let mut values = initial_values(ctx, &stats, Some(&qual.feasible), 0.0);
+    // When minimizing, the warm start comes from above, as value iteration's does: from 0, a
+    // free loop (`idle { } cost 0`) holds its states at 0, and the greedy policy then loops.
+    // (When maximizing, 0 is already below, and a free loop holds nothing there.)
+    let start = if stats.any_undiscounted() && ctx.objective == Objective::Minimize {
+        pessimistic_start(ctx, &stats, &qual)
+    } else {
+        0.0
+    };
+    let mut values = initial_values(ctx, &stats, Some(&qual.feasible), start);
     let mut policy = vec![NO_CHOICE; ctx.n];
     let mut read = vec![0.0; ctx.n];
     let sweeper = Sweeper::new(ctx, Some(&qual.feasible));
@@ -42,6 +55,10 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         Phase::WarmStart,
         warm_tolerance(ctx.opts.tolerance),
     )?;
+    if !every_step_pays(ctx, &stats) {
+        let tie = 2.0 * warm_tolerance(ctx.opts.tolerance);
+        repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, tie)?;
+    }
     let mut chain = make_proper(ctx, &mut policy, &qual, &active, &stats.is_target)?;
     let exact = active.iter().filter(|&&a| a).count() <= ctx.opts.exact_threshold;
     let tie = if exact {

@@ -181,6 +181,13 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         &mut read,
         0,
     )?;
+    // Where a step costs nothing, a free loop can tie with a choice that leaves it, and the
+    // greedy policy may then never reach a target: such states take a tied choice that does
+    // (before the divergence check, which would take the tie for a loop that improves).
+    if qual.is_some() && sweeps > 0 && !error_bound::every_step_pays(ctx, &stats) {
+        let tie = 2.0 * ctx.opts.tolerance;
+        repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, tie)?;
+    }
     // A proven bound rules divergence out (the values are within it of a finite solution);
     // the check, which builds the policy's graph, is for values that are not proven.
     if let Some(q) = &qual
@@ -188,12 +195,6 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         && error_bound.is_none()
     {
         check_final_policy(ctx, &stats, q, &values, &read, &policy, sweeps)?;
-    }
-    // Where a step costs nothing, a free loop can tie with a choice that leaves it, and the
-    // greedy policy may then never reach a target: such states take a tied choice that does.
-    if qual.is_some() && sweeps > 0 && !error_bound::every_step_pays(ctx, &stats) {
-        let tie = 2.0 * ctx.opts.tolerance;
-        repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, tie)?;
     }
     // A state whose every choice is infeasible takes no choice (the kernel reports its
     // lowest allowed choice when no pre-pass ran).

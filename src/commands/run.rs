@@ -461,8 +461,7 @@ impl<'a> Solved<'a> {
             None => outln!(
                 out,
                 "error      not proven (the last residual is small, but no bound on the \
-                 distance to the solution holds; --method interval_iteration proves one \
-                 unless a loop of steps that cost nothing can repeat for ever)"
+                 distance to the solution holds; --method interval_iteration proves one)"
             ),
         }
         outln!(
