@@ -42,8 +42,9 @@
 //! each row holding to within [`FEASIBILITY`] (absolute). The policy is one Bellman step
 //! from those values, as policy iteration improves: at each active state the lowest choice
 //! whose Q-value is within [`TIE`] (relative) of the best. Where that policy is improper
-//! (only possible through zero-cost loops that tie with a proper choice), each state of the
-//! improper set switches to a tied choice that leaves it, until it is empty. That policy is
+//! (only possible through zero-cost loops that tie with a proper choice), its states take
+//! tied choices that move towards the proper states (`policy::repair_improper`, as value
+//! iteration's policy). That policy is
 //! then evaluated (a dense LU up to [`crate::SolveOptions::exact_threshold`] states, else
 //! Gauss-Seidel to `tolerance / 10`), which takes the values from the simplex's tolerance to
 //! that of a linear solve, and the Bellman step is taken again from the evaluated values, now with the
@@ -64,7 +65,7 @@ use rayon::prelude::*;
 use crate::error_bound::of_values;
 use crate::graph::{Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
-use crate::policy::{build_chain, build_structure, choice_value, evaluate, improper_states};
+use crate::policy::{build_chain, choice_value, evaluate, improper_states, repair_improper};
 use crate::relative_change;
 use crate::solve::{Ctx, Method, Solution, SolveError, VALUE_LIMIT};
 use crate::sweep::Sweeper;
@@ -121,7 +122,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     }
     let (mut policy, mut residual) = extract_policy(ctx, &values, &active, TIE)?;
     if stats.any_undiscounted() {
-        make_proper(ctx, &values, &mut policy, &active, &stats.is_target, TIE)?;
+        repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, TIE)?;
     }
     // Policy iteration from the LP's policy: evaluate, improve; keep the best residual.
     let mut sweeps = 0;
@@ -134,7 +135,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         sweeps += evaluation_sweeps;
         let (mut next, next_residual) = extract_policy(ctx, &evaluated, &active, EXACT_TIE)?;
         if stats.any_undiscounted() {
-            make_proper(
+            repair_improper(
                 ctx,
                 &evaluated,
                 &mut next,
@@ -461,56 +462,6 @@ fn extract_policy(
         }
     }
     Ok((policy, residual))
-}
-
-/// Makes the extracted policy proper where zero-cost loops tie with a proper choice: each
-/// state where the policy never reaches a target switches to a tied choice with a successor
-/// outside that set, until the set is empty (or no state can switch, which leaves the
-/// policy as it is, as value iteration would).
-fn make_proper(
-    ctx: &Ctx<'_>,
-    values: &[f64],
-    policy: &mut [u32],
-    active: &[bool],
-    is_target: &[bool],
-    tie: f64,
-) -> Result<(), SolveError> {
-    let (mut buf, mut qs) = (Vec::new(), Vec::new());
-    let mut left = usize::MAX;
-    loop {
-        let chain = build_structure(ctx, policy, active)?;
-        let improper = improper_states(&chain, active, is_target);
-        // A state that switches reaches a proper state, so the set shrinks every round.
-        let count = improper.iter().filter(|&&b| b).count();
-        if count == 0 || count >= left {
-            return Ok(());
-        }
-        left = count;
-        let mut switched = false;
-        for s in (0..ctx.n).filter(|&s| improper[s]) {
-            q_values(ctx, values, s, &mut buf, &mut qs)?;
-            let Some((_, best)) = best_choice(ctx.objective, &qs, tie) else {
-                continue;
-            };
-            for &(c, q) in &qs {
-                if (q - best).abs() > tie * best.abs().max(1.0) {
-                    continue;
-                }
-                let leaves = ctx
-                    .successors_within(s, c, &mut buf, |t| values[t].is_finite())?
-                    .is_some()
-                    && buf.iter().any(|&(t, p)| p > 0.0 && !improper[t]);
-                if leaves {
-                    policy[s] = c;
-                    switched = true;
-                    break;
-                }
-            }
-        }
-        if !switched {
-            return Ok(());
-        }
-    }
 }
 
 #[cfg(test)]

@@ -262,11 +262,12 @@ pub(crate) fn improper_states(chain: &Chain, active: &[bool], is_target: &[bool]
 /// Repairs the greedy policy of final values where it is improper, which it can only be
 /// through a loop of steps that cost nothing whose choice ties with one that leaves (a free
 /// `idle` beside a `drop` of equal value: the lowest index wins the tie). At each improper
-/// state it takes a choice whose value is within `tie * max(|V|, 1)` of the state's value and
-/// that moves, with positive probability, to a target or a state already proper or repaired:
-/// a backward search from the proper states, so each repaired state moves closer to them with
-/// positive probability and the repaired policy is proper wherever the search reached. States
-/// it does not reach keep their choice. Returns how many states it repaired.
+/// state it takes a choice whose value (from `values`) is within `tie * max(|q|, 1)` of the
+/// best choice's `q` and that moves, with positive probability, to a target or a state
+/// already proper or repaired: a backward search from the proper states, so each repaired
+/// state moves closer to them with positive probability and the repaired policy is proper
+/// wherever the search reached. States it does not reach keep their choice. Returns how many
+/// states it repaired.
 pub(crate) fn repair_improper(
     ctx: &Ctx<'_>,
     values: &[f64],
@@ -289,12 +290,24 @@ pub(crate) fn repair_improper(
     let mut waiting: std::collections::HashMap<usize, Vec<usize>> = Default::default();
     let mut ready: Vec<usize> = Vec::new();
     let mut buf = Vec::new();
+    let obj = ctx.objective;
     for &s in &bad {
+        let mut best: Option<f64> = None;
+        for c in 0..ctx.k as u32 {
+            if let Some(q) = choice_value(ctx, values, s, c, &mut buf)?
+                && best.is_none_or(|b| obj.better(q, b))
+            {
+                best = Some(q);
+            }
+        }
+        let Some(best) = best else {
+            continue;
+        };
         for c in 0..ctx.k as u32 {
             let Some(q) = choice_value(ctx, values, s, c, &mut buf)? else {
                 continue;
             };
-            let near = (q - values[s]).abs() <= tie * values[s].abs().max(1.0);
+            let near = (q - best).abs() <= tie * best.abs().max(1.0);
             if !near {
                 continue;
             }
