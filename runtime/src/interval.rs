@@ -24,22 +24,27 @@
 //!   (as `l <= 0`, `d <= b`) `>= l` (as `l <= g_min / (1 - b)`). Mirror for `T U <= U` with
 //!   `u >= 0`, `u >= t_max`, `u >= g_max / (1 - b)`. Steps with different discounts are
 //!   covered because only `d <= b` is used.
-//! - **Some step undiscounted, minimizing**: every allowed step whose successors are all
-//!   feasible must cost `>= 0`, else [`SolveError::Unsupported`]. Then `L = min(0, t_min)`
-//!   (`g + d x >= 0 + d l >= l` for `l <= 0`). For `U`, `L` is swept to the coarse residual
+//! - **Some step undiscounted, minimizing**: every allowed undiscounted step whose successors
+//!   are all feasible must cost `>= 0`, else [`SolveError::Unsupported`]. Then `L = a + m`
+//!   with `a = min(0, t_min)` and `m = min(0, min g / (1 - d))` over the discounted steps
+//!   (negative costs only there). `T L >= L`: an undiscounted step gives `g + x >= L`; a
+//!   discounted one `g + d x >= g + d L >= L`, as `(1 - d) L <= (1 - d) m <= g`. And `L <= V*`:
+//!   along any path the discounted costs `g_k` weighted by the discounts before them sum to
+//!   at least `m * sum_k (1 - d_k) prod_{j<k} d_j >= m` (the sum telescopes to at most 1), the
+//!   undiscounted ones to at least 0, and the terminal value to at least `a`. For `U`, `L` is swept to the coarse residual
 //!   `max(tolerance, min(sqrt(tolerance), 1e-4))`, its greedy
 //!   policy is made proper (attractor choices where it never reaches a target), and the
 //!   policy's values `v` and expected step counts `N` are evaluated; `U = v + eta N` with `eta`
 //!   large enough that `T_pi U <= U` is checked at every state (see `policy::certify`), which
 //!   gives `V* <= V_pi <= U` and `T U <= U`.
-//! - **Some step undiscounted, maximizing**: the mirror image (rewards `<= 0`,
-//!   `U = max(0, t_max)`, `L = v - eta N`).
+//! - **Some step undiscounted, maximizing**: the mirror image (undiscounted rewards `<= 0`,
+//!   `U = max(0, t_max) + max(0, max g / (1 - d))`, `L = v - eta N`).
 //!
 //! The error bound reported is the gap: the midpoint is within half the gap of both bounds,
 //! and the gap is relative to `max(|U|, 1)`.
 //!
-//! Mixed-sign costs in a model with an undiscounted step have no sound bound here, and give
-//! [`SolveError::Unsupported`].
+//! An undiscounted step that pays for the objective (a negative cost, a positive reward) has
+//! no sound bound here, and gives [`SolveError::Unsupported`].
 
 use rayon::prelude::*;
 
@@ -84,12 +89,12 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         lower = initial_values(ctx, &stats, Some(&qual.feasible), l);
         upper = initial_values(ctx, &stats, Some(&qual.feasible), u);
     } else {
-        check_signs(ctx, stats.cost_min, stats.cost_max, &qual, &active)?;
+        let shift = check_signs(ctx, &qual, &active)?;
         // The constant side, swept to a coarse residual to get a good first policy.
         let (constant, clamp) = if minimize {
-            (0.0f64.min(stats.terminal_min), Clamp::NoDecrease)
+            (0.0f64.min(stats.terminal_min) + shift, Clamp::NoDecrease)
         } else {
-            (0.0f64.max(stats.terminal_max), Clamp::NoIncrease)
+            (0.0f64.max(stats.terminal_max) + shift, Clamp::NoIncrease)
         };
         let mut side = initial_values(ctx, &stats, Some(&qual.feasible), constant);
         let warm_to = warm_tolerance(ctx.opts.tolerance);
@@ -296,55 +301,71 @@ fn warm_deflated(
     Ok(sweeps)
 }
 
-/// states must all be `>= 0` when minimizing (`<= 0` when maximizing).
-fn check_signs(
-    ctx: &Ctx<'_>,
-    cost_min: f64,
-    cost_max: f64,
-    qual: &Qualitative,
-    active: &[bool],
-) -> Result<(), SolveError> {
+/// Checks the signs that the constant-side bound needs when some step is undiscounted and
+/// returns that bound's shift for the discounted steps: every allowed undiscounted step of an
+/// active state whose successors are all feasible must cost `>= 0` when minimizing (reward
+/// `<= 0` when maximizing), else [`SolveError::Unsupported`]; a discounted step may pay for
+/// the objective, and the shift is `min(0, min g / (1 - d))` over those steps (the mirror
+/// `max(0, max g / (1 - d))` maximizing), see the module docs.
+fn check_signs(ctx: &Ctx<'_>, qual: &Qualitative, active: &[bool]) -> Result<f64, SolveError> {
     let minimize = ctx.objective == Objective::Minimize;
-    if (minimize && cost_min >= 0.0) || (!minimize && cost_max <= 0.0) {
-        return Ok(());
-    }
-    let found: Vec<Result<Option<(u32, f64)>, SolveError>> = (0..ctx.n)
+    // Per state: the first undiscounted step of the wrong sign, and the discounted shift.
+    type Found = (Option<(u32, f64)>, f64);
+    let found: Vec<Result<Found, SolveError>> = (0..ctx.n)
         .into_par_iter()
         .map_init(Vec::new, |buf, s| {
+            let mut shift = 0.0f64;
             if !active[s] {
-                return Ok(None);
+                return Ok((None, shift));
             }
             for c in 0..ctx.k as u32 {
                 let Some(step) = ctx.successors_within(s, c, buf, |t| qual.feasible[t])? else {
                     continue;
                 };
+                let usable = buf.iter().all(|&(t, p)| p == 0.0 || qual.feasible[t]);
                 let wrong = if minimize {
                     step.cost < 0.0
                 } else {
                     step.cost > 0.0
                 };
-                let usable = buf.iter().all(|&(t, p)| p == 0.0 || qual.feasible[t]);
-                if wrong && usable {
-                    return Ok(Some((c, step.cost)));
+                if !(wrong && usable) {
+                    continue;
                 }
+                if step.discount >= 1.0 {
+                    return Ok((Some((c, step.cost)), shift));
+                }
+                let term = step.cost / (1.0 - step.discount);
+                shift = if minimize {
+                    shift.min(term)
+                } else {
+                    shift.max(term)
+                };
             }
-            Ok(None)
+            Ok((None, shift))
         })
         .collect();
+    let mut shift = 0.0f64;
     for (s, f) in found.into_iter().enumerate() {
-        if let Some((c, cost)) = f? {
+        let (wrong, term) = f?;
+        if let Some((c, cost)) = wrong {
             let (what, sign) = if minimize {
                 ("cost", "nonnegative costs")
             } else {
                 ("reward", "nonpositive rewards")
             };
             return Err(SolveError::Unsupported(format!(
-                "interval iteration needs {sign} when some step is undiscounted, but choice \
-                 `{}` at {} has {what} {cost}; use value or policy iteration, or add a discount",
+                "interval iteration needs {sign} on undiscounted steps, but the undiscounted \
+                 choice `{}` at {} has {what} {cost}; use value or policy iteration, or add a \
+                 discount",
                 ctx.choice(c),
                 ctx.state(s)
             )));
         }
+        shift = if minimize {
+            shift.min(term)
+        } else {
+            shift.max(term)
+        };
     }
-    Ok(())
+    Ok(shift)
 }

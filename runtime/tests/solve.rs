@@ -722,3 +722,31 @@ fn more_threads_than_the_cap_are_invalid_options() {
         other => panic!("expected invalid options, got {other:?}"),
     }
 }
+
+/// Discounted rewards beside undiscounted steps (maximizing): state 0 harvests 3 a step,
+/// discounted by 0.9, or quits to the target at reward -1 (undiscounted); state 2 walks to 0
+/// (discounted, reward 0) or quits. By hand: `V(0) = 3 / (1 - 0.9) = 30`, `V(2) = 0.9 * 30 =
+/// 27`. Interval iteration's constant bound there is `max(0, 3 / (1 - 0.9)) = 30`; it once
+/// refused the model for the positive (but discounted) reward.
+#[test]
+fn interval_iteration_bounds_discounted_rewards_beside_undiscounted_steps() {
+    let mut m = ExplicitModel::new(3, 2, Objective::Maximize);
+    m.set_target(1, 0.0);
+    m.add_choice(0, 0, 3.0, 0.9, &[(0, 1.0)]);
+    m.add_choice(0, 1, -1.0, 1.0, &[(1, 1.0)]);
+    m.add_choice(2, 0, 0.0, 0.9, &[(0, 1.0)]);
+    m.add_choice(2, 1, -1.0, 1.0, &[(1, 1.0)]);
+    let exact = [30.0, 0.0, 27.0];
+    for method in ALL {
+        let sol = run(&m, method);
+        assert_close(&sol.values, &exact, 1e-9, &format!("{method}"));
+    }
+    let sol = run(&m, Method::IntervalIteration);
+    let (lower, upper) = (sol.lower.unwrap(), sol.upper.unwrap());
+    for s in 0..3 {
+        assert!(
+            lower[s] <= exact[s] + 1e-9 && exact[s] <= upper[s] + 1e-9,
+            "state {s}"
+        );
+    }
+}
