@@ -291,26 +291,27 @@ pub(crate) fn repair_improper(
     let mut ready: Vec<usize> = Vec::new();
     let mut buf = Vec::new();
     let obj = ctx.objective;
+    let mut qs: Vec<(u32, f64)> = Vec::new();
     for &s in &bad {
-        let mut best: Option<f64> = None;
+        qs.clear();
         for c in 0..ctx.k as u32 {
-            if let Some(q) = choice_value(ctx, values, s, c, &mut buf)?
-                && best.is_none_or(|b| obj.better(q, b))
-            {
-                best = Some(q);
+            if let Some(q) = choice_value(ctx, values, s, c, &mut buf)? {
+                qs.push((c, q));
             }
         }
-        let Some(best) = best else {
+        let Some(best) = qs
+            .iter()
+            .map(|e| e.1)
+            .reduce(|a, b| if obj.better(b, a) { b } else { a })
+        else {
             continue;
         };
-        for c in 0..ctx.k as u32 {
-            let Some(q) = choice_value(ctx, values, s, c, &mut buf)? else {
-                continue;
-            };
-            let near = (q - best).abs() <= tie * best.abs().max(1.0);
-            if !near {
+        for &(c, q) in &qs {
+            if (q - best).abs() > tie * best.abs().max(1.0) {
                 continue;
             }
+            // The successors as `choice_value` read them.
+            ctx.successors_within(s, c, &mut buf, |t| values[t].is_finite())?;
             let tie_index = ties.len();
             ties.push((s, c));
             let mut to_good = false;

@@ -253,17 +253,7 @@ pub(crate) fn sweep_until_proven(
     let mut stop_at = ctx.opts.tolerance;
     loop {
         let before = sweeps;
-        let (now, last) = iterate_from(
-            ctx,
-            sweeper,
-            values,
-            policy,
-            read,
-            Clamp::None,
-            Phase::ValueIteration,
-            stop_at,
-            sweeps,
-        )?;
+        let (now, last) = vi_sweeps(ctx, sweeper, values, policy, read, stop_at, sweeps)?;
         if now == before {
             break;
         }
@@ -283,17 +273,8 @@ pub(crate) fn sweep_until_proven(
                 // The shift proof used `read` for its candidates; one more sweep (within the
                 // limit) puts the values before it back there, for the divergence check. At the
                 // limit, `read` takes the values themselves: the check sees no movement.
-                let (now, last) = iterate_from(
-                    ctx,
-                    sweeper,
-                    values,
-                    policy,
-                    read,
-                    Clamp::None,
-                    Phase::ValueIteration,
-                    f64::INFINITY,
-                    sweeps,
-                )?;
+                let (now, last) =
+                    vi_sweeps(ctx, sweeper, values, policy, read, f64::INFINITY, sweeps)?;
                 if now > sweeps {
                     (sweeps, residual) = (now, last);
                 } else {
@@ -304,6 +285,31 @@ pub(crate) fn sweep_until_proven(
         }
     }
     Ok((sweeps, residual, error_bound))
+}
+
+/// Value iteration's plain sweeps (no clamp) from `from` to the residual `stop_at`: see
+/// [`iterate_from`].
+fn vi_sweeps(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    values: &mut [f64],
+    policy: &mut [u32],
+    read: &mut [f64],
+    stop_at: f64,
+    from: u64,
+) -> Result<(u64, f64), SolveError> {
+    let phase = Phase::ValueIteration;
+    iterate_from(
+        ctx,
+        sweeper,
+        values,
+        policy,
+        read,
+        Clamp::None,
+        phase,
+        stop_at,
+        from,
+    )
 }
 
 /// The smallest residual the sweeps are driven to in search of an error bound, for a
