@@ -531,10 +531,11 @@ const REACH_SWEEPS: usize = 4;
 
 /// Whether every state reaches a target (or leaks) with positive probability, found by at
 /// most [`REACH_SWEEPS`] sweeps over the states (forward, backward, in turn), with no
-/// reverse graph. `false` means "not found", not "no": the caller then builds the graph and
-/// runs [`prob1e`].
+/// reverse graph: where it is found, the number of steps each state was found to need
+/// ([`Steps`]), else `None`. `None` means "not found", not "no": the caller then builds the
+/// graph and runs [`prob1e`].
 ///
-/// Where it returns `true` (and there is no constraint), [`prob1e`] finds every state
+/// Where it returns `Some` (and there is no constraint), [`prob1e`] finds every state
 /// feasible: with `u` all states, every pair stays in `u`, so its first round's safe part
 /// is all states, and its least fixpoint `r` (targets, leaking pairs, and states with a pair
 /// that can move into `r`) is the set these sweeps grow: each state they add has such a
@@ -544,13 +545,16 @@ const REACH_SWEEPS: usize = 4;
 /// targets are reached in the sweeps' directions (a grid towards a corner, a queue that
 /// empties) is decided in one or two sweeps, at the price of about one scan, where the
 /// graph would cost a few `u32` per state (the slip grid: 22 bytes per state).
-pub(crate) fn every_state_reaches(ctx: &Ctx<'_>, is_target: &[bool]) -> bool {
+pub(crate) fn every_state_reaches(ctx: &Ctx<'_>, is_target: &[bool]) -> Option<Steps> {
     if ctx.constraint.is_some() {
-        return false;
+        return None;
     }
     let n = is_target.len();
-    let mut found = is_target.to_vec();
-    let mut missing = found.iter().filter(|&&t| !t).count();
+    let mut steps: Vec<u32> = is_target
+        .iter()
+        .map(|&t| if t { 0 } else { NOT_FOUND })
+        .collect();
+    let mut missing = steps.iter().filter(|&&d| d == NOT_FOUND).count();
     let mut buf = Vec::new();
     for sweep in 0..REACH_SWEEPS {
         if missing == 0 {
@@ -558,8 +562,10 @@ pub(crate) fn every_state_reaches(ctx: &Ctx<'_>, is_target: &[bool]) -> bool {
         }
         let before = missing;
         let mut visit = |s: usize| {
-            if !found[s] && reaches_found(ctx, &mut buf, s, &found) {
-                found[s] = true;
+            if steps[s] == NOT_FOUND
+                && let Some(d) = steps_through_found(ctx, &mut buf, s, &steps)
+            {
+                steps[s] = d;
                 missing -= 1;
             }
         };
@@ -572,16 +578,40 @@ pub(crate) fn every_state_reaches(ctx: &Ctx<'_>, is_target: &[bool]) -> bool {
             break;
         }
     }
-    missing == 0
+    (missing == 0).then_some(Steps(steps))
 }
 
-/// Whether some allowed choice of `s` leaks (discount below 1) or can move into `found`
-/// ([`pair_qualifies`] with every state in `u`).
-fn reaches_found(ctx: &Ctx<'_>, buf: &mut Vec<(usize, f64)>, s: usize, found: &[bool]) -> bool {
-    (0..ctx.k as u32).any(|c| match ctx.successors_within(s, c, buf, |_| true) {
-        Ok(Some(step)) => step.discount < 1.0 || buf.iter().any(|e| e.1 > 0.0 && found[e.0]),
-        _ => false,
-    })
+/// The mark of a state not found yet by [`every_state_reaches`].
+const NOT_FOUND: u32 = u32::MAX;
+
+/// For each state, the number of steps of a path with positive probability to a target or
+/// a leaking step that [`every_state_reaches`] found (0 at targets): at least the fewest
+/// such steps, not always equal to it.
+pub(crate) struct Steps(pub Vec<u32>);
+
+/// The fewest steps through an allowed choice of `s` that leaks (discount below 1: one
+/// step) or can move into a found state (one more than that state's), if any ([`pair_qualifies`]
+/// with every state in `u`).
+fn steps_through_found(
+    ctx: &Ctx<'_>,
+    buf: &mut Vec<(usize, f64)>,
+    s: usize,
+    steps: &[u32],
+) -> Option<u32> {
+    let mut best = NOT_FOUND;
+    for c in 0..ctx.k as u32 {
+        if let Ok(Some(step)) = ctx.successors_within(s, c, buf, |_| true) {
+            if step.discount < 1.0 {
+                return Some(1);
+            }
+            for &(t, p) in buf.iter() {
+                if p > 0.0 && steps[t] != NOT_FOUND {
+                    best = best.min(steps[t].saturating_add(1));
+                }
+            }
+        }
+    }
+    (best != NOT_FOUND).then_some(best)
 }
 
 #[cfg(test)]
@@ -609,7 +639,7 @@ mod tests {
         let opts = SolveOptions::default();
         let ctx = ctx(m, &opts);
         let (stats, graph) = scan(&ctx, true).expect("a valid model");
-        let fast = every_state_reaches(&ctx, &stats.is_target);
+        let fast = every_state_reaches(&ctx, &stats.is_target).is_some();
         let infeasible = prob1e(&ctx, &graph, &stats.is_target).infeasible;
         if fast {
             assert_eq!(

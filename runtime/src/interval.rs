@@ -39,6 +39,16 @@
 //!   gives `V* <= V_pi <= U` and `T U <= U`.
 //! - **Some step undiscounted, maximizing**: the mirror image (undiscounted rewards `<= 0`,
 //!   `U = max(0, t_max) + max(0, max g / (1 - d))`, `L = v - eta N`).
+//! - **Every undiscounted step free** (cost exactly 0: the probability of reaching a target),
+//!   either objective: both sides constant, `L = min(0, t_min) + min(0, min g / (1 - d))` and
+//!   `U = max(0, t_max) + max(0, max g / (1 - d))` over the discounted steps, with no policy
+//!   to evaluate (whose expected step counts can be huge where choices tie: a walk along a
+//!   wall). Both hold for the side `T` keeps, as above (an undiscounted step gives `x >= L`,
+//!   a discounted one `g + d x >= L`, and the mirror for `U`), and each is on its side of
+//!   the value of every proper policy, whose free steps add nothing, whose discounted costs
+//!   weigh at most 1 in all, and whose terminal value is between `t_min` and `t_max`; so
+//!   `L <= V* <= U`. The constant side of the objective is deflated on the free end
+//!   components, as ever.
 //!
 //! The error bound reported is the gap: the midpoint is within half the gap of both bounds,
 //! and the gap is relative to `max(|U|, 1)`.
@@ -50,11 +60,11 @@ use rayon::prelude::*;
 
 use crate::end_components::FreeComponents;
 use crate::error_bound::every_step_pays;
-use crate::graph::{Qualitative, prob1e, scan};
+use crate::graph::{Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{certify, evaluate, make_proper, repair_improper};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
-use crate::sweep::{Clamp, Order, Sweeper};
+use crate::sweep::{Clamp, Sweeper};
 use crate::vi::{active_states, check_stoppable, initial_values, iterate, warm_tolerance};
 
 /// Interval iteration.
@@ -89,85 +99,44 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         lower = initial_values(ctx, &stats, Some(&qual.feasible), l);
         upper = initial_values(ctx, &stats, Some(&qual.feasible), u);
     } else {
-        let shift = check_signs(ctx, &qual, &active)?;
-        // The constant side, swept to a coarse residual to get a good first policy.
-        let (constant, clamp) = if minimize {
-            (0.0f64.min(stats.terminal_min) + shift, Clamp::NoDecrease)
+        let signs = check_signs(ctx, &qual, &active)?;
+        (lower, upper) = if signs.undiscounted_free {
+            // Both sides constant: no policy to evaluate (see the module docs).
+            let (l, u) = if minimize {
+                (signs.shift, signs.other_shift)
+            } else {
+                (signs.other_shift, signs.shift)
+            };
+            let feasible = Some(qual.feasible.as_slice());
+            let l = l + 0.0f64.min(stats.terminal_min);
+            let u = u + 0.0f64.max(stats.terminal_max);
+            (
+                initial_values(ctx, &stats, feasible, l),
+                initial_values(ctx, &stats, feasible, u),
+            )
         } else {
-            (0.0f64.max(stats.terminal_max) + shift, Clamp::NoIncrease)
-        };
-        let mut side = initial_values(ctx, &stats, Some(&qual.feasible), constant);
-        let warm_to = warm_tolerance(ctx.opts.tolerance);
-        sweeps += if free.is_empty() {
-            let phase = Phase::WarmStart;
-            iterate(
+            let bounds = PolicyBounds {
+                stats: &stats,
+                qual: &qual,
+                active: &active,
+                free: &free,
+            };
+            bounds.find(
                 ctx,
                 &sweeper,
-                &mut side,
+                signs.shift,
                 &mut policy,
                 &mut read,
-                clamp,
-                phase,
-                warm_to,
+                &mut sweeps,
             )?
-            .0
-        } else {
-            let warm = warm_deflated(ctx, &sweeper, &free, &mut side, &mut policy, &mut read)?;
-            // The free loops tie with the exits their deflated values came from: the policy
-            // takes a tied exit where it would loop, before the attractor fills the rest.
-            let tie = 2.0 * warm_to;
-            repair_improper(ctx, &side, &mut policy, &active, &stats.is_target, tie)?;
-            warm
         };
-        let chain = make_proper(ctx, &mut policy, &qual, &active, &stats.is_target)?;
-        let mut v = side.clone();
-        let mut steps = vec![0.0; ctx.n];
-        let ev = evaluate(
-            ctx,
-            &chain,
-            &active,
-            &mut v,
-            Some(&mut steps),
-            ctx.opts.tolerance / 10.0,
-        )?;
-        sweeps += ev.sweeps;
-        if !ev.converged {
-            let partial = Solution {
-                method: Method::IntervalIteration,
-                values: v.clone(),
-                policy: policy.clone(),
-                lower: None,
-                upper: None,
-                iterations: 0,
-                sweeps,
-                residual: ev.residual,
-                error_bound: None,
-                converged: false,
-                infeasible_states: qual.infeasible,
-            };
-            return Err(SolveError::NotConverged {
-                what: "the policy evaluation that gives interval iteration its first bound".into(),
-                iterations: ev.sweeps,
-                residual: ev.residual,
-                tolerance: ctx.opts.tolerance / 10.0,
-                partial: Box::new(partial),
-            });
-        }
-        let other = certify(ctx, &chain, &active, &v, &steps, minimize)?;
-        if minimize {
-            lower = side;
-            upper = other;
-        } else {
-            lower = other;
-            upper = side;
-        }
     }
     let in_place = ctx.opts.sweep == Sweep::GaussSeidel;
     let tolerance = ctx.opts.tolerance;
     let mut iterations = 0u64;
     let mut gap = bound_gap(ctx, &lower, &upper, &active)?;
     while gap > tolerance && iterations < ctx.opts.max_iterations && !ctx.stopped() {
-        let order = Order::of_sweep(ctx, iterations);
+        let order = sweeper.order(iterations);
         let (lower_policy, upper_policy) = if minimize {
             (&mut scratch, &mut policy)
         } else {
@@ -243,6 +212,97 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     }
 }
 
+/// What the bounds of a model with an undiscounted step that is not free are built from.
+struct PolicyBounds<'a> {
+    stats: &'a Stats,
+    qual: &'a Qualitative,
+    active: &'a [bool],
+    free: &'a FreeComponents,
+}
+
+impl PolicyBounds<'_> {
+    /// The starting bounds `(L, U)` where some undiscounted step is not free (module docs):
+    /// the constant side (shifted by `shift`) swept to a coarse residual, and the other side
+    /// from its greedy policy's values and expected step counts. `policy` gets that policy;
+    /// `sweeps` counts the sweeps.
+    fn find(
+        &self,
+        ctx: &Ctx<'_>,
+        sweeper: &Sweeper<'_>,
+        shift: f64,
+        policy: &mut [u32],
+        read: &mut [f64],
+        sweeps: &mut u64,
+    ) -> Result<(Vec<f64>, Vec<f64>), SolveError> {
+        let PolicyBounds {
+            stats,
+            qual,
+            active,
+            free,
+        } = *self;
+        let minimize = ctx.objective == Objective::Minimize;
+        // The constant side, swept to a coarse residual to get a good first policy.
+        let (constant, clamp) = if minimize {
+            (0.0f64.min(stats.terminal_min) + shift, Clamp::NoDecrease)
+        } else {
+            (0.0f64.max(stats.terminal_max) + shift, Clamp::NoIncrease)
+        };
+        let mut side = initial_values(ctx, stats, Some(&qual.feasible), constant);
+        let warm_to = warm_tolerance(ctx.opts.tolerance);
+        *sweeps += if free.is_empty() {
+            let phase = Phase::WarmStart;
+            iterate(ctx, sweeper, &mut side, policy, read, clamp, phase, warm_to)?.0
+        } else {
+            let warm = warm_deflated(ctx, sweeper, free, &mut side, policy, read)?;
+            // The free loops tie with the exits their deflated values came from: the policy
+            // takes a tied exit where it would loop, before the attractor fills the rest.
+            let tie = 2.0 * warm_to;
+            repair_improper(ctx, &side, policy, active, &stats.is_target, tie)?;
+            warm
+        };
+        let chain = make_proper(ctx, policy, qual, active, &stats.is_target)?;
+        let mut v = side.clone();
+        let mut steps = vec![0.0; ctx.n];
+        let ev = evaluate(
+            ctx,
+            &chain,
+            active,
+            &mut v,
+            Some(&mut steps),
+            ctx.opts.tolerance / 10.0,
+        )?;
+        *sweeps += ev.sweeps;
+        if !ev.converged {
+            let partial = Solution {
+                method: Method::IntervalIteration,
+                values: v.clone(),
+                policy: policy.to_vec(),
+                lower: None,
+                upper: None,
+                iterations: 0,
+                sweeps: *sweeps,
+                residual: ev.residual,
+                error_bound: None,
+                converged: false,
+                infeasible_states: qual.infeasible,
+            };
+            return Err(SolveError::NotConverged {
+                what: "the policy evaluation that gives interval iteration its first bound".into(),
+                iterations: ev.sweeps,
+                residual: ev.residual,
+                tolerance: ctx.opts.tolerance / 10.0,
+                partial: Box::new(partial),
+            });
+        }
+        let other = certify(ctx, &chain, active, &v, &steps, minimize)?;
+        Ok(if minimize {
+            (side, other)
+        } else {
+            (other, side)
+        })
+    }
+}
+
 /// The largest relative gap `(U - L) / max(|U|, 1)` over the active states; an error when the
 /// bounds cross (which would mean a bound is unsound).
 fn bound_gap(
@@ -269,7 +329,6 @@ fn bound_gap(
         .reduce(|| 0.0, f64::max))
 }
 
-/// In a model with an undiscounted step, the costs of the steps that stay among feasible
 /// The warm start of the constant side (`side`, starting at its constant) where there are free
 /// end components: sweeps, each followed by the deflation, until neither moves a value by more
 /// than the coarse residual [`warm_tolerance`] (or the iteration limit). Returns the sweeps.
@@ -289,7 +348,7 @@ fn warm_deflated(
     let warm_to = warm_tolerance(ctx.opts.tolerance);
     let mut sweeps = 0u64;
     while sweeps < ctx.opts.max_iterations && !ctx.stopped() {
-        let order = Order::of_sweep(ctx, sweeps);
+        let order = sweeper.order(sweeps);
         let change = sweeper.sweep(side, policy, read, in_place, order, clamp, sweeps + 1)?;
         let moved = free.deflate(ctx, side)?;
         sweeps += 1;
@@ -301,52 +360,64 @@ fn warm_deflated(
     Ok(sweeps)
 }
 
+/// What [`check_signs`] found about the steps of active states whose successors are all
+/// feasible.
+struct Signs {
+    /// The constant-side bound's shift for the discounted steps: `min(0, min g / (1 - d))`
+    /// over them when minimizing, `max(0, max g / (1 - d))` when maximizing.
+    shift: f64,
+    /// The other side's shift, the mirror: `max(0, max g / (1 - d))` when minimizing,
+    /// `min(0, min g / (1 - d))` when maximizing.
+    other_shift: f64,
+    /// Whether every undiscounted step costs (or rewards) exactly 0.
+    undiscounted_free: bool,
+}
+
 /// Checks the signs that the constant-side bound needs when some step is undiscounted and
-/// returns that bound's shift for the discounted steps: every allowed undiscounted step of an
-/// active state whose successors are all feasible must cost `>= 0` when minimizing (reward
-/// `<= 0` when maximizing), else [`SolveError::Unsupported`]; a discounted step may pay for
-/// the objective, and the shift is `min(0, min g / (1 - d))` over those steps (the mirror
-/// `max(0, max g / (1 - d))` maximizing), see the module docs.
-fn check_signs(ctx: &Ctx<'_>, qual: &Qualitative, active: &[bool]) -> Result<f64, SolveError> {
+/// returns the shifts of both sides for the discounted steps: every allowed undiscounted step
+/// of an active state whose successors are all feasible must cost `>= 0` when minimizing
+/// (reward `<= 0` when maximizing), else [`SolveError::Unsupported`]; a discounted step may
+/// pay for the objective (see the module docs).
+fn check_signs(ctx: &Ctx<'_>, qual: &Qualitative, active: &[bool]) -> Result<Signs, SolveError> {
     let minimize = ctx.objective == Objective::Minimize;
-    // Per state: the first undiscounted step of the wrong sign, and the discounted shift.
-    type Found = (Option<(u32, f64)>, f64);
+    // Per state: the first undiscounted step of the wrong sign, the smallest and largest
+    // `g / (1 - d)` of its discounted steps, whether its undiscounted steps are free.
+    type Found = (Option<(u32, f64)>, f64, f64, bool);
     let found: Vec<Result<Found, SolveError>> = (0..ctx.n)
         .into_par_iter()
         .map_init(Vec::new, |buf, s| {
-            let mut shift = 0.0f64;
+            let (mut low, mut high, mut free) = (0.0f64, 0.0f64, true);
             if !active[s] {
-                return Ok((None, shift));
+                return Ok((None, low, high, free));
             }
             for c in 0..ctx.k as u32 {
                 let Some(step) = ctx.successors_within(s, c, buf, |t| qual.feasible[t])? else {
                     continue;
                 };
-                let usable = buf.iter().all(|&(t, p)| p == 0.0 || qual.feasible[t]);
-                let wrong = if minimize {
-                    step.cost < 0.0
-                } else {
-                    step.cost > 0.0
-                };
-                if !(wrong && usable) {
+                if !buf.iter().all(|&(t, p)| p == 0.0 || qual.feasible[t]) {
                     continue;
                 }
                 if step.discount >= 1.0 {
-                    return Ok((Some((c, step.cost)), shift));
+                    let wrong = if minimize {
+                        step.cost < 0.0
+                    } else {
+                        step.cost > 0.0
+                    };
+                    if wrong {
+                        return Ok((Some((c, step.cost)), low, high, free));
+                    }
+                    free &= step.cost == 0.0;
+                    continue;
                 }
                 let term = step.cost / (1.0 - step.discount);
-                shift = if minimize {
-                    shift.min(term)
-                } else {
-                    shift.max(term)
-                };
+                (low, high) = (low.min(term), high.max(term));
             }
-            Ok((None, shift))
+            Ok((None, low, high, free))
         })
         .collect();
-    let mut shift = 0.0f64;
+    let (mut low, mut high, mut undiscounted_free) = (0.0f64, 0.0f64, true);
     for (s, f) in found.into_iter().enumerate() {
-        let (wrong, term) = f?;
+        let (wrong, l, h, free) = f?;
         if let Some((c, cost)) = wrong {
             let (what, sign) = if minimize {
                 ("cost", "nonnegative costs")
@@ -361,11 +432,13 @@ fn check_signs(ctx: &Ctx<'_>, qual: &Qualitative, active: &[bool]) -> Result<f64
                 ctx.state(s)
             )));
         }
-        shift = if minimize {
-            shift.min(term)
-        } else {
-            shift.max(term)
-        };
+        (low, high) = (low.min(l), high.max(h));
+        undiscounted_free &= free;
     }
-    Ok(shift)
+    let (shift, other_shift) = if minimize { (low, high) } else { (high, low) };
+    Ok(Signs {
+        shift,
+        other_shift,
+        undiscounted_free,
+    })
 }

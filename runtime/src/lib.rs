@@ -52,6 +52,7 @@ pub mod solve;
 mod end_components;
 mod graph;
 mod interval;
+mod order;
 mod pi;
 mod policy;
 mod sweep;

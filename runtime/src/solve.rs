@@ -59,7 +59,9 @@
 //! where the blocks are whole rows of more than one state, sweeps cycle through four orders
 //! instead (forward, backward, rows forward with each row backward, rows backward with each
 //! row forward: the orders of a fast-sweeping method on a 2-D grid, which propagate values
-//! along characteristics in every quadrant).
+//! along characteristics in every quadrant). Value iteration then aims the orders at its
+//! greedy policy's flow, keeping to one direction along an axis where the flow does
+//! (`order.rs`).
 //! Since nothing depends on which thread runs a block, results are bit-identical for every
 //! thread count.
 //!

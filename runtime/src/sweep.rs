@@ -12,6 +12,8 @@
 use rayon::prelude::*;
 
 use crate::model::{NO_CHOICE, Objective};
+pub(crate) use crate::order::Order;
+use crate::order::Schedule;
 use crate::relative_change;
 use crate::solve::{Ctx, SolveError, VALUE_LIMIT};
 
@@ -26,43 +28,13 @@ pub(crate) enum Clamp {
     NoIncrease,
 }
 
-/// The order in which a sweep visits each block's states.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Order {
-    /// Increasing state index.
-    Forward,
-    /// Decreasing state index.
-    Backward,
-    /// Rows increasing, each row's states decreasing.
-    RowsForward,
-    /// Rows decreasing, each row's states increasing.
-    RowsBackward,
-}
-
-impl Order {
-    /// The order of sweep `k` (from 0): forward and backward in turn, and, where every block
-    /// is made of whole rows of more than one state, the four orders of a fast-sweeping
-    /// method in turn (on the 501 x 501 double integrator they take 36% fewer sweeps).
-    pub fn of_sweep(ctx: &Ctx<'_>, k: u64) -> Order {
-        let row = ctx.model.row_len();
-        let rows = row > 1 && ctx.block_size.is_multiple_of(row) && ctx.n.is_multiple_of(row);
-        match (rows, k % 4) {
-            (false, k) if k % 2 == 0 => Order::Forward,
-            (false, _) => Order::Backward,
-            (true, 0) => Order::Forward,
-            (true, 1) => Order::Backward,
-            (true, 2) => Order::RowsForward,
-            (true, _) => Order::RowsBackward,
-        }
-    }
-}
-
 /// Sweeps a model's values, holding the infeasible states fixed.
 pub(crate) struct Sweeper<'a> {
     ctx: &'a Ctx<'a>,
     feasible: Option<&'a [bool]>,
     block_has_infeasible: Vec<bool>,
     infeasible_value: f64,
+    schedule: Schedule,
 }
 
 /// The error for a value that diverged (too large, or infinite of the wrong sign).
@@ -121,7 +93,19 @@ impl<'a> Sweeper<'a> {
             feasible,
             block_has_infeasible,
             infeasible_value: ctx.objective.infeasible(),
+            schedule: Schedule::new(ctx),
         }
+    }
+
+    /// The order of Gauss-Seidel sweep `k` (from 0): see [`crate::order`].
+    pub fn order(&self, k: u64) -> Order {
+        self.schedule.order(k)
+    }
+
+    /// Aims the following sweeps' orders at the flow of `policy` towards better `values`
+    /// (see [`crate::order`]).
+    pub fn aim(&self, policy: &[u32], values: &[f64]) -> Result<(), SolveError> {
+        self.schedule.aim(self.ctx, policy, values)
     }
 
     /// One sweep; `sweeps` (from 1) numbers it in messages. Returns the residual over the

@@ -6,14 +6,15 @@
 //!
 //! Invariants: values start at the terminal value at targets, at the infeasible value at
 //! infeasible states, and elsewhere at 0 (discounted models) or at a pessimistic guess
-//! (models with undiscounted steps, see `pessimistic_start`); infeasible states never change.
+//! (models with undiscounted steps: `step_count_start` where it applies, else
+//! `pessimistic_start`); infeasible states never change.
 
 use crate::error_bound;
-use crate::graph::{Qualitative, Stats, every_state_reaches, prob1e, scan};
+use crate::graph::{Qualitative, Stats, Steps, every_state_reaches, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{build_structure, improper_states, repair_improper};
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError, Sweep};
-use crate::sweep::{Clamp, Order, Sweeper};
+use crate::sweep::{Clamp, Sweeper};
 
 /// The residual to which value iteration runs to give policy and interval iteration their
 /// first policy: `max(tolerance, min(sqrt(tolerance), 1e-4))`. A greedy policy of such
@@ -85,6 +86,77 @@ pub(crate) fn pessimistic_start(ctx: &Ctx<'_>, stats: &Stats, qual: &Qualitative
     }
 }
 
+/// The factors `k` that [`step_count_start`] tries in turn.
+const START_SCALES: [f64; 8] = [1.5, 3.0, 6.0, 12.0, 24.0, 48.0, 96.0, 192.0];
+
+/// A pessimistic start shaped like the distance to the targets, where every step is
+/// undiscounted and pays against the objective (a cost of at least `c > 0` when minimizing):
+/// `U(s) = t + k g steps(s)` at the non-target states, with `t` the worst terminal value,
+/// `g` the worst step cost and `k` the first of [`START_SCALES`] for which one Jacobi
+/// Bellman step `T` gives `T U <= U` at every non-target state (`>=` when maximizing).
+/// Such a `U` is above the solution (`error_bound::every_step_pays`: the greedy policy of a
+/// finite `U` with `T U <= U` is proper, so `V* <= V_pi <= U`), so value iteration falls
+/// from it monotonely; `policy` gets that greedy policy. Far tighter than
+/// [`pessimistic_start`]'s constant (the slip grid N = 300: at the start state `U` is 1.2
+/// times the solution, the constant 122 times), whose plateau takes value iteration most of
+/// its sweeps to fall from. `Ok(false)`, with `values` as they were and `policy` all
+/// [`NO_CHOICE`], where the model does not qualify or no factor passes. `scratch` (one
+/// value per state) holds the candidates.
+fn step_count_start(
+    ctx: &Ctx<'_>,
+    sweeper: &Sweeper<'_>,
+    stats: &Stats,
+    steps: &Steps,
+    values: &mut [f64],
+    policy: &mut [u32],
+    scratch: &mut [f64],
+) -> Result<bool, SolveError> {
+    let minimize = ctx.objective == Objective::Minimize;
+    let (terminal, cost) = if minimize {
+        (stats.terminal_max, stats.cost_max)
+    } else {
+        (stats.terminal_min, stats.cost_min)
+    };
+    let qualifies = !stats.any_discounted && error_bound::every_step_pays(ctx, stats);
+    if !(qualifies && terminal.is_finite() && cost.is_finite()) {
+        return Ok(false);
+    }
+    for k in START_SCALES {
+        for (s, (u, &v)) in scratch.iter_mut().zip(values.iter()).enumerate() {
+            *u = if stats.is_target[s] {
+                v
+            } else {
+                terminal + k * cost * f64::from(steps.0[s])
+            };
+        }
+        let candidate: &[f64] = scratch;
+        let passes = |first: usize, step: &[f64]| {
+            step.iter().enumerate().all(|(i, &t)| {
+                let s = first + i;
+                let u = candidate[s];
+                stats.is_target[s] || if minimize { t <= u } else { t >= u }
+            })
+        };
+        if within_limit(candidate) && sweeper.step_each_block(candidate, Some(policy), passes)? {
+            values.copy_from_slice(candidate);
+            return Ok(true);
+        }
+    }
+    policy.fill(NO_CHOICE);
+    Ok(false)
+}
+
+/// Whether every value is finite and within [`crate::solve::VALUE_LIMIT`].
+fn within_limit(values: &[f64]) -> bool {
+    values
+        .iter()
+        .all(|v| v.is_finite() && v.abs() <= crate::solve::VALUE_LIMIT)
+}
+
+/// The sweeps after which Gauss-Seidel sweeps aim their order at the greedy policy's flow
+/// ([`crate::order`]): early, and again as the policy settles.
+const AIM_AT: [u64; 2] = [32, 256];
+
 /// Runs at most [`crate::SolveOptions::max_iterations`] sweeps, stopping once the residual is
 /// at most `tolerance`. Returns the sweeps run and the last residual (infinite when none ran).
 #[allow(clippy::too_many_arguments)]
@@ -127,11 +199,14 @@ fn iterate_from(
             policy,
             read,
             in_place,
-            Order::of_sweep(ctx, sweeps),
+            sweeper.order(sweeps),
             clamp,
             sweeps + 1,
         )?;
         sweeps += 1;
+        if in_place && AIM_AT.contains(&sweeps) {
+            sweeper.aim(policy, values)?;
+        }
         ctx.report(phase, sweeps, residual);
         if residual <= tolerance {
             break;
@@ -146,9 +221,11 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     check_stoppable(&stats)?;
     // Value iteration needs no attractor policy (policy iteration does): its memory is freed.
     // Where a few sweeps show that every state reaches a target, no graph is built at all.
+    let mut steps = None;
     let qual = if !(stats.any_undiscounted() || ctx.constraint.is_some()) {
         None
-    } else if every_state_reaches(ctx, &stats.is_target) {
+    } else if let Some(found) = every_state_reaches(ctx, &stats.is_target) {
+        steps = Some(found);
         Some(Qualitative::all_feasible(ctx.n))
     } else {
         let (s, graph) = scan(ctx, true)?;
@@ -167,6 +244,19 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let mut policy = vec![NO_CHOICE; ctx.n];
     let mut read = vec![0.0; ctx.n];
     let sweeper = Sweeper::new(ctx, feasible);
+    if let Some(steps) = steps
+        && step_count_start(
+            ctx,
+            &sweeper,
+            &stats,
+            &steps,
+            &mut values,
+            &mut policy,
+            &mut read,
+        )?
+    {
+        sweeper.aim(&policy, &values)?;
+    }
     let active = match &qual {
         Some(q) => active_states(&stats, q),
         None => stats.is_target.iter().map(|&t| !t).collect(),
@@ -393,4 +483,77 @@ fn check_final_policy(
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::explicit::ExplicitModel;
+    use crate::model::Model;
+    use crate::solve::{SolveOptions, auto_block_size};
+
+    /// A walk on `0..n` to the target `n - 1` that moves right with probability `p` and
+    /// stays otherwise, each step costing `cost`: `V*(s) = cost (n - 1 - s) / p`.
+    fn creep(n: usize, p: f64, cost: f64) -> ExplicitModel {
+        let mut m = ExplicitModel::new(n, 1, Objective::Minimize);
+        m.set_target(n - 1, 0.0);
+        for s in 0..n - 1 {
+            m.add_choice(s, 0, cost, 1.0, &[(s + 1, p), (s, 1.0 - p)]);
+        }
+        m
+    }
+
+    /// Whether [`step_count_start`] applied to `m`, and the values it left.
+    fn start_of(m: &ExplicitModel) -> (bool, Vec<f64>) {
+        let opts = SolveOptions::default();
+        let ctx = Ctx {
+            model: m,
+            opts: &opts,
+            n: m.num_states(),
+            k: m.num_choices(),
+            objective: m.objective(),
+            block_size: auto_block_size(m.num_states()),
+            constraint: None,
+        };
+        let (stats, _) = scan(&ctx, false).expect("a valid model");
+        let steps = every_state_reaches(&ctx, &stats.is_target).expect("every state reaches");
+        let mut values = initial_values(&ctx, &stats, None, -1.0);
+        let (mut policy, mut scratch) = (vec![NO_CHOICE; ctx.n], vec![0.0; ctx.n]);
+        let sweeper = Sweeper::new(&ctx, None);
+        let applied = step_count_start(
+            &ctx,
+            &sweeper,
+            &stats,
+            &steps,
+            &mut values,
+            &mut policy,
+            &mut scratch,
+        )
+        .expect("a valid model");
+        (applied, values)
+    }
+
+    #[test]
+    fn the_distance_start_takes_the_first_scale_whose_guess_is_above_the_solution() {
+        // V* = 2 d (d the distance): one Bellman step of k d, with the stay solved, is
+        // 1 / p + k (d - 1) = 2 + k d - k, at most k d from k = 2 on, so 1.5 fails, 3 passes.
+        let (applied, values) = start_of(&creep(20, 0.5, 1.0));
+        assert!(applied);
+        for (s, &v) in values.iter().enumerate() {
+            let d = (19 - s) as f64;
+            assert_eq!(v, 3.0 * d, "state {s}");
+            assert!(v >= 2.0 * d);
+        }
+    }
+
+    #[test]
+    fn the_distance_start_gives_way_where_no_scale_passes_or_a_step_is_free() {
+        // V* = 1000 d: above every scale, so the values stay as they were.
+        let unchanged = |values: &[f64]| values[..19].iter().all(|&v| v == -1.0);
+        let (applied, values) = start_of(&creep(20, 0.001, 1.0));
+        assert!(!applied && unchanged(&values));
+        // A step that costs nothing: no start shaped like the distance (no proof for it).
+        let (applied, values) = start_of(&creep(20, 0.5, 0.0));
+        assert!(!applied && unchanged(&values));
+    }
 }

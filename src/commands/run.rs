@@ -458,6 +458,10 @@ impl<'a> Solved<'a> {
                 out,
                 "error      <= {e:.1e} relative (proven: |V - V*| <= {e:.1e} * max(|V|, 1))"
             ),
+            None if !sol.converged => outln!(
+                out,
+                "error      not proven (the iterations stopped before the values converged)"
+            ),
             None => outln!(
                 out,
                 "error      not proven (the last residual is small, but no bound on the \
