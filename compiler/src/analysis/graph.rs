@@ -122,20 +122,33 @@ impl ModeGraph {
                 ))
                 .collect();
             let first = self.jump(model, cycle[0]);
+            let switches = cycle
+                .iter()
+                .filter(|e| self.graph[**e].kind == EdgeKind::Switch)
+                .count();
+            let (what, one) = match switches {
+                0 => ("jumps", "jump"),
+                k if k == cycle.len() => ("switches", "switch"),
+                _ => ("jumps and switches", "jump or switch"),
+            };
+            let first_kind = match self.graph[cycle[0]].kind {
+                EdgeKind::Jump => "jump",
+                EdgeKind::Switch => "switch",
+            };
             let mut d = Diagnostic::error(
                 codes::ZENO,
                 format!(
-                    "the jumps {} can repeat forever at no cost (a Zeno cycle)",
+                    "the {what} {} can repeat forever at no cost (a Zeno cycle)",
                     names.join(" -> ")
                 ),
                 first.span,
             )
-            .with_label("this jump starts the cycle");
+            .with_label(format!("this {first_kind} starts the cycle"));
             for e in cycle.iter().skip(1) {
                 d = d.with_secondary(self.jump(model, *e).span, "then this one");
             }
             d = d.with_note("jumps and switches take no time, so a cycle of them whose costs add up to zero or less could be taken infinitely often in one instant")
-                .with_help("give a jump of the cycle a positive cost, or guards that cannot hold again right after its reset");
+                .with_help(format!("give a {one} of the cycle a positive cost, or guards that cannot hold again right after its reset"));
             out.push(d);
         }
         out
