@@ -327,11 +327,13 @@ fn a_zeno_cycle_through_a_wrap_is_found() {
              mode b {{\n  switch back when th < -2 -> a {{ th := th - 1 + 2 * PI }}\n}}\n"
         )
     };
+    // (The model has no cost at all, W0006, beside the point here.)
     let codes = |s: &str| -> Vec<String> {
         common::front(s)
             .diagnostics
             .iter()
             .map(|d| d.code.to_string())
+            .filter(|c| c != "W0006")
             .collect()
     };
     assert_eq!(codes(&src(" periodic")), ["H0034"]);

@@ -635,7 +635,7 @@ fn a_full_stderr_does_not_panic() {
         .output()
         .expect("runs");
     assert!(
-        String::from_utf8_lossy(&o.stdout).ends_with(": ok, 1 warning\n"),
+        String::from_utf8_lossy(&o.stdout).ends_with(": ok, 2 warnings\n"),
         "{}",
         String::from_utf8_lossy(&o.stdout)
     );

@@ -86,9 +86,14 @@ fn every_reserved_word_and_function_is_highlighted() {
             "function `{name}` is not highlighted"
         );
     }
+    // `mod` (the remainder, also `a % b`) is built from other operators, not a `Func`.
+    assert!(
+        functions.iter().any(|f| f == "mod"),
+        "`mod` is not highlighted"
+    );
     assert_eq!(
         functions.len(),
-        Func::ALL.len(),
+        Func::ALL.len() + 1,
         "functions that do not exist: {functions:?}"
     );
 }

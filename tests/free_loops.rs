@@ -273,3 +273,51 @@ fn every_method_solves_the_drift_grid_to_its_closed_form() {
         "the policy reaches the corner"
     );
 }
+
+/// A fair walk on 0..3 to 0 with a free `idle` (a newcomer's model, found by a new-user
+/// check): value iteration's constant start (the number of states times the largest cost, 3)
+/// is below the solution, and the free loop held it there (values 0, 3, 4, 4). By hand, with
+/// the move up from 3 blocked: `V(1) = 6`, `V(2) = 10`, `V(3) = 12`.
+const IDLE_BELOW: &str = "system idle_below
+state x: int in 0..3
+target x == 0
+start x == 3
+action left { 0.5: x := x - 1 | 0.5: x := x + 1 } cost 1
+action idle { } cost 0
+";
+
+/// A crawl to 99 that moves on with probability 0.02, each step `reward -1`, beside a free
+/// `wait`: `V(x) = -50 (99 - x)`, -4950 at 0, far below the constant start -100.
+const CRAWL_BESIDE_WAIT: &str = "system crawl_beside_wait
+objective maximize reward
+state x: int in 0..99
+target x == 99
+start x == 0
+action crawl { 0.02: x := x + 1 | 0.98: } reward -1
+action wait { } reward 0
+";
+
+#[test]
+fn a_free_loop_holding_a_start_below_the_solution_hands_over_to_policy_iteration() {
+    let cases: [(&str, Vec<f64>); 2] = [
+        (IDLE_BELOW, vec![0.0, 6.0, 10.0, 12.0]),
+        (
+            CRAWL_BESIDE_WAIT,
+            (0..100).map(|x| -50.0 * (99 - x) as f64).collect(),
+        ),
+    ];
+    for (source, exact) in cases {
+        let m = compiled(&lowered(source, Use::Actions));
+        let sol = solved(&m);
+        assert_eq!(sol.method, Method::PolicyIteration, "handed over");
+        assert!(sol.error_bound.is_some_and(|e| e <= 1e-6));
+        for (s, v) in exact.iter().enumerate() {
+            let error = (sol.values[s] - v).abs() / v.abs().max(1.0);
+            assert!(error <= 1e-6, "state {s}: {} not {v}", sol.values[s]);
+        }
+        assert!(
+            reaching(&m, &sol).iter().all(|&r| r),
+            "the policy reaches the target"
+        );
+    }
+}

@@ -132,3 +132,37 @@ fn interval_iteration_bounds_a_grid_where_every_choice_ties_at_one() {
         );
     }
 }
+
+/// A 7 x 7 slip grid to the far corner with a failure row at y = 2 but for a gap at x = 0
+/// (found by a new-user check). The gap is crossed with no risk by pressing `left` against
+/// the wall, whose slips move only along it, so every value is 1. Every choice ties at 1
+/// somewhere, and an improvement into such a tie (`down` at the corner, which mostly stays)
+/// once made policy iteration report a loop that "diverges".
+const GAP: &str = "system gap
+objective maximize reward
+state x: int in 0..6
+state y: int in 0..6
+target x == 6 && y == 6 reward 1
+target y == 2 && x != 0 reward 0
+start x == 0 && y == 0
+action up    { 0.8: y := y + 1 | 0.1: x := x - 1 | 0.1: x := x + 1 } reward 0
+action down  { 0.8: y := y - 1 | 0.1: x := x - 1 | 0.1: x := x + 1 } reward 0
+action left  { 0.8: x := x - 1 | 0.1: y := y - 1 | 0.1: y := y + 1 } reward 0
+action right { 0.8: x := x + 1 | 0.1: y := y - 1 | 0.1: y := y + 1 } reward 0
+";
+
+#[test]
+fn policy_iteration_keeps_its_policies_proper_through_ties_with_free_loops() {
+    let m = compiled(&lowered(GAP, Use::Actions));
+    let sol = solved_to(&m, Method::PolicyIteration, 1e-6);
+    for s in 0..49 {
+        let (x, y) = (s / 7, s % 7);
+        let failure = y == 2 && x != 0;
+        let exact = if failure { 0.0 } else { 1.0 };
+        assert!(
+            (sol.values[s] - exact).abs() <= 1e-6,
+            "({x}, {y}): {}",
+            sol.values[s]
+        );
+    }
+}

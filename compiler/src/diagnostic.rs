@@ -253,4 +253,6 @@ pub mod codes {
     pub const JUMP_LEAP: &str = "W0004";
     /// A `hold` law that may leave its control's values.
     pub const LAW_RANGE: &str = "W0005";
+    /// A model in which no step and no target costs or rewards anything: every value is 0.
+    pub const NOTHING_COUNTS: &str = "W0006";
 }

@@ -24,6 +24,8 @@ fn int_expr() -> impl Strategy<Value = String> {
             inner.clone().prop_map(|a| format!("abs({a})")),
             inner.clone().prop_map(|a| format!("sign({a})")),
             inner.clone().prop_map(|a| format!("floor({a} / 2)")),
+            (inner.clone(), 1i64..4).prop_map(|(a, d)| format!("({a} % {d})")),
+            (inner.clone(), 1i64..4).prop_map(|(a, d)| format!("mod({a}, -{d})")),
             inner.clone().prop_map(|a| format!("round({a} * 0.5)")),
             (inner.clone(), inner.clone(), inner.clone())
                 .prop_map(|(c, a, b)| format!("(if {c} > 0 then {a} else {b})")),

@@ -55,9 +55,10 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use crate::error_bound::of_values;
+use crate::error_bound::{every_step_pays, of_values};
 use crate::graph::{Graph, Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective, Step};
+use crate::policy::{build_structure, improper_states, repair_improper};
 use crate::relative_change;
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::{Sweeper, check_value};
@@ -124,6 +125,17 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     for (p, v) in policy.iter_mut().zip(&values) {
         if *v == f64::INFINITY {
             *p = NO_CHOICE;
+        }
+    }
+    // As in value iteration: where a free loop holds values (the start below the solution, or
+    // the march's order), the repaired policy still loops, and policy iteration answers.
+    let free_step = stats.any_undiscounted() && !every_step_pays(ctx, &stats);
+    if free_step && error_bound.is_none() && residual <= ctx.opts.tolerance {
+        let tie = 2.0 * ctx.opts.tolerance;
+        repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, tie)?;
+        let chain = build_structure(ctx, &policy, &active)?;
+        if improper_states(&chain, &active, &stats.is_target).contains(&true) {
+            return crate::pi::run(ctx);
         }
     }
     let converged = residual <= ctx.opts.tolerance || order.is_empty();

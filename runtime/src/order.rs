@@ -206,7 +206,7 @@ mod tests {
     use super::*;
     use crate::explicit::ExplicitModel;
     use crate::model::Model;
-    use crate::solve::{SolveOptions, auto_block_size};
+    use crate::solve::SolveOptions;
 
     /// A walk on `0..n` towards `target`: one choice, moving towards it with probability
     /// 0.8 and away with 0.2 (blocked at the ends); its values, the exact expected steps up
@@ -229,15 +229,7 @@ mod tests {
     /// The orders a schedule aimed at `policy` (choice 0 everywhere) and `values` uses.
     fn aimed(m: &ExplicitModel, values: &[f64]) -> Vec<Order> {
         let opts = SolveOptions::default();
-        let ctx = Ctx {
-            model: m,
-            opts: &opts,
-            n: m.num_states(),
-            k: m.num_choices(),
-            objective: m.objective(),
-            block_size: auto_block_size(m.num_states()),
-            constraint: None,
-        };
+        let ctx = Ctx::of_model(m, &opts);
         let schedule = Schedule::new(&ctx);
         assert_eq!(schedule.order(0), Order::Forward);
         assert_eq!(schedule.order(1), Order::Backward);

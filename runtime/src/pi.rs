@@ -9,9 +9,11 @@
 //! start) gives a greedy policy, made proper by taking a tied choice that reaches a target
 //! where a free loop tied (`policy::repair_improper`) and the attractor choice wherever it
 //! still never reaches one; then evaluate and improve until no state switches.
-//! `iterations` counts improvement steps. An improved policy that is improper (which needs a
-//! loop whose repetition does not worsen the value, so the optimum is unbounded or the loop
-//! costs exactly 0) is reported as [`SolveError::Diverged`] rather than evaluated.
+//! `iterations` counts improvement steps. An improved policy that is improper needs a loop
+//! whose repetition does not worsen the value: where no step pays for the objective the loop
+//! costs exactly 0, and the states that would loop keep their previous choices
+//! (`keep_proper`); otherwise the optimum may be unbounded, and it is reported as
+//! [`SolveError::Diverged`] rather than evaluated.
 
 use crate::error_bound::{every_step_pays, of_values};
 use crate::graph::{prob1e, scan};
@@ -66,6 +68,11 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     } else {
         ctx.opts.tolerance.max(1e-12)
     };
+    // No step pays for the objective: an improper improvement loops for free, and is undone.
+    let only_free_loops = match ctx.objective {
+        Objective::Minimize => stats.cost_min >= 0.0,
+        Objective::Maximize => stats.cost_max <= 0.0,
+    };
     let mut iterations = 0u64;
     loop {
         if iterations > 0 {
@@ -95,11 +102,22 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             ctx.opts.tolerance / 10.0,
         )?;
         sweeps += ev.sweeps;
-        let (changed, residual) = if ev.converged {
+        let previous = policy.clone();
+        let (mut changed, residual) = if ev.converged {
             improve(ctx, &values, &mut policy, &active, tie)?
         } else {
             (usize::MAX, ev.residual)
         };
+        if changed > 0 && changed != usize::MAX && only_free_loops {
+            // Each round gives back at least one choice, so at most `changed` rounds.
+            loop {
+                chain = build_chain(ctx, &policy, &active)?;
+                if !keep_proper(&chain, &active, &stats.is_target, &mut policy, &previous) {
+                    break;
+                }
+            }
+            changed = policy.iter().zip(&previous).filter(|(a, b)| a != b).count();
+        }
         iterations += 1;
         ctx.report(Phase::PolicyImprovement, iterations, residual);
         let done = changed == 0;
@@ -163,4 +181,28 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         }
         chain = build_chain(ctx, &policy, &active)?;
     }
+}
+
+/// Where the improved `policy` loops for ever somewhere (an improvement into a loop that
+/// costs nothing, tied with or seemingly better than leaving it: possible only when no step
+/// pays for the objective), its states that never reach a target take their `previous`
+/// (proper) choices back; returns whether any did. Repeated until none does, this ends with
+/// a proper policy (at worst `previous` itself, which is proper), each kept improvement
+/// being one of the improvement step's, so policy iteration stays monotone.
+fn keep_proper(
+    chain: &crate::policy::Chain,
+    active: &[bool],
+    is_target: &[bool],
+    policy: &mut [u32],
+    previous: &[u32],
+) -> bool {
+    let improper = improper_states(chain, active, is_target);
+    let mut reverted = false;
+    for (s, &bad) in improper.iter().enumerate() {
+        if bad && policy[s] != previous[s] {
+            policy[s] = previous[s];
+            reverted = true;
+        }
+    }
+    reverted
 }

@@ -495,7 +495,12 @@ fn chain_sweep(
     Ok(residual)
 }
 
-/// Dense LU evaluation of `(I - bP) v = g + b P_fixed v_fixed` over the active states.
+/// The most expected steps to a target that a dense evaluation trusts (about where `I - bP`
+/// becomes singular to double precision).
+const MAX_DENSE_STEPS: f64 = 1e10;
+
+/// Dense LU evaluation of `(I - bP) v = g + b P_fixed v_fixed` over the active states, with
+/// the expected steps `N = 1 + bPN` beside it (kept where `steps` is given, always checked).
 fn dense(
     ctx: &Ctx<'_>,
     chain: &Chain,
@@ -512,7 +517,7 @@ fn dense(
         index[s] = i as u32;
     }
     let nv = vars.len();
-    let cols = if steps.is_some() { 2 } else { 1 };
+    let cols = 2;
     let mut a = DMatrix::<f64>::identity(nv, nv);
     let mut b = DMatrix::<f64>::zeros(nv, cols);
     for (i, &s) in vars.iter().enumerate() {
@@ -528,9 +533,7 @@ fn dense(
             }
         }
         b[(i, 0)] = rhs;
-        if cols == 2 {
-            b[(i, 1)] = 1.0;
-        }
+        b[(i, 1)] = 1.0;
     }
     let x = a.lu().solve(&b).ok_or_else(|| {
         SolveError::Unsupported(format!(
@@ -544,7 +547,23 @@ fn dense(
         if !v.is_finite() || v.abs() > VALUE_LIMIT {
             return Err(diverged(ctx, s, v, 0));
         }
-        values[s] = v;
+    }
+    // The expected steps to a target (column 1) are at least 1; where a proper policy takes
+    // so many that `I - bP` is singular to working precision, LU with pivoting returns values
+    // of the wrong sign or size without failing (values of -1.6e13 for a model whose values
+    // are about 54, the steps as wild): such a solution is not used.
+    let wild = |n: f64| !(0.5..=MAX_DENSE_STEPS).contains(&n);
+    if let Some(i) = (0..nv).find(|&i| wild(x[(i, 1)])) {
+        let s = vars[i];
+        return Err(SolveError::Unsupported(format!(
+            "policy evaluation failed: the linear system of the policy is too close to singular \
+             for its values to be trusted (at {}, a policy that reaches a target only after \
+             astronomically many steps); use --method value_iteration",
+            ctx.state(s)
+        )));
+    }
+    for (i, &s) in vars.iter().enumerate() {
+        values[s] = x[(i, 0)];
     }
     if let Some(steps) = steps {
         for (i, &s) in vars.iter().enumerate() {

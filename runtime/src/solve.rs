@@ -362,6 +362,23 @@ pub(crate) struct Ctx<'a> {
     pub constraint: Option<Vec<bool>>,
 }
 
+impl<'a> Ctx<'a> {
+    /// The context of `model` under `opts` with the default block size and no constraint, for
+    /// the unit tests of the methods' parts.
+    #[cfg(test)]
+    pub fn of_model(model: &'a dyn Model, opts: &'a SolveOptions) -> Ctx<'a> {
+        Ctx {
+            model,
+            opts,
+            n: model.num_states(),
+            k: model.num_choices(),
+            objective: model.objective(),
+            block_size: auto_block_size(model.num_states()),
+            constraint: None,
+        }
+    }
+}
+
 impl Ctx<'_> {
     /// Number of blocks.
     pub fn blocks(&self) -> usize {

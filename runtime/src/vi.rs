@@ -284,7 +284,14 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         && sweeps > 0
         && error_bound.is_none()
     {
-        check_final_policy(ctx, &stats, q, &values, &read, &policy, sweeps)?;
+        let held = check_final_policy(ctx, &stats, q, &values, &read, &policy, sweeps)?;
+        // Where a free loop held values that a start below the solution left too low, the
+        // repaired policy still loops there: value iteration has no answer, policy
+        // iteration (which keeps its policies proper) gives it (docs/language.md).
+        let free_step = !error_bound::every_step_pays(ctx, &stats);
+        if held && free_step && residual <= ctx.opts.tolerance {
+            return crate::pi::run(ctx);
+        }
     }
     // A state whose every choice is infeasible takes no choice (the kernel reports its
     // lowest allowed choice when no pre-pass ran).
@@ -446,7 +453,9 @@ fn certify(
 
 /// Divergence check of the final greedy policy: a state that never reaches a target under it,
 /// and whose value moved in the improving direction in the last sweep, sits on a loop whose
-/// repetition improves the value without bound.
+/// repetition improves the value without bound. Returns whether some active state never
+/// reaches a target under the policy (with no such movement): its value is held by a loop
+/// that costs nothing, not the solution.
 fn check_final_policy(
     ctx: &Ctx<'_>,
     stats: &Stats,
@@ -455,7 +464,7 @@ fn check_final_policy(
     before: &[f64],
     policy: &[u32],
     sweeps: u64,
-) -> Result<(), SolveError> {
+) -> Result<bool, SolveError> {
     let active = active_states(stats, qual);
     let chain = build_structure(ctx, policy, &active)?;
     let improper = improper_states(&chain, &active, &stats.is_target);
@@ -482,15 +491,14 @@ fn check_final_policy(
             ),
         });
     }
-    Ok(())
+    Ok((0..ctx.n).any(|s| improper[s]))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::explicit::ExplicitModel;
-    use crate::model::Model;
-    use crate::solve::{SolveOptions, auto_block_size};
+    use crate::solve::SolveOptions;
 
     /// A walk on `0..n` to the target `n - 1` that moves right with probability `p` and
     /// stays otherwise, each step costing `cost`: `V*(s) = cost (n - 1 - s) / p`.
@@ -506,15 +514,7 @@ mod tests {
     /// Whether [`step_count_start`] applied to `m`, and the values it left.
     fn start_of(m: &ExplicitModel) -> (bool, Vec<f64>) {
         let opts = SolveOptions::default();
-        let ctx = Ctx {
-            model: m,
-            opts: &opts,
-            n: m.num_states(),
-            k: m.num_choices(),
-            objective: m.objective(),
-            block_size: auto_block_size(m.num_states()),
-            constraint: None,
-        };
+        let ctx = Ctx::of_model(m, &opts);
         let (stats, _) = scan(&ctx, false).expect("a valid model");
         let steps = every_state_reaches(&ctx, &stats.is_target).expect("every state reaches");
         let mut values = initial_values(&ctx, &stats, None, -1.0);

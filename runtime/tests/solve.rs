@@ -750,3 +750,28 @@ fn interval_iteration_bounds_discounted_rewards_beside_undiscounted_steps() {
         );
     }
 }
+
+/// A walk on 0..20 to 19 that moves on with probability 0.2 and back with 0.8 (blocked at
+/// 0): proper, but about 4^19 (3e11) steps from 0, so `I - P` is singular to double
+/// precision and a dense solve is not to be trusted. Policy iteration says so instead of
+/// returning what the LU gives (values of the wrong sign, -1.6e13 on a newcomer's model
+/// whose values are about 54).
+#[test]
+fn policy_iteration_refuses_a_policy_too_slow_to_evaluate_densely() {
+    let n = 20;
+    let mut m = ExplicitModel::new(n, 1, Objective::Minimize);
+    m.set_target(n - 1, 0.0);
+    for s in 0..n - 1 {
+        m.add_choice(s, 0, 1.0, 1.0, &[(s + 1, 0.2), (s.saturating_sub(1), 0.8)]);
+    }
+    let opts = SolveOptions {
+        method: Method::PolicyIteration,
+        ..SolveOptions::default()
+    };
+    match solve(&m, &opts) {
+        Err(SolveError::Unsupported(message)) => {
+            assert!(message.contains("too close to singular"), "{message}");
+        }
+        other => panic!("expected the refusal, got {other:?}"),
+    }
+}

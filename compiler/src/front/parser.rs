@@ -194,7 +194,7 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::neg | Rule::not => "an expression",
         Rule::or | Rule::and => "an operator",
         Rule::eq | Rule::ne | Rule::le | Rule::ge | Rule::lt | Rule::gt => "an operator",
-        Rule::add | Rule::sub | Rule::mul | Rule::div | Rule::pow => "an operator",
+        Rule::add | Rule::sub | Rule::mul | Rule::div | Rule::rem | Rule::pow => "an operator",
         Rule::system_decl | Rule::k_system => "`system NAME`",
         Rule::const_decl | Rule::k_const => "`const`",
         Rule::let_decl | Rule::k_let => "`let`",
@@ -369,7 +369,9 @@ static PRATT: LazyLock<PrattParser<Rule>> = LazyLock::new(|| {
             | Op::infix(Rule::gt, Assoc::Left)
             | Op::infix(Rule::ge, Assoc::Left))
         .op(Op::infix(Rule::add, Assoc::Left) | Op::infix(Rule::sub, Assoc::Left))
-        .op(Op::infix(Rule::mul, Assoc::Left) | Op::infix(Rule::div, Assoc::Left))
+        .op(Op::infix(Rule::mul, Assoc::Left)
+            | Op::infix(Rule::div, Assoc::Left)
+            | Op::infix(Rule::rem, Assoc::Left))
         .op(Op::prefix(Rule::neg) | Op::prefix(Rule::not))
         .op(Op::infix(Rule::pow, Assoc::Right))
 });
@@ -845,6 +847,17 @@ impl Builder {
             })
             .map_infix(|lhs, op, rhs| {
                 let s = lhs.span.to(rhs.span);
+                if op.as_rule() == Rule::rem {
+                    // `a % b` is `mod(a, b)` (docs/language.md, "Expressions").
+                    let name = Ident {
+                        name: "mod".into(),
+                        span: span_of(&op),
+                    };
+                    return Expr {
+                        kind: ExprKind::Call(name, vec![lhs, rhs]),
+                        span: s,
+                    };
+                }
                 let b = match op.as_rule() {
                     Rule::or => BinOp::Or,
                     Rule::and => BinOp::And,

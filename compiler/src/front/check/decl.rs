@@ -374,6 +374,42 @@ impl Checker<'_> {
         }
     }
 
+    /// Warns about a model in which nothing costs or rewards anything: no action, running,
+    /// jump or switch cost and no target term, or each of them the constant 0. Every value
+    /// is then 0 whatever is chosen, which is seldom what was meant (a forgotten `cost`).
+    pub(super) fn worthless(&mut self, file: &ast::File, model: &Model) {
+        let zero = |e: &Option<TExpr>| match e.as_ref().map(|e| &e.kind) {
+            None => true,
+            Some(TExprKind::Int(0)) => true,
+            Some(TExprKind::Real(v)) => *v == 0.0,
+            _ => false,
+        };
+        let modes_free = model.modes.iter().all(|m| {
+            zero(&m.running)
+                && m.actions.iter().all(|a| zero(&a.cost))
+                && m.jumps.iter().chain(&m.switches).all(|j| zero(&j.cost))
+        });
+        if modes_free && model.targets.iter().all(|t| zero(&t.terminal)) {
+            let (word, example) = match model.sense {
+                Sense::Minimize => ("cost", "`cost 1` on each action, or `target GUARD cost 1`"),
+                Sense::Maximize => ("reward", "`target GUARD reward 1`"),
+            };
+            self.err(
+                Diagnostic::warning(
+                    codes::NOTHING_COUNTS,
+                    format!(
+                        "nothing in this model has a {word}: every value is 0 whatever is chosen"
+                    ),
+                    file.system.span,
+                )
+                .with_label("in this system")
+                .with_help(format!(
+                    "give the steps or the targets a {word}, e.g. {example}"
+                )),
+            );
+        }
+    }
+
     /// A constant's value: its `--set` override, if any (the declared expression is still
     /// checked), else its expression.
     fn const_value(&mut self, n: &Ident, e: &ast::Expr) -> Option<Value> {

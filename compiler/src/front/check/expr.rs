@@ -16,6 +16,9 @@ use crate::eval::{self, Arith};
 use crate::model::*;
 use crate::span::Span;
 
+/// The name of the remainder, `mod(a, b)`; `a % b` parses to it.
+pub(crate) const MOD: &str = "mod";
+
 /// A literal of the value's type.
 pub(super) fn lit(v: Value, span: Span) -> TExpr {
     let kind = match v {
@@ -304,6 +307,19 @@ impl Checker<'_> {
     }
 
     fn call(&mut self, f: &Ident, args: &[ast::Expr], span: Span, scope: Scope) -> Option<TExpr> {
+        if f.name == MOD {
+            let [a, b] = args else {
+                let d = Diagnostic::error(
+                    codes::BAD_CALL,
+                    format!("`mod` takes 2 arguments, but {} given", args.len()),
+                    span,
+                );
+                self.err(d.with_label("wrong number of arguments"));
+                return None;
+            };
+            let (a, b) = (self.expr(a, scope), self.expr(b, scope));
+            return self.modulo(a?, b?, span);
+        }
         let Some((func, _, arity)) = Func::ALL.iter().find(|(_, n, _)| *n == f.name).copied()
         else {
             let names = Func::ALL.iter().map(|(_, n, _)| *n);
@@ -315,7 +331,7 @@ impl Checker<'_> {
             .with_label("not a built-in function");
             d = match closest(&f.name, names) {
                 Some(s) => d.with_help(format!("did you mean `{s}`?")),
-                None => d.with_note("the functions are abs min max sqrt exp ln sin cos tan atan2 tanh floor ceil round clamp sign"),
+                None => d.with_note("the functions are abs min max sqrt exp ln sin cos tan atan2 tanh floor ceil round clamp sign mod"),
             };
             self.err(d);
             return None;
@@ -368,6 +384,38 @@ impl Checker<'_> {
             ty,
             span,
         })
+    }
+
+    /// `mod(a, b)` (also written `a % b`): `a - b * floor(a / b)`, the remainder with the
+    /// sign of `b` (`mod(-1, 3) = 2`), an int when both are ints. Built from those operators,
+    /// so every later stage (the kernel IR, the JIT, interval bounds, the PRISM export) reads
+    /// it as they are; a constant 0 divisor is an error here.
+    fn modulo(&mut self, a: TExpr, b: TExpr, span: Span) -> Option<TExpr> {
+        for x in [&a, &b] {
+            if x.ty == Type::Bool {
+                return self.mismatch(
+                    x.span,
+                    "a number operand of `mod`",
+                    x,
+                    "`mod` takes numbers",
+                );
+            }
+        }
+        if matches!(b.constant(), Some(Value::Int(0))) || b.constant() == Some(Value::Real(0.0)) {
+            self.err(
+                Diagnostic::error(codes::CONST_EVAL, "the divisor of `mod` is 0", b.span)
+                    .with_label("this is 0"),
+            );
+            return None;
+        }
+        let quotient = self.binary(BinOp::Div, a.clone(), b.clone(), span)?;
+        let floor = self.fold(TExpr {
+            kind: TExprKind::call(Func::Floor, vec![quotient]),
+            ty: Type::Int,
+            span,
+        })?;
+        let whole = self.binary(BinOp::Mul, b, floor, span)?;
+        self.binary(BinOp::Sub, a, whole, span)
     }
 
     /// Folds a node whose operands are all constants.

@@ -141,6 +141,7 @@ impl<'o> Checker<'o> {
         if crate::diagnostic::has_errors(&self.diags) {
             return None;
         }
+        self.worthless(file, &model);
         Some(model)
     }
 }
