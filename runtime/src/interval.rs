@@ -248,7 +248,7 @@ impl PolicyBounds<'_> {
             (0.0f64.max(stats.terminal_max) + shift, Clamp::NoIncrease)
         };
         let mut side = initial_values(ctx, stats, Some(&qual.feasible), constant);
-        let warm_to = warm_tolerance(ctx.opts.tolerance);
+        let warm_to = first_policy_residual(ctx.opts.tolerance);
         *sweeps += if free.is_empty() {
             let phase = Phase::WarmStart;
             iterate(ctx, sweeper, &mut side, policy, read, clamp, phase, warm_to)?.0
@@ -303,6 +303,15 @@ impl PolicyBounds<'_> {
     }
 }
 
+/// The residual to which the constant side is swept for the first policy: value iteration's
+/// [`warm_tolerance`], at most 1e-4. At a loose tolerance (1e-3) the sweeps stopped while
+/// the values were still ties, and the first policy took so many steps that its expected
+/// steps could not be evaluated (a newcomer's 30 x 30 slip grid with costs of 1e-5:
+/// `tests/loose_tolerance.rs`).
+fn first_policy_residual(tolerance: f64) -> f64 {
+    warm_tolerance(tolerance).min(1e-4)
+}
+
 /// The largest relative gap `(U - L) / max(|U|, 1)` over the active states; an error when the
 /// bounds cross (which would mean a bound is unsound).
 fn bound_gap(
@@ -345,7 +354,7 @@ fn warm_deflated(
         Objective::Maximize => Clamp::NoIncrease,
     };
     let in_place = ctx.opts.sweep == Sweep::GaussSeidel;
-    let warm_to = warm_tolerance(ctx.opts.tolerance);
+    let warm_to = first_policy_residual(ctx.opts.tolerance);
     let mut sweeps = 0u64;
     while sweeps < ctx.opts.max_iterations && !ctx.stopped() {
         let order = sweeper.order(sweeps);

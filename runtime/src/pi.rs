@@ -19,7 +19,7 @@ use crate::error_bound::{every_step_pays, of_values};
 use crate::graph::{prob1e, scan};
 use crate::model::{NO_CHOICE, Objective};
 use crate::policy::{
-    build_chain, evaluate, improper_states, improve, make_proper, repair_improper,
+    build_chain, evaluate, improper_states, improve, make_proper, repair_improper, untrusted_values,
 };
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::{Clamp, Sweeper};
@@ -102,6 +102,9 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             ctx.opts.tolerance / 10.0,
         )?;
         sweeps += ev.sweeps;
+        if let Some(s) = ev.untrusted {
+            return Err(untrusted_values(ctx, s));
+        }
         let previous = policy.clone();
         let (mut changed, residual) = if ev.converged {
             improve(ctx, &values, &mut policy, &active, tie)?

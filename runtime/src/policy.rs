@@ -383,6 +383,10 @@ pub(crate) struct Evaluation {
     pub residual: f64,
     /// Whether the residual reached the tolerance.
     pub converged: bool,
+    /// A state where a dense solve's expected steps are out of range, so that its values
+    /// cannot be trusted (a chain singular to working precision); the caller decides (policy
+    /// iteration refuses them, interval iteration's certificate checks its bound anyway).
+    pub untrusted: Option<usize>,
 }
 
 /// Evaluates a proper chain: writes its values at the active states of `values` (whose other
@@ -400,11 +404,12 @@ pub(crate) fn evaluate(
 ) -> Result<Evaluation, SolveError> {
     let num_active = active.iter().filter(|&&a| a).count();
     if num_active <= ctx.opts.exact_threshold {
-        dense(ctx, chain, active, values, steps)?;
+        let untrusted = dense(ctx, chain, active, values, steps)?;
         return Ok(Evaluation {
             sweeps: 0,
             residual: 0.0,
             converged: true,
+            untrusted,
         });
     }
     let mut read = vec![0.0; ctx.n];
@@ -412,6 +417,7 @@ pub(crate) fn evaluate(
         sweeps: 0,
         residual: 0.0,
         converged: true,
+        untrusted: None,
     };
     let mut run = |x: &mut [f64], unit: bool| -> Result<(), SolveError> {
         let mut residual = f64::INFINITY;
@@ -500,17 +506,18 @@ fn chain_sweep(
 const MAX_DENSE_STEPS: f64 = 1e10;
 
 /// Dense LU evaluation of `(I - bP) v = g + b P_fixed v_fixed` over the active states, with
-/// the expected steps `N = 1 + bPN` beside it (kept where `steps` is given, always checked).
+/// the expected steps `N = 1 + bPN` beside it (kept where `steps` is given). Returns a state
+/// whose expected steps are out of range, if any (see [`Evaluation::untrusted`]).
 fn dense(
     ctx: &Ctx<'_>,
     chain: &Chain,
     active: &[bool],
     values: &mut [f64],
     steps: Option<&mut [f64]>,
-) -> Result<(), SolveError> {
+) -> Result<Option<usize>, SolveError> {
     let vars: Vec<usize> = (0..ctx.n).filter(|&s| active[s]).collect();
     if vars.is_empty() {
-        return Ok(());
+        return Ok(None);
     }
     let mut index = vec![u32::MAX; ctx.n];
     for (i, &s) in vars.iter().enumerate() {
@@ -548,20 +555,6 @@ fn dense(
             return Err(diverged(ctx, s, v, 0));
         }
     }
-    // The expected steps to a target (column 1) are at least 1; where a proper policy takes
-    // so many that `I - bP` is singular to working precision, LU with pivoting returns values
-    // of the wrong sign or size without failing (values of -1.6e13 for a model whose values
-    // are about 54, the steps as wild): such a solution is not used.
-    let wild = |n: f64| !(0.5..=MAX_DENSE_STEPS).contains(&n);
-    if let Some(i) = (0..nv).find(|&i| wild(x[(i, 1)])) {
-        let s = vars[i];
-        return Err(SolveError::Unsupported(format!(
-            "policy evaluation failed: the linear system of the policy is too close to singular \
-             for its values to be trusted (at {}, a policy that reaches a target only after \
-             astronomically many steps); use --method value_iteration",
-            ctx.state(s)
-        )));
-    }
     for (i, &s) in vars.iter().enumerate() {
         values[s] = x[(i, 0)];
     }
@@ -570,7 +563,22 @@ fn dense(
             steps[s] = x[(i, 1)];
         }
     }
-    Ok(())
+    // The expected steps to a target (column 1) are at least 1; where a proper policy takes
+    // so many that `I - bP` is singular to working precision, LU with pivoting returns values
+    // of the wrong sign or size without failing (values of -1.6e13 for a model whose values
+    // are about 54, the steps as wild).
+    let wild = |n: f64| !(0.5..=MAX_DENSE_STEPS).contains(&n);
+    Ok((0..nv).find(|&i| wild(x[(i, 1)])).map(|i| vars[i]))
+}
+
+/// The refusal of values from a dense solve that [`Evaluation::untrusted`] names.
+pub(crate) fn untrusted_values(ctx: &Ctx<'_>, s: usize) -> SolveError {
+    SolveError::Unsupported(format!(
+        "policy evaluation failed: the linear system of the policy is too close to singular \
+         for its values to be trusted (at {}, a policy that reaches a target only after \
+         astronomically many steps); use --method value_iteration",
+        ctx.state(s)
+    ))
 }
 
 /// Turns the (approximate) values `v` of a proper chain and its expected step counts `steps`
