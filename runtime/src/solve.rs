@@ -319,8 +319,9 @@ impl fmt::Display for SolveError {
             SolveError::InvalidModel { message, .. } => write!(f, "invalid model: {message}"),
             SolveError::InvalidOptions(m) => write!(f, "invalid solver options: {m}"),
             SolveError::NoDiscountNoTarget => f.write_str(
-                "the model has neither discount nor target: values diverge \
-                 (add a target region or a discount below 1)",
+                "no state is a target and no step is discounted: values diverge (a `target` \
+                 whose guard holds at no state of the grid counts as none; add a target region \
+                 that holds somewhere, or a discount below 1)",
             ),
             SolveError::Diverged { message, .. } => write!(f, "the solution diverges: {message}"),
             SolveError::NotANumber { message, .. } => write!(f, "{message}"),

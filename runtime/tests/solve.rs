@@ -459,7 +459,7 @@ fn no_discount_no_target_is_an_error() {
         assert_eq!(err, SolveError::NoDiscountNoTarget);
         assert!(
             err.to_string()
-                .contains("the model has neither discount nor target: values diverge")
+                .contains("no state is a target and no step is discounted: values diverge")
         );
     }
 }
