@@ -173,7 +173,7 @@ pub(crate) fn of_values(
 }
 
 /// Whether `policy` reaches a target or a discounted step from every active state.
-fn proper(
+pub(crate) fn proper(
     ctx: &Ctx<'_>,
     stats: &Stats,
     active: &[bool],

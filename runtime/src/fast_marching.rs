@@ -55,10 +55,10 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use crate::error_bound::{every_step_pays, of_values};
+use crate::error_bound::{every_step_pays, of_values, proper};
 use crate::graph::{Graph, Qualitative, Stats, prob1e, scan};
 use crate::model::{NO_CHOICE, Objective, Step};
-use crate::policy::{build_structure, improper_states, repair_improper};
+use crate::policy::repair_improper;
 use crate::relative_change;
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::{Sweeper, check_value};
@@ -133,8 +133,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     if free_step && error_bound.is_none() && residual <= ctx.opts.tolerance {
         let tie = 2.0 * ctx.opts.tolerance;
         repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, tie)?;
-        let chain = build_structure(ctx, &policy, &active)?;
-        if improper_states(&chain, &active, &stats.is_target).contains(&true) {
+        if !proper(ctx, &stats, &active, &policy)? {
             return crate::pi::run(ctx);
         }
     }

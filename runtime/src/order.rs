@@ -127,11 +127,9 @@ impl Schedule {
             0 => default,
             c => c,
         };
-        let orders: Vec<Order> = (0..4)
-            .filter(|i| chosen & (1 << i) != 0)
-            .map(|i| ALL[i])
-            .collect();
-        orders[(k % orders.len() as u64) as usize]
+        let turn = (k % u64::from(chosen.count_ones())) as usize;
+        let mut orders = (0..4).filter(|i| chosen & (1 << i) != 0).map(|i| ALL[i]);
+        orders.nth(turn).unwrap_or(Order::Forward)
     }
 
     /// Measures the flow of `policy` (one choice per state; [`NO_CHOICE`] where none) towards

@@ -111,7 +111,10 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         } else {
             (usize::MAX, ev.residual)
         };
+        // The chain of `policy` as it stands, where the check below already built it.
+        let mut built = false;
         if changed > 0 && changed != usize::MAX && only_free_loops {
+            built = true;
             // Each round gives back at least one choice, so at most `changed` rounds.
             loop {
                 chain = build_chain(ctx, &policy, &active)?;
@@ -182,7 +185,9 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
                 partial: Box::new(solution),
             });
         }
-        chain = build_chain(ctx, &policy, &active)?;
+        if !built {
+            chain = build_chain(ctx, &policy, &active)?;
+        }
     }
 }
 
