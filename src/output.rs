@@ -83,3 +83,19 @@ macro_rules! outln {
     };
 }
 pub(crate) use outln;
+
+/// Checks, before long work starts, that files can be written under `dir`: creates it where
+/// it is missing, then writes and removes an empty probe file. A run whose `--out` cannot be
+/// written fails at once instead of after its solve, which would be lost.
+pub fn writable_dir(dir: &std::path::Path) -> Result<(), Failure> {
+    let probe = dir.join(".hybridc-write-check");
+    std::fs::create_dir_all(dir)
+        .and_then(|()| std::fs::write(&probe, b""))
+        .and_then(|()| std::fs::remove_file(&probe))
+        .map_err(|e| {
+            Failure::Io(format!(
+                "cannot write {}: {e} (checked before the work starts)",
+                dir.display()
+            ))
+        })
+}

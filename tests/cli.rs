@@ -777,6 +777,101 @@ fn a_run_time_nan_points_at_the_source_expression() {
     assert!(!err.contains("real(x)"), "{err}");
 }
 
+/// An int of NaN (`floor` of a square root of a negative number in an update), a guard that
+/// rounds `ln(0)`, and a remainder whose divisor is 0 at some state: each has no value there,
+/// and `run` stops with H0040 at the expression, compiled or interpreted. The old build took
+/// the saturated conversion (NaN as 0, an infinity as the largest int) and went on: the
+/// update jumped to the target, and `mod(1.5, 0 * x)` cost 1.5.
+#[test]
+fn ints_of_nan_and_remainders_by_zero_stop_the_run_at_the_expression() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cases: [(&str, &str, &str, &str); 3] = [
+        (
+            "update.hyb",
+            "action go { x := min(floor(sqrt(x - 5)) + 3, 9) } cost 1\naction step { x := x + 1 } cost 1\n",
+            "an update of `go` is not a finite number at (x=0)",
+            "update.hyb:5:28",
+        ),
+        (
+            "guard.hyb",
+            "action go when floor(ln(x)) >= 0 { x := x + 1 } cost 1\naction step { x := x + 1 } cost 2\n",
+            "the guard of `go` is not a finite number at (x=0)",
+            "guard.hyb:5:22",
+        ),
+        (
+            "remainder.hyb",
+            "action go { x := x + 1 } cost mod(1.5, 0.0 * x)\n",
+            "the cost of `go` is not a finite number at (x=0)",
+            "remainder.hyb:5:31",
+        ),
+    ];
+    for (name, actions, message, at) in cases {
+        let text =
+            format!("system m\nstate x: int in 0..9\ntarget x == 9\nstart x == 0\n{actions}");
+        let p = write(dir.path(), name, text.as_bytes());
+        for extra in [None, Some("--interpret")] {
+            let mut args = vec!["run", p.as_str()];
+            args.extend(extra);
+            let o = hybridc(&args);
+            let err = stderr(&o);
+            assert_eq!(o.status.code(), Some(1), "{name} {extra:?}: {err}");
+            assert!(err.contains("[H0040]"), "{name} {extra:?}: {err}");
+            assert!(err.contains(message), "{name} {extra:?}: {err}");
+            assert!(err.contains(at), "{name} {extra:?}: {err}");
+        }
+    }
+}
+
+/// Command-line and model edge cases a robustness check found, each with its message: a
+/// constant set twice (the second `--set` was reported as naming no constant), a bool
+/// constant set to `false` (read as a real because it holds an `e`), an `--out` that cannot
+/// be written (found only after the solve, which was lost), a model where nothing can move
+/// (`forbid true`: reported as having neither target nor discount, though it is discounted),
+/// and a flow that never moves (H0039 said the speed could not be bounded).
+#[test]
+fn command_line_and_model_edge_cases_get_their_own_messages() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let walk = write(
+        dir.path(),
+        "walk.hyb",
+        b"system walk\nconst N = 5\nconst FAST = true\nstate x: int in 0..N\ntarget x == N\nstart x == 0\naction go { x := x + (if FAST then 2 else 1) } cost 1\n",
+    );
+    let o = hybridc(&["run", &walk, "--set", "N=5", "--set", "N=6"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("`--set N=6` sets `N` a second time (`--set N=5` sets it first)"),
+        "{err}"
+    );
+    let o = hybridc(&["run", &walk, "--set", "FAST=false"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(x=0) = 5"));
+    let blocker = write(dir.path(), "file", b"");
+    let out = format!("{blocker}/out");
+    let o = hybridc(&["run", &walk, "--out", &out]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("checked before the work starts"), "{err}");
+    assert!(o.stdout.is_empty(), "nothing solved first");
+    let nothing = write(
+        dir.path(),
+        "nothing.hyb",
+        b"system nothing\nstate x: int in 0..3\ndiscount 0.9\nforbid true\naction up { x := x + 1 } cost 1\n",
+    );
+    let err = stderr(&hybridc(&["run", &nothing]));
+    assert!(err.contains("no state has an allowed choice"), "{err}");
+    let still = write(
+        dir.path(),
+        "still.hyb",
+        b"system still\nstate x: real in [0, 1]\ncontrol u in {0}\ndiscount 0.9\nflow { x' = u }\ncost x\nsolve { grid x: 11 }\n",
+    );
+    let err = stderr(&hybridc(&["run", &still]));
+    assert!(
+        err.contains("[H0039]") && err.contains("the flows never move"),
+        "{err}"
+    );
+}
+
 /// `run --dt` and `run --max-steps` are the short forms of `--solve-dt` and
 /// `--solve-max-steps` (run has no other option of those names); giving both forms is a
 /// usage error.
@@ -832,30 +927,36 @@ fn a_run_stopped_by_the_iteration_limit_writes_its_last_iterate() {
 /// and the exit code is 3, as for the iteration limit.
 #[test]
 fn ctrl_c_stops_the_solve_and_writes_its_last_iterate() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("out");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_hybridc"))
-        .args(["run", "examples/slip_grid.hyb", "--set", "N=1000"])
-        .args(["--tolerance", "1e-14", "--out", out.to_str().unwrap()])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("hybridc starts");
-    // Long enough for the model to compile and the sweeps to start; the solve to 1e-14 of
-    // 10^6 states takes far longer.
-    std::thread::sleep(std::time::Duration::from_secs(4));
-    let kill = std::process::Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .expect("kill runs");
-    assert!(kill.success());
-    let o = child.wait_with_output().expect("hybridc ends");
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(3), "{err}");
-    assert!(err.contains("interrupted (Ctrl-C)"), "{err}");
-    let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
-    assert!(summary.contains("\"converged\": false"), "{summary}");
-    let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
-    assert_eq!(values.lines().count(), 1_000_001);
+    // SIGTERM (what `timeout` and schedulers send) as Ctrl-C.
+    for signal in ["-INT", "-TERM"] {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let out = dir.path().join("out");
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_hybridc"))
+            .args(["run", "examples/slip_grid.hyb", "--set", "N=1000"])
+            .args(["--tolerance", "1e-14", "--out", out.to_str().unwrap()])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("hybridc starts");
+        // Long enough for the model to compile and the sweeps to start; the solve to 1e-14 of
+        // 10^6 states takes far longer.
+        std::thread::sleep(std::time::Duration::from_secs(4));
+        let kill = std::process::Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(kill.success());
+        let o = child.wait_with_output().expect("hybridc ends");
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(3), "{err}");
+        assert!(
+            err.contains("interrupted (Ctrl-C or a termination signal)"),
+            "{err}"
+        );
+        let summary = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+        assert!(summary.contains("\"converged\": false"), "{summary}");
+        let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
+        assert_eq!(values.lines().count(), 1_000_001);
+    }
 }

@@ -297,13 +297,34 @@ action crawl { 0.02: x := x + 1 | 0.98: } reward -1
 action wait { } reward 0
 ";
 
+/// A newcomer's model: the same crawl at cost 1 beside a free `wait`, and a `gamble` from 10
+/// on that moves 5 on with probability 0.3 and back to 0 otherwise. By hand the gamble never
+/// pays (at x >= 10 it costs `1 + 15 (94 - x) + 3465 > 50 (99 - x)`), so `V(x) = 50 (99 - x)`.
+/// The constant start (100) is below the solution and `wait` holds it there, so the
+/// attractor fills in: gambles at 14, 19, ..., a policy that reaches 99 only after some 1e11
+/// steps, whose dense evaluation cannot be trusted. The old build stopped there with an
+/// error; policy iteration now goes on from that policy's (pessimistic) values.
+const GAMBLE_BESIDE_WAIT: &str = "system slow_wait
+const N = 100
+state x: int in 0..N-1
+target x == N-1
+start x == 0
+action crawl { 0.02: x := x + 1 | 0.98: } cost 1
+action gamble when x >= 10 { 0.3: x := x + 5 | 0.7: x := 0 } cost 1
+action wait { } cost 0
+";
+
 #[test]
 fn a_free_loop_holding_a_start_below_the_solution_hands_over_to_policy_iteration() {
-    let cases: [(&str, Vec<f64>); 2] = [
+    let cases: [(&str, Vec<f64>); 3] = [
         (IDLE_BELOW, vec![0.0, 6.0, 10.0, 12.0]),
         (
             CRAWL_BESIDE_WAIT,
             (0..100).map(|x| -50.0 * (99 - x) as f64).collect(),
+        ),
+        (
+            GAMBLE_BESIDE_WAIT,
+            (0..100).map(|x| 50.0 * (99 - x) as f64).collect(),
         ),
     ];
     for (source, exact) in cases {

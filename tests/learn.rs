@@ -364,3 +364,69 @@ fn td0_control_runs_from_the_command_line_and_refuses_bad_options() {
         assert!(err.contains(flag) && err.contains(says), "{err}");
     }
 }
+
+/// A newcomer's walk where one behavior ends by its own length (`hop = repeat jumpy until
+/// steps >= 2`): whether it would have ended after a step that another choice took depends
+/// on how long it would have been running, so intra-option learning must not learn it from
+/// such steps. The old build did, as if each were its first, and learned x = 8 worth 11.05
+/// (5% off) with `go_left` its choice. The exact values over behaviors, 14.4978774559 at x =
+/// 10 and 10.501852119 at x = 8 with `hop`, are the planner's, which the new-user check's
+/// own solver (each behavior's cost and end distribution enumerated, then policy iteration
+/// with sparse LU) matched to 1e-11.
+#[test]
+fn intra_option_learning_leaves_a_behavior_that_counts_its_steps_to_its_own_runs() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let model = dir.path().join("walk.hyb");
+    std::fs::write(
+        &model,
+        "system walk1d\nconst K = 12\ndiscount 0.95\nstate x: int in 0..K\ntarget x == 3\n\
+         start x == 10\n\
+         action left  { 0.8: x := x - 1 | 0.2: x := x + 1 } cost 1 + 0.1 * x\n\
+         action right { 0.8: x := x + 1 | 0.2: x := x - 1 } cost 1 + 0.1 * x\n\
+         action jumpy when x >= 6 { 0.5: x := x - 4 | 0.5: x := x + 2 } cost 3\n\
+         behavior go_left  = repeat left until blocked\n\
+         behavior go_right = repeat right until x == K\n\
+         behavior hop      = repeat jumpy until steps >= 2\n",
+    )
+    .expect("write");
+    let out = dir.path().join("out");
+    let (m, o) = (model.display().to_string(), out.display().to_string());
+    let args = [
+        "learn",
+        &m,
+        "--use",
+        "behaviors",
+        "--algorithm",
+        "intra_option",
+        "--episodes",
+        "200000",
+        "--alpha",
+        "0.5",
+        "--alpha-decay",
+        "0.01",
+        "--epsilon",
+        "0.3",
+        "--seed",
+        "2",
+        "--out",
+        &o,
+    ];
+    assert_success(&hybridc(&args), "learn");
+    let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
+    let row = |x: &str| -> (f64, String) {
+        let line = values
+            .lines()
+            .find(|l| l.starts_with(&format!("main,{x},")))
+            .expect("row");
+        let f: Vec<&str> = line.split(',').collect();
+        (f[2].parse().expect("value"), f[3].to_string())
+    };
+    for (x, exact, within) in [("10", 14.4978774559, 0.01), ("8", 10.501852119, 0.02)] {
+        let (v, _) = row(x);
+        assert!(
+            (v - exact).abs() <= within * exact,
+            "x = {x}: {v} against {exact}"
+        );
+    }
+    assert_eq!(row("8").1, "hop");
+}

@@ -57,3 +57,49 @@ fn iterative_evaluations_end_within_the_tolerance() {
         );
     }
 }
+
+/// A newcomer's model where every move costs 0.001 beside a free `wait`, and a band of
+/// failure (terminal cost 100) can only be crossed by a slow `creep` up the corridor x = 7:
+/// every state below the band is worth about 53.8, and neighbours differ by about 0.001.
+/// The warm start's residual (1e-4 relative, 5e-3 here) is wider than those differences, so
+/// where the warm policy waited, every move is tied; the repair took the first tie it found,
+/// and took `right` along y = 3, away from the corridor, into the wall: a proper policy
+/// whose expected steps are astronomical (0.8 against the way out over 50 cells). The old
+/// build's first evaluation did not converge in 100,000 sweeps. The repair now takes the
+/// ready ties best value first.
+const FAIL_COST: &str = "system fail_cost
+const N = 60
+state x: int in 0..N-1
+state y: int in 0..N-1
+target x == N-1 && y == N-1
+target y >= 5 && y <= 9 && x != 7 cost 100
+start x == 0 && y == 0
+action up { 0.8: y := y + 1 | 0.1: x := x - 1 | 0.1: x := x + 1 } cost 0.001
+action down { 0.8: y := y - 1 | 0.1: x := x - 1 | 0.1: x := x + 1 } cost 0.001
+action left { 0.8: x := x - 1 | 0.1: y := y - 1 | 0.1: y := y + 1 } cost 0.001
+action right { 0.8: x := x + 1 | 0.1: y := y - 1 | 0.1: y := y + 1 } cost 0.001
+action wait { } cost 0
+action creep when x == 7 { 0.3: y := y + 1 | 0.65: | 0.05: x := x - 1 } cost 0.001
+";
+
+/// V(0, 0) from the new-user check's independent solver: policy iteration over proper
+/// policies with sparse LU evaluations in scipy, written from the model's description.
+const FAIL_COST_EXACT: f64 = 53.818863722948315;
+
+#[test]
+fn ties_in_a_flat_region_are_repaired_towards_the_way_out() {
+    let m = compiled(&lowered(FAIL_COST, Use::Actions));
+    let options = SolveOptions {
+        method: Method::PolicyIteration,
+        ..SolveOptions::default()
+    };
+    let got = runtime::solve(&m, &options).expect("solves");
+    assert_eq!(got.error_bound, Some(options.tolerance), "proven");
+    assert!(got.iterations <= 3, "{} improvements", got.iterations);
+    let error = (got.values[0] - FAIL_COST_EXACT).abs() / FAIL_COST_EXACT;
+    assert!(
+        error <= options.tolerance,
+        "{} against {FAIL_COST_EXACT}",
+        got.values[0]
+    );
+}

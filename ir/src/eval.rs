@@ -126,6 +126,13 @@ pub fn call(f: Func, args: &[Value], mode: Arith) -> Result<Value, EvalError> {
         if mode == Arith::Checked && !(v.is_finite() && v.abs() < 9.2e18) {
             return Err(EvalError(format!("{name}(...) does not fit in an int")));
         }
+        // At run time too, an int of NaN or an infinity has no value (the compiled kernels
+        // report it as well, rather than take the saturated conversion).
+        if !v.is_finite() {
+            return Err(EvalError(format!(
+                "{name}(...) of a value that is not a finite number"
+            )));
+        }
         Ok(Int(real_to_int(v)))
     };
     Ok(match (f, args) {

@@ -228,7 +228,12 @@ impl Interpreter {
         if choice.mode != mode {
             return Ok(None);
         }
-        let fail = |m: String| self.err(state, Some(c as u32), m);
+        // A failure names the expression that is not a finite number where it can (an int of
+        // NaN in an update, a remainder by 0), else says what failed.
+        let fail = |m: String| {
+            self.find_cause(state, Some(c as u32))
+                .unwrap_or_else(|| self.err(state, Some(c as u32), m))
+        };
         if !truth(&choice.guard, &vars).map_err(fail)? {
             return Ok(None);
         }
@@ -278,6 +283,21 @@ impl Interpreter {
     /// Explains a failure at a state: names the first expression whose value is not a finite
     /// number, or the probabilities that do not sum to 1.
     pub fn explain(&self, state: usize, choice: Option<u32>) -> ModelError {
+        let at = self.ir.layout.state_name(state as u64);
+        self.find_cause(state, choice).unwrap_or_else(|| {
+            self.err(
+                state,
+                choice,
+                format!("a value is not a finite number at {at}"),
+            )
+        })
+    }
+
+    /// The cause [`Interpreter::explain`] names, `None` where it finds none: the terminal
+    /// value, then the choice's cost, probabilities, guard and updates (the first with a
+    /// sub-expression that is not a finite number), or its probabilities' sum; without a
+    /// choice, every choice of the state's mode in turn.
+    fn find_cause(&self, state: usize, choice: Option<u32>) -> Option<ModelError> {
         let ir = &self.ir;
         let (mode, vars) = ir.layout.decode(state as u64);
         let at = ir.layout.state_name(state as u64);
@@ -320,7 +340,7 @@ impl Interpreter {
                 "the terminal value is not a finite number at {at}{}",
                 quoted(&e)
             );
-            return self.err_at(state, choice, msg, e.1);
+            return Some(self.err_at(state, choice, msg, e.1));
         }
         if let Some(ch) = choice.and_then(|c| ir.choice(c as usize)) {
             if let Some(e) = bad(&ch.cost) {
@@ -329,7 +349,7 @@ impl Interpreter {
                     ch.name,
                     quoted(&e)
                 );
-                return self.err_at(state, choice, msg, e.1);
+                return Some(self.err_at(state, choice, msg, e.1));
             }
             let mut total = 0.0;
             for b in &ch.branches {
@@ -347,11 +367,11 @@ impl Interpreter {
                             quoted(&e)
                         )
                     };
-                    return self.err_at(state, choice, msg, e.1);
+                    return Some(self.err_at(state, choice, msg, e.1));
                 }
                 let p = number(&b.probability, &vars).unwrap_or(f64::NAN);
                 if p < 0.0 {
-                    return self.err(
+                    return Some(self.err(
                         state,
                         choice,
                         format!(
@@ -360,12 +380,12 @@ impl Interpreter {
                             ch.name,
                             crate::num::Precision::Readable.show(p)
                         ),
-                    );
+                    ));
                 }
                 total += p;
             }
             if (total - 1.0).abs() > 1e-9 {
-                return self.err(
+                return Some(self.err(
                     state,
                     choice,
                     format!(
@@ -373,14 +393,35 @@ impl Interpreter {
                         ch.name,
                         crate::num::Precision::Readable.show(total)
                     ),
+                ));
+            }
+            if let Some(e) = bad(&ch.guard) {
+                let msg = format!(
+                    "the guard of `{}` is not a finite number at {at}{}",
+                    ch.name,
+                    quoted(&e)
                 );
+                return Some(self.err_at(state, choice, msg, e.1));
+            }
+            for b in &ch.branches {
+                if let Some(e) = b.updates.iter().find_map(&bad) {
+                    let msg = format!(
+                        "an update of `{}` is not a finite number at {at}{}",
+                        ch.name,
+                        quoted(&e)
+                    );
+                    return Some(self.err_at(state, choice, msg, e.1));
+                }
             }
         }
-        self.err(
-            state,
-            choice,
-            format!("a value is not a finite number at {at}"),
-        )
+        if choice.is_none() {
+            let mode = &ir.modes[mode];
+            return mode
+                .choices
+                .clone()
+                .find_map(|c| self.find_cause(state, Some(c as u32)));
+        }
+        None
     }
 }
 

@@ -335,6 +335,10 @@ struct Gen<'a> {
     memo: Option<Numbering>,
     /// The values of the shared nodes of the one expression now compiled outside choices.
     alone: Option<HashMap<(usize, Vec<Value>), Value>>,
+    /// While compiling a state's choices: an i8 variable set to 1 once `floor`, `ceil` or
+    /// `round` has been given NaN or an infinity, which has no int (the choice then fails
+    /// as a non-finite cost does, and the interpreter names the expression).
+    conversion_fail: Option<Variable>,
 }
 
 /// Whether a call node goes to the math library (a call of constants is then computed at
@@ -368,6 +372,7 @@ impl<'a> Gen<'a> {
         }
         Gen {
             memo: None,
+            conversion_fail: None,
             alone: None,
             b,
             ir,
@@ -624,14 +629,17 @@ impl<'a> Gen<'a> {
             (Func::Floor | Func::Ceil | Func::Round, true) => a[0],
             (Func::Floor, false) => {
                 let r = self.b.ins().floor(a[0]);
+                self.note_conversion(r);
                 self.b.ins().fcvt_to_sint_sat(types::I64, r)
             }
             (Func::Ceil, false) => {
                 let r = self.b.ins().ceil(a[0]);
+                self.note_conversion(r);
                 self.b.ins().fcvt_to_sint_sat(types::I64, r)
             }
             (Func::Round, false) => {
                 let r = self.call1("hyb_round", a[0]);
+                self.note_conversion(r);
                 self.b.ins().fcvt_to_sint_sat(types::I64, r)
             }
             (Func::Sqrt, _) => self.b.ins().sqrt(a[0]),
@@ -642,6 +650,17 @@ impl<'a> Gen<'a> {
             (Func::Tan, _) => self.call1("hyb_tan", a[0]),
             (Func::Tanh, _) => self.call1("hyb_tanh", a[0]),
             (Func::Atan2, _) => self.call2("hyb_atan2", a[0], a[1]),
+        }
+    }
+
+    /// Sets [`Gen::conversion_fail`] where the real `r` about to become an int is not finite.
+    fn note_conversion(&mut self, r: Value) {
+        if let Some(var) = self.conversion_fail {
+            let fine = self.finite(r);
+            let bad = self.b.ins().bxor_imm_u(fine, 1);
+            let seen = self.b.use_var(var);
+            let seen = self.b.ins().bor(seen, bad);
+            self.b.def_var(var, seen);
         }
     }
 
@@ -1123,10 +1142,12 @@ impl<'a> Gen<'a> {
         // The choices' guards are tested one after the other in one chain of blocks, so what
         // a guard (or a choice allowed everywhere) computes serves every later choice.
         self.memo = Some(Numbering::default());
+        self.conversion_fail = Some(sw.bad_var);
         for ci in self.ir.modes[mi].choices.clone() {
             loaded.local.clear();
             maybe_none = self.bellman_choice(sw, mi, ci, s, vars, maybe_none, &mut loaded);
         }
+        self.conversion_fail = None;
         self.memo = None;
         // Which choice failed is found by the interpreter (see `update_block`).
         let seen = self.b.use_var(sw.bad_var);
@@ -1714,8 +1735,25 @@ impl<'a> Gen<'a> {
         let mem = MemFlagsData::trusted();
         // The guard's block dominates the body, so the choice's code is one scope.
         self.memo = Some(Numbering::default());
+        // Only a choice that rounds a real to an int can fail that way: the others get no
+        // variable and no test.
+        let conversion = converts_a_real(c).then(|| {
+            let var = self.b.declare_var(types::I8);
+            let clean = self.b.ins().iconst(types::I8, 0);
+            self.b.def_var(var, clean);
+            var
+        });
+        self.conversion_fail = conversion;
         let g = self.expr(&c.guard, vars);
         let allowed = self.b.create_block();
+        if let Some(var) = conversion {
+            let guard_fine = self.b.create_block();
+            let guard_failed = self.b.use_var(var);
+            self.b
+                .ins()
+                .brif(guard_failed, failed, &[], guard_fine, &[]);
+            self.b.switch_to_block(guard_fine);
+        }
         self.b.ins().brif(g, allowed, &[], not_allowed, &[]);
         self.b.switch_to_block(allowed);
         let cost = self.expr(&c.cost, vars);
@@ -1766,11 +1804,40 @@ impl<'a> Gen<'a> {
             self.iconst(c.branches.len() as i64)
         };
         self.memo = None;
+        self.conversion_fail = None;
+        if let Some(var) = conversion {
+            let converted = self.b.use_var(var);
+            let converted_fine = self.b.ins().bxor_imm_u(converted, 1);
+            ok = self.b.ins().band(ok, converted_fine);
+        }
         let done = self.b.create_block();
         self.b.ins().brif(ok, done, &[], failed, &[]);
         self.b.switch_to_block(done);
         self.b.ins().return_(&[result]);
     }
+}
+
+/// Whether choice `c` rounds a real to an int anywhere (`floor`, `ceil`, `round` of a real in
+/// its guard, cost, probabilities or updates), which fails where the real is not finite.
+fn converts_a_real(c: &ChoiceIr) -> bool {
+    // Shared nodes (a flow step's end point in every interpolation weight) are visited once.
+    fn within(e: &GExpr, seen: &mut std::collections::HashSet<*const GExpr>) -> bool {
+        if !seen.insert(e as *const GExpr) {
+            return false;
+        }
+        let here = matches!(
+            &e.kind,
+            GExprKind::Call(Func::Floor | Func::Ceil | Func::Round, args)
+                if args.first().is_some_and(|a| a.ty == Type::Real)
+        );
+        here || e.kind.children().into_iter().any(|a| within(a, seen))
+    }
+    let mut seen = std::collections::HashSet::new();
+    within(&c.guard, &mut seen)
+        || within(&c.cost, &mut seen)
+        || c.branches.iter().any(|b| {
+            within(&b.probability, &mut seen) || b.updates.iter().any(|u| within(u, &mut seen))
+        })
 }
 
 /// Whether a branch of a choice in mode `mi` lands on the state itself by construction: it

@@ -79,15 +79,23 @@ pub(crate) fn constrained_set(
         block_size,
         constraint: None,
     };
-    // From 0 (below every probability) the sweeps rise monotonely to the least fixed point:
-    // the probability of reaching a target or leaking, never counting a loop as success.
-    let mut p: Vec<f64> = (0..ctx.n)
-        .map(|s| stay.terminal(s).unwrap_or(0.0))
+    // From below every probability the sweeps rise monotonely to the least fixed point: the
+    // probability of reaching a target or leaking, never counting a loop as success. The
+    // states that can keep leaking for ever start at their value, 1: from 0 they would rise
+    // by only `1 - discount` a sweep (3e-6 at a fine time step: 10^5 sweeps to reach 1/2).
+    let mut p: Vec<f64> = leaking_for_ever(&ctx)?
+        .iter()
+        .enumerate()
+        .map(|(s, &forever)| match stay.terminal(s) {
+            Some(t) => t,
+            None if forever => 1.0,
+            None => 0.0,
+        })
         .collect();
     let mut policy = vec![NO_CHOICE; ctx.n];
     let mut read = vec![0.0; ctx.n];
     let sweeper = Sweeper::new(&ctx, None);
-    iterate(
+    let (sweeps, residual) = iterate(
         &ctx,
         &sweeper,
         &mut p,
@@ -97,12 +105,60 @@ pub(crate) fn constrained_set(
         Phase::FeasibleSet,
         STAY_TOLERANCE,
     )?;
+    if residual > STAY_TOLERANCE && !ctx.stopped() {
+        // Deciding with probabilities still rising would call feasible states infeasible.
+        return Err(SolveError::Unsupported(format!(
+            "the state constraint's feasible set was not settled: its stay probabilities \
+             still moved by {residual:.1e} after {sweeps} sweeps (docs/language.md, State \
+             constraints); raise --max-iterations"
+        )));
+    }
     Ok(Some(
         p.iter()
             .enumerate()
             .map(|(s, &v)| v >= STAY_PROBABILITY || model.terminal(s).is_some())
             .collect(),
     ))
+}
+
+/// The states of the stay-probability model from which some policy keeps to the box for
+/// ever while leaking at every step: the largest set in which every state is a target or has
+/// a choice that pays (its cost `1 - discount` is positive, which the give-up choice's is
+/// not) and moves only within the set. Such a policy leaks with probability 1, so these
+/// states' stay probability is exactly 1. Found by removal passes over the states,
+/// alternating forward and backward so that a cascade of removals along either direction
+/// takes one pass, until a pass removes none.
+fn leaking_for_ever(ctx: &Ctx<'_>) -> Result<Vec<bool>, SolveError> {
+    let mut inside = vec![true; ctx.n];
+    let mut buf = Vec::new();
+    let mut forward = true;
+    loop {
+        let mut removed = false;
+        for i in 0..ctx.n {
+            let s = if forward { i } else { ctx.n - 1 - i };
+            if !inside[s] || ctx.model.terminal(s).is_some() {
+                continue;
+            }
+            let mut keeps = false;
+            for c in 0..ctx.k as u32 {
+                let Some(step) = ctx.model.successors(s, c, &mut buf)? else {
+                    continue;
+                };
+                if step.cost > 0.0 && buf.iter().all(|&(t, w)| w <= 0.0 || inside[t]) {
+                    keeps = true;
+                    break;
+                }
+            }
+            if !keeps {
+                inside[s] = false;
+                removed = true;
+            }
+        }
+        if !removed {
+            return Ok(inside);
+        }
+        forward = !forward;
+    }
 }
 
 /// The stay-probability model of any model, evaluated through [`Model::successors`]: the

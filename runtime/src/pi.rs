@@ -24,8 +24,8 @@ use crate::policy::{
 use crate::solve::{Ctx, Method, Phase, Solution, SolveError};
 use crate::sweep::{Clamp, Sweeper};
 use crate::vi::{
-    active_states, check_stoppable, initial_values, iterate, pessimistic_start, sweep_until_proven,
-    warm_tolerance,
+    active_states, check_stoppable, initial_values, iterate_from, pessimistic_start,
+    sweep_until_proven, warm_tolerance,
 };
 
 /// Policy iteration.
@@ -47,21 +47,18 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
     let mut policy = vec![NO_CHOICE; ctx.n];
     let mut read = vec![0.0; ctx.n];
     let sweeper = Sweeper::new(ctx, Some(&qual.feasible));
-    let (mut sweeps, _) = iterate(
-        ctx,
-        &sweeper,
-        &mut values,
-        &mut policy,
-        &mut read,
-        Clamp::None,
-        Phase::WarmStart,
-        warm_tolerance(ctx.opts.tolerance),
-    )?;
-    if !every_step_pays(ctx, &stats) {
-        let tie = 2.0 * warm_tolerance(ctx.opts.tolerance);
-        repair_improper(ctx, &values, &mut policy, &active, &stats.is_target, tie)?;
-    }
-    let mut chain = make_proper(ctx, &mut policy, &qual, &active, &stats.is_target)?;
+    // The warm start's values, kept for a retry from them at a smaller residual should the
+    // first policy be too slow to evaluate.
+    let mut warm = warm_tolerance(ctx.opts.tolerance);
+    let mut first = FirstPolicy {
+        stats: &stats,
+        qual: &qual,
+        active: &active,
+        sweeper: &sweeper,
+    };
+    let mut sweeps = first.sweep(ctx, &mut values, &mut policy, &mut read, warm, 0)?;
+    let mut chain = first.chain(ctx, &values, &mut policy, warm)?;
+    let mut warm_values = Some(values.clone());
     let exact = active.iter().filter(|&&a| a).count() <= ctx.opts.exact_threshold;
     let tie = if exact {
         1e-12
@@ -102,6 +99,35 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             ctx.opts.tolerance / 10.0,
         )?;
         sweeps += ev.sweeps;
+        let floor = ctx.opts.tolerance / 10.0;
+        if iterations == 0
+            && (ev.untrusted.is_some() || !ev.converged)
+            && warm > floor
+            && let Some(kept) = warm_values.as_mut()
+        {
+            // The first policy was too slow to evaluate (a gamble that takes astronomically
+            // many steps to come good). Its greedy values were wrong: swept only to a coarse
+            // residual, or held by a free loop at a pessimistic start that was below the
+            // solution (a `wait` beside a slow `crawl`), so that the attractor filled in.
+            // That policy's values, however inexact, are pessimistic: the warm start goes on
+            // from them (where worse than its own) to a residual 100 times smaller, and the
+            // greedy policy of those is tried instead. The final policy's evaluation and proof
+            // still decide what is reported.
+            warm = (warm / 100.0).max(floor);
+            let minimize = ctx.objective == Objective::Minimize;
+            for (v, k) in values.iter_mut().zip(kept.iter()) {
+                *v = match (v.is_finite(), minimize) {
+                    (false, _) => *k,
+                    (true, true) => v.max(*k),
+                    (true, false) => v.min(*k),
+                };
+            }
+            sweeps = first.sweep(ctx, &mut values, &mut policy, &mut read, warm, sweeps)?;
+            kept.copy_from_slice(&values);
+            chain = first.chain(ctx, &values, &mut policy, warm)?;
+            continue;
+        }
+        warm_values = None;
         if let Some(s) = ev.untrusted {
             return Err(untrusted_values(ctx, s));
         }
@@ -188,6 +214,60 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
         if !built {
             chain = build_chain(ctx, &policy, &active)?;
         }
+    }
+}
+
+/// Policy iteration's first policy: the greedy policy of value iteration's warm start,
+/// repaired where a free loop tied and made proper.
+struct FirstPolicy<'a> {
+    stats: &'a crate::graph::Stats,
+    qual: &'a crate::graph::Qualitative,
+    active: &'a [bool],
+    sweeper: &'a Sweeper<'a>,
+}
+
+impl FirstPolicy<'_> {
+    /// Sweeps `values` on from `from` sweeps to the residual `warm`; returns the sweeps in all.
+    fn sweep(
+        &mut self,
+        ctx: &Ctx<'_>,
+        values: &mut [f64],
+        policy: &mut [u32],
+        read: &mut [f64],
+        warm: f64,
+        from: u64,
+    ) -> Result<u64, SolveError> {
+        let phase = Phase::WarmStart;
+        let clamp = Clamp::None;
+        let (sweeps, _) = iterate_from(
+            ctx,
+            self.sweeper,
+            values,
+            policy,
+            read,
+            clamp,
+            phase,
+            warm,
+            from,
+        )?;
+        Ok(sweeps)
+    }
+
+    /// The greedy `policy` of `values` (swept to the residual `warm`), repaired where a free
+    /// loop tied and made proper; returns its chain.
+    fn chain(
+        &mut self,
+        ctx: &Ctx<'_>,
+        values: &[f64],
+        policy: &mut [u32],
+        warm: f64,
+    ) -> Result<crate::policy::Chain, SolveError> {
+        let (stats, active) = (self.stats, self.active);
+        if !every_step_pays(ctx, stats) {
+            let tie = 2.0 * warm;
+            repair_improper(ctx, values, policy, active, &stats.is_target, tie)?;
+        }
+        make_proper(ctx, policy, self.qual, active, &stats.is_target)
     }
 }
 

@@ -10,11 +10,14 @@
 //! Gauss-Seidel evaluation uses the same fixed blocks and snapshot rule as the value sweeps,
 //! so it is bit-identical for every thread count.
 
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 
 use crate::graph::Qualitative;
-use crate::model::NO_CHOICE;
+use crate::model::{NO_CHOICE, Objective};
 use crate::relative_change;
 use crate::solve::{Ctx, SolveError, VALUE_LIMIT};
 use crate::sweep::{check_value, diverged};
@@ -266,8 +269,11 @@ pub(crate) fn improper_states(chain: &Chain, active: &[bool], is_target: &[bool]
 /// best choice's `q` and that moves, with positive probability, to a target or a state
 /// already proper or repaired: a backward search from the proper states, so each repaired
 /// state moves closer to them with positive probability and the repaired policy is proper
-/// wherever the search reached. States it does not reach keep their choice. Returns how many
-/// states it repaired.
+/// wherever the search reached. The search takes the ready ties best value first (the
+/// objective's way), so that of two tied choices that can both leave, a state takes the one
+/// whose value is better rather than the one found first (in a flat region where every
+/// choice is within the tie, the first found can drift away from the way out). States it
+/// does not reach keep their choice. Returns how many states it repaired.
 pub(crate) fn repair_improper(
     ctx: &Ctx<'_>,
     values: &[f64],
@@ -288,7 +294,14 @@ pub(crate) fn repair_improper(
     // for it; the ties that already move to a good state.
     let mut ties: Vec<(usize, u32)> = Vec::new();
     let mut waiting: std::collections::HashMap<usize, Vec<usize>> = Default::default();
-    let mut ready: Vec<usize> = Vec::new();
+    // Ready ties keyed by their value, the better first (a max-heap of the objective's
+    // order: the negated value when minimizing), then by index for a fixed order.
+    let sign = match ctx.objective {
+        Objective::Minimize => -1.0,
+        Objective::Maximize => 1.0,
+    };
+    let mut key: Vec<f64> = Vec::new();
+    let mut ready: BinaryHeap<(OrderedKey, Reverse<usize>)> = BinaryHeap::new();
     let mut buf = Vec::new();
     let obj = ctx.objective;
     let mut qs: Vec<(u32, f64)> = Vec::new();
@@ -314,6 +327,7 @@ pub(crate) fn repair_improper(
             ctx.successors_within(s, c, &mut buf, |t| values[t].is_finite())?;
             let tie_index = ties.len();
             ties.push((s, c));
+            key.push(sign * q);
             let mut to_good = false;
             for &(t, _) in buf.iter().filter(|e| e.1 > 0.0 && e.0 != s) {
                 if good[t] {
@@ -323,12 +337,12 @@ pub(crate) fn repair_improper(
                 }
             }
             if to_good {
-                ready.push(tie_index);
+                ready.push((OrderedKey(key[tie_index]), Reverse(tie_index)));
             }
         }
     }
     let mut repaired = 0;
-    while let Some(i) = ready.pop() {
+    while let Some((_, Reverse(i))) = ready.pop() {
         let (s, c) = ties[i];
         if good[s] {
             continue;
@@ -336,9 +350,29 @@ pub(crate) fn repair_improper(
         good[s] = true;
         policy[s] = c;
         repaired += 1;
-        ready.extend(waiting.remove(&s).unwrap_or_default());
+        for j in waiting.remove(&s).unwrap_or_default() {
+            ready.push((OrderedKey(key[j]), Reverse(j)));
+        }
     }
     Ok(repaired)
+}
+
+/// A finite value ordered totally (`f64::total_cmp`), for the heap of ready ties.
+#[derive(Clone, Copy, PartialEq)]
+struct OrderedKey(f64);
+
+impl Eq for OrderedKey {}
+
+impl PartialOrd for OrderedKey {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for OrderedKey {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
 }
 
 /// Replaces the policy's choice by the attractor choice wherever the policy is improper and
@@ -575,8 +609,10 @@ fn dense(
 pub(crate) fn untrusted_values(ctx: &Ctx<'_>, s: usize) -> SolveError {
     SolveError::Unsupported(format!(
         "policy evaluation failed: the linear system of the policy is too close to singular \
-         for its values to be trusted (at {}, a policy that reaches a target only after \
-         astronomically many steps); use --method value_iteration",
+         for its values to be trusted (at {}, a policy that reaches a target, or leaks through \
+         a discount, only after astronomically many steps: a discount within about 1e-10 of \
+         1 a step does this too, and then a coarser time step `dt` helps); use --method \
+         value_iteration",
         ctx.state(s)
     ))
 }

@@ -279,6 +279,10 @@ pub enum SolveError {
     InvalidOptions(String),
     /// No step is discounted and there is no target: every value would diverge.
     NoDiscountNoTarget,
+    /// No state is a target and no state has an allowed choice: every step leaves the state
+    /// box or lands where no state exists (a flow step longer than the box, a `forbid` that
+    /// holds everywhere), so nothing can be solved.
+    NothingMoves,
     /// Values grow without bound, or a policy never reaches a target.
     Diverged {
         /// A state where it shows.
@@ -323,8 +327,27 @@ impl fmt::Display for SolveError {
                  whose guard holds at no state of the grid counts as none; add a target region \
                  that holds somewhere, or a discount below 1)",
             ),
+            SolveError::NothingMoves => f.write_str(
+                "no state is a target and no state has an allowed choice: every step leaves \
+                 the state box or lands where no state exists (a flow step longer than the box, \
+                 a `forbid` or invariant that holds everywhere), so there is nothing to solve",
+            ),
             SolveError::Diverged { message, .. } => write!(f, "the solution diverges: {message}"),
             SolveError::NotANumber { message, .. } => write!(f, "{message}"),
+            SolveError::NotConverged {
+                what,
+                iterations,
+                residual,
+                tolerance,
+                ..
+            } if residual <= tolerance => write!(
+                f,
+                "{what} stopped after {iterations} iterations before its error was proven \
+                 within the tolerance {tolerance:.3e}: the residual {residual:.3e} is small, but \
+                 where the sweeps shrink the error slowly (a discount close to 1, a chain that \
+                 mixes slowly) a small residual leaves a large error (where the iteration \
+                 limit stopped it, raise the limit; or use --method policy_iteration)"
+            ),
             SolveError::NotConverged {
                 what,
                 iterations,

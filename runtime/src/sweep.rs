@@ -47,7 +47,8 @@ pub(crate) fn diverged(ctx: &Ctx<'_>, s: usize, v: f64, sweeps: u64) -> SolveErr
         state: s,
         message: format!(
             "the value at {} reached {} after {sweeps} sweeps, beyond the limit {VALUE_LIMIT:e}: \
-             {reward} can be repeated forever, or the model has no discount",
+             {reward} can be repeated forever, or the model has no discount (or its values \
+             are truly that large: measure its costs in larger units)",
             ctx.state(s),
             crate::num::scientific(v)
         ),

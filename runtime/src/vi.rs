@@ -25,6 +25,9 @@ pub(crate) fn warm_tolerance(tolerance: f64) -> f64 {
 
 /// Fails when there is nothing to stop the values from diverging.
 pub(crate) fn check_stoppable(stats: &Stats) -> Result<(), SolveError> {
+    if stats.targets == 0 && stats.cost_min == f64::INFINITY {
+        return Err(SolveError::NothingMoves);
+    }
     if stats.targets == 0 && !stats.any_discounted {
         return Err(SolveError::NoDiscountNoTarget);
     }
@@ -178,7 +181,7 @@ pub(crate) fn iterate(
 /// [`iterate`] going on after `from` sweeps already run (they count towards the limit, the
 /// sweep orders and the progress reports); returns the sweeps run in all.
 #[allow(clippy::too_many_arguments)]
-fn iterate_from(
+pub(crate) fn iterate_from(
     ctx: &Ctx<'_>,
     sweeper: &Sweeper<'_>,
     values: &mut [f64],
@@ -301,7 +304,19 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             *p = NO_CHOICE;
         }
     }
-    let converged = residual <= ctx.opts.tolerance;
+    // At the iteration limit (or a stop) without a proof, a small residual is no answer: a
+    // discount of 0.9999999 shrinks the error by only that factor a sweep, so the values can
+    // be far off while the sweeps barely move them. Nor is it where every step is
+    // discounted and the contraction bound of the last sweep, `b / (1 - b)` times its
+    // residual, is still far (1000 times) above the tolerance at the smallest residual:
+    // floating point cannot get there (a discount of 1 - 1e-13 a step). Nearer, only
+    // rounding keeps the bound from the tolerance (1e-12 asked of a discount of 0.999), and
+    // the values stand as they are, not proven.
+    let b = stats.discount_max;
+    let far = b < 1.0 && b / (1.0 - b) * residual > 1e3 * ctx.opts.tolerance;
+    let cut_short =
+        error_bound.is_none() && (sweeps >= ctx.opts.max_iterations || ctx.stopped() || far);
+    let converged = residual <= ctx.opts.tolerance && !cut_short;
     let solution = Solution {
         method: Method::ValueIteration,
         values,

@@ -40,6 +40,9 @@ pub struct BoundArgs {
 /// Runs `hybridc bound`.
 pub fn bound(args: &ModelArgs, opts: &BoundArgs) -> Result<(), Failure> {
     let (_session, checked) = cli::open(args)?;
+    if let Some(dir) = &opts.out {
+        crate::output::writable_dir(dir)?;
+    }
     let model = &checked.model;
     let options = BoundOptions {
         dt: opts.dt,

@@ -109,6 +109,9 @@ pub fn learn(args: &ModelArgs, opts: &LearnArgs) -> Result<(), Failure> {
         return compare::compare(args, opts, list);
     }
     let (mut session, checked) = cli::open(args)?;
+    for dir in [&opts.out, &opts.report].into_iter().flatten() {
+        crate::output::writable_dir(dir)?;
+    }
     let model = &checked.model;
     let use_ = UseArg::or_model(opts.use_, model);
     let reporter = opts.progress.reporter();

@@ -105,6 +105,9 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
     let model = &checked.model;
     let use_ = UseArg::or_model(opts.use_, model);
     let options = solve_options(opts, model)?;
+    for dir in [&opts.out, &opts.report].into_iter().flatten() {
+        crate::output::writable_dir(dir)?;
+    }
     let t1 = Instant::now();
     let reporter = opts.progress.reporter();
     let ir = reporter.stage("lowering", || session.lower(model, use_))?;
@@ -240,7 +243,7 @@ fn solve(
             } => {
                 let why = if stop.load(Ordering::Relaxed) {
                     format!(
-                        "interrupted (Ctrl-C) after {iterations} iterations at residual {}: the last iterate \
+                        "interrupted (Ctrl-C or a termination signal) after {iterations} iterations at residual {}: the last iterate \
                          is reported and written, not converged",
                         crate::results::fmt_value(*residual)
                     )
@@ -254,9 +257,10 @@ fn solve(
     }
 }
 
-/// A flag that the first Ctrl-C sets, so that the solve stops after its current sweep and its
-/// last iterate is written; a second Ctrl-C ends the process at once (exit 130). Where no
-/// handler can be installed the flag is never set.
+/// A flag that the first Ctrl-C (or SIGTERM or SIGHUP: what `timeout` and job schedulers
+/// send) sets, so that the solve stops after its current sweep and its last iterate is
+/// written; a second one ends the process at once (exit 130). Where no handler can be
+/// installed the flag is never set.
 fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();

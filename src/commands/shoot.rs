@@ -44,6 +44,9 @@ pub struct ShootArgs {
 /// Runs `hybridc shoot`.
 pub fn shoot(args: &ModelArgs, opts: &ShootArgs) -> Result<(), Failure> {
     let (mut session, checked) = cli::open(args)?;
+    if let Some(dir) = &opts.out {
+        crate::output::writable_dir(dir)?;
+    }
     let model = &checked.model;
     let names: Vec<&str> = opts.modes.split(',').map(str::trim).collect();
     if names.iter().any(|n| n.is_empty()) {

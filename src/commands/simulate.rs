@@ -43,6 +43,9 @@ pub struct SimulateArgs {
 /// Runs `hybridc simulate`: the summary on stdout, `trajectory.csv` under `--out`.
 pub fn simulate(args: &ModelArgs, opts: &SimulateArgs) -> Result<(), Failure> {
     let (mut session, checked) = cli::open(args)?;
+    if let Some(dir) = &opts.out {
+        crate::output::writable_dir(dir)?;
+    }
     let model = &checked.model;
     let (mode, x) = cli::start_point(model, &opts.from)?;
     let Some(mode) = mode else {

@@ -887,7 +887,22 @@ impl Builder {
             Rule::number => {
                 let text = p.as_str();
                 if text.contains(['.', 'e', 'E']) {
+                    // A nonzero digit before the exponent: the literal is not 0.
+                    let mantissa = text.split(['e', 'E']).next().unwrap_or(text);
+                    let nonzero = mantissa.chars().any(|c| c.is_ascii_digit() && c != '0');
                     match text.parse::<f64>() {
+                        Ok(v) if v == 0.0 && nonzero => {
+                            self.error(
+                                Diagnostic::error(
+                                    codes::BAD_NUMBER,
+                                    format!("the number `{}` is too small for a real", clip(text)),
+                                    span,
+                                )
+                                .with_label("it would be read as 0")
+                                .with_help("the smallest positive real is about 4.9e-324; write 0 if 0 is meant"),
+                            );
+                            ExprKind::Real(0.0)
+                        }
                         Ok(v) if v.is_finite() => ExprKind::Real(v),
                         _ => {
                             self.error(

@@ -195,10 +195,21 @@ pub(super) fn law_allowed(domain: &crate::model::ControlDomain, law: &GExpr) -> 
 /// The time step: the `dt` setting, or one that lets the fastest flow cross two cells per
 /// step (bounded over the state box for every control level; see [`crate::chains::time_step`]).
 pub(super) fn flow_dt(model: &Model) -> Result<f64, LowerError> {
-    crate::chains::time_step(model).ok_or_else(|| LowerError {
-        message:
+    crate::chains::time_step(model).ok_or_else(|| {
+        // No bound found: either some speed is unbounded, or every flow stands still (a
+        // speed of 0 sets no time step either).
+        let still = crate::chains::flow_speeds(model)
+            .iter()
+            .all(|speed| *speed == 0.0);
+        let message = if still {
+            "the flows never move (every speed is 0 at every grid point and control level), so \
+             no speed sets the time step: set `dt` in the solve block"
+        } else {
             "cannot bound the speed of the flows to choose a time step: set `dt` in the solve block"
-                .into(),
-        span: Span::default(),
+        };
+        LowerError {
+            message: message.into(),
+            span: Span::default(),
+        }
     })
 }

@@ -202,6 +202,12 @@ struct Learner<'a> {
     look: Lookahead<'a>,
     /// TD(0) control: the greedy choice at the state of the last decision and its `Q`.
     greedy_at: (u32, f64),
+    /// Per behavior, whether it is Markov: whether it ends, and which step it takes, by the
+    /// state and the last step alone (its `until` reads neither `steps` nor `time`, and its
+    /// law does not follow `time`). Only those learn from steps that other choices took
+    /// (intra-option learning): whether another behavior would have ended after such a step
+    /// depends on how long it would have been running, which the step does not tell.
+    markov: Vec<bool>,
 }
 
 impl Learner<'_> {
@@ -597,6 +603,11 @@ impl<'a> Learner<'a> {
             allowed_start,
             terminal,
             rng: Xoshiro256PlusPlus::seed_from_u64(opts.seed),
+            markov: ir
+                .behaviors
+                .iter()
+                .map(|b| b.schedule.is_empty() && !reads_the_run(&b.until))
+                .collect(),
             v,
             look: Lookahead::new(sim, ir, prims, opts.behavior_max_steps),
             greedy_at: (NO_CHOICE, 0.0),
@@ -669,7 +680,8 @@ impl Learner<'_> {
         let (mode, _) = self.ir.layout.decode(from as u64);
         for b in 0..self.ir.behaviors.len() {
             let o = (self.prims + b) as u32;
-            if !self.ir.behaviors[b].steps[mode].contains(&(a as usize))
+            if !self.markov[b]
+                || !self.ir.behaviors[b].steps[mode].contains(&(a as usize))
                 || !self.is_allowed(from, o)
             {
                 continue;
@@ -731,6 +743,13 @@ impl Learner<'_> {
                 };
                 self.update(s, c, out.reward + out.discount * q_next, episode)?;
                 next
+            }
+            // A behavior that is not Markov learned nothing step by step: it learns from its
+            // whole run, as `smdp_q` does.
+            Algorithm::IntraOption
+                if (c as usize) >= self.prims && !self.markov[c as usize - self.prims] =>
+            {
+                self.q_learning_update(episode, epsilon, s, c, out)?
             }
             Algorithm::IntraOption => {
                 if self.terminal[t].is_some() {
@@ -905,4 +924,11 @@ impl Learner<'_> {
             })
             .collect()
     }
+}
+
+/// Whether a behavior's `until` reads how long its run has gone on (`steps`, `time`).
+fn reads_the_run(e: &hybridc_ir::expr::GExpr) -> bool {
+    use hybridc_ir::expr::GExprKind;
+    matches!(e.kind, GExprKind::Steps | GExprKind::Time)
+        || e.kind.children().into_iter().any(|c| reads_the_run(c))
 }

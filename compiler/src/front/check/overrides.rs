@@ -95,13 +95,14 @@ impl Override {
 /// A value as the command line writes it: a real (with `.`, an exponent or `inf`, finite), a
 /// bool, or an int.
 pub(super) fn parse_literal(text: &str) -> Option<Value> {
-    if text.contains(['.', 'e', 'E']) || text.contains("inf") {
+    // `true` and `false` first: both hold an `e`, which would send them to the reals.
+    if text == "true" || text == "false" {
+        Some(Value::Bool(text == "true"))
+    } else if text.contains(['.', 'e', 'E']) || text.contains("inf") {
         text.parse::<f64>()
             .ok()
             .filter(|v| v.is_finite())
             .map(Value::Real)
-    } else if text == "true" || text == "false" {
-        Some(Value::Bool(text == "true"))
     } else {
         text.parse::<i64>().ok().map(Value::Int)
     }
@@ -249,6 +250,26 @@ impl Checker<'_> {
     pub(super) fn unused_overrides(&mut self, file: &ast::File, consts: &[(String, Value)]) {
         for (i, o) in self.overrides.iter().enumerate() {
             if o.target == OverrideTarget::Const && !self.used_overrides[i] {
+                // The same constant set twice: the first was applied, this one would be lost.
+                let earlier = self.overrides[..i]
+                    .iter()
+                    .find(|e| e.target == OverrideTarget::Const && e.name == o.name);
+                if let Some(first) = earlier {
+                    let d = Diagnostic::error(
+                        codes::BAD_OVERRIDE,
+                        format!(
+                            "`{}` sets `{}` a second time (`{}` sets it first)",
+                            o.flag(),
+                            o.name,
+                            first.flag()
+                        ),
+                        file.system.span,
+                    )
+                    .with_label("in this model")
+                    .with_help("give each constant one `--set`");
+                    self.err(d);
+                    continue;
+                }
                 let known: Vec<&str> = consts.iter().map(|(n, _)| n.as_str()).collect();
                 let mut d = Diagnostic::error(
                     codes::BAD_OVERRIDE,
