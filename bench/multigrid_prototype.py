@@ -24,6 +24,15 @@ experiments (BENCHMARKS.md, "Other discrete families against Storm", last part):
              residual T V - V, y solving the aggregate system (I - Q) y = W+ r. Prints
              the sweeps to a relative change of 1e-7 and the error, with and without.
 
+  vimg N     Value iteration (backward Gauss-Seidel sweeps of the greedy policy) from the
+             start hybridc uses where every step pays, k n(s) (n the breadth-first steps to
+             the target, k the first of 1.5, 3, ... with T V <= V), with a W-cycle correction
+             on the greedy policy's residual every E = 5 and 10 sweeps, and without (E = 0).
+             Prints the sweep-equivalents (a W-cycle counted as 8.5) to a relative error of
+             1e-7.
+  gmres N    GMRES(30) on the linear system of the greedy policy of that start, plain and
+             preconditioned by one W-cycle: iterations to a relative residual of 1e-9.
+
 Usage: python3 bench/multigrid_prototype.py linear 200
 Needs: pip install numpy scipy. Sizes up to N = 400 take a few minutes.
 """
@@ -149,11 +158,10 @@ def linear(n_side):
             break
 
 
-def attractor(mats, target):
-    """A choice that can move one breadth-first layer closer to the target."""
-    n = len(target)
+def bfs_layers(mats, target):
+    """Breadth-first steps to the target over every move."""
     graph = (sum(mats) > 0).astype(float).tocsr()
-    layer = np.full(n, -1)
+    layer = np.full(len(target), -1)
     layer[target] = 0
     front, k = target.copy(), 0
     while front.any():
@@ -161,6 +169,13 @@ def attractor(mats, target):
         new = ((graph @ front.astype(float)) > 0) & (layer < 0)
         layer[new] = k
         front = new
+    return layer
+
+
+def attractor(mats, target):
+    """A choice that can move one breadth-first layer closer to the target."""
+    n = len(target)
+    layer = bfs_layers(mats, target)
     policy = np.full(n, -1)
     for a, m in enumerate(mats):
         c = m.tocoo()
@@ -254,8 +269,61 @@ def residual_aggregation(n_side):
         print(f"  {label}: {sweeps} sweeps, relative error {err:.2e}")
 
 
+def shaped_start(mats, target):
+    """k n(s) for the first k of 1.5, 3, ... whose Bellman step lowers no value."""
+    d = bfs_layers(mats, target).astype(float)
+    for k in (1.5 * 2 ** i for i in range(8)):
+        v = k * d
+        if (greedy(mats, target, v)[0] <= v + 1e-9).all():
+            return v
+    raise RuntimeError("no shaped start")
+
+
+def vi_multigrid(n_side, every):
+    mats, target = slip_grid(n_side)
+    _, exact = optimal(mats, target)
+    n, cost = n_side * n_side, np.where(target, 0.0, 1.0)
+    v, work = shaped_start(mats, target), 0.0
+    for sweep in range(20000):
+        _, policy = greedy(mats, target, v)
+        a = (sp.eye(n) - policy_matrix(mats, policy, target)).tocsr()
+        if every and sweep % every == 0:
+            e = w_cycle(hierarchy(a, n_side, n_side), 0, cost - a @ v, np.zeros(n))
+            work += 8.5
+            v = v + e
+            v[target] = 0.0
+            _, policy = greedy(mats, target, v)
+            a = (sp.eye(n) - policy_matrix(mats, policy, target)).tocsr()
+        upper = sp.triu(a, 0, format="csr")
+        v = spl.spsolve_triangular(upper, cost - sp.tril(a, -1, format="csr") @ v, lower=False)
+        work += 1
+        err = np.abs(v - exact).max() / exact.max()
+        if not np.isfinite(err) or err > 1e6:
+            print(f"N = {n_side}, correction every {every}: diverged (error {err:.1e})")
+            return
+        if err < 1e-7:
+            break
+    print(f"N = {n_side}, correction every {every}: {work:.0f} sweep-equivalents")
+
+
+def gmres_counts(n_side):
+    mats, target = slip_grid(n_side)
+    n, cost = n_side * n_side, np.where(target, 0.0, 1.0)
+    _, policy = greedy(mats, target, shaped_start(mats, target))
+    a = (sp.eye(n) - policy_matrix(mats, policy, target)).tocsr()
+    levels = hierarchy(a, n_side, n_side)
+    cycle = spl.LinearOperator((n, n), matvec=lambda b: w_cycle(levels, 0, b, np.zeros(n)))
+    for name, m in (("plain", None), ("W-cycle preconditioned", cycle)):
+        count = [0]
+        spl.gmres(a, cost, M=m, rtol=1e-9, restart=30, maxiter=300,
+                  callback=lambda r: count.__setitem__(0, count[0] + 1), callback_type="pr_norm")
+        print(f"N = {n_side}, GMRES {name}: {count[0]} iterations")
+
+
 if __name__ == "__main__":
-    commands = {"linear": linear, "pi": policy_iteration, "bc": residual_aggregation}
+    commands = {"linear": linear, "pi": policy_iteration, "bc": residual_aggregation,
+                "vimg": lambda n: [vi_multigrid(n, e) for e in (0, 5, 10)],
+                "gmres": gmres_counts}
     if len(sys.argv) != 3 or sys.argv[1] not in commands:
         print(__doc__)
         sys.exit(2)
