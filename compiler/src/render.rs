@@ -35,11 +35,19 @@ pub fn render(diagnostics: &[Diagnostic], file_name: &str, source: &str, color: 
         } else {
             diagnostic.label.as_str()
         };
-        let primary_label = Label::new((file_name.to_string(), primary)).with_message(text);
-        report = report.with_label(primary_label);
-        for (span, text) in &diagnostic.labels {
-            report = report
-                .with_label(Label::new((file_name.to_string(), clamp(*span))).with_message(text));
+        // In source order: ariadne starts a new group (whose header repeats the report's
+        // location) for a label that comes before the one added last.
+        let mut labels: Vec<(std::ops::Range<usize>, &str)> = vec![(primary, text)];
+        labels.extend(
+            diagnostic
+                .labels
+                .iter()
+                .map(|(span, text)| (clamp(*span), text.as_str())),
+        );
+        labels.sort_by_key(|(range, _)| range.start);
+        for (range, text) in labels {
+            report =
+                report.with_label(Label::new((file_name.to_string(), range)).with_message(text));
         }
         for note in &diagnostic.notes {
             report = report.with_note(note);

@@ -613,9 +613,10 @@ fn progress_is_reported() {
 
 #[test]
 fn empty_model() {
+    // No state at all: nothing is a target and nothing can move.
     let m = ExplicitModel::new(0, 1, Objective::Minimize);
     let err = solve(&m, &SolveOptions::default()).unwrap_err();
-    assert_eq!(err, SolveError::NoDiscountNoTarget);
+    assert_eq!(err, SolveError::NothingMoves);
 }
 
 /// A random MDP: `n` states, 3 choices, some targets, random successors and costs.
