@@ -729,7 +729,7 @@ fn a_model_that_cannot_be_lowered_is_h0039_from_every_command() {
         assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
         assert_eq!(err.matches("[H0039]").count(), 1, "{args:?}: {err}");
         assert!(
-            err.contains("not supported yet") && err.contains("nobehaviors.hyb"),
+            err.contains("in this model") && err.contains("nobehaviors.hyb"),
             "{args:?}: {err}"
         );
     }

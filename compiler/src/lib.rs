@@ -97,10 +97,7 @@ pub fn front_end(source: &str, overrides: &[check::Override], memory_budget: u12
                 Some(ir)
             }
             Err(e) => {
-                diagnostics.push(
-                    Diagnostic::error(diagnostic::codes::UNSUPPORTED, e.message, e.span)
-                        .with_label("not supported yet"),
-                );
+                diagnostics.push(e.diagnostic());
                 None
             }
         });

@@ -213,10 +213,7 @@ impl Pipeline {
                 .extend(crate::diagnostic::group_repeats(lower::warnings(model, ir)));
         }
         lowered.map_err(|e| {
-            self.diagnostics.push(
-                Diagnostic::error(codes::UNSUPPORTED, e.message, e.span)
-                    .with_label("not supported yet"),
-            );
+            self.diagnostics.push(e.diagnostic());
             Halt::Diagnosed
         })
     }
@@ -308,7 +305,7 @@ mod tests {
         assert_eq!(p.diagnostics()[0].code, codes::UNSUPPORTED);
         let text = p.render_new(false);
         assert!(
-            text.contains("H0039") && text.contains("not supported yet"),
+            text.contains("H0039") && text.contains("in this model"),
             "{text}"
         );
         assert_eq!(p.render_new(false), "");

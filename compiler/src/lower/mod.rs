@@ -54,6 +54,25 @@ pub struct LowerError {
     pub span: Span,
 }
 
+impl LowerError {
+    /// The H0039 diagnostic. An error without a source position is about the model as a
+    /// whole (`use behaviors` without behaviors, no time step for flows that never move),
+    /// not a construct this version does not support, and is labelled so.
+    pub fn diagnostic(self) -> crate::diagnostic::Diagnostic {
+        let label = if self.span == Span::default() {
+            "in this model"
+        } else {
+            "not supported yet"
+        };
+        crate::diagnostic::Diagnostic::error(
+            crate::diagnostic::codes::UNSUPPORTED,
+            self.message,
+            self.span,
+        )
+        .with_label(label)
+    }
+}
+
 /// What every construct's lowering reads: the model and how its variables sit on the grid.
 struct Lowering<'a> {
     model: &'a Model,

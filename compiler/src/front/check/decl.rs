@@ -237,6 +237,21 @@ impl Checker<'_> {
             }
             ast::ControlDomain::Set(vs) => {
                 let vals: Vec<Option<f64>> = vs.iter().map(|v| self.const_real(v)).collect();
+                // A value given twice would be two choices of one control level.
+                for (j, vj) in vals.iter().enumerate() {
+                    let first = (0..j).find(|&i| vals[i].is_some() && vals[i] == *vj);
+                    if let (Some(i), Some(v)) = (first, vj) {
+                        self.err(
+                            Diagnostic::error(
+                                codes::DUPLICATE_DECL,
+                                format!("the value {v} appears twice in the set of `{}`", n.name),
+                                vs[j].span,
+                            )
+                            .with_label("given again here")
+                            .with_secondary(vs[i].span, "first given here"),
+                        );
+                    }
+                }
                 let vals: Option<Vec<f64>> = vals.into_iter().collect();
                 vals.map(ControlDomain::Set)
             }
