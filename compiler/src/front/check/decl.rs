@@ -237,10 +237,21 @@ impl Checker<'_> {
             }
             ast::ControlDomain::Set(vs) => {
                 let vals: Vec<Option<f64>> = vs.iter().map(|v| self.const_real(v)).collect();
-                // A value given twice would be two choices of one control level.
+                // A value given twice would be two choices of one control level. (A hash of
+                // the values, not a scan of the earlier ones: a set may hold 10^5 of them.)
+                let mut first_at: std::collections::HashMap<u64, usize> = Default::default();
                 for (j, vj) in vals.iter().enumerate() {
-                    let first = (0..j).find(|&i| vals[i].is_some() && vals[i] == *vj);
-                    if let (Some(i), Some(v)) = (first, vj) {
+                    let Some(v) = vj else { continue };
+                    // 0.0 and -0.0 are one level.
+                    let key = if *v == 0.0 { 0 } else { v.to_bits() };
+                    let first = match first_at.entry(key) {
+                        std::collections::hash_map::Entry::Occupied(e) => Some(*e.get()),
+                        std::collections::hash_map::Entry::Vacant(e) => {
+                            e.insert(j);
+                            None
+                        }
+                    };
+                    if let Some(i) = first {
                         self.err(
                             Diagnostic::error(
                                 codes::DUPLICATE_DECL,
