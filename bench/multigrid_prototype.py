@@ -32,9 +32,18 @@ experiments (BENCHMARKS.md, "Other discrete families against Storm", last part):
              1e-7.
   gmres N    GMRES(30) on the linear system of the greedy policy of that start, plain and
              preconditioned by one W-cycle: iterations to a relative residual of 1e-9.
+  levels N   Value iteration as in vimg, with a correction every E = 5 and 20 sweeps that
+             aggregates the states by breadth-first layer (the direction the values travel):
+             the Galerkin system of the layers, solved exactly.
+  air N      pyamg's AIR (approximate ideal restriction, an algebraic multigrid made for
+             upwind transport) and classical Ruge-Stueben AMG on the greedy policy's system
+             of the shaped start: setup, V-cycles to 1e-10, operator complexity.
+  queues C   The two queues (bench/families/queues.hyb) under the c-mu policy: sparse LU
+             (SuperLU, two orderings), GMRES preconditioned by incomplete LU, and AIR.
 
 Usage: python3 bench/multigrid_prototype.py linear 200
-Needs: pip install numpy scipy. Sizes up to N = 400 take a few minutes.
+Needs: pip install numpy scipy (and pyamg for air and queues). Sizes up to N = 400 take a few
+minutes; air 1000 about a minute and 6 GB.
 """
 import sys
 
@@ -320,10 +329,112 @@ def gmres_counts(n_side):
         print(f"N = {n_side}, GMRES {name}: {count[0]} iterations")
 
 
+def layer_correction(mats, target, v, policy, layer):
+    """The correction W y, W the indicator of the breadth-first layers, y solving the
+    Galerkin system W^T (I - P) W y = W^T r of the greedy policy's residual r."""
+    n = len(v)
+    p = policy_matrix(mats, policy, target)
+    r = np.where(target, 0.0, 1.0) + p @ v - v
+    r[target] = 0.0
+    w = sp.csr_matrix((np.ones(n), (np.arange(n), layer)), shape=(n, layer.max() + 1))
+    return w @ spl.spsolve((w.T @ (sp.eye(n) - p) @ w).tocsc(), w.T @ r)
+
+
+def vi_layers(n_side, every):
+    mats, target = slip_grid(n_side)
+    _, exact = optimal(mats, target)
+    n, cost = n_side * n_side, np.where(target, 0.0, 1.0)
+    layer = bfs_layers(mats, target)
+    v, work = shaped_start(mats, target), 0.0
+    for sweep in range(20000):
+        _, policy = greedy(mats, target, v)
+        if every and sweep % every == 0:
+            v = v + layer_correction(mats, target, v, policy, layer)
+            v[target] = 0.0
+            work += 2
+            _, policy = greedy(mats, target, v)
+        a = (sp.eye(n) - policy_matrix(mats, policy, target)).tocsr()
+        v = spl.spsolve_triangular(sp.triu(a, 0, format="csr"),
+                                   cost - sp.tril(a, -1, format="csr") @ v, lower=False)
+        work += 1
+        err = np.abs(v - exact).max() / exact.max()
+        if not np.isfinite(err) or err > 1e6:
+            print(f"N = {n_side}, layer correction every {every}: diverged")
+            return
+        if err < 1e-7:
+            break
+    print(f"N = {n_side}, layer correction every {every}: {work:.0f} sweep-equivalents")
+
+
+def amg_counts(a, b, label):
+    import pyamg
+    import time
+    for name, make in (("AIR", pyamg.air_solver), ("Ruge-Stueben", pyamg.ruge_stuben_solver)):
+        t = time.time()
+        ml = make(a.tocsr())
+        setup, res = time.time() - t, []
+        ml.solve(b, tol=1e-10, maxiter=200, residuals=res)
+        print(f"{label} {name}: setup {setup:.2f} s, {len(res) - 1} V-cycles, relative "
+              f"residual {res[-1] / res[0]:.1e}, operator complexity "
+              f"{ml.operator_complexity():.2f}")
+
+
+def air_counts(n_side):
+    mats, target = slip_grid(n_side)
+    n = n_side * n_side
+    _, policy = greedy(mats, target, shaped_start(mats, target))
+    a = sp.eye(n) - policy_matrix(mats, policy, target)
+    amg_counts(a, np.where(target, 0.0, 1.0), f"N = {n_side}")
+
+
+def queues(cap):
+    """The c-mu policy's system of bench/families/queues.hyb (serve queue 1 when it has a job)."""
+    import time
+    n = (cap + 1) ** 2
+    x1, x2 = np.divmod(np.arange(n), cap + 1)
+    serve1 = x1 > 0
+    mu = np.where(serve1, 0.6, 0.5)
+    rows, cols, vals = [], [], []
+    for done in (0, 1):
+        for a1 in (0, 1):
+            for a2 in (0, 1):
+                n1 = np.where(serve1 & (done == 1), np.maximum(x1 - 1, 0), x1)
+                n2 = np.where(~serve1 & (done == 1), np.maximum(x2 - 1, 0), x2)
+                rows.append(np.arange(n))
+                cols.append(np.minimum(n1 + a1, cap) * (cap + 1) + np.minimum(n2 + a2, cap))
+                vals.append(np.where(done, mu, 1 - mu) * (0.2 if a1 else 0.8)
+                            * (0.15 if a2 else 0.85))
+    p = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n))
+    target = (x1 == 0) & (x2 == 0)
+    a = (sp.eye(n) - sp.diags((~target).astype(float)) @ p).tocsc()
+    b = np.where(target, 0, 2 * x1 + x2).astype(float)
+    at = (cap // 2) * (cap + 1) + cap // 2
+    for order in ("COLAMD", "MMD_AT_PLUS_A"):
+        t = time.time()
+        lu = spl.splu(a, permc_spec=order)
+        print(f"C = {cap}, sparse LU ({order}): {time.time() - t:.2f} s, "
+              f"{(lu.L.nnz + lu.U.nnz) / n:.0f} factor entries a state, "
+              f"V = {lu.solve(b)[at]:.6f}")
+    for fill in (1, 5, 10):
+        t = time.time()
+        ilu = spl.spilu(a, fill_factor=fill, drop_tol=1e-4)
+        setup, count = time.time() - t, [0]
+        t = time.time()
+        x, _ = spl.gmres(a, b, M=spl.LinearOperator(a.shape, ilu.solve), rtol=1e-10,
+                         restart=50, maxiter=500, callback_type="pr_norm",
+                         callback=lambda r: count.__setitem__(0, count[0] + 1))
+        print(f"C = {cap}, GMRES with ILU (fill {fill}): setup {setup:.2f} s, {count[0]} "
+              f"iterations, {time.time() - t:.2f} s, V = {x[at]:.6f}")
+    amg_counts(a, b, f"C = {cap}")
+
+
 if __name__ == "__main__":
     commands = {"linear": linear, "pi": policy_iteration, "bc": residual_aggregation,
                 "vimg": lambda n: [vi_multigrid(n, e) for e in (0, 5, 10)],
-                "gmres": gmres_counts}
+                "gmres": gmres_counts,
+                "levels": lambda n: [vi_layers(n, e) for e in (0, 5, 20)],
+                "air": air_counts, "queues": queues}
     if len(sys.argv) != 3 or sys.argv[1] not in commands:
         print(__doc__)
         sys.exit(2)
