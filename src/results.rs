@@ -213,7 +213,7 @@ impl ValueTable<'_> {
         let action = if self.policy[s] == NO_CHOICE {
             String::new()
         } else {
-            self.names_from.choice_name(self.policy[s])
+            csv_field(&self.names_from.choice_name(self.policy[s]))
         };
         write!(
             w,
@@ -227,6 +227,16 @@ impl ValueTable<'_> {
             write!(w, ",{},{}", fmt_value(lo[s]), fmt_value(hi[s]))?;
         }
         writeln!(w)
+    }
+}
+
+/// A CSV field: as it is, or quoted (its quotes doubled) where it holds a comma, a quote or a
+/// line break, as a flow choice's name over two controls does (`u=1,w=-1`).
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
     }
 }
 
@@ -247,7 +257,7 @@ pub fn write_trajectory(dir: &Path, model: &model::Model, rows: &[Row]) -> std::
         let mut cells = vec![fmt_value(r.t), model.modes[r.mode].name.clone()];
         cells.extend(r.x.iter().map(|&v| fmt_value(v)));
         cells.extend(r.u.iter().map(|&v| fmt_value(v)));
-        cells.push(r.event.clone());
+        cells.push(csv_field(&r.event));
         cells.push(fmt_value(r.cost));
         writeln!(w, "{}", cells.join(","))?;
     }

@@ -272,9 +272,13 @@ fn a_clamped_speed_saturates_instead_of_leaving() {
     // From v = 1.9 the step up ends at 2.1, clamped onto 2; from 0 the step down stays at 0.
     assert_eq!(successors(&ir, 19, "u=1"), Some(vec![(20, 1.0)]));
     assert_eq!(successors(&ir, 0, "u=-1"), Some(vec![(0, 1.0)]));
-    // Without the modifier the step up from 1.9 is not allowed.
+    // Without the modifier the step up from 1.9 leaves the box: through the target `v >= 2`
+    // it ends there (at its end clamped onto the box, 2), and where the target is elsewhere
+    // it is not allowed.
     let constrained = lowered(&speed("", "v >= 2"), Use::All);
-    assert_eq!(successors(&constrained, 19, "u=1"), None);
+    assert_eq!(successors(&constrained, 19, "u=1"), Some(vec![(20, 1.0)]));
+    let elsewhere = lowered(&speed("", "v <= 0"), Use::All);
+    assert_eq!(successors(&elsewhere, 19, "u=1"), None);
 }
 
 #[test]
@@ -393,11 +397,12 @@ fn jump_guards_read_the_wrapped_end_and_resets_wrap() {
     assert_eq!(landing(&ir, 63, "flow:jump:flip"), Some(29));
     assert_eq!(landing(&ir, 63, "flow"), None);
     assert_eq!(landing(&ir, 10, "flow"), Some(12));
-    // No Zeno error (a leap warning, W0004, about the narrow `flip` guard is right).
+    // No Zeno error (a leap warning, W0004, about the narrow `flip` guard is right, and so
+    // is W0007 about `discount 0.9` per flow step of a dt the grid chooses).
     let codes: Vec<String> = common::front(src)
         .diagnostics
         .iter()
         .map(|d| d.code.to_string())
         .collect();
-    assert_eq!(codes, ["W0004"]);
+    assert_eq!(codes, ["W0004", "W0007"]);
 }

@@ -750,7 +750,7 @@ fn many_infinite_values_are_counted_and_located() {
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
     assert!(
-        err.contains("19 of 21 states (90.5%) cannot reach a target")
+        err.contains("19 of 21 states (90.5%) have no finite value")
             && err.contains("the first (x=0)")
             && err.contains("they span x in [0, 9]"),
         "{err}"
@@ -959,4 +959,101 @@ fn ctrl_c_stops_the_solve_and_writes_its_last_iterate() {
         let values = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
         assert_eq!(values.lines().count(), 1_000_001);
     }
+}
+
+/// What two newcomers' checks found (2026-12-25): each case failed on 090a9a4.
+#[test]
+fn newcomers_outputs_and_warnings() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // A flow over two controls names its choices `u=1,w=-1`: values.csv quotes that cell, so
+    // every row has the header's columns.
+    let two = write(
+        dir.path(),
+        "two.hyb",
+        b"system two\nstate x: real in [-1, 1]\nstate y: real in [-1, 1]\ncontrol u: real in [-1, 1]\ncontrol w: real in [-1, 1]\nflow { x' = u; y' = w }\ncost 1\ntarget abs(x) <= 0.1 && abs(y) <= 0.1\nsolve { grid x: 11; grid y: 11; control u: 3; control w: 3 }\n",
+    );
+    let out = dir.path().join("two_out");
+    let o = hybridc(&["run", &two, "--out", out.to_str().expect("utf-8")]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("values.csv")).expect("values.csv");
+    let columns = |line: &str| {
+        let mut quoted = false;
+        1 + line
+            .chars()
+            .filter(|c| {
+                quoted ^= *c == '"';
+                *c == ',' && !quoted
+            })
+            .count()
+    };
+    let header = columns(csv.lines().next().expect("header"));
+    assert!(csv.lines().all(|l| columns(l) == header), "{csv}");
+    assert!(
+        csv.contains("\"u=1,w=1\"") || csv.contains("\"u=-1,w=-1\""),
+        "{csv}"
+    );
+    // `discount 0.9` on a flow whose step the grid chooses: W0007 names the rate.
+    let factor = write(
+        dir.path(),
+        "factor.hyb",
+        b"system factor\nstate x: real in [-1, 1]\ncontrol u: real in [-1, 1]\ndiscount 0.9\nflow { x' = u }\ncost x^2\nsolve { grid x: 41 }\n",
+    );
+    let err = stderr(&hybridc(&["check", &factor]));
+    assert!(
+        err.contains("[W0007]") && err.contains("discount rate 1.05360515658"),
+        "{err}"
+    );
+    // A start whose only state is forbidden is left out, with a warning.
+    let forbidden = write(
+        dir.path(),
+        "forbidden.hyb",
+        b"system forbidden\nstate x: int in 0..4\ntarget x == 4\nstart x == 1\nforbid x == 1\naction go { x := x + 1 } cost 1\n",
+    );
+    let err = stderr(&hybridc(&["run", &forbidden]));
+    assert!(
+        err.contains("1 state where a `start` holds does not exist (first (x=1))"),
+        "{err}"
+    );
+    // `export prism` of a model that plans over behaviors only is refused, not exported as
+    // the primitive problem; `--use actions` exports that.
+    let walk = write(
+        dir.path(),
+        "walk.hyb",
+        b"system walk\nstate x: int in 0..6\ntarget x == 0\naction left { x := x - 1 } cost 1\nbehavior run = repeat left until blocked\nsolve { use behaviors }\n",
+    );
+    let o = hybridc(&["export", "prism", &walk]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("plans over behaviors only"),
+        "{}",
+        stderr(&o)
+    );
+    let o = hybridc(&["export", "prism", &walk, "--use", "actions"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // A simulation started where the flow leaves the box whatever the control: its value is
+    // `inf`, not NaN.
+    let unstable = write(
+        dir.path(),
+        "unstable.hyb",
+        b"system unstable\nstate x: real in [-2, 2]\ncontrol u: real in [-1, 1]\nflow { x' = x + u }\ncost 1\ntarget abs(x) <= 0.05\nsolve { grid x: 81 }\n",
+    );
+    let o = hybridc(&["simulate", &unstable, "--from", "x=1.5"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("value        inf"), "{text}");
+    // Fast marching at its iteration limit without a proof is not converged (exit 3), as
+    // value iteration is: a reflected walk whose exact value at 0 is N (N + 1) = 10100.
+    let rw = write(
+        dir.path(),
+        "rw.hyb",
+        b"system rw\nconst N = 100\nstate x: int in 0..N\ntarget x == N\nstart x == 0\naction step { 0.5: x := x + 1 | 0.5: x := max(x - 1, 0) } cost 1\n",
+    );
+    let o = hybridc(&[
+        "run",
+        &rw,
+        "--method",
+        "fast_marching",
+        "--max-iterations",
+        "3000",
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
 }

@@ -8,7 +8,13 @@
 //! (feasible where the interpolation chain reaches the target with probability at least 1/2;
 //! interpolated steps read their feasible corners, renormalized), written from
 //! `docs/language.md`: it gives 1,180 `inf` states and `V(-2, 0)` = 2.88555336 at 81^2, as
-//! `hybridc` does.
+//! `hybridc` did while targets were tested exactly at the grid points. The grid point
+//! `-2 + 0.05 * 42` is 0.10000000000000009, so `(0.1, 0)` and `(0, 0.1)` fell outside
+//! `x*x + v*v <= 0.01` while `(-0.1, 0)` and `(0, -0.1)` were in; a target now holds within a
+//! billionth of a cell, all four are in, and `V(-2, 0)` = 2.84978853: what the build that
+//! tested exactly (090a9a4) gives for `x*x + v*v <= 0.0101`, which holds at the same grid
+//! points (the next squared radius on this grid is 0.0125), and the numpy scheme agreed with
+//! that build.
 
 mod common;
 
@@ -61,7 +67,7 @@ fn the_feasible_set_of_the_double_integrator_does_not_erode() {
         assert_eq!(finite_where_not, 0);
         // (x, v) = (-2, 0): i = 0, j = 40.
         let v0 = sol.values[40];
-        assert!((v0 - 2.8855533648678016).abs() < 1e-6, "{method:?}: {v0}");
+        assert!((v0 - 2.8497885301951094).abs() < 1e-6, "{method:?}: {v0}");
     }
 }
 

@@ -26,9 +26,10 @@ use hybridc_ir::kernel::KernelIr;
 use hybridc_runtime::Model;
 use std::collections::BTreeMap;
 
-/// `a` and `b` agree to 1e-12 relative (with an absolute floor of 1e-14 for near-zero values).
+/// `a` and `b` agree to 1e-12 relative (with an absolute floor of 1e-14 for near-zero values),
+/// or are the same infinity (the expected steps of a run that never ends).
 fn close(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()) + 1e-14
+    a == b || (a - b).abs() <= 1e-12 * a.abs().max(b.abs()) + 1e-14
 }
 
 fn assert_same(dp: &MacroStep, en: &MacroStep, what: &str) {
@@ -93,6 +94,10 @@ fn compare_all(sim: &dyn Stepper, ir: &KernelIr, max_steps: u64, name: &str) -> 
                     started += 1;
                 }
                 (Ok(None), Ok(None)) => {}
+                // A run that provably never ends, undiscounted (a cycle no run leaves): the
+                // programme finds the cycle and offers no choice; the enumeration can only
+                // give up at the step limit.
+                (Ok(None), Err(e)) if !counters && e.message.contains("has not ended") => {}
                 (Err(_), Err(_)) if !counters => {
                     // Both refuse; the programme's error may name another start of the same
                     // never-ending run, so stop comparing this behavior.
@@ -339,10 +344,19 @@ fn planning_step_by_step_gives_the_values_of_the_macro_models() {
         let source = random_model(&mut rng);
         let ir = lowered(&source, Use::All);
         let interp = Interpreter::new(ir.clone());
-        // Behaviors that never end somewhere are an error for macro models; skip those.
-        if behavior::planning_model_with(&interp, &ir, 10_000, usize::MAX).is_ok() {
-            stepwise_agrees(&source, &format!("case {case}:\n{source}"));
+        // Behaviors still running at the step limit are an error for macro models, and a
+        // model with neither a target nor a discount has nothing to solve; skip those.
+        let Ok(plan) = behavior::planning_model_with(&interp, &ir, 10_000, usize::MAX) else {
+            continue;
+        };
+        let nothing = hybridc_runtime::solve(&plan, &hybridc_runtime::SolveOptions::default());
+        if matches!(
+            nothing,
+            Err(hybridc_runtime::SolveError::NoDiscountNoTarget)
+        ) {
+            continue;
         }
+        stepwise_agrees(&source, &format!("case {case}:\n{source}"));
     }
 }
 

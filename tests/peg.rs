@@ -142,14 +142,38 @@ fn every_peg_value_planned_with_behaviors_is_pinned_and_differs_where_expected()
 }
 
 #[test]
-fn a_behavior_that_never_ends_is_an_error_naming_it_and_its_start() {
+fn a_behavior_that_never_ends_is_no_choice_and_one_past_its_step_limit_is_an_error() {
+    // `loiter` repeats a step that stays put until x == 2: from x = 0 and 1 its run never
+    // ends, undiscounted, so it is no choice there (a run worth `inf`); from x = 2 it ends
+    // after one step. The values are those of `go` alone: 3 - x.
     let source = "system s\nstate x: int in 0..3\ntarget x == 3\naction stay { x := x } cost 1\n\
                   action go { x := x + 1 } cost 1\nbehavior loiter = repeat stay until x == 2\n\
                   solve { use all; max_steps 50 }\n";
     let model = common::checked(source);
     let ir = lower::lower(&model, Use::All).expect("lowers");
     let jit = compiled(&ir);
-    let err = behavior::planning_model(&jit, &ir, model.solve.max_steps).expect_err("never ends");
+    let plan = behavior::planning_model(&jit, &ir, model.solve.max_steps).expect("plans");
+    let sol = solved_exactly(&plan, Method::ValueIteration);
+    assert_eq!(sol.values, [3.0, 2.0, 1.0, 0.0]);
+    let loiter = (0..plan.num_choices() as u32)
+        .find(|&c| plan.choice_name(c) == "loiter")
+        .expect("loiter");
+    let mut buf = Vec::new();
+    let offered: Vec<bool> = (0..3)
+        .map(|s| {
+            plan.successors(s, loiter, &mut buf)
+                .expect("steps")
+                .is_some()
+        })
+        .collect();
+    assert_eq!(offered, [false, false, true]);
+    // A run that reads `steps` is enumerated step by step, and one still going at the limit
+    // is the error that names the behavior and its start.
+    let counted = source.replace("until x == 2", "until steps >= 100");
+    let model = common::checked(&counted);
+    let ir = lower::lower(&model, Use::All).expect("lowers");
+    let jit = compiled(&ir);
+    let err = behavior::planning_model(&jit, &ir, model.solve.max_steps).expect_err("limit");
     assert!(
         err.message.contains("`loiter`")
             && err.message.contains("(x=0)")

@@ -87,7 +87,7 @@ const PROBLEMS: [Problem; 8] = [
 /// level, and the least observed order of the mean error between consecutive levels. Where
 /// main converges (zermelo, lq's compared region, hysteresis, gears) they are the measured
 /// numbers of docs/accuracy.md plus about 25% (orders: measured 0.96 to 1.08, bound 0.85 or
-/// 0.9). Where main does not yet (state constraints: double_integrator, wall, ball; the
+/// 0.9; zermelo's below). Where main does not yet (state constraints: double_integrator, wall, ball; the
 /// periodic axis: attitude) they are what a first-order scheme should meet: the ball's from
 /// a variant whose box is invariant (a ceiling and a terminal speed outside the compared
 /// energies: 0.253/0.129/0.064 max, 0.190/0.096/0.047 mean), the others scaled from the
@@ -101,7 +101,12 @@ const BOUNDS: [(&str, [f64; 3], [f64; 3], f64); 8] = [
         [0.05, 0.027, 0.015],
         0.75,
     ),
-    ("zermelo", [0.32, 0.14, 0.075], [0.17, 0.082, 0.039], 0.85),
+    // Measured max 0.106, 0.072, 0.048; mean 0.059, 0.040, 0.024 (orders 0.56, 0.75; 0.80
+    // on to 161 x 161, mean 0.0135). Until targets held within a billionth of a cell the
+    // disk left out (0.1, 0) and (0, 0.1), whose coordinates round above 0.1, and kept their
+    // mirrors: errors twice as large on the coarse grids (mean 0.134, 0.066, 0.031), of the
+    // target's own O(h), which made the order look like 1.
+    ("zermelo", [0.13, 0.09, 0.06], [0.074, 0.05, 0.03], 0.5),
     ("lq", [0.36, 0.17, 0.086], [0.17, 0.083, 0.042], 0.85),
     // Measured max 0.206, 0.115, 0.060; mean 0.165, 0.081, 0.046 (orders 1.03, 0.83).
     ("wall", [0.23, 0.13, 0.067], [0.185, 0.09, 0.051], 0.75),

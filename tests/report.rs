@@ -62,7 +62,7 @@ fn a_run_report_lists_the_warnings() {
     let dir = tempfile::tempdir().expect("tempdir");
     let html = report(&["run", "tests/models/inf_row.hyb"], dir.path());
     assert!(
-        html.contains("4 of 8 states (50.0%) cannot reach a target"),
+        html.contains("4 of 8 states (50.0%) have no finite value"),
         "the infeasible share warning"
     );
     assert!(

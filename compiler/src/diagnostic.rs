@@ -255,4 +255,6 @@ pub mod codes {
     pub const LAW_RANGE: &str = "W0005";
     /// A model in which no step and no target costs or rewards anything: every value is 0.
     pub const NOTHING_COUNTS: &str = "W0006";
+    /// A per-step `discount FACTOR` on flows whose time step the grid sets.
+    pub const STEP_DISCOUNT: &str = "W0007";
 }

@@ -132,9 +132,14 @@ pub fn start_states(ir: &KernelIr, existing: &[usize]) -> Vec<usize> {
         .copied()
         .filter(|&s| {
             let (mode, vars) = ir.layout.decode(s as u64);
-            truth(&ir.modes[mode].start, &vars).unwrap_or(false)
+            start_holds(ir, mode, &vars)
         })
         .collect()
+}
+
+/// Whether a `start` of `mode` holds at the grid point `vars` (whether or not it exists).
+pub fn start_holds(ir: &KernelIr, mode: usize, vars: &[i64]) -> bool {
+    truth(&ir.modes[mode].start, vars).unwrap_or(false)
 }
 
 /// One evaluated choice: cost, discount and (successor, probability) pairs.

@@ -46,7 +46,7 @@
 //!   values and the state indices (heap ties go to the lower index), so results do not depend
 //!   on the thread count; only the pre-pass runs in parallel.
 //! - `iterations` and `sweeps` count the finishing sweeps (at least one); reaching
-//!   [`crate::SolveOptions::max_iterations`] sweeps, or a stop request
+//!   [`crate::SolveOptions::max_iterations`] sweeps, or a stop request, without a proven bound
 //!   ([`crate::SolveOptions::stop`], checked during the march too), gives
 //!   [`SolveError::NotConverged`] with the last values.
 //! - A NaN or a value beyond [`crate::solve::VALUE_LIMIT`] is reported as value iteration
@@ -137,7 +137,13 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Solution, SolveError> {
             return crate::pi::run(ctx);
         }
     }
-    let converged = residual <= ctx.opts.tolerance || order.is_empty();
+    // As in value iteration: at the iteration limit or a stop without a proof, a small last
+    // change is not convergence (a slow walk's change per sweep is far below its error).
+    let b = stats.discount_max;
+    let far = b < 1.0 && b / (1.0 - b) * residual > 1e3 * ctx.opts.tolerance;
+    let cut_short =
+        error_bound.is_none() && (sweeps >= ctx.opts.max_iterations || ctx.stopped() || far);
+    let converged = order.is_empty() || (residual <= ctx.opts.tolerance && !cut_short);
     let solution = Solution {
         method: Method::FastMarching,
         values,

@@ -198,7 +198,8 @@ fn check_size(ctx: &Ctx<'_>) -> Result<(), SolveError> {
     };
     if ctx.n.saturating_mul(ctx.k) > MAX_LP_ENTRIES {
         return Err(refuse(format!(
-            "{} states times {} choices is already more",
+            "{} states times the {} choices the model declares (allowed or not at each \
+             state) is already more",
             ctx.n, ctx.k
         )));
     }

@@ -324,8 +324,9 @@ impl fmt::Display for SolveError {
             SolveError::InvalidOptions(m) => write!(f, "invalid solver options: {m}"),
             SolveError::NoDiscountNoTarget => f.write_str(
                 "no state is a target and no step is discounted: values diverge (a `target` \
-                 whose guard holds at no state of the grid counts as none; add a target region \
-                 that holds somewhere, or a discount below 1)",
+                 whose guard holds at no existing state of the grid counts as none, as does one \
+                 that holds only where a `forbid` or an invariant removes the states; add a \
+                 target region that holds somewhere, or a discount below 1)",
             ),
             SolveError::NothingMoves => f.write_str(
                 "no state is a target and no state has an allowed choice: every step leaves \

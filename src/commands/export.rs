@@ -25,6 +25,10 @@ pub struct ExportArgs {
     /// Write SYSTEM.prism and SYSTEM.props here (SYSTEM: the model's `system` name).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// The choice set to export in place of the model's `use`: `actions` or `all` (the same
+    /// primitive model); `behaviors` cannot be exported.
+    #[arg(long = "use", value_enum, value_name = "SET")]
+    use_: Option<cli::UseArg>,
 }
 
 /// Runs `hybridc export FORMAT`.
@@ -32,9 +36,22 @@ pub fn export(format: ExportFormat, args: &ModelArgs, to: &ExportArgs) -> Result
     let ExportFormat::Prism = format;
     let (mut session, checked) = cli::open(args)?;
     let model = &checked.model;
-    // The export covers primitive choices only: with behaviors it plans over actions.
+    // The export covers primitive choices only. Planning over actions and behaviors together
+    // has the optimum of the actions alone (a behavior is a policy over them), so `use all`
+    // exports the actions; `use behaviors` restricts the planner to the behaviors, a problem
+    // PRISM's language cannot state, and is refused rather than exported as another problem.
+    let use_ = cli::UseArg::or_model(to.use_, model);
+    if use_ == Use::Behaviors {
+        return Err(Failure::Model(format!(
+            "cannot export {} to PRISM: it plans over behaviors only (`use behaviors`), whose \
+             runs PRISM cannot state as actions; `--use actions` (or `all`, the same optimum) \
+             exports the primitive model, a different problem whose optimum is at least as \
+             good as the behaviors' one",
+            session.name()
+        )));
+    }
     let use_ = if model.behaviors.is_empty() {
-        model.solve.use_
+        use_
     } else {
         Use::Actions
     };

@@ -121,8 +121,18 @@ pub fn run(args: &ModelArgs, opts: &SolveArgs) -> Result<(), Failure> {
         None => kernel.as_ref(),
     };
     let compile = t1.elapsed().as_secs_f64();
+    let asked = options.method;
     let (solution, solve_s, unconverged) = solve(&mut session, planner, options, &reporter)?;
     reporter.close();
+    if asked != solution.method {
+        // Fast marching hands a model with free loops that its march cannot settle to policy
+        // iteration (docs/language.md, "Solution methods"): say so, beside the method line.
+        crate::output::warn(format!(
+            "{asked} handed the solve to {}: where a step costs nothing (a free loop) its \
+             repaired policy still looped, and {} answers such models",
+            solution.method, solution.method
+        ));
+    }
     let seconds = session.seconds();
     let timings = Timings {
         parse: seconds.parse,
@@ -294,11 +304,53 @@ struct Solved<'a> {
 /// Share of existing states above which `run` warns that many states have an infinite value.
 const INFEASIBLE_SHARE: f64 = 0.05;
 
+/// The states where a `start` holds but that do not exist (a `forbid` or an invariant removes
+/// them), which the start states silently leave out: how many, and the first.
+fn removed_starts(ir: &KernelIr, existing: &[usize]) -> Option<String> {
+    use hybridc_ir::expr::ExprKind;
+    if ir
+        .modes
+        .iter()
+        .all(|m| matches!(m.start.kind, ExprKind::Bool(true)))
+    {
+        return None;
+    }
+    let mut next = existing.iter().peekable();
+    let mut removed = (0..ir.layout.num_states as usize).filter(|&s| {
+        if next.peek() == Some(&&s) {
+            next.next();
+            return false;
+        }
+        let (mode, vars) = ir.layout.decode(s as u64);
+        hybridc_ir::interp::start_holds(ir, mode, &vars)
+    });
+    let first = removed.next()?;
+    let count = 1 + removed.count();
+    Some(format!(
+        "{count} state{} where a `start` holds {} (first {}): a `forbid` or the mode's invariant \
+         removes {}, so {} not among the start states",
+        if count == 1 { "" } else { "s" },
+        if count == 1 {
+            "does not exist"
+        } else {
+            "do not exist"
+        },
+        ir.layout.state_name(first as u64),
+        if count == 1 { "it" } else { "them" },
+        if count == 1 { "it is" } else { "they are" },
+    ))
+}
+
 /// A warning when more than [`INFEASIBLE_SHARE`] of the existing states have an infinite
-/// value (they cannot reach a target with probability 1 under any policy): how many, the
+/// value (no policy keeps them to the box and reaches a target, or runs on discounted): how many, the
 /// first, and the box of grid values they span per mode, so that a modeller can see where
 /// the feasible set ends.
-fn infeasible_share(ir: &KernelIr, existing: &[usize], values: &[f64]) -> Option<String> {
+fn infeasible_share(
+    ir: &KernelIr,
+    existing: &[usize],
+    values: &[f64],
+    targets: usize,
+) -> Option<String> {
     let inf: Vec<usize> = existing
         .iter()
         .copied()
@@ -335,8 +387,20 @@ fn infeasible_share(ir: &KernelIr, existing: &[usize], values: &[f64]) -> Option
             Some(format!("{mode}{}", axes.join(", ")))
         })
         .collect();
+    // A flow model whose target holds at a grid point or two: steps of exactly two cells (the
+    // automatic dt) from a grid point land only an even number of cells away.
+    let hint = if ir.dt.is_some() && (1..=2).contains(&targets) {
+        format!(
+            "; the target holds at only {targets} grid point{}, and flow steps that move a \
+             whole number of cells from a grid point may never land on it: a finer grid, more \
+             control levels or a `dt` setting helps",
+            if targets == 1 { "" } else { "s" }
+        )
+    } else {
+        String::new()
+    };
     Some(format!(
-        "{} of {} states ({:.1}%) cannot reach a target with probability 1 under any policy (value {}), the first {}; they span {}",
+        "{} of {} states ({:.1}%) have no finite value (value {}): no policy keeps them to the state box and reaches a target with probability 1 (or, discounted, runs on for ever); the first {}; they span {}{hint}",
         inf.len(),
         existing.len(),
         100.0 * share,
@@ -369,12 +433,19 @@ impl<'a> Solved<'a> {
         }
         let starts = results::start_states(ir, &existing);
         let mut warnings = Vec::new();
-        if let Some(w) = infeasible_share(ir, &existing, &sol.values) {
+        let targets = existing
+            .iter()
+            .filter(|&&s| planner.terminal(s).is_some())
+            .count();
+        if let Some(w) = infeasible_share(ir, &existing, &sol.values, targets) {
+            warnings.push(w);
+        }
+        if let Some(w) = removed_starts(ir, &existing) {
             warnings.push(w);
         }
         if let Some(&s) = starts.iter().find(|s| sol.values[**s].is_infinite()) {
             warnings.push(format!(
-                "the start state {} cannot reach a target with probability 1 under any policy: its value is {}",
+                "the start state {} has no finite value ({}): no policy keeps it to the state box and reaches a target with probability 1 (or, discounted, runs on for ever)",
                 planner.state_name(s),
                 fmt_value(sol.values[s])
             ));

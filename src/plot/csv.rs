@@ -32,11 +32,28 @@ fn table<'a>(path: &Path, text: &'a str) -> Result<(Vec<&'a str>, Rows<'a>), Str
     let Some((_, header)) = lines.next() else {
         return Err(format!("{} is empty", path.display()));
     };
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
-    let rows = lines
-        .map(|(n, l)| (n + 1, l.split(',').map(str::trim).collect()))
-        .collect();
+    let header: Vec<&str> = cells(header);
+    let rows = lines.map(|(n, l)| (n + 1, cells(l))).collect();
     Ok((header, rows))
+}
+
+/// The cells of one CSV line, split at the commas outside quotes (a quoted cell, such as a
+/// choice name over two controls `"u=1,w=-1"`, keeps its quotes: only numbers are read).
+fn cells(line: &str) -> Vec<&str> {
+    let mut out = Vec::new();
+    let (mut start, mut quoted) = (0, false);
+    for (i, c) in line.char_indices() {
+        match c {
+            '"' => quoted = !quoted,
+            ',' if !quoted => {
+                out.push(line[start..i].trim());
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    out.push(line[start..].trim());
+    out
 }
 
 fn column(path: &Path, header: &[&str], name: &str) -> Result<usize, String> {

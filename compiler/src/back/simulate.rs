@@ -26,7 +26,7 @@ mod laws;
 
 use crate::ast::Sense;
 use crate::dynamics::{self, control_levels, first_jump, inside, num, reset, truth};
-use crate::model::{Discount, Model, Update};
+use crate::model::{Discount, Domain, Model, Update};
 use hybridc_ir::kernel::{Boundary, KernelIr};
 
 /// One row of the trajectory.
@@ -214,7 +214,7 @@ pub fn simulate(
         }
         match run.decide()? {
             Decision::Flow(level) => {
-                run.u = level;
+                run.apply(level);
                 run.integrate(fine)?;
                 run.push("step".into());
                 left -= 1;
@@ -261,7 +261,8 @@ impl<'a> Run<'a> {
         let levels = control_levels(model);
         // A start on a periodic axis's `hi` is its `lo`.
         let x = dynamics::bounded(model, x);
-        let value_at_start = sim.value(mode, &x).unwrap_or(f64::NAN);
+        // No feasible corner inside the box: the value there is the infeasible one.
+        let value_at_start = sim.value(mode, &x).unwrap_or(sim.sign * f64::INFINITY);
         let u = levels.first().cloned().unwrap_or_default();
         let rows = vec![Row {
             t: 0.0,
@@ -294,6 +295,15 @@ impl<'a> Run<'a> {
     /// The discount factor at time `t`.
     fn disc(&self, t: f64) -> f64 {
         (-self.lambda * t).exp()
+    }
+
+    /// Takes the controls `u` for the next step. A row shows the controls of the step that
+    /// ended there, and the start row those of the first step (not a placeholder level).
+    fn apply(&mut self, u: Vec<f64>) {
+        if self.rows.len() == 1 {
+            self.rows[0].u.clone_from(&u);
+        }
+        self.u = u;
     }
 
     /// Records a row of the current time, mode, point, controls and cost.
@@ -381,7 +391,7 @@ impl<'a> Run<'a> {
             if plan_step(&self.sim, self.m, &self.x, &u, self.dt_plan)?.is_none() {
                 break;
             }
-            self.u = u;
+            self.apply(u);
             let jumps = self.jumps;
             self.first_jump_only = true;
             let done = self.integrate(fine);
@@ -628,7 +638,20 @@ fn plan_step(
         jumped = true;
     }
     if !inside(model, to, &point)? {
-        return Ok(None);
+        // As in the kernels: a step that leaves the box through the target ends where it
+        // leaves, at that share of the step's cost.
+        if jumped {
+            return Ok(None);
+        }
+        return Ok(
+            exit_through_target(sim, m, x, &point)?.map(|(exit, share)| PlanStep {
+                mode: m,
+                point: exit,
+                running: running * share,
+                jump_cost: 0.0,
+                jumped: false,
+            }),
+        );
     }
     Ok(Some(PlanStep {
         mode: to,
@@ -637,6 +660,53 @@ fn plan_step(
         jump_cost,
         jumped,
     }))
+}
+
+/// Where the straight step from `x0` to `x1` first crosses the bound of a constrained real
+/// axis, and the share of the step taken to there, if a target holds at that point (and the
+/// mode's invariant does); `None` otherwise (docs/language.md, "How this version discretizes
+/// flows").
+fn exit_through_target(
+    sim: &Sim<'_>,
+    m: usize,
+    x0: &[f64],
+    x1: &[f64],
+) -> Result<Option<(Vec<f64>, f64)>, String> {
+    let mut share = 1.0f64;
+    for ((s, a), b) in sim.model.states.iter().zip(x0).zip(x1) {
+        if let Domain::Real {
+            lo,
+            hi,
+            boundary: Boundary::Constrained,
+            ..
+        } = s.domain
+        {
+            if *b > hi {
+                share = share.min((hi - a) / (b - a));
+            } else if *b < lo {
+                share = share.min((lo - a) / (b - a));
+            }
+        }
+    }
+    let exit: Vec<f64> = sim
+        .model
+        .states
+        .iter()
+        .zip(x0.iter().zip(x1))
+        .map(|(s, (a, b))| match s.domain {
+            Domain::Real {
+                lo,
+                hi,
+                boundary: Boundary::Constrained | Boundary::Clamp,
+                ..
+            } => (a + share * (b - a)).clamp(lo, hi),
+            _ => *b,
+        })
+        .collect();
+    if !share.is_finite() || sim.is_target(&exit)?.is_none() || !inside(sim.model, m, &exit)? {
+        return Ok(None);
+    }
+    Ok(Some((exit, share)))
 }
 
 /// The best control level at a point: its Q-value by one planning step and interpolation.

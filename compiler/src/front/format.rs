@@ -282,7 +282,8 @@ fn space_between(prev: &Token<'_>, next: &Token<'_>, after_prefix: bool) -> bool
     match (prev, next) {
         (Punct("(" | "["), _) | (_, Punct(")" | "]" | "," | ";" | ":" | "'")) => false,
         (Punct(".." | "^"), _) | (_, Punct(".." | "^")) => false,
-        (Word(w), Punct("(")) => EXPRESSION_STARTERS.contains(w),
+        // `lqr(...) at (x = 0)`: `at` is a keyword there, not a call.
+        (Word(w), Punct("(")) => EXPRESSION_STARTERS.contains(w) || *w == "at",
         (Punct(")"), Punct("(")) => false,
         _ => true,
     }

@@ -469,6 +469,8 @@ pub struct Model {
     pub controls: Vec<Control>,
     /// Discounting.
     pub discount: Discount,
+    /// Where the discount is declared (empty without one).
+    pub discount_span: Span,
     /// Target sets.
     pub targets: Vec<Target>,
     /// Start declarations (none: every state starts).

@@ -277,6 +277,9 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
         format!("`{}`", &rest[..len])
     };
     let span = Span::new(pos, pos + len);
+    if let Some(d) = domain_written_the_other_way(source, pos) {
+        return d;
+    }
     match &e.variant {
         ErrorVariant::ParsingError { positives, .. } => {
             let mut words: Vec<&str> = positives.iter().filter_map(|r| describe(*r)).collect();
@@ -324,6 +327,18 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
                     "`{}` is a reserved word of the language; choose another name",
                     &rest[..len]
                 ));
+            } else if (found == "`grid`" || found == "`levels`" || found == "`points`")
+                && declares_a_variable(&source[..pos])
+            {
+                d = d.with_help(format!(
+                    "a grid is set in the `solve` block, not on the declaration: \
+                     `solve {{ {} NAME: POINTS }}`",
+                    if found == "`grid`" { "grid" } else { "control" }
+                ));
+            } else if found == "end of line" && words == ["`in`"] {
+                d = d.with_help(
+                    "a variable's domain follows `in`: `real in [LO, HI]` or `int in LO..HI`",
+                );
             } else if found == "end of line" {
                 d = d.with_help(
                     "a declaration ends at the end of its line; to continue an expression, wrap it in parentheses",
@@ -339,6 +354,77 @@ fn syntax_error(e: &pest::error::Error<Rule>, source: &str) -> Diagnostic {
             Diagnostic::error(codes::TOO_COMPLEX, message.clone(), span)
         }
     }
+}
+
+/// A real interval written as an int range (`real in -1..1`, `real in 0 .. 10`) or an int
+/// range as a real interval (`int in [0, 5]`): where the parser gave up at the domain's
+/// first word, the diagnostic points at what follows `in` and shows the other spelling.
+fn domain_written_the_other_way(source: &str, pos: usize) -> Option<Diagnostic> {
+    let line_start = source[..pos].rfind('\n').map_or(0, |i| i + 1);
+    let skip =
+        |at: usize| at + source[at..].len() - source[at..].trim_start_matches([' ', '\t']).len();
+    // The `real` or `int` of a declaration on this line, and where its domain starts.
+    let (word, domain) = ["real", "int"]
+        .into_iter()
+        .find_map(|w| {
+            let line = &source[line_start..pos.max(line_start)];
+            let at = line_start
+                + line.rfind(&format!(": {w}")).map(|i| i + 2).or_else(|| {
+                    line.rfind(w)
+                        .filter(|&i| i == 0 || line[..i].ends_with([' ', ':']))
+                })?;
+            let after = skip(at + w.len());
+            let domain = source[after..].starts_with("in").then(|| skip(after + 2))?;
+            (pos == at || pos == domain).then_some((w, domain))
+        })
+        .or_else(|| {
+            let rest = &source[pos..];
+            let w = ["real", "int"].into_iter().find(|w| rest.starts_with(w))?;
+            let after = skip(pos + w.len());
+            source[after..]
+                .starts_with("in")
+                .then(|| (w, skip(after + 2)))
+        })?;
+    let line_end = source[domain..]
+        .find('\n')
+        .map_or(source.len(), |i| domain + i);
+    let text = source[domain..line_end].trim_end_matches(['\r', ' ', '\t']);
+    let (message, help) = if word == "real" && !text.starts_with('[') {
+        (
+            "a real interval is written `[LO, HI]`",
+            format!(
+                "write `real in [LO, HI]` (the grid's points are set by `grid NAME: POINTS` in \
+                 `solve`); `LO..HI` is the range of an `int`{}",
+                text.split_once("..")
+                    .map(|(a, b)| format!(": `real in [{}, {}]`", a.trim(), b.trim()))
+                    .unwrap_or_default()
+            ),
+        )
+    } else if word == "int" && text.starts_with('[') {
+        (
+            "an int range is written `LO..HI`",
+            "write `int in LO..HI` (both ends included); `[LO, HI]` is the interval of a `real`"
+                .to_string(),
+        )
+    } else {
+        return None;
+    };
+    let end = if text.is_empty() {
+        domain
+    } else {
+        domain + text.len()
+    };
+    Some(
+        Diagnostic::error(codes::SYNTAX, message, Span::new(domain, end.max(domain)))
+            .with_label(message)
+            .with_help(help),
+    )
+}
+
+/// Whether the line that `before` ends in declares a state or a control.
+fn declares_a_variable(before: &str) -> bool {
+    let line = before.rsplit('\n').next().unwrap_or("").trim_start();
+    line.starts_with("state ") || line.starts_with("control ")
 }
 
 /// Whether `before` ends inside an assignment (`name := ...`) that no `{`, `|`, `;` or new

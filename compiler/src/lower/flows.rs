@@ -116,17 +116,51 @@ pub(super) fn flow_step(
     // The end on a `clamp` or `periodic` axis is brought back onto it before anything reads it.
     let end = grid::bound_point(end, reals, &moved);
     let first_only = setting.first_jump_only;
-    for path in jumps::sequences(model, reals, mi, dt, first_only, end, moved)? {
+    for mut path in jumps::sequences(model, reals, mi, dt, first_only, end, moved)? {
         let mut guard = path.guard;
+        let mut inside = boolean(true);
         for (v, a) in reals
             .iter()
             .enumerate()
             .filter_map(|(v, a)| a.map(|a| (v, a)))
         {
             if path.moved[v] {
-                guard = and(guard, exprs::in_interval(&path.point[v], a));
+                inside = and(inside, exprs::in_interval(&path.point[v], a));
             }
         }
+        // The share of the step taken: all of it, or where a step leaves the box through the
+        // target, the part up to where it leaves.
+        let mut share = None;
+        if path.suffix.is_empty() && exits_the_box(model, reals, &path.moved) {
+            // A step that would leave the box through the target ends where it leaves it (the
+            // first constrained axis it crosses, at the share `theta` of the step), if the
+            // target holds there; it costs that share of the step. Without this, `x' = 1` on
+            // [0, 1] with `target x >= 1` could never reach the target from the last cell.
+            let theta = exit_share(values, &path.point, reals, &path.moved);
+            let exit = exit_point(values, &path.point, reals, &path.moved, &theta);
+            let target = model
+                .targets
+                .iter()
+                .map(|t| t.guard.clone())
+                .fold(boolean(false), or);
+            let reached = grid::at_point(
+                &hybridc_ir::kernel::within_cells(&target, reals),
+                &exit,
+                &[],
+            );
+            // The step lands at its end clamped onto the box: the exit point itself where one
+            // axis is left (and the end itself where none is), on the target's face of the
+            // box near it otherwise. (The exit point's own expression, through `theta`, is
+            // several times the end's: the PRISM export, which has no shared values, grew
+            // twentyfold with it.)
+            path.point = clamp_onto_box(path.point, reals, &path.moved);
+            share = Some(GExpr::new(
+                GExprKind::if_(inside.clone(), real(1.0), theta),
+                Type::Real,
+            ));
+            inside = or(inside, reached);
+        }
+        guard = and(guard, inside);
         if let Some(inv) = &model.modes[path.mode].invariant {
             guard = and(guard, grid::at_point(inv, &path.point, &[]));
         }
@@ -162,7 +196,13 @@ pub(super) fn flow_step(
             kind: ChoiceKind::Flow,
             mode: mi,
             guard,
-            cost: add(grid::mul(real(dt), running.clone()), path.cost),
+            cost: add(
+                match &share {
+                    Some(share) => grid::mul(real(dt), grid::mul(share.clone(), running.clone())),
+                    None => grid::mul(real(dt), running.clone()),
+                },
+                path.cost,
+            ),
             discount,
             // Interpolation weights are non-negative and sum to 1 by construction.
             dynamic_probabilities: false,
@@ -172,6 +212,100 @@ pub(super) fn flow_step(
         });
     }
     Ok(out)
+}
+
+/// Whether a flow step moving the variables `moved` can leave the state box on a
+/// constrained axis in a model with a target (where it may end in the target instead).
+fn exits_the_box(model: &Model, reals: &[Option<RealAxis>], moved: &[bool]) -> bool {
+    !model.targets.is_empty()
+        && reals
+            .iter()
+            .zip(moved)
+            .any(|(a, &m)| m && a.is_some_and(|a| a.boundary == grid::Boundary::Constrained))
+}
+
+/// The point `p` with each moved variable of a constrained axis clamped onto its interval
+/// (the same point where it lies inside; a NaN stays NaN, for the kernels to report).
+fn clamp_onto_box(p: Vec<GExpr>, reals: &[Option<RealAxis>], moved: &[bool]) -> Vec<GExpr> {
+    p.into_iter()
+        .enumerate()
+        .map(|(v, x)| match reals[v] {
+            Some(a) if moved[v] && a.boundary == grid::Boundary::Constrained => {
+                let clamp = grid::RealAxis {
+                    boundary: grid::Boundary::Clamp,
+                    ..a
+                };
+                grid::bound(x, clamp)
+            }
+            _ => x,
+        })
+        .collect()
+}
+
+/// The share of a flow step from the grid point `start` to `end` taken before it first leaves
+/// the box on a constrained axis of a moved variable: `min_v (bound_v - x0_v) / (x1_v - x0_v)`
+/// over the axes it leaves, 1 where it leaves none (a NaN end gives NaN, for the kernels to
+/// report).
+fn exit_share(start: &[GExpr], end: &[GExpr], reals: &[Option<RealAxis>], moved: &[bool]) -> GExpr {
+    let cmp = |op, a: &GExpr, b: f64| hybridc_ir::build::binary(op, a.clone(), real(b), Type::Bool);
+    let div = |a, b| hybridc_ir::build::binary(BinOp::Div, a, b, Type::Real);
+    let mut theta: Option<GExpr> = None;
+    for (v, a) in reals.iter().enumerate() {
+        let Some(a) = a.filter(|a| moved[v] && a.boundary == grid::Boundary::Constrained) else {
+            continue;
+        };
+        let (x0, x1) = (&start[v], &end[v]);
+        let to = |bound: f64| {
+            div(
+                grid::sub(real(bound), x0.clone()),
+                grid::sub(x1.clone(), x0.clone()),
+            )
+        };
+        let below = GExpr::new(
+            GExprKind::if_(cmp(BinOp::Lt, x1, a.lo), to(a.lo), real(1.0)),
+            Type::Real,
+        );
+        let t = GExpr::new(
+            GExprKind::if_(cmp(BinOp::Gt, x1, a.hi()), to(a.hi()), below),
+            Type::Real,
+        );
+        theta = Some(match theta {
+            Some(m) => GExpr::new(GExprKind::call(crate::model::Func::Min, [m, t]), Type::Real),
+            None => t,
+        });
+    }
+    theta.unwrap_or_else(|| real(1.0))
+}
+
+/// The point at the share `theta` of the step from `start` to `end` for each moved variable
+/// (`end` itself on a `periodic` axis, whose end may have wrapped), kept inside the interval
+/// of a constrained axis (the crossing of its bound can round just past it); the other
+/// variables as in `end`.
+fn exit_point(
+    start: &[GExpr],
+    end: &[GExpr],
+    reals: &[Option<RealAxis>],
+    moved: &[bool],
+    theta: &GExpr,
+) -> Vec<GExpr> {
+    end.iter()
+        .enumerate()
+        .map(|(v, x1)| match reals[v] {
+            Some(a) if moved[v] && a.boundary != grid::Boundary::Periodic => {
+                let x0 = &start[v];
+                let at = add(
+                    x0.clone(),
+                    grid::mul(theta.clone(), grid::sub(x1.clone(), x0.clone())),
+                );
+                let inside = grid::RealAxis {
+                    boundary: grid::Boundary::Clamp,
+                    ..a
+                };
+                grid::bound(at, inside)
+            }
+            _ => x1.clone(),
+        })
+        .collect()
 }
 
 /// Where a feedback law's value is one of its control's values: inside `[lo, hi]` for a real

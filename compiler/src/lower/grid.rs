@@ -6,7 +6,8 @@
 //! Output: expressions over grid indices — the coordinate of a real variable at grid index `i`
 //! is `lo + h * i` — and [`Corner`] branches whose probabilities are the interpolation weights.
 //! Invariants: every expression returned is well typed; the weights of one interpolation are
-//! non-negative and sum to 1 (each factor is `w` or `1 - w` with `w` clamped to [0, 1]); every
+//! non-negative and sum to 1 (each factor is `w` or `1 - w` with `w` clamped to [0, 1], and
+//! within a billionth of 0 or 1 made exactly that); every
 //! corner index lies in `0..points` (the lower index is clamped; on a periodic axis the upper
 //! neighbour of the last point is point 0); a new value of a real variable (a flow step's end,
 //! a reset) passes through its axis's [`bound`] first — clamped, wrapped, or on a constrained
@@ -178,6 +179,29 @@ pub struct Corner {
     pub indices: Vec<(usize, GExpr)>,
 }
 
+/// The share of a cell within which an interpolation weight is taken as 0 or 1: a step that
+/// ends on a grid point up to rounding (`0.95 + 0.1` on a cell of 0.05) lands on it, instead
+/// of leaving a weight of 1e-15 on its neighbour, a real chance to the solvers (the states
+/// two cells apart stay apart, and a state that cannot reach the target is not given a
+/// value of 1e4 through it).
+const SNAP: f64 = 1e-9;
+
+/// The weight `w` in [0, 1] with values within [`SNAP`] of 0 or 1 made exactly 0 or 1.
+fn snapped(w: GExpr) -> GExpr {
+    let below = |x: &GExpr, v: f64| bin(BinOp::Lt, x.clone(), real(v), Type::Bool);
+    t(
+        GExprKind::if_(
+            below(&w, SNAP),
+            real(0.0),
+            t(
+                GExprKind::if_(below(&w, 1.0 - SNAP), w.clone(), real(1.0)),
+                Type::Real,
+            ),
+        ),
+        Type::Real,
+    )
+}
+
 /// The corners of the multilinear interpolation of the point `at` (coordinates of the axes in
 /// `axes`) on the grid.
 pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
@@ -199,10 +223,10 @@ pub fn corners(axes: &[(usize, RealAxis)], at: &[GExpr]) -> Vec<Corner> {
                 Type::Int,
             );
             let frac = sub(g, t(GExprKind::to_real(i0.clone()), Type::Real));
-            let w = t(
+            let w = snapped(t(
                 GExprKind::call(Func::Clamp, [frac, real(0.0), real(1.0)]),
                 Type::Real,
-            );
+            ));
             let next = bin(BinOp::Add, i0.clone(), int(1), Type::Int);
             let i1 = if periodic {
                 t(

@@ -92,6 +92,13 @@ impl Lowering<'_> {
     fn rw(&self, e: &TExpr) -> GExpr {
         grid::at_point(e, &self.values, &[])
     }
+
+    /// A condition at the grid points, each comparison that reads a real variable holding
+    /// within a billionth of its cell (as a `start` does): the point 0.050000000000000044
+    /// of `[-1, 1]` on 41 points is in `x <= 0.05`.
+    fn rw_condition(&self, e: &TExpr) -> GExpr {
+        self.rw(&hybridc_ir::kernel::within_cells(e, &self.reals))
+    }
 }
 
 /// Lowers a checked model for planning with `use_`.
@@ -211,18 +218,20 @@ fn layout(model: &Model) -> Layout {
 fn lower_mode(g: &Lowering, mi: usize, choices: &mut Vec<ChoiceIr>) -> Result<ModeIr, LowerError> {
     let model = g.model;
     let mode = &model.modes[mi];
-    let forbidden = g.rw(&model.forbids.iter().cloned().fold(boolean(false), or));
+    let forbidden = g.rw_condition(&model.forbids.iter().cloned().fold(boolean(false), or));
     let exists = and(
         not(forbidden),
-        g.rw(&mode.invariant.clone().unwrap_or(boolean(true))),
+        g.rw_condition(&mode.invariant.clone().unwrap_or(boolean(true))),
     );
-    let target = g.rw(&model
-        .targets
-        .iter()
-        .map(|t| t.guard.clone())
-        .fold(boolean(false), or));
+    let target = g.rw_condition(
+        &model
+            .targets
+            .iter()
+            .map(|t| t.guard.clone())
+            .fold(boolean(false), or),
+    );
     // The first target that holds gives the terminal value.
-    let terminal = g.rw(
+    let terminal = g.rw_condition(
         &model.targets.iter().rev().fold(real(0.0), |rest, t| TExpr {
             span: t.span,
             ty: Type::Real,

@@ -1,6 +1,6 @@
 //! Warnings about a lowered model, as diagnostics: W0003 (a `dt` under a cell), W0004 (a
 //! flow step that leaps over a jump set), W0005 (a feedback law that may leave its control's
-//! values).
+//! values), W0007 (a per-step discount on flows whose step the grid chooses).
 
 use super::*;
 use crate::chains::flow_speeds;
@@ -25,7 +25,42 @@ pub fn warnings(model: &Model, ir: &KernelIr) -> Vec<Diagnostic> {
     for (m, span) in law_warnings(model, ir) {
         out.push(Diagnostic::warning(codes::LAW_RANGE, m, span).with_label("this law"));
     }
+    if let Some((m, help)) = step_discount_warning(model, ir) {
+        out.push(
+            Diagnostic::warning(codes::STEP_DISCOUNT, m, model.discount_span)
+                .with_label("a discount per flow step")
+                .with_help(help),
+        );
+    }
     out
+}
+
+/// A warning about `discount FACTOR` on flows whose `dt` the grid chooses: the factor applies
+/// per flow step, so refining the grid shortens the step and weakens the discount per unit
+/// time (a newcomer's `discount 0.9` gave V(1) = 0.666 on 41 points and 0.123 on 321).
+fn step_discount_warning(model: &Model, ir: &KernelIr) -> Option<(String, String)> {
+    let Discount::Factor(f) = model.discount else {
+        return None;
+    };
+    let dt = ir
+        .dt
+        .filter(|_| model.solve.dt.is_none() && f < 1.0 && model.has_flows())?;
+    let rate = -f.ln() / dt;
+    let show = |x: f64| hybridc_ir::num::Precision::Readable.show(x);
+    Some((
+        format!(
+            "`discount {}` discounts each flow step, and the grid chooses the step (dt = {} \
+             here): that is a rate of {} per unit time, which changes when the grid does",
+            show(f),
+            show(dt),
+            show(rate)
+        ),
+        format!(
+            "for a discount per unit time write `discount rate {}` (the same discount at this \
+             grid); or set `dt` in the solve block to fix the step",
+            show(rate)
+        ),
+    ))
 }
 
 /// Warnings about a `hold` behavior whose law may leave its control's range over the state

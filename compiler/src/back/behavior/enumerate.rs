@@ -25,7 +25,8 @@ use std::collections::BTreeMap;
 ///
 /// # Errors
 ///
-/// A failure of the stepper, or a run still going after `max_steps` steps.
+/// A failure of the stepper, or a run still going after `max_steps` steps with more than
+/// [`NEGLIGIBLE_MASS`] of its discounted mass.
 pub fn enumerated_macro_step(
     sim: &dyn Stepper,
     ir: &KernelIr,
@@ -71,8 +72,18 @@ pub fn enumerated_macro_step(
         }
         weight *= step_discount;
         let remaining: f64 = next.values().sum();
-        if remaining <= NEGLIGIBLE_MASS {
+        // At the step limit, a run still going whose discounted mass has faded (a discounted
+        // run that never ends) is worth no more than it has accumulated.
+        let faded = k == max_steps && weight * remaining <= NEGLIGIBLE_MASS;
+        if remaining <= NEGLIGIBLE_MASS || faded {
+            // A run cut where only its discount has faded never ends: infinitely many steps.
+            let steps = if remaining <= NEGLIGIBLE_MASS {
+                steps
+            } else {
+                f64::INFINITY
+            };
             return Ok(Some(MacroStep::from_weighted(
+                start,
                 cost,
                 ends.into_iter(),
                 steps,

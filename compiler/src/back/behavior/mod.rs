@@ -75,7 +75,7 @@ pub struct MacroStep {
     /// discount of each ending so that `discount * sum p V` is the expected discounted value
     /// at the end.
     pub ends: Vec<(usize, f64)>,
-    /// Expected number of steps.
+    /// Expected number of steps (infinite for a discounted run that never ends).
     pub steps: f64,
 }
 
@@ -84,6 +84,7 @@ impl MacroStep {
     /// state order): its discount is their sum, its ends the masses divided by it. Where no
     /// step of the run discounts (`discounted` false), the discount is exactly 1.
     fn from_weighted(
+        start: usize,
         cost: f64,
         weighted: impl Iterator<Item = (usize, f64)>,
         steps: f64,
@@ -91,6 +92,16 @@ impl MacroStep {
     ) -> Self {
         let weighted: Vec<(usize, f64)> = weighted.collect();
         let total: f64 = weighted.iter().map(|e| e.1).sum();
+        if total <= 0.0 {
+            // A discounted run that never ends: its cost is all there is (a discount of 0 to
+            // the start itself, so that the step still has a successor).
+            return MacroStep {
+                cost,
+                discount: 0.0,
+                ends: vec![(start, 1.0)],
+                steps,
+            };
+        }
         // Without a discount `E[beta^steps]` is 1: what the ends' mass lacks (the runs
         // dropped below NEGLIGIBLE_MASS, rounding of the interpolation weights such as
         // 0.1 + 0.9) is not a discount, and read as one it would make a state that can never

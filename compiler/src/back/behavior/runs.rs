@@ -16,7 +16,11 @@
 //! components come out successors first, so each is solved once every state it can leave to
 //! is: a component without a cycle directly, a cyclic one by Gauss-Seidel sweeps from zero
 //! until the mass still running inside it (bounded by the same sweeps over `R(u) = sum p
-//! R(u')` from 1) is at most [`NEGLIGIBLE_MASS`] everywhere in it.
+//! R(u')` from 1) is at most [`NEGLIGIBLE_MASS`] everywhere in it. A cyclic component that no
+//! run leaves (no branch ends or leads out) is solved the same way where some step in it
+//! discounts, until the discounted mass (`d sum p R(u')`) is that small (its runs never end,
+//! and their discounted cost is finite); where none does, its runs never end at all, and the behavior is no choice at any start whose
+//! runs can reach it (as a run worth `inf`, a minimized cost, is none).
 //!
 //! Cost: the work is the sum over running states of their branches times the size of their
 //! successors' end distributions (each state's ends are computed once), and memory is one end
@@ -25,11 +29,10 @@
 //! Invariants: a component is solved only after every component it can reach; end
 //! distributions are kept in increasing state order; the result equals the enumeration's to
 //! 1e-12 relative (different summation order, and the enumeration drops runs whose mass is
-//! below [`NEGLIGIBLE_MASS`] while this keeps them). A cyclic component that no run can leave
-//! (no branch ends or leads out), or that still holds more than [`NEGLIGIBLE_MASS`] after
-//! `max_steps` sweeps, and a chain of more than `max_steps` steps (each cycle counted as one),
-//! are the run-time error of a run that has not ended, named at the start whose search found
-//! them. (The enumeration's limit is the same for a deterministic run, whose steps form a
+//! below [`NEGLIGIBLE_MASS`] while this keeps them). A cyclic component that still holds more
+//! than [`NEGLIGIBLE_MASS`] after `max_steps` sweeps, and a chain of more than `max_steps`
+//! steps (each cycle counted as one), are the run-time error of a run that has not ended,
+//! named at the start whose search found them. (The enumeration's limit is the same for a deterministic run, whose steps form a
 //! chain; for a probabilistic one it counts steps of runs with more than [`NEGLIGIBLE_MASS`]
 //! still running, which the two can count differently near the limit.)
 
@@ -70,12 +73,19 @@ struct Macro {
     steps: f64,
     /// Mass still unaccounted for (0 once solved).
     running: f64,
+    /// The same, discounted: what the sweeps of a component that no run leaves, but whose
+    /// steps discount, wait to fall below [`NEGLIGIBLE_MASS`] (its `running` stays 1).
+    faded: f64,
     /// Longest chain of steps to an end, each cycle among running states counted once.
     depth: u64,
     /// Whether some step of a run from here discounts.
     discounted: bool,
     /// Discount-weighted end masses, in increasing state order.
     ends: Vec<(usize, f64)>,
+    /// Whether some of the runs from here never end, undiscounted (they reach a cycle of
+    /// running states that no run leaves and whose steps do not discount): the behavior is
+    /// then no choice here, as a run worth `inf` (a minimized cost) is none.
+    forever: bool,
 }
 
 /// The dynamic programme of one behavior; see the module docs.
@@ -161,10 +171,14 @@ impl<'a> Runs<'a> {
         let m = self.solved[node as usize]
             .as_ref()
             .expect("the search solves every node it finds");
+        if m.forever {
+            return Ok(None);
+        }
         if m.depth > self.max_steps {
             return Err(never_ends(self.ir, self.which, start, self.max_steps));
         }
         Ok(Some(MacroStep::from_weighted(
+            start,
             m.cost,
             m.ends.iter().copied(),
             m.steps,
@@ -272,19 +286,30 @@ impl<'a> Runs<'a> {
         for (i, &v) in members.iter().enumerate() {
             self.slot[v as usize] = i as u32;
         }
-        if self.is_closed(members) {
-            return Err(never_ends(self.ir, self.which, start, self.max_steps));
+        let closed = self.is_closed(members);
+        if closed && !self.discounts(members) {
+            // No run leaves and nothing discounts: the runs here never end.
+            for &v in members {
+                self.solved[v as usize] = Some(Macro {
+                    forever: true,
+                    ..Macro::default()
+                });
+                self.slot[v as usize] = NONE;
+            }
+            return Ok(());
         }
         // Gauss-Seidel sweeps from zero, with the mass still running from 1.
         let mut estimates: Vec<Macro> = members
             .iter()
             .map(|_| Macro {
                 running: 1.0,
+                faded: 1.0,
                 ..Macro::default()
             })
             .collect();
         let mut sweeps = 0;
-        while estimates.iter().any(|e| e.running > NEGLIGIBLE_MASS) {
+        let still = |e: &Macro| if closed { e.faded } else { e.running };
+        while estimates.iter().any(|e| still(e) > NEGLIGIBLE_MASS) {
             if sweeps == self.max_steps {
                 return Err(never_ends(self.ir, self.which, start, self.max_steps));
             }
@@ -306,10 +331,25 @@ impl<'a> Runs<'a> {
         }
         for (&v, mut m) in members.iter().zip(estimates) {
             m.running = 0.0;
+            m.faded = 0.0;
+            if closed {
+                // Discounted runs that never end: infinitely many steps.
+                m.steps = f64::INFINITY;
+            }
             self.solved[v as usize] = Some(m);
             self.slot[v as usize] = NONE;
         }
         Ok(())
+    }
+
+    /// Whether some member's step discounts (then even a run that never leaves the
+    /// component has a finite discounted cost, and its running mass vanishes).
+    fn discounts(&self, members: &[u32]) -> bool {
+        members.iter().any(|&v| {
+            self.nodes[v as usize]
+                .step
+                .is_some_and(|step| step.discount != 1.0)
+        })
     }
 
     /// Whether no run can leave the component `members`: every member has a step, and no
@@ -336,7 +376,9 @@ impl<'a> Runs<'a> {
             };
         };
         let (mut cost, mut steps, mut running, mut depth) = (0.0, 0.0, 0.0, 0);
+        let mut faded = 0.0;
         let mut discounted = step.discount != 1.0;
+        let mut forever = false;
         for branch in &self.branches[node.branches.clone()] {
             if branch.ends {
                 add(&mut self.acc, &mut self.touched, branch.to, branch.p);
@@ -350,7 +392,9 @@ impl<'a> Runs<'a> {
             cost += branch.p * next.cost;
             steps += branch.p * next.steps;
             running += branch.p * next.running;
+            faded += branch.p * next.faded;
             discounted |= next.discounted;
+            forever |= next.forever;
             if self.solved[w as usize].is_some() {
                 depth = depth.max(next.depth);
             }
@@ -369,9 +413,11 @@ impl<'a> Runs<'a> {
             cost: step.cost + step.discount * cost,
             steps: 1.0 + steps,
             running,
+            faded: step.discount * faded,
             depth: depth + 1,
             discounted,
             ends,
+            forever,
         }
     }
 }

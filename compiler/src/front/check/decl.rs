@@ -24,6 +24,8 @@ pub(super) struct Globals {
     /// Where the discount is declared (also when its value has an error).
     pub(super) discount_seen: Option<Span>,
     pub(super) targets: Vec<Target>,
+    /// Whether some `target` is declared (also when its condition has an error).
+    pub(super) target_seen: bool,
     pub(super) starts: Vec<Start>,
     pub(super) forbids: Vec<TExpr>,
 }
@@ -285,6 +287,7 @@ impl Checker<'_> {
             discount: Discount::None,
             discount_seen: None,
             targets: Vec::new(),
+            target_seen: false,
             starts: Vec::new(),
             forbids: Vec::new(),
         };
@@ -294,6 +297,7 @@ impl Checker<'_> {
                     self.discount_decl(item, e, &mut out);
                 }
                 ItemKind::Target(g, t) => {
+                    out.target_seen = true;
                     let guard = self.typed(g, GUARD, Type::Bool, "a target condition");
                     let terminal = t.as_ref().map(|t| self.term(t, GUARD));
                     if let (Some(guard), Some(terminal)) = (guard, lift(terminal)) {
@@ -385,7 +389,7 @@ impl Checker<'_> {
 
     /// Warns about a model whose values may diverge: neither a discount nor a target.
     pub(super) fn divergence(&mut self, file: &ast::File, g: &Globals) {
-        if g.discount == Discount::None && g.targets.is_empty() && g.discount_seen.is_none() {
+        if g.discount == Discount::None && !g.target_seen && g.discount_seen.is_none() {
             self.err(
                 Diagnostic::warning(
                     codes::MAY_DIVERGE,

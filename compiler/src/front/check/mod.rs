@@ -130,6 +130,7 @@ impl<'o> Checker<'o> {
             states,
             controls,
             discount: globals.discount,
+            discount_span: globals.discount_seen.unwrap_or_default(),
             targets: globals.targets,
             starts: globals.starts,
             forbids: globals.forbids,
