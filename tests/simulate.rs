@@ -449,3 +449,24 @@ fn a_thermostat_planned_over_behaviors_simulates_to_its_value() {
         );
     }
 }
+
+/// A newcomer's exit problem with its target on the edge of the box: `x' = 1` on `[0, 1]`,
+/// `target x >= 1`, cost 1, so the minimum time is `1 - x` exactly. From 0.05, off the grid
+/// (cells of 0.05, dt 0.1), the last planning step from 0.95 would end at 1.05, outside the
+/// box, through the target; the simulation used to refuse it and end `stuck` at 0.95.
+#[test]
+fn a_simulation_leaves_the_box_through_the_target_on_its_edge() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("edge.hyb");
+    std::fs::write(
+        &file,
+        "system edge\nstate x: real in [0, 1]\nflow { x' = 1 }\ncost 1\ntarget x >= 1\nsolve { grid x: 21 }\n",
+    )
+    .expect("write");
+    for from in ["x=0.05", "x=0.12"] {
+        let (total, ended) = simulated(file.to_str().expect("utf-8"), from);
+        let x0: f64 = from[2..].parse().expect("number");
+        assert!(ended.contains("ended by `target`"), "{from}: {ended}");
+        assert!((total - (1.0 - x0)).abs() < 1e-9, "{from}: {total}");
+    }
+}

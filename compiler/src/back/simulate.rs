@@ -638,15 +638,16 @@ fn plan_step(
         jumped = true;
     }
     if !inside(model, to, &point)? {
-        // As in the kernels: a step that leaves the box through the target ends where it
-        // leaves, at that share of the step's cost.
+        // As in the kernels: a step that leaves the box where a target holds is allowed, at
+        // the share of the step's cost taken to there, and lands at its end clamped onto
+        // the box (where the kernels valued it).
         if jumped {
             return Ok(None);
         }
         return Ok(
-            exit_through_target(sim, m, x, &point)?.map(|(exit, share)| PlanStep {
+            exit_through_target(sim, m, x, &point)?.map(|share| PlanStep {
                 mode: m,
-                point: exit,
+                point: clamped(sim.model, &point),
                 running: running * share,
                 jump_cost: 0.0,
                 jumped: false,
@@ -662,16 +663,15 @@ fn plan_step(
     }))
 }
 
-/// Where the straight step from `x0` to `x1` first crosses the bound of a constrained real
-/// axis, and the share of the step taken to there, if a target holds at that point (and the
-/// mode's invariant does); `None` otherwise (docs/language.md, "How this version discretizes
-/// flows").
+/// The share of the straight step from `x0` to `x1` taken before it first crosses the bound
+/// of a constrained real axis, if a target (and the mode's invariant) holds at that crossing;
+/// `None` otherwise (docs/language.md, "How this version discretizes flows").
 fn exit_through_target(
     sim: &Sim<'_>,
     m: usize,
     x0: &[f64],
     x1: &[f64],
-) -> Result<Option<(Vec<f64>, f64)>, String> {
+) -> Result<Option<f64>, String> {
     let mut share = 1.0f64;
     for ((s, a), b) in sim.model.states.iter().zip(x0).zip(x1) {
         if let Domain::Real {
@@ -688,25 +688,37 @@ fn exit_through_target(
             }
         }
     }
-    let exit: Vec<f64> = sim
-        .model
+    let crossing: Vec<f64> = x0
+        .iter()
+        .zip(x1)
+        .map(|(a, b)| a + share * (b - a))
+        .collect();
+    let crossing = clamped(sim.model, &crossing);
+    if !share.is_finite()
+        || sim.is_target(&crossing)?.is_none()
+        || !inside(sim.model, m, &crossing)?
+    {
+        return Ok(None);
+    }
+    Ok(Some(share))
+}
+
+/// The point `x` with each constrained real variable clamped onto its interval.
+fn clamped(model: &Model, x: &[f64]) -> Vec<f64> {
+    model
         .states
         .iter()
-        .zip(x0.iter().zip(x1))
-        .map(|(s, (a, b))| match s.domain {
+        .zip(x)
+        .map(|(s, v)| match s.domain {
             Domain::Real {
                 lo,
                 hi,
-                boundary: Boundary::Constrained | Boundary::Clamp,
+                boundary: Boundary::Constrained,
                 ..
-            } => (a + share * (b - a)).clamp(lo, hi),
-            _ => *b,
+            } => v.clamp(lo, hi),
+            _ => *v,
         })
-        .collect();
-    if !share.is_finite() || sim.is_target(&exit)?.is_none() || !inside(sim.model, m, &exit)? {
-        return Ok(None);
-    }
-    Ok(Some((exit, share)))
+        .collect()
 }
 
 /// The best control level at a point: its Q-value by one planning step and interpolation.
